@@ -1,0 +1,16 @@
+//! The kinematic core: link models, the robot chain, the PUMA 560 presets,
+//! forward kinematics, the special and ordinary Jacobians (thesis Chapter 3,
+//! §4.5, Appendices 1, 3 and 4), named parameters and identifiability.
+
+pub mod identifiability;
+pub mod link;
+pub mod params;
+pub mod presets;
+pub mod robot;
+pub mod transform;
+
+pub use identifiability::Identifiability;
+pub use link::Link;
+pub use params::{LinkParam, ParamId, ParamSet, ParamVector, ToolParam};
+pub use robot::{Joints, Robot, Tool};
+pub use transform::{Pose, pose_error};

@@ -1,0 +1,143 @@
+//! Property tests of the kinematic core: every analytic Jacobian against central
+//! finite differences of forward kinematics, over seeded random configurations and
+//! random (perturbed) robots of both link models, with base and tool.
+
+use nalgebra::{DMatrix, Vector6};
+use probecal::kinematics::presets::{puma560_modified_with_base, puma560_probe, puma560_standard};
+use probecal::kinematics::{Identifiability, Joints, ParamId, ParamSet, ParamVector, Robot, pose_error};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+/// Central difference step: 1e-4 mm for lengths, 1e-6 rad for angles. The
+/// truncation error (h²·f'''/6) and the rounding error (ε·|p|/h) are then both
+/// below 1e-9 of a column's size for an arm of about a metre.
+fn step(id: ParamId) -> f64 {
+    if id.is_length() { 1e-4 } else { 1e-6 }
+}
+
+fn fd_column(robot: &Robot, q: &Joints, id: ParamId) -> Vector6<f64> {
+    let h = step(id);
+    let set = ParamSet::new([id]);
+    let plus = robot.perturbed(&ParamVector::new(set.clone(), vec![h])).unwrap().fk(q);
+    let minus = robot.perturbed(&ParamVector::new(set, vec![-h])).unwrap().fk(q);
+    pose_error(&plus, &minus) / (2.0 * h)
+}
+
+/// 1e-6 relative to the column (the bound), with an absolute floor for
+/// columns that are exactly zero (e.g. a length's rotation part).
+fn assert_close(analytic: &Vector6<f64>, numeric: &Vector6<f64>, what: &str) {
+    let err = (analytic - numeric).norm();
+    let bound = 1e-6 * analytic.norm().max(numeric.norm()) + 1e-9;
+    assert!(err <= bound, "{what}: analytic {analytic:?} vs finite difference {numeric:?} (error {err:e} > {bound:e})");
+}
+
+prop_compose! {
+    fn joints()(q in prop::array::uniform6(-std::f64::consts::PI..std::f64::consts::PI)) -> Joints { q }
+}
+
+prop_compose! {
+    /// A robot of one of the thesis's three models, with every link parameter and
+    /// the tool perturbed by up to ±2 mm / ±0.05 rad, β included, so that the
+    /// Jacobian is checked away from the nominal geometry too.
+    fn robot()(model in 0..3usize, errs in prop::collection::vec(-1.0f64..1.0, 41)) -> Robot {
+        let base = match model { 0 => puma560_standard(), 1 => puma560_modified_with_base(), _ => puma560_probe() };
+        let first = if base.link0.is_some() { 0 } else { 1 };
+        let set = ParamSet::everything(first, true);
+        let values = set.iter().zip(&errs).map(|(id, e)| if id.is_length() { 2.0 * e } else { 0.05 * e }).collect();
+        base.perturbed(&ParamVector::new(set, values)).unwrap()
+    }
+}
+
+fn runner(cases: u32) -> TestRunner {
+    // A fixed seed: a failure is reproducible and CI runs what a developer ran.
+    TestRunner::new_with_rng(Config { cases, failure_persistence: None, ..Config::default() }, TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]))
+}
+
+#[test]
+fn special_jacobian_matches_finite_differences() {
+    runner(1000)
+        .run(&(robot(), joints()), |(robot, q)| {
+            let first = if robot.link0.is_some() { 0 } else { 1 };
+            let set = ParamSet::everything(first, true);
+            let j = robot.special_jacobian(&q, &set).unwrap();
+            for (col, id) in set.iter().enumerate() {
+                let analytic: Vector6<f64> = j.column(col).into_owned();
+                assert_close(&analytic, &fd_column(&robot, &q, id), &format!("column {id} at q = {q:?}"));
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn ordinary_jacobian_matches_finite_differences() {
+    runner(1000)
+        .run(&(robot(), joints()), |(robot, q)| {
+            let j = robot.jacobian(&q);
+            for i in 0..6 {
+                let h = 1e-6;
+                let (mut qp, mut qm) = (q, q);
+                qp[i] += h;
+                qm[i] -= h;
+                let numeric = pose_error(&robot.fk(&qp), &robot.fk(&qm)) / (2.0 * h);
+                assert_close(&j.column(i).into_owned(), &numeric, &format!("joint {} at q = {q:?}", i + 1));
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+/// A joint's column of the ordinary Jacobian is the θ column of the special one.
+#[test]
+fn theta_columns_are_the_ordinary_jacobian() {
+    let robot = puma560_probe();
+    let q = [0.3, -1.2, 0.8, 0.4, -0.6, 1.1];
+    let set = ParamSet::parse_list("theta1,theta2,theta3,theta4,theta5,theta6").unwrap();
+    let special = robot.special_jacobian(&q, &set).unwrap();
+    let ordinary = robot.jacobian(&q);
+    assert!((special - DMatrix::from_column_slice(6, 6, ordinary.as_slice())).abs().max() < 1e-12);
+}
+
+/// Stacks the special Jacobians of `configs` random configurations, rows weighted
+/// as full-pose observations.
+fn aggregated(robot: &Robot, set: &ParamSet, configs: usize, seed: u64) -> DMatrix<f64> {
+    let mut rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[seed as u8; 32]);
+    let mut rows = Vec::new();
+    for _ in 0..configs {
+        let q: Joints = std::array::from_fn(|_| rng.random_range(-1.5..1.5));
+        let j = robot.special_jacobian(&q, set).unwrap();
+        rows.push(DMatrix::from_column_slice(6, set.len(), j.as_slice()));
+    }
+    let mut out = DMatrix::zeros(6 * configs, set.len());
+    for (k, r) in rows.iter().enumerate() {
+        out.view_mut((6 * k, 0), (6, set.len())).copy_from(r);
+    }
+    out
+}
+
+/// Thesis §4.5 footnote 3: with full-pose data the standard D-H model is singular
+/// (condition number 3.2e17): d2 and d3 translate along the parallel axes z1 and
+/// z2 (Eq. 3.35), so d2 − d3 is invisible.
+#[test]
+fn standard_dh_full_pose_is_singular_in_d2_d3() {
+    let robot = puma560_standard();
+    let set = ParamSet::full_pose_standard();
+    let report = Identifiability::analyse(&aggregated(&robot, &set, 60, 1), &set, 1e-8);
+    assert_eq!(report.rank, 23, "{report:#?}");
+    assert!(report.raw_condition_number > 1e12, "{}", report.raw_condition_number);
+    let unseen = &report.unseen[0];
+    let d2 = unseen.combination.iter().find(|(id, _)| id.to_string() == "d2").map(|c| c.1).unwrap();
+    let d3 = unseen.combination.iter().find(|(id, _)| id.to_string() == "d3").map(|c| c.1).unwrap();
+    assert!((d2 + d3).abs() < 1e-6 && d2.abs() > 0.5, "{}", unseen.describe());
+}
+
+/// Table 4.5's 28 parameters of the modified model with the base link are all
+/// identifiable from full-pose data.
+#[test]
+fn modified_model_with_base_is_identifiable() {
+    let robot = puma560_modified_with_base();
+    let set = ParamSet::full_pose_with_base();
+    let report = Identifiability::analyse(&aggregated(&robot, &set, 60, 2), &set, 1e-8);
+    assert!(report.is_full_rank(), "{report:#?}");
+    assert!(report.condition_number < 1e6, "{}", report.condition_number);
+}

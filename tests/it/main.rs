@@ -1,0 +1,3 @@
+//! probecal's integration tests, one binary with a module per area.
+
+mod kinematics;
