@@ -2,7 +2,15 @@
 //! trigger probe and a flat plate (Zhong, *Robot Calibration Using Artificial
 //! Neural Networks*, Chapters 3–7).
 //!
-//! The crate is laid out as the data flows: [`kinematics`] is the robot model the
-//! rest stands on.
+//! The modules follow the data flow: the [`agent`] drives the controller through
+//! the [`link`] and records [`touch::Touch`]es; the [`identify`] module turns them
+//! into parameter errors of the [`kinematics`] model; [`sim`] is the simulated
+//! world the mock controller and the studies run on; [`cli`] is the command line.
 
+pub mod agent;
+pub mod cli;
+pub mod identify;
 pub mod kinematics;
+pub mod link;
+pub mod sim;
+pub mod touch;

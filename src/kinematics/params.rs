@@ -297,6 +297,19 @@ impl ParamVector {
         ParamVector { set, values }
     }
 
+    /// Errors drawn uniformly in ±`linear_mm` for lengths and ±`angular_rad` for
+    /// angles, as the thesis induces them (Tables 5.2 and 5.4).
+    pub fn uniform(set: ParamSet, linear_mm: f64, angular_rad: f64, rng: &mut impl rand::Rng) -> Self {
+        let values = set
+            .iter()
+            .map(|id| {
+                let bound = if id.is_length() { linear_mm } else { angular_rad };
+                if bound > 0.0 { rng.random_range(-bound..=bound) } else { 0.0 }
+            })
+            .collect();
+        ParamVector { set, values }
+    }
+
     pub fn get(&self, id: ParamId) -> Option<f64> {
         self.set.index_of(id).map(|i| self.values[i])
     }

@@ -1,0 +1,1 @@
+//! The unattended probe-collection agent (issue 5).

@@ -1,0 +1,121 @@
+//! The `probecal` command line: one file per subcommand, each with its arguments
+//! and its `run`. Errors are printed with their cause chain and exit with a
+//! documented code:
+//!
+//! | code | meaning |
+//! |------|---------|
+//! | 0 | success |
+//! | 1 | the job failed (an error not covered below) |
+//! | 2 | bad usage or bad input (a file, a field, a value) |
+//! | 3 | the controller or the serial line failed |
+//! | 4 | the job ran, but the result did not pass the user's threshold |
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Exit codes, as documented above.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    Success = 0,
+    Failure = 1,
+    BadInput = 2,
+    Controller = 3,
+    NotPassed = 4,
+}
+
+impl From<Exit> for ExitCode {
+    fn from(e: Exit) -> Self {
+        ExitCode::from(e as u8)
+    }
+}
+
+/// An error that knows which exit code it deserves, and optionally a hint saying
+/// what to do next.
+#[derive(Debug, thiserror::Error)]
+#[error("{error}")]
+pub struct CliError {
+    pub exit: Exit,
+    pub hint: Option<String>,
+    #[source]
+    pub error: anyhow::Error,
+}
+
+impl CliError {
+    pub fn bad_input(error: impl Into<anyhow::Error>) -> Self {
+        CliError { exit: Exit::BadInput, hint: None, error: error.into() }
+    }
+
+    pub fn controller(error: impl Into<anyhow::Error>) -> Self {
+        CliError { exit: Exit::Controller, hint: None, error: error.into() }
+    }
+
+    pub fn with_hint(mut self, hint: impl Into<String>) -> Self {
+        self.hint = Some(hint.into());
+        self
+    }
+}
+
+#[derive(Debug, Parser)]
+#[command(name = "probecal", version, about = "Unattended robot recalibration with a trigger probe and a flat plate")]
+pub struct Cli {
+    /// More log output (repeat for more); logs go to standard error.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {}
+
+/// Runs the command line and returns the process exit code.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.verbose);
+    match run(cli) {
+        Ok(code) => code.into(),
+        Err(err) => report(&err),
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<Exit> {
+    match cli.command {}
+}
+
+fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        2 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_env("PROBECAL_LOG").unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// Prints an error with its cause chain and hint, and picks the exit code.
+fn report(err: &anyhow::Error) -> ExitCode {
+    if is_broken_pipe(err) {
+        return Exit::Success.into();
+    }
+    let cli = err.chain().find_map(|e| e.downcast_ref::<CliError>());
+    let (exit, hint) = match cli {
+        Some(c) => (c.exit, c.hint.as_deref()),
+        None => (Exit::Failure, None),
+    };
+    eprintln!("error: {err}");
+    for cause in err.chain().skip(1) {
+        // A CliError displays as its inner error; don't print it twice.
+        if cause.downcast_ref::<CliError>().is_none() {
+            eprintln!("  caused by: {cause}");
+        }
+    }
+    if let Some(h) = hint {
+        eprintln!("  hint: {h}");
+    }
+    exit.into()
+}
+
+fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    err.chain().any(|e| e.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
+}
