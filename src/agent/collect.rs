@@ -1,0 +1,153 @@
+//! The collection loop: every touch of the plan, in order, each recorded in the
+//! durable log the moment it is complete, failures handled as the plan says,
+//! and a clean stop on a fault or a stop request.
+//!
+//! A touch is appended to the log only once its readings are in hand, so a
+//! crash at any moment leaves a log whose last complete line is the last
+//! complete touch; resuming starts at the next index and, because every index
+//! draws its random location from its own stream, touches exactly where the
+//! uninterrupted run would have.
+
+use super::controller::{Controller, Fault};
+use super::cycle::{Reachability, StopFlag, TouchOutcome, touch};
+use super::plan::{OnFailedTouch, Plan};
+use crate::touch::Touch;
+
+/// Where touches go as they are made. The durable implementation is the JSON
+/// Lines log; tests may keep them in memory.
+pub trait TouchSink {
+    fn record(&mut self, touch: &Touch) -> std::io::Result<()>;
+    /// A touch index that was used up without a touch (skipped after failing).
+    fn record_failure(&mut self, index: u64, plane: &str, reason: &str) -> std::io::Result<()>;
+}
+
+/// Progress reports for a front end (the CLI's progress bar); the library
+/// itself prints nothing.
+pub trait Progress {
+    fn touch_done(&self, index: u64, plane: &str, total: u64, outcome: &TouchOutcome);
+}
+
+/// No progress reports.
+pub struct Silent;
+
+impl Progress for Silent {
+    fn touch_done(&self, _: u64, _: &str, _: u64, _: &TouchOutcome) {}
+}
+
+/// Why a collection ended before the plan's last touch.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ended {
+    /// Every touch of the plan was attempted.
+    Complete,
+    /// A stop was requested; the current touch's retract was finished.
+    Stopped,
+    /// A touch failed and the plan says abort.
+    Aborted { index: u64, reason: String },
+    /// The controller or the line failed; nothing more was commanded.
+    Fault(Fault),
+}
+
+/// What a collection did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollectReport {
+    pub touches: Vec<Touch>,
+    /// (index, plane, reason) of every touch index given up.
+    pub failures: Vec<(u64, String, String)>,
+    /// Edge bracket width of each touch, mm, in the order of `touches`.
+    pub resolutions_mm: Vec<f64>,
+    /// Motions commanded, over all touches.
+    pub motions: u64,
+    pub ended: Ended,
+    /// The next index a resume would start at.
+    pub next_index: u64,
+}
+
+/// A failure to keep a touch on disk: the collection stops rather than go on
+/// touching without recording.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write the touch log after touch {index}: {source}")]
+pub struct SinkError {
+    pub index: u64,
+    pub source: std::io::Error,
+    /// Everything collected so far, including the touch that could not be written.
+    pub report: Box<CollectReport>,
+}
+
+/// Runs the plan from touch `first_index` on.
+pub async fn collect<C: Controller>(
+    plan: &Plan,
+    first_index: u64,
+    controller: &mut C,
+    reach: &dyn Reachability,
+    sink: &mut dyn TouchSink,
+    progress: &dyn Progress,
+    stop: &dyn StopFlag,
+) -> Result<CollectReport, SinkError> {
+    let total = plan.total_touches();
+    let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
+    if let Some(tool) = plan.tool
+        && let Err(f) = controller.set_tool(tool).await
+    {
+        report.ended = Ended::Fault(f);
+        return Ok(report);
+    }
+    let attempts = match plan.on_failed_touch {
+        OnFailedTouch::Retry => plan.max_retries + 1,
+        OnFailedTouch::Skip | OnFailedTouch::Abort => 1,
+    };
+    for index in first_index..total {
+        let plane_index = plan.plane_of(index).expect("index below the plan's total");
+        let plane = plan.planes[plane_index].name.clone();
+        let mut last_reason = String::new();
+        let mut done = false;
+        for attempt in 0..attempts {
+            let outcome = match touch(plan, plane_index, index, attempt, controller, reach, stop).await {
+                Ok(o) => o,
+                Err(fault) => {
+                    tracing::error!(index, %plane, %fault, "collection stopped by a controller fault");
+                    report.ended = Ended::Fault(fault);
+                    return Ok(report);
+                }
+            };
+            progress.touch_done(index, &plane, total, &outcome);
+            match outcome {
+                TouchOutcome::Touched { readings, resolution_mm, motions } => {
+                    let t = Touch { index, plane: plane.clone(), joints_deg: readings.joints_deg, location: readings.location };
+                    report.motions += u64::from(motions);
+                    report.touches.push(t.clone());
+                    report.resolutions_mm.push(resolution_mm);
+                    report.next_index = index + 1;
+                    if let Err(source) = sink.record(&t) {
+                        return Err(SinkError { index, source, report: Box::new(report) });
+                    }
+                    done = true;
+                    break;
+                }
+                TouchOutcome::Failed { reason } => {
+                    tracing::warn!(index, %plane, attempt, %reason, "touch failed");
+                    last_reason = reason;
+                }
+                TouchOutcome::Stopped => {
+                    report.ended = Ended::Stopped;
+                    return Ok(report);
+                }
+            }
+        }
+        if !done {
+            report.next_index = index + 1;
+            report.failures.push((index, plane.clone(), last_reason.clone()));
+            if let Err(source) = sink.record_failure(index, &plane, &last_reason) {
+                return Err(SinkError { index, source, report: Box::new(report) });
+            }
+            if plan.on_failed_touch == OnFailedTouch::Abort {
+                report.ended = Ended::Aborted { index, reason: last_reason };
+                return Ok(report);
+            }
+        }
+        if stop.stop_requested() {
+            report.ended = Ended::Stopped;
+            return Ok(report);
+        }
+    }
+    Ok(report)
+}

@@ -1,0 +1,448 @@
+//! The probe cycle: one touch of a constraint plane, by the thesis's strategy
+//! (§5.4, Appendix 5) or by the edge search, with the safety rules of probing
+//! firmware (GRBL's `G38.2`, Marlin's and Klipper's probing, Renishaw's advice):
+//!
+//! * refuse to probe when the trigger is already on;
+//! * fail the touch when there is no contact within the maximum travel;
+//! * never command a step toward the plane larger than half the probe's smallest
+//!   over-travel (the plan is checked for it, and the cycle never exceeds the
+//!   plan's steps): a VAL motion completes even after the trigger comes on, so
+//!   the deflection is at most one step;
+//! * a random location is checked for reach and joint limits with the nominal
+//!   inverse before the robot moves, and the approach never ends inside the
+//!   clearance above the plane's declared position;
+//! * every exit from a touch that had the probe near the plane backs away along
+//!   the normal first, which is always a safe direction.
+
+use super::controller::{Controller, Fault, Readings};
+use super::plan::{Plan, PlanePlan, Strategy};
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Checks, before any motion, that a location can be reached.
+pub trait Reachability {
+    /// `Err` says why the location X Y Z O A T (mm, deg) cannot be reached.
+    fn check(&self, location: &[f64; 6]) -> Result<(), String>;
+}
+
+/// How a touch ended, when the collection may go on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TouchOutcome {
+    /// The trigger edge was found and the readings recorded.
+    Touched {
+        readings: Readings,
+        /// The width of the bracket the edge was known to lie in when the
+        /// readings were taken, mm (thesis: one back-off step).
+        resolution_mm: f64,
+        /// Motions commanded for this touch.
+        motions: u32,
+    },
+    /// The touch failed; the robot is back above the plane.
+    Failed { reason: String },
+    /// A stop was asked for; the robot is back above the plane.
+    Stopped,
+}
+
+/// The random location of touch `index`, attempt `attempt`, for a plane:
+/// Appendix 5's `random` — the plane's start plus offsets drawn uniformly — then
+/// lifted along the normal if it would end inside the approach clearance.
+///
+/// Each touch index draws from its own ChaCha stream of the plan's seed, so a
+/// resumed collection touches exactly where an uninterrupted one would have.
+pub fn random_location(plan: &Plan, plane: &PlanePlan, index: u64, attempt: u32) -> [f64; 6] {
+    let mut rng = ChaCha8Rng::seed_from_u64(plan.seed);
+    rng.set_stream(index);
+    let ranges = plane.random.as_array();
+    let mut draw = || -> [f64; 6] { std::array::from_fn(|k| if ranges[k][0] < ranges[k][1] { rng.random_range(ranges[k][0]..=ranges[k][1]) } else { ranges[k][0] }) };
+    let mut offsets = draw();
+    for _ in 0..attempt {
+        offsets = draw();
+    }
+    let mut loc: [f64; 6] = std::array::from_fn(|k| plane.start[k] + offsets[k]);
+    let n = plane.unit_normal();
+    let p = Vector3::new(loc[0], loc[1], loc[2]);
+    let height = n.dot(&(p - Vector3::from(plane.point))) - plan.probe.ball_radius_mm;
+    let lift = plan.motion.approach_clearance_mm - height;
+    if lift > 0.0 {
+        let q = p + n * lift;
+        loc[0] = q.x;
+        loc[1] = q.y;
+        loc[2] = q.z;
+    }
+    loc
+}
+
+/// The height of the ball above the plane's declared surface, mm.
+fn clearance_of(plan: &Plan, plane: &PlanePlan, loc: &[f64; 6]) -> f64 {
+    plane.unit_normal().dot(&(Vector3::new(loc[0], loc[1], loc[2]) - Vector3::from(plane.point))) - plan.probe.ball_radius_mm
+}
+
+fn scaled(n: &Vector3<f64>, s: f64) -> [f64; 3] {
+    [n.x * s, n.y * s, n.z * s]
+}
+
+/// Shutdown requests, checked between motions.
+pub trait StopFlag {
+    fn stop_requested(&self) -> bool;
+}
+
+impl StopFlag for std::sync::atomic::AtomicBool {
+    fn stop_requested(&self) -> bool {
+        self.load(std::sync::atomic::Ordering::SeqCst)
+    }
+}
+
+/// One touch of plane `plane_index`, attempt `attempt`.
+pub async fn touch<C: Controller>(
+    plan: &Plan,
+    plane_index: usize,
+    index: u64,
+    attempt: u32,
+    controller: &mut C,
+    reach: &dyn Reachability,
+    stop: &dyn StopFlag,
+) -> Result<TouchOutcome, Fault> {
+    let plane = &plan.planes[plane_index];
+    let target = random_location(plan, plane, index, attempt);
+    // The lift above guarantees the clearance; this guards the invariant.
+    debug_assert!(clearance_of(plan, plane, &target) >= plan.motion.approach_clearance_mm - 1e-9);
+    if let Err(why) = reach.check(&target) {
+        return Ok(TouchOutcome::Failed { reason: format!("random location {} is not reachable: {why}", fmt_loc(&target)) });
+    }
+    if stop.stop_requested() {
+        return Ok(TouchOutcome::Stopped);
+    }
+    let m = &plan.motion;
+    let mut motions = 0u32;
+    controller.set_speed(m.speed).await?;
+    if plan.strategy == Strategy::Thesis {
+        // Appendix 5, `main`: MOVE #start before every touch.
+        controller.move_to(plane.start).await?;
+        motions += 1;
+    }
+    match controller.move_to(target).await {
+        Ok(()) => motions += 1,
+        Err(Fault::Refused(why)) => return Ok(TouchOutcome::Failed { reason: format!("the controller refused the approach to {}: {why}", fmt_loc(&target)) }),
+        Err(e) => return Err(e),
+    }
+    if plan.strategy == Strategy::Thesis {
+        controller.delay(m.settle_delay_s).await?;
+    }
+    // GRBL's rule: probing with the trigger already on would record nonsense and
+    // may mean the stylus is jammed against something.
+    if controller.trigger().await? {
+        return Err(Fault::Controller(format!("the probe is triggered before probing at {}: the stylus touches something or the signal is stuck on", fmt_loc(&target))));
+    }
+    let n = plane.unit_normal();
+    let outcome = match plan.strategy {
+        Strategy::Thesis => thesis_probe(plan, &n, controller, stop, &mut motions).await?,
+        Strategy::EdgeSearch => edge_search(plan, &n, controller, stop, &mut motions).await?,
+    };
+    Ok(match outcome {
+        Probe::Edge { resolution_mm } => {
+            if plan.strategy == Strategy::Thesis {
+                controller.delay(m.settle_delay_s).await?;
+            }
+            let readings = controller.readings().await?;
+            controller.set_speed(m.speed).await?;
+            controller.move_straight_by(scaled(&n, m.retract_height_mm)).await?;
+            motions += 1;
+            TouchOutcome::Touched { readings, resolution_mm, motions }
+        }
+        Probe::NoContact { travel } => {
+            controller.move_straight_by(scaled(&n, travel)).await?;
+            TouchOutcome::Failed { reason: format!("no contact within {:.1} mm of travel from {}: is the plate there?", m.max_probe_travel_mm, fmt_loc(&target)) }
+        }
+        Probe::Stopped { travel } => {
+            controller.move_straight_by(scaled(&n, travel + m.retract_height_mm)).await?;
+            TouchOutcome::Stopped
+        }
+    })
+}
+
+/// How a probing run ended; `travel` is how far toward the plane from the
+/// approach point it left the robot.
+enum Probe {
+    /// At the off side of the trigger edge, known to `resolution_mm`.
+    Edge { resolution_mm: f64 },
+    NoContact { travel: f64 },
+    Stopped { travel: f64 },
+}
+
+/// Appendix 5's `probe`: step toward the plane until the trigger is on, then
+/// back off by a tenth of the step until it is off.
+async fn thesis_probe<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, stop: &dyn StopFlag, motions: &mut u32) -> Result<Probe, Fault> {
+    let m = &plan.motion;
+    c.set_speed(m.probe_speed).await?;
+    let step = m.probe_step_mm;
+    let mut travel = 0.0;
+    loop {
+        if stop.stop_requested() {
+            return Ok(Probe::Stopped { travel });
+        }
+        if travel + step > m.max_probe_travel_mm + 1e-9 {
+            return Ok(Probe::NoContact { travel });
+        }
+        c.move_straight_by(scaled(n, -step)).await?;
+        *motions += 1;
+        travel += step;
+        if c.trigger().await? {
+            break;
+        }
+    }
+    let back = step * m.retract_factor;
+    // The trigger goes off within one probing step of backing off; more than
+    // that means the signal is stuck.
+    let max_backoffs = (1.0 / m.retract_factor).ceil() as u32 + 2;
+    for _ in 0..max_backoffs {
+        c.move_straight_by(scaled(n, back)).await?;
+        *motions += 1;
+        if !c.trigger().await? {
+            return Ok(Probe::Edge { resolution_mm: back });
+        }
+    }
+    Err(Fault::Controller(format!("the probe trigger stayed on after backing off {:.2} mm: signal stuck on?", back * f64::from(max_backoffs))))
+}
+
+/// A fast approach in steps the over-travel absorbs, then bisection of the
+/// trigger edge down to the plan's resolution; the readings are taken on the
+/// off side of the final bracket, with no contact force on the arm.
+async fn edge_search<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, stop: &dyn StopFlag, motions: &mut u32) -> Result<Probe, Fault> {
+    let m = &plan.motion;
+    let step = m.fast_step_mm;
+    let mut travel = 0.0;
+    loop {
+        if stop.stop_requested() {
+            return Ok(Probe::Stopped { travel });
+        }
+        if travel >= m.max_probe_travel_mm - 1e-9 {
+            return Ok(Probe::NoContact { travel });
+        }
+        let this = step.min(m.max_probe_travel_mm - travel);
+        c.move_straight_by(scaled(n, -this)).await?;
+        *motions += 1;
+        travel += this;
+        if c.trigger().await? {
+            break;
+        }
+    }
+    // The edge lies in (off, on] measured as travel from the approach point.
+    let (mut off, mut on) = (travel - step.min(travel), travel);
+    let mut at = travel;
+    c.set_speed(m.probe_speed).await?;
+    while on - off > m.edge_resolution_mm {
+        if stop.stop_requested() {
+            return Ok(Probe::Stopped { travel: at });
+        }
+        let mid = 0.5 * (off + on);
+        // Moving from `at` to `mid` goes toward the plane only from the off side,
+        // and then by less than the bracket: within the over-travel.
+        c.move_straight_by(scaled(n, -(mid - at))).await?;
+        *motions += 1;
+        at = mid;
+        if c.trigger().await? {
+            on = mid;
+        } else {
+            off = mid;
+        }
+    }
+    if at != off {
+        c.move_straight_by(scaled(n, -(off - at))).await?;
+        *motions += 1;
+        if c.trigger().await? {
+            return Err(Fault::Controller("the probe trigger is on at a point where it was off a moment ago: signal unreliable".into()));
+        }
+    }
+    Ok(Probe::Edge { resolution_mm: on - off })
+}
+
+pub fn fmt_loc(l: &[f64; 6]) -> String {
+    format!("({:.2}, {:.2}, {:.2}, {:.3}, {:.3}, {:.3})", l[0], l[1], l[2], l[3], l[4], l[5])
+}
+
+#[cfg(test)]
+mod tests {
+    //! The cycle's logic and safety rules against a point-probe fake: a ball
+    //! moving in straight lines above a plate at z = PLATE_Z. The physics of a
+    //! real arm are the mock's business (tests/it/agent.rs).
+    use super::*;
+    use crate::agent::plan::Plan;
+    use std::sync::atomic::AtomicBool;
+
+    const PLATE_Z: f64 = -450.0;
+
+    struct Fake {
+        at: [f64; 6],
+        radius: f64,
+        plate: bool,
+        stuck_on: bool,
+        /// Deepest the ball went below the contact height, mm.
+        max_deflection: f64,
+        /// Largest single straight move toward the plate while in contact or
+        /// about to be, mm.
+        max_step_down: f64,
+        moves: u32,
+    }
+
+    impl Fake {
+        fn new() -> Self {
+            Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0 }
+        }
+        fn deflection(&self) -> f64 {
+            if self.plate { PLATE_Z + self.radius - self.at[2] } else { f64::NEG_INFINITY }
+        }
+    }
+
+    impl Controller for Fake {
+        async fn readings(&mut self) -> Result<Readings, Fault> {
+            Ok(Readings { location: self.at, joints_deg: [0.0; 6] })
+        }
+        async fn trigger(&mut self) -> Result<bool, Fault> {
+            Ok(self.stuck_on || self.deflection() >= 0.0)
+        }
+        async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+            self.at = location;
+            self.moves += 1;
+            self.max_deflection = self.max_deflection.max(self.deflection());
+            Ok(())
+        }
+        async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
+            if d[2] < 0.0 {
+                self.max_step_down = self.max_step_down.max(-d[2]);
+            }
+            for k in 0..3 {
+                self.at[k] += d[k];
+            }
+            self.moves += 1;
+            self.max_deflection = self.max_deflection.max(self.deflection());
+            Ok(())
+        }
+        async fn set_speed(&mut self, _: f64) -> Result<(), Fault> {
+            Ok(())
+        }
+        async fn delay(&mut self, _: f64) -> Result<(), Fault> {
+            Ok(())
+        }
+        async fn set_tool(&mut self, _: [f64; 3]) -> Result<(), Fault> {
+            Ok(())
+        }
+    }
+
+    struct Anywhere;
+    impl Reachability for Anywhere {
+        fn check(&self, _: &[f64; 6]) -> Result<(), String> {
+            Ok(())
+        }
+    }
+
+    fn plan(strategy: &str) -> Plan {
+        let text = format!(
+            r#"
+name = "unit"
+seed = 3
+strategy = "{strategy}"
+touches_per_plane = 5
+on_failed_touch = "skip"
+[[planes]]
+name = "z"
+normal = [0, 0, 1]
+point = [0, 0, {PLATE_Z}]
+aligned = true
+start = [400, 0, -430, 0, 90, 0]
+random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
+"#
+        );
+        Plan::parse(&text, "unit").unwrap()
+    }
+
+    fn run(plan: &Plan, fake: &mut Fake, index: u64) -> Result<TouchOutcome, Fault> {
+        let stop = AtomicBool::new(false);
+        tokio::runtime::Builder::new_current_thread().build().unwrap().block_on(touch(plan, 0, index, 0, fake, &Anywhere, &stop))
+    }
+
+    /// The recorded point is off the plate (trigger off) and within one
+    /// back-off step of the edge, as §5.4 describes; no step exceeds the plan's.
+    #[test]
+    fn thesis_cycle_records_within_one_backoff_step() {
+        let plan = plan("thesis");
+        for index in 0..5 {
+            let mut fake = Fake::new();
+            let outcome = run(&plan, &mut fake, index).unwrap();
+            let TouchOutcome::Touched { readings, resolution_mm, .. } = outcome else { panic!("{outcome:?}") };
+            let gap = readings.location[2] - (PLATE_Z + fake.radius);
+            assert!(gap > 0.0 && gap <= resolution_mm + 1e-9, "gap {gap}");
+            assert!((resolution_mm - 0.05).abs() < 1e-12);
+            assert!(fake.max_step_down <= plan.motion.probe_step_mm + 1e-9);
+            assert!(fake.max_deflection <= plan.motion.probe_step_mm + 1e-9);
+            // Retracted by the retract height after recording.
+            assert!((fake.at[2] - readings.location[2] - 50.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn edge_search_reaches_the_resolution_with_fewer_motions() {
+        let (thesis, edge) = (plan("thesis"), plan("edge-search"));
+        let mut motions = [0u32; 2];
+        for index in 0..5 {
+            for (k, p) in [&thesis, &edge].into_iter().enumerate() {
+                let mut fake = Fake::new();
+                let outcome = run(p, &mut fake, index).unwrap();
+                let TouchOutcome::Touched { readings, resolution_mm, motions: m } = outcome else { panic!("{outcome:?}") };
+                let gap = readings.location[2] - (PLATE_Z + fake.radius);
+                assert!(gap >= 0.0 && gap <= resolution_mm + 1e-9, "strategy {k}: gap {gap} > {resolution_mm}");
+                if k == 1 {
+                    assert!(resolution_mm <= p.motion.edge_resolution_mm);
+                    assert!(fake.max_deflection <= p.motion.fast_step_mm + 1e-9);
+                }
+                motions[k] += m;
+            }
+        }
+        assert!(motions[1] < motions[0], "{motions:?}");
+    }
+
+    #[test]
+    fn refuses_to_probe_with_the_trigger_on() {
+        let mut fake = Fake::new();
+        fake.stuck_on = true;
+        let err = run(&plan("edge-search"), &mut fake, 0).unwrap_err();
+        assert!(err.to_string().contains("triggered before probing"), "{err}");
+        assert_eq!(fake.moves, 1, "only the approach move may have been made");
+    }
+
+    #[test]
+    fn no_plate_fails_the_touch_and_backs_away() {
+        for strategy in ["thesis", "edge-search"] {
+            let p = plan(strategy);
+            let mut fake = Fake::new();
+            fake.plate = false;
+            let TouchOutcome::Failed { reason } = run(&p, &mut fake, 0).unwrap() else { panic!() };
+            assert!(reason.contains("no contact"), "{reason}");
+            let approach = random_location(&p, &p.planes[0], 0, 0);
+            assert!((fake.at[2] - approach[2]).abs() < 1e-9, "{strategy}: back at the approach point");
+        }
+    }
+
+    /// The approach point is lifted out of the clearance when the random z range
+    /// would end it too close to the plate.
+    #[test]
+    fn approach_never_ends_inside_the_clearance() {
+        let mut p = plan("thesis");
+        p.planes[0].random.z = [-40.0, 0.0];
+        for index in 0..200 {
+            let loc = random_location(&p, &p.planes[0], index, 0);
+            assert!(loc[2] - (PLATE_Z + p.probe.ball_radius_mm) >= p.motion.approach_clearance_mm - 1e-9);
+        }
+    }
+
+    /// Every index has its own stream: a resumed run draws what the original drew.
+    #[test]
+    fn random_locations_depend_only_on_seed_index_and_attempt() {
+        let p = plan("thesis");
+        let a = random_location(&p, &p.planes[0], 17, 1);
+        let b = random_location(&p, &p.planes[0], 17, 1);
+        assert_eq!(a, b);
+        assert_ne!(a, random_location(&p, &p.planes[0], 17, 0));
+        assert_ne!(a, random_location(&p, &p.planes[0], 16, 1));
+    }
+}

@@ -1,0 +1,390 @@
+//! The collection plan: what the agent touches, where, how, and what it does
+//! when a touch fails. A TOML file (documented in `scripts/plans/README.md`,
+//! examples beside it), checked as a whole before the robot moves.
+//!
+//! The random locations follow Appendix 5's `random` program: the start
+//! location of a plane plus offsets in x, y, z, O, A, T drawn uniformly from
+//! the plan's ranges. The probing step, the retract factor and the retract
+//! height are the thesis's (§5.4: steps under 1 mm, back off by a tenth,
+//! retract 50 mm); the probe limits are the Renishaw's (12.5° XY, 6.5 mm Z).
+
+use crate::touch::{Axis, LengthReference, PlaneKind, PlaneSpec};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// How a touch is found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Strategy {
+    /// Appendix 5 as written: move to the start, move to a random location,
+    /// step toward the plane until the trigger is on, step back by a tenth of
+    /// the step until it is off, record, retract — with the program's delays.
+    Thesis,
+    /// A fast approach in steps the probe's over-travel can absorb, then a
+    /// bisection of the trigger edge to the plan's resolution along the
+    /// plane's normal; no return to the start between touches.
+    EdgeSearch,
+}
+
+/// What to do when a touch fails (no contact within the travel, an unreachable
+/// random location).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OnFailedTouch {
+    /// Record the failure and go on with the next touch.
+    Skip,
+    /// Draw a new random location for the same touch, up to `max_retries` times,
+    /// then skip.
+    Retry,
+    /// Stop the collection (the log keeps every touch so far).
+    Abort,
+}
+
+/// Ranges of the random offsets around a plane's start location
+/// (Appendix 5: `xmin..xmax` and so on), mm and degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomRanges {
+    #[serde(default)]
+    pub x: [f64; 2],
+    #[serde(default)]
+    pub y: [f64; 2],
+    #[serde(default)]
+    pub z: [f64; 2],
+    #[serde(default)]
+    pub o: [f64; 2],
+    #[serde(default)]
+    pub a: [f64; 2],
+    #[serde(default)]
+    pub t: [f64; 2],
+}
+
+impl RandomRanges {
+    pub fn as_array(&self) -> [[f64; 2]; 6] {
+        [self.x, self.y, self.z, self.o, self.a, self.t]
+    }
+}
+
+/// A constraint plane as the plan declares it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanePlan {
+    pub name: String,
+    /// Outward normal, pointing to the side the probe comes from (base axes).
+    pub normal: [f64; 3],
+    /// A point approximately on the plane's surface, mm.
+    pub point: [f64; 3],
+    /// The plane is perpendicular to a base axis: the identifier may use the
+    /// aligned model (Eq. 5.10–5.12). The normal must then be ±x, ±y or ±z.
+    #[serde(default)]
+    pub aligned: bool,
+    /// The start location above the plane, X Y Z (mm) O A T (deg).
+    pub start: [f64; 6],
+    pub random: RandomRanges,
+    /// Overrides the plan's `touches_per_plane` for this plane.
+    #[serde(default)]
+    pub touches: Option<u32>,
+}
+
+impl PlanePlan {
+    /// The unit outward normal.
+    pub fn unit_normal(&self) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::from(self.normal).normalize()
+    }
+
+    /// The base axis the plane is perpendicular to, if its normal is one.
+    pub fn axis(&self) -> Option<Axis> {
+        let n = self.unit_normal();
+        [Axis::X, Axis::Y, Axis::Z].into_iter().find(|a| n[a.index()].abs() > 1.0 - 1e-9)
+    }
+
+    /// What the identifier is told about the plane.
+    pub fn spec(&self) -> PlaneSpec {
+        let kind = match (self.aligned, self.axis()) {
+            (true, Some(axis)) => PlaneKind::Aligned { axis },
+            _ => PlaneKind::General { normal: self.unit_normal().into() },
+        };
+        PlaneSpec { name: self.name.clone(), kind }
+    }
+}
+
+/// Speeds and distances of the probe cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Motion {
+    /// SPEED for moves between locations (percent of the monitor speed).
+    pub speed: f64,
+    /// SPEED while probing.
+    pub probe_speed: f64,
+    /// Step toward the plane, mm (§5.4: "normally set less than 1 mm").
+    pub probe_step_mm: f64,
+    /// The back-off step as a fraction of the probe step (§5.4: one tenth).
+    pub retract_factor: f64,
+    /// Edge-search: the fast approach step, mm.
+    pub fast_step_mm: f64,
+    /// Edge-search: the width the trigger edge is bisected down to, mm.
+    pub edge_resolution_mm: f64,
+    /// A touch fails when there is no contact within this travel from the
+    /// approach point, mm.
+    pub max_probe_travel_mm: f64,
+    /// The approach point is at least this far above the plane's declared
+    /// position (surface to ball), mm.
+    pub approach_clearance_mm: f64,
+    /// Retract along the normal after each touch, mm (Appendix 5: 50).
+    pub retract_height_mm: f64,
+    /// Thesis strategy: the program's settling delays, s (Appendix 5: 0.5).
+    pub settle_delay_s: f64,
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Motion {
+            speed: 50.0,
+            probe_speed: 50.0,
+            probe_step_mm: 0.5,
+            retract_factor: 0.1,
+            fast_step_mm: 3.0,
+            edge_resolution_mm: 0.005,
+            max_probe_travel_mm: 30.0,
+            approach_clearance_mm: 5.0,
+            retract_height_mm: 50.0,
+            settle_delay_s: 0.5,
+        }
+    }
+}
+
+/// The probe mounted on the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSpec {
+    /// Ball radius, mm: the recorded TOOL point is the ball's centre.
+    pub ball_radius_mm: f64,
+    /// Over-travel along the stylus, mm (Renishaw: 6.5).
+    pub overtravel_z_mm: f64,
+    /// Over-travel sideways, degrees of stylus tilt (Renishaw: 12.5).
+    pub overtravel_xy_deg: f64,
+    /// Stylus length, mm (turns the tilt limit into a distance).
+    pub stylus_length_mm: f64,
+}
+
+impl Default for ProbeSpec {
+    fn default() -> Self {
+        ProbeSpec { ball_radius_mm: 3.0, overtravel_z_mm: 6.5, overtravel_xy_deg: 12.5, stylus_length_mm: 100.0 }
+    }
+}
+
+impl ProbeSpec {
+    /// The smallest deflection the probe survives in any direction, mm: the
+    /// limit a single step must stay well inside.
+    pub fn min_overtravel_mm(&self) -> f64 {
+        let xy = self.stylus_length_mm * self.overtravel_xy_deg.to_radians().tan();
+        self.overtravel_z_mm.min(xy)
+    }
+}
+
+/// Never command a probing step larger than this fraction of the probe's
+/// smallest over-travel: the trigger may come on at the very start of a step,
+/// and the arm still completes it.
+pub const STEP_OVERTRAVEL_FRACTION: f64 = 0.5;
+
+/// A whole collection plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    pub name: String,
+    /// Seed of the random locations: the same plan and seed touch the same places.
+    pub seed: u64,
+    pub strategy: Strategy,
+    pub touches_per_plane: u32,
+    pub on_failed_touch: OnFailedTouch,
+    #[serde(default = "default_retries")]
+    pub max_retries: u32,
+    #[serde(default)]
+    pub motion: Motion,
+    #[serde(default)]
+    pub probe: ProbeSpec,
+    /// The controller's TOOL offset (mm, frame-6 axes) to set before collecting;
+    /// when absent the controller's current TOOL is used.
+    #[serde(default)]
+    pub tool: Option<[f64; 3]>,
+    /// The fraction of each plane's touches held out to verify the calibration.
+    #[serde(default = "default_holdout")]
+    pub holdout_fraction: f64,
+    pub planes: Vec<PlanePlan>,
+    #[serde(default)]
+    pub references: Vec<LengthReference>,
+}
+
+fn default_retries() -> u32 {
+    2
+}
+
+fn default_holdout() -> f64 {
+    // §5.5.1: 40 of 60 touches for calibration, 20 for test.
+    1.0 / 3.0
+}
+
+/// A plan that cannot be used, with the field that is wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("cannot read plan {path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("plan {path}: {message}")]
+    Syntax { path: String, message: String },
+    #[error("plan {path}: field `{field}`: {message}")]
+    Field { path: String, field: String, message: String },
+}
+
+impl Plan {
+    pub fn load(path: &Path) -> Result<Plan, PlanError> {
+        let text = std::fs::read_to_string(path).map_err(|source| PlanError::Read { path: path.display().to_string(), source })?;
+        Plan::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates a plan; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Plan, PlanError> {
+        // toml's error message names the missing or mistyped field and its line.
+        let plan: Plan = toml::from_str(text).map_err(|e| PlanError::Syntax { path: origin.to_string(), message: e.to_string() })?;
+        plan.validate(origin)?;
+        Ok(plan)
+    }
+
+    /// The checks that need more than types: every number possible, every
+    /// plane reachable in principle, every step safe for the probe.
+    pub fn validate(&self, origin: &str) -> Result<(), PlanError> {
+        let field = |field: &str, message: String| PlanError::Field { path: origin.to_string(), field: field.to_string(), message };
+        let m = &self.motion;
+        let positive = [
+            ("motion.speed", m.speed),
+            ("motion.probe_speed", m.probe_speed),
+            ("motion.probe_step_mm", m.probe_step_mm),
+            ("motion.retract_factor", m.retract_factor),
+            ("motion.fast_step_mm", m.fast_step_mm),
+            ("motion.edge_resolution_mm", m.edge_resolution_mm),
+            ("motion.max_probe_travel_mm", m.max_probe_travel_mm),
+            ("motion.retract_height_mm", m.retract_height_mm),
+            ("probe.overtravel_z_mm", self.probe.overtravel_z_mm),
+            ("probe.overtravel_xy_deg", self.probe.overtravel_xy_deg),
+            ("probe.stylus_length_mm", self.probe.stylus_length_mm),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(field(name, format!("must be a positive number, got {v}")));
+            }
+        }
+        for (name, v) in [("motion.approach_clearance_mm", m.approach_clearance_mm), ("motion.settle_delay_s", m.settle_delay_s), ("probe.ball_radius_mm", self.probe.ball_radius_mm)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(field(name, format!("must be zero or positive, got {v}")));
+            }
+        }
+        for (name, v) in [("motion.speed", m.speed), ("motion.probe_speed", m.probe_speed)] {
+            if v > 100.0 {
+                return Err(field(name, format!("is a percentage of the monitor speed, at most 100, got {v}")));
+            }
+        }
+        if m.retract_factor >= 1.0 {
+            return Err(field("motion.retract_factor", format!("the back-off step must be a fraction of the probing step (thesis: 0.1), got {}", m.retract_factor)));
+        }
+        let safe = STEP_OVERTRAVEL_FRACTION * self.probe.min_overtravel_mm();
+        for (name, v) in [("motion.probe_step_mm", m.probe_step_mm), ("motion.fast_step_mm", m.fast_step_mm)] {
+            if v > safe {
+                return Err(field(name, format!("{v} mm exceeds half the probe's smallest over-travel ({:.2} mm): a step that starts at the trigger point would damage the probe", self.probe.min_overtravel_mm())));
+            }
+        }
+        if m.edge_resolution_mm >= m.fast_step_mm {
+            return Err(field("motion.edge_resolution_mm", format!("must be finer than motion.fast_step_mm ({} mm), got {}", m.fast_step_mm, m.edge_resolution_mm)));
+        }
+        if m.max_probe_travel_mm <= m.approach_clearance_mm {
+            return Err(field("motion.max_probe_travel_mm", format!("must exceed motion.approach_clearance_mm ({} mm) or no touch can reach the plane, got {}", m.approach_clearance_mm, m.max_probe_travel_mm)));
+        }
+        if self.touches_per_plane == 0 {
+            return Err(field("touches_per_plane", "must be at least 1".into()));
+        }
+        if !(self.holdout_fraction >= 0.0 && self.holdout_fraction < 1.0) {
+            return Err(field("holdout_fraction", format!("must be in [0, 1), got {}", self.holdout_fraction)));
+        }
+        if self.planes.is_empty() {
+            return Err(field("planes", "the plan names no plane to touch".into()));
+        }
+        for (i, p) in self.planes.iter().enumerate() {
+            let at = |f: &str| format!("planes[{i}].{f}");
+            if p.name.trim().is_empty() {
+                return Err(field(&at("name"), "must not be empty".into()));
+            }
+            if self.planes[..i].iter().any(|q| q.name == p.name) {
+                return Err(field(&at("name"), format!("plane {:?} is declared twice", p.name)));
+            }
+            let n = nalgebra::Vector3::from(p.normal);
+            if !(n.iter().all(|v| v.is_finite()) && n.norm() > 1e-9) {
+                return Err(field(&at("normal"), format!("must be a non-zero direction, got {:?}", p.normal)));
+            }
+            if p.aligned && p.axis().is_none() {
+                return Err(field(&at("aligned"), format!("an aligned plane needs a normal along a base axis, got {:?}", p.normal)));
+            }
+            if p.point.iter().chain(&p.start).any(|v| !v.is_finite()) {
+                return Err(field(&at("start"), "point and start must be finite numbers".into()));
+            }
+            for (axis, r) in ["x", "y", "z", "o", "a", "t"].iter().zip(p.random.as_array()) {
+                if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                    return Err(field(&at(&format!("random.{axis}")), format!("must be [min, max] with min ≤ max, got {r:?}")));
+                }
+            }
+            if p.touches == Some(0) {
+                return Err(field(&at("touches"), "must be at least 1".into()));
+            }
+            // The start must be above the plane, on the side the normal points to.
+            let height = n.normalize().dot(&(nalgebra::Vector3::new(p.start[0], p.start[1], p.start[2]) - nalgebra::Vector3::from(p.point)));
+            if height <= self.probe.ball_radius_mm {
+                return Err(field(&at("start"), format!("the start location is {height:.1} mm from the plane along its normal: it must be above it, on the side the normal points to")));
+            }
+        }
+        for (i, r) in self.references.iter().enumerate() {
+            let at = |f: &str| format!("references[{i}].{f}");
+            for name in &r.planes {
+                if !self.planes.iter().any(|p| &p.name == name) {
+                    return Err(field(&at("planes"), format!("names plane {name:?}, which the plan does not declare")));
+                }
+            }
+            if r.planes[0] == r.planes[1] {
+                return Err(field(&at("planes"), "a length reference needs two different faces".into()));
+            }
+            if !(r.separation_mm.is_finite() && r.separation_mm > 0.0) {
+                return Err(field(&at("separation_mm"), format!("must be a positive distance, got {}", r.separation_mm)));
+            }
+            let [a, b] = [&r.planes[0], &r.planes[1]].map(|n| self.planes.iter().find(|p| &p.name == n).unwrap().unit_normal());
+            if a.dot(&b) < 1.0 - 1e-6 {
+                return Err(field(&at("planes"), "the two faces of a length reference must be parallel and face the same way (a step plate)".into()));
+            }
+        }
+        Ok(())
+    }
+
+    /// How many touches plane `i` gets.
+    pub fn touches_on(&self, i: usize) -> u32 {
+        self.planes[i].touches.unwrap_or(self.touches_per_plane)
+    }
+
+    /// The total number of touches of the plan.
+    pub fn total_touches(&self) -> u64 {
+        (0..self.planes.len()).map(|i| u64::from(self.touches_on(i))).sum()
+    }
+
+    /// The plane a touch index belongs to: touches go plane by plane, as the
+    /// thesis ran one program per plane.
+    pub fn plane_of(&self, index: u64) -> Option<usize> {
+        let mut first = 0u64;
+        for i in 0..self.planes.len() {
+            let n = u64::from(self.touches_on(i));
+            if index < first + n {
+                return Some(i);
+            }
+            first += n;
+        }
+        None
+    }
+
+    /// What the identifier is told about the planes.
+    pub fn plane_specs(&self) -> Vec<PlaneSpec> {
+        self.planes.iter().map(PlanePlan::spec).collect()
+    }
+}
