@@ -8,9 +8,11 @@ pub mod params;
 pub mod presets;
 pub mod robot;
 pub mod transform;
+pub mod val2;
 
 pub use identifiability::Identifiability;
 pub use link::Link;
 pub use params::{LinkParam, ParamId, ParamSet, ParamVector, ToolParam};
 pub use robot::{Joints, Robot, Tool};
 pub use transform::{Pose, pose_error};
+pub use val2::{JointsDeg, Location};
