@@ -3,6 +3,7 @@
 //! §4.5, Appendices 1, 3 and 4), named parameters and identifiability.
 
 pub mod identifiability;
+pub mod inverse;
 pub mod link;
 pub mod params;
 pub mod presets;
@@ -11,6 +12,7 @@ pub mod transform;
 pub mod val2;
 
 pub use identifiability::Identifiability;
+pub use inverse::{Arm, Configuration, Elbow, IkError, JointLimits, Wrist, configuration_of, inverse, inverse_all, inverse_nearest, refine, refine_position};
 pub use link::Link;
 pub use params::{LinkParam, ParamId, ParamSet, ParamVector, ToolParam};
 pub use robot::{Joints, Robot, Tool};
