@@ -5,6 +5,7 @@
 pub mod identifiability;
 pub mod inverse;
 pub mod link;
+pub mod listing;
 pub mod params;
 pub mod presets;
 pub mod robot;

@@ -1,0 +1,267 @@
+//! VAL II location listings (`../shared/reference/val2.md`, the thesis's recorded
+//! listing): one location a line, `name X Y Z O A T` for a transformation and
+//! `#name J1 … J6` for a precision point, under a column header such as
+//! `X/#Jt1 Y/#Jt2 Z/#Jt3 O/#Jt4 A/#Jt5 T/#Jt6`; `;` starts a comment. Names are
+//! VAL variable names, array elements included (`loc[7]`, `#loc[7]`).
+//!
+//! A listing that records each location both ways — `loc[7]` and `#loc[7]` taken
+//! at the same posture — lets the model be checked against the controller: the
+//! pairs are what [`Listing::pairs`] returns. Parsing is strict about what a line
+//! says (a malformed line is an error naming its line number and the fault) and
+//! lenient about what is missing (a location without its partner is reported,
+//! not fatal).
+
+use super::val2::{JointsDeg, Location};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::fmt::Write as _;
+
+/// What a listing line holds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Value {
+    /// X Y Z (mm) O A T (degrees).
+    Transformation(Location),
+    /// Six joint readings (degrees).
+    PrecisionPoint(JointsDeg),
+}
+
+/// One location of a listing. `name` is without the `#` of a precision point.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Entry {
+    pub name: String,
+    /// 1-based line number in the listing.
+    pub line: usize,
+    pub value: Value,
+}
+
+/// A parsed listing, in file order.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Listing {
+    pub entries: Vec<Entry>,
+}
+
+/// A transformation and the precision point of the same name.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Pair {
+    pub name: String,
+    pub location: Location,
+    pub joints: JointsDeg,
+    pub location_line: usize,
+    pub joints_line: usize,
+}
+
+/// A location whose partner is missing.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Unpaired {
+    /// As listed: `#name` for a precision point.
+    pub name: String,
+    pub line: usize,
+    /// What is missing, for the report: "no #loc[3]" or "no loc[3]".
+    pub missing: String,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Pairing {
+    pub pairs: Vec<Pair>,
+    pub unpaired: Vec<Unpaired>,
+}
+
+/// A malformed listing line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("line {line}: {fault}")]
+pub struct ListingError {
+    pub line: usize,
+    pub fault: Fault,
+}
+
+/// What was wrong with a line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Fault {
+    #[error("{name:?} is not a location name (a letter, then letters, digits, '.' or '_', optionally an index such as [7]; '#' for a precision point)")]
+    BadName { name: String },
+    #[error("{name} needs 6 values ({fields}), found {found}")]
+    WrongCount { name: String, fields: &'static str, found: usize },
+    #[error("{name}: {field} is {text:?}, not a number")]
+    NotANumber { name: String, field: &'static str, text: String },
+    #[error("{name} is listed twice (first on line {first_line})")]
+    Duplicate { name: String, first_line: usize },
+}
+
+const TRANSFORMATION_FIELDS: [&str; 6] = ["X", "Y", "Z", "O", "A", "T"];
+const JOINT_FIELDS: [&str; 6] = ["J1", "J2", "J3", "J4", "J5", "J6"];
+
+/// The column header the thesis's listing prints.
+pub const HEADER: &str = "X/#Jt1 Y/#Jt2 Z/#Jt3 O/#Jt4 A/#Jt5 T/#Jt6";
+
+/// A header line is made of column titles only: the combined `X/#Jt1` form or
+/// the separate `X … T`, `J1 … J6`, `#Jt1 … #Jt6` words.
+fn is_header(tokens: &[&str]) -> bool {
+    let title = |t: &str| {
+        let t = t.to_ascii_uppercase();
+        TRANSFORMATION_FIELDS.contains(&t.as_str())
+            || (1..=6).any(|i| t == format!("J{i}") || t == format!("#JT{i}") || t == format!("JT{i}") || t == format!("{}/#JT{i}", TRANSFORMATION_FIELDS[i - 1]))
+    };
+    !tokens.is_empty() && tokens.iter().all(|t| title(t))
+}
+
+/// A VAL variable name: a letter, then letters, digits, '.' or '_', optionally an
+/// array index of digits in brackets.
+fn is_name(name: &str) -> bool {
+    let (base, index) = match name.find('[') {
+        Some(i) => (&name[..i], Some(&name[i..])),
+        None => (name, None),
+    };
+    let mut chars = base.chars();
+    let base_ok = chars.next().is_some_and(|c| c.is_ascii_alphabetic()) && chars.all(|c| c.is_ascii_alphanumeric() || c == '.' || c == '_');
+    let index_ok = index.is_none_or(|ix| ix.len() > 2 && ix.ends_with(']') && ix[1..ix.len() - 1].chars().all(|c| c.is_ascii_digit()));
+    base_ok && index_ok
+}
+
+impl Listing {
+    /// Parses a listing. Blank lines, comments, header lines and a bare `.` (the
+    /// monitor prompt, when the text is a captured `LISTL`) are skipped.
+    pub fn parse(text: &str) -> Result<Listing, ListingError> {
+        let mut entries = Vec::new();
+        let mut seen: HashMap<String, usize> = HashMap::new();
+        for (i, raw) in text.lines().enumerate() {
+            let line = i + 1;
+            let content = raw.split(';').next().unwrap_or("").trim();
+            let tokens: Vec<&str> = content.split_whitespace().collect();
+            if tokens.is_empty() || tokens == ["."] || is_header(&tokens) {
+                continue;
+            }
+            let err = |fault| ListingError { line, fault };
+            let listed = tokens[0];
+            let (name, precision) = match listed.strip_prefix('#') {
+                Some(n) => (n, true),
+                None => (listed, false),
+            };
+            if !is_name(name) {
+                return Err(err(Fault::BadName { name: listed.to_string() }));
+            }
+            let fields = if precision { JOINT_FIELDS } else { TRANSFORMATION_FIELDS };
+            let values = &tokens[1..];
+            if values.len() != 6 {
+                return Err(err(Fault::WrongCount { name: listed.to_string(), fields: if precision { "J1 … J6" } else { "X Y Z O A T" }, found: values.len() }));
+            }
+            let mut v = [0.0; 6];
+            for (k, text) in values.iter().enumerate() {
+                v[k] = text
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| err(Fault::NotANumber { name: listed.to_string(), field: fields[k], text: text.to_string() }))?;
+            }
+            if let Some(&first_line) = seen.get(listed) {
+                return Err(err(Fault::Duplicate { name: listed.to_string(), first_line }));
+            }
+            seen.insert(listed.to_string(), line);
+            let value = if precision { Value::PrecisionPoint(JointsDeg(v)) } else { Value::Transformation(Location::from_values(v)) };
+            entries.push(Entry { name: name.to_string(), line, value });
+        }
+        Ok(Listing { entries })
+    }
+
+    /// Pairs each transformation with the precision point of the same name, in the
+    /// order the transformations are listed; the rest are reported as unpaired.
+    pub fn pairs(&self) -> Pairing {
+        let joints: HashMap<&str, &Entry> =
+            self.entries.iter().filter(|e| matches!(e.value, Value::PrecisionPoint(_))).map(|e| (e.name.as_str(), e)).collect();
+        let locations: HashMap<&str, &Entry> =
+            self.entries.iter().filter(|e| matches!(e.value, Value::Transformation(_))).map(|e| (e.name.as_str(), e)).collect();
+        let mut out = Pairing::default();
+        for e in &self.entries {
+            match e.value {
+                Value::Transformation(location) => match joints.get(e.name.as_str()) {
+                    Some(j) => {
+                        let Value::PrecisionPoint(jd) = j.value else { unreachable!("filtered above") };
+                        out.pairs.push(Pair { name: e.name.clone(), location, joints: jd, location_line: e.line, joints_line: j.line });
+                    }
+                    None => out.unpaired.push(Unpaired { name: e.name.clone(), line: e.line, missing: format!("no #{}", e.name) }),
+                },
+                Value::PrecisionPoint(_) => {
+                    if !locations.contains_key(e.name.as_str()) {
+                        out.unpaired.push(Unpaired { name: format!("#{}", e.name), line: e.line, missing: format!("no {}", e.name) });
+                    }
+                }
+            }
+        }
+        out.unpaired.sort_by_key(|u| u.line);
+        out
+    }
+
+    /// The listing as the controller prints it: the header, then one location a
+    /// line at print resolution, each line of `comments` first as a `;` comment.
+    pub fn to_text(&self, comments: &[String]) -> String {
+        let mut s = String::new();
+        for c in comments {
+            let _ = writeln!(s, "; {c}");
+        }
+        let width = self.entries.iter().map(|e| e.name.len() + 1).max().unwrap_or(4).max(4);
+        let _ = writeln!(s, "{:width$} {HEADER}", "");
+        for e in &self.entries {
+            let (name, values) = match &e.value {
+                Value::Transformation(l) => (e.name.clone(), l.to_string()),
+                Value::PrecisionPoint(j) => (format!("#{}", e.name), j.to_string()),
+            };
+            let _ = writeln!(s, "{name:width$} {values}");
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SAMPLE: &str = "\
+; recorded at the probe station
+        X/#Jt1 Y/#Jt2 Z/#Jt3 O/#Jt4 A/#Jt5 T/#Jt6
+loc[7]   604.19  56.15  570.73  42.991 104.348 51.261   ; trailing comment
+#loc[7]  0.000 -74.145 143.465 53.879 54.867 -0.005
+#loc[8]  1 2 3 4 5 6
+home.1 0 0 0 0 90 0
+.
+";
+
+    #[test]
+    fn parses_transformations_precision_points_and_pairs() {
+        let l = Listing::parse(SAMPLE).unwrap();
+        assert_eq!(l.entries.len(), 4);
+        assert_eq!(l.entries[0].line, 3);
+        assert_eq!(l.entries[0].value, Value::Transformation(Location::new(604.19, 56.15, 570.73, 42.991, 104.348, 51.261)));
+        assert_eq!(l.entries[1].value, Value::PrecisionPoint(JointsDeg([0.0, -74.145, 143.465, 53.879, 54.867, -0.005])));
+        let p = l.pairs();
+        assert_eq!(p.pairs.len(), 1);
+        assert_eq!((p.pairs[0].name.as_str(), p.pairs[0].location_line, p.pairs[0].joints_line), ("loc[7]", 3, 4));
+        let unpaired: Vec<_> = p.unpaired.iter().map(|u| (u.name.as_str(), u.line, u.missing.as_str())).collect();
+        assert_eq!(unpaired, [("#loc[8]", 5, "no loc[8]"), ("home.1", 6, "no #home.1")]);
+    }
+
+    #[test]
+    fn malformed_lines_name_their_line_and_fault() {
+        let cases = [
+            ("a 1 2 3 4 5\n", "line 1: a needs 6 values (X Y Z O A T), found 5"),
+            ("; c\n#p 1 2 3 4 5 6 7\n", "line 2: #p needs 6 values (J1 … J6), found 7"),
+            ("\n\nloc[2] 1 2 x 4 5 6\n", "line 3: loc[2]: Z is \"x\", not a number"),
+            ("#q 1 2 3 4 nan 6\n", "line 1: #q: J5 is \"nan\", not a number"),
+            ("7up 1 2 3 4 5 6\n", "line 1: \"7up\" is not a location name (a letter, then letters, digits, '.' or '_', optionally an index such as [7]; '#' for a precision point)"),
+            ("loc[x] 1 2 3 4 5 6\n", "line 1: \"loc[x]\" is not a location name (a letter, then letters, digits, '.' or '_', optionally an index such as [7]; '#' for a precision point)"),
+            ("p 1 2 3 4 5 6\n#p 1 2 3 4 5 6\np 1 2 3 4 5 6\n", "line 3: p is listed twice (first on line 1)"),
+        ];
+        for (text, message) in cases {
+            assert_eq!(Listing::parse(text).unwrap_err().to_string(), message, "{text:?}");
+        }
+    }
+
+    /// What `to_text` prints, `parse` reads back (at print resolution).
+    #[test]
+    fn printed_listing_parses_back() {
+        let l = Listing::parse(SAMPLE).unwrap();
+        let text = l.to_text(&["made by a test".into()]);
+        assert!(text.starts_with("; made by a test\n"));
+        let back = Listing::parse(&text).unwrap();
+        assert_eq!(back.entries.iter().map(|e| e.value).collect::<Vec<_>>(), l.entries.iter().map(|e| e.value).collect::<Vec<_>>());
+    }
+}
