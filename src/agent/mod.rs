@@ -9,6 +9,7 @@ pub mod collect;
 pub mod controller;
 pub mod cycle;
 pub mod plan;
+pub mod reach;
 
 pub use collect::{CollectReport, Ended, Progress, TouchSink, collect};
 pub use controller::{Controller, Fault, Readings};

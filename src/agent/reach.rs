@@ -1,0 +1,65 @@
+//! The reach check the agent makes before every approach: the nominal inverse
+//! (thesis Appendix 2) against the PUMA's joint limits, in the arm
+//! configuration the controller is in, since VAL keeps the configuration of
+//! the current location for a `MOVE` to a transformation.
+
+use super::cycle::Reachability;
+use crate::kinematics::inverse::{Configuration, JointLimits, inverse};
+use crate::kinematics::val2::Location;
+use crate::kinematics::{Robot, Tool};
+
+/// The controller's own model: the nominal robot with the controller's TOOL.
+pub struct NominalReach {
+    pub robot: Robot,
+    pub limits: JointLimits,
+    /// The configuration the controller keeps; `None` accepts any of the eight.
+    pub configuration: Option<Configuration>,
+}
+
+impl NominalReach {
+    pub fn new(robot: Robot, tool: Option<[f64; 3]>, configuration: Option<Configuration>) -> Self {
+        let robot = match tool {
+            Some([x, y, z]) => robot.with_tool(Tool::offset(x, y, z)),
+            None => robot,
+        };
+        NominalReach { robot, limits: JointLimits::PUMA560, configuration }
+    }
+}
+
+impl Reachability for NominalReach {
+    fn check(&self, location: &[f64; 6]) -> Result<(), String> {
+        let pose = Location::from_values(*location).to_pose();
+        match self.configuration {
+            Some(c) => inverse(&self.robot, &pose, c, &self.limits).map(|_| ()).map_err(|e| format!("{e} (configuration {c})")),
+            None => {
+                let mut why = None;
+                for c in Configuration::ALL {
+                    match inverse(&self.robot, &pose, c, &self.limits) {
+                        Ok(_) => return Ok(()),
+                        Err(e) => why = why.or(Some(e.to_string())),
+                    }
+                }
+                Err(why.unwrap_or_else(|| "no configuration reaches it".into()))
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::presets::puma560_probe;
+
+    /// A location 2 m from the shoulder is beyond the PUMA's reach (about
+    /// 431.8 + 433.07 + 358.59 ≈ 1.2 m with the probe) and is refused with the
+    /// distance; a location the nominal FK produced is accepted.
+    #[test]
+    fn far_locations_are_refused_reachable_ones_accepted() {
+        let reach = NominalReach::new(puma560_probe(), None, None);
+        let err = reach.check(&[2000.0, 0.0, 0.0, 0.0, 90.0, 0.0]).unwrap_err();
+        assert!(err.contains("mm"), "{err}");
+        let q = [0.2, -0.9, 1.2, 0.1, 0.6, -0.3];
+        let here = Location::from_pose(&puma560_probe().fk(&q));
+        reach.check(&here.values()).unwrap();
+    }
+}
