@@ -388,3 +388,49 @@ impl Plan {
         self.planes.iter().map(PlanePlan::spec).collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn example(name: &str) -> String {
+        std::fs::read_to_string(format!("{}/scripts/plans/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+    }
+
+    #[test]
+    fn example_plans_are_valid() {
+        for name in ["thesis-three-planes.toml", "edge-search-three-planes.toml"] {
+            let plan = Plan::parse(&example(name), name).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(plan.total_touches(), 180);
+            assert_eq!(plan.plane_of(59), Some(0));
+            assert_eq!(plan.plane_of(60), Some(1));
+            assert_eq!(plan.plane_of(180), None);
+        }
+    }
+
+    /// A bad plan is rejected with the field that is wrong.
+    #[test]
+    fn bad_fields_are_named() {
+        let good = example("thesis-three-planes.toml");
+        let cases = [
+            ("probe_step_mm = 0.5", "probe_step_mm = 5.0", "motion.probe_step_mm"),
+            ("speed = 50\n", "speed = 150\n", "motion.speed"),
+            ("touches_per_plane = 60", "touches_per_plane = 0", "touches_per_plane"),
+            ("normal = [0, 0, 1]", "normal = [0, 0, 0]", "planes[2].normal"),
+            ("normal = [0, 0, 1]", "normal = [0, 0.6, 0.8]", "planes[2].aligned"),
+            ("start = [400.0, 300.0, -443.0", "start = [400.0, 300.0, -460.0", "planes[2].start"),
+            ("random = { x = [-100, 100], y = [-100, 100], z = [0, 2]", "random = { x = [100, -100], y = [-100, 100], z = [0, 2]", "planes[2].random.x"),
+        ];
+        for (from, to, field) in cases {
+            assert!(good.contains(from), "{from}");
+            let text = good.replacen(from, to, 1);
+            let err = Plan::parse(&text, "p.toml").unwrap_err().to_string();
+            assert!(err.contains(field), "changing {from:?} → {to:?}: {err}");
+        }
+        // A missing field is named by the TOML reader.
+        let err = Plan::parse(&good.replace("seed = 1\n", ""), "p.toml").unwrap_err().to_string();
+        assert!(err.contains("seed"), "{err}");
+        let err = Plan::parse(&good.replace("strategy = \"thesis\"", "strategy = \"fastest\""), "p.toml").unwrap_err().to_string();
+        assert!(err.contains("strategy") || err.contains("fastest"), "{err}");
+    }
+}

@@ -62,4 +62,20 @@ mod tests {
         let here = Location::from_pose(&puma560_probe().fk(&q));
         reach.check(&here.values()).unwrap();
     }
+
+    /// The example plans' starts were chosen so that their random offsets stay
+    /// reachable: check it over the first attempt of every touch.
+    #[test]
+    fn example_plans_mostly_reachable() {
+        use crate::agent::cycle::random_location;
+        use crate::agent::plan::Plan;
+        let path = format!("{}/scripts/plans/thesis-three-planes.toml", env!("CARGO_MANIFEST_DIR"));
+        let plan = Plan::load(std::path::Path::new(&path)).unwrap();
+        let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+        for (i, plane) in plan.planes.iter().enumerate() {
+            let n = plan.touches_on(i) as u64;
+            let ok = (0..n).filter(|&k| reach.check(&random_location(&plan, plane, k, 0)).is_ok()).count() as u64;
+            assert!(ok * 10 >= n * 9, "plane {}: only {ok} of {n} random locations reachable", plane.name);
+        }
+    }
 }
