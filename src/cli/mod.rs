@@ -13,6 +13,11 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+pub mod check_listing;
+pub mod fk;
+pub mod ik;
+pub mod model;
+
 /// Exit codes, as documented above.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Exit {
@@ -66,7 +71,14 @@ pub struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-pub enum Command {}
+pub enum Command {
+    /// Compare a VAL II location listing (name / #name pairs) with the probe model.
+    CheckListing(check_listing::Args),
+    /// The TOOL location (X Y Z O A T) for joint readings J1 … J6 (degrees).
+    Fk(fk::Args),
+    /// The joint readings for a location X Y Z O A T (closed-form PUMA inverse).
+    Ik(ik::Args),
+}
 
 /// Runs the command line and returns the process exit code.
 pub fn main() -> ExitCode {
@@ -79,7 +91,11 @@ pub fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<Exit> {
-    match cli.command {}
+    match cli.command {
+        Command::CheckListing(args) => check_listing::run(args),
+        Command::Fk(args) => fk::run(args),
+        Command::Ik(args) => ik::run(args),
+    }
 }
 
 fn init_logging(verbose: u8) {

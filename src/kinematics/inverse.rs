@@ -166,10 +166,8 @@ pub struct JointLimits {
 impl JointLimits {
     /// The PUMA 560's joint ranges (J1 ±160, J2 −225…45, J3 −45…225, J4 −110…170,
     /// J5 ±100, J6 ±266), as the project's brief for issue 2 states them.
-    pub const PUMA560: JointLimits = JointLimits {
-        min_deg: [-160.0, -225.0, -45.0, -110.0, -100.0, -266.0],
-        max_deg: [160.0, 45.0, 225.0, 170.0, 100.0, 266.0],
-    };
+    pub const PUMA560: JointLimits =
+        JointLimits { min_deg: [-160.0, -225.0, -45.0, -110.0, -100.0, -266.0], max_deg: [160.0, 45.0, 225.0, 170.0, 100.0, 266.0] };
 
     /// No limits: every angle is allowed (the principal values are returned).
     pub const NONE: JointLimits = JointLimits { min_deg: [f64::NEG_INFINITY; 6], max_deg: [f64::INFINITY; 6] };
@@ -251,12 +249,12 @@ fn describe_reach(limit: ReachLimit, distance: f64, bound: f64, by: f64) -> Stri
         ReachLimit::TooFar => format!(
             "out of reach: the wrist centre is {distance:.2} mm from the shoulder in the arm's plane, {by:.2} mm beyond the stretched arm's {bound:.2} mm"
         ),
-        ReachLimit::TooNear => format!(
-            "out of reach: the wrist centre is {distance:.2} mm from the shoulder in the arm's plane, {by:.2} mm inside the folded arm's {bound:.2} mm"
-        ),
-        ReachLimit::InsideShoulderOffset => format!(
-            "out of reach: the wrist centre is {distance:.2} mm from the joint-1 axis, {by:.2} mm inside the shoulder offset of {bound:.2} mm"
-        ),
+        ReachLimit::TooNear => {
+            format!("out of reach: the wrist centre is {distance:.2} mm from the shoulder in the arm's plane, {by:.2} mm inside the folded arm's {bound:.2} mm")
+        }
+        ReachLimit::InsideShoulderOffset => {
+            format!("out of reach: the wrist centre is {distance:.2} mm from the joint-1 axis, {by:.2} mm inside the shoulder offset of {bound:.2} mm")
+        }
     }
 }
 
@@ -438,7 +436,7 @@ pub fn inverse(robot: &Robot, target: &Pose, config: Configuration, limits: &Joi
         WristAngles::Singular { th5, combined } => Err(IkError::WristSingular {
             j5_deg: (th5 - g.offsets[4]).to_degrees(),
             sign: if th5 == 0.0 { '+' } else { '−' },
-            combined_deg: combined.to_degrees(),
+            combined_deg: combined.to_degrees() + 0.0, // no "-0.000" in the message
         }),
     }
 }
@@ -570,7 +568,13 @@ pub fn refine_position(robot: &Robot, target: Vector3<f64>, seed: &Joints, tol_m
         loop {
             let damped = jjt + Matrix3::identity() * (lambda * lambda);
             if lambda > 1e9 {
-                return Err(IkError::NotConverged { iterations: steps, position_error_mm: e.norm(), orientation_error_rad: 0.0, tol_mm, tol_rad: f64::INFINITY });
+                return Err(IkError::NotConverged {
+                    iterations: steps,
+                    position_error_mm: e.norm(),
+                    orientation_error_rad: 0.0,
+                    tol_mm,
+                    tol_rad: f64::INFINITY,
+                });
             }
             let Some(y) = damped.cholesky().map(|c| c.solve(&e)) else {
                 lambda = (lambda * 10.0).max(1e-3);

@@ -10,8 +10,15 @@
 //! says (a malformed line is an error naming its line number and the fault) and
 //! lenient about what is missing (a location without its partner is reported,
 //! not fatal).
+//!
+//! [`check`] compares each pair with a model (the model's location from the
+//! joints against the listed one), and [`fit_tool_translation`] estimates the
+//! controller's TOOL translation from the pairs by linear least squares: the tool
+//! point is `p = p6(q) + R6(q) · t`, linear in t.
 
+use super::robot::{Robot, Tool};
 use super::val2::{JointsDeg, Location};
+use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -100,7 +107,8 @@ fn is_header(tokens: &[&str]) -> bool {
     let title = |t: &str| {
         let t = t.to_ascii_uppercase();
         TRANSFORMATION_FIELDS.contains(&t.as_str())
-            || (1..=6).any(|i| t == format!("J{i}") || t == format!("#JT{i}") || t == format!("JT{i}") || t == format!("{}/#JT{i}", TRANSFORMATION_FIELDS[i - 1]))
+            || (1..=6)
+                .any(|i| t == format!("J{i}") || t == format!("#JT{i}") || t == format!("JT{i}") || t == format!("{}/#JT{i}", TRANSFORMATION_FIELDS[i - 1]))
     };
     !tokens.is_empty() && tokens.iter().all(|t| title(t))
 }
@@ -143,7 +151,11 @@ impl Listing {
             let fields = if precision { JOINT_FIELDS } else { TRANSFORMATION_FIELDS };
             let values = &tokens[1..];
             if values.len() != 6 {
-                return Err(err(Fault::WrongCount { name: listed.to_string(), fields: if precision { "J1 … J6" } else { "X Y Z O A T" }, found: values.len() }));
+                return Err(err(Fault::WrongCount {
+                    name: listed.to_string(),
+                    fields: if precision { "J1 … J6" } else { "X Y Z O A T" },
+                    found: values.len(),
+                }));
             }
             let mut v = [0.0; 6];
             for (k, text) in values.iter().enumerate() {
@@ -166,8 +178,7 @@ impl Listing {
     /// Pairs each transformation with the precision point of the same name, in the
     /// order the transformations are listed; the rest are reported as unpaired.
     pub fn pairs(&self) -> Pairing {
-        let joints: HashMap<&str, &Entry> =
-            self.entries.iter().filter(|e| matches!(e.value, Value::PrecisionPoint(_))).map(|e| (e.name.as_str(), e)).collect();
+        let joints: HashMap<&str, &Entry> = self.entries.iter().filter(|e| matches!(e.value, Value::PrecisionPoint(_))).map(|e| (e.name.as_str(), e)).collect();
         let locations: HashMap<&str, &Entry> =
             self.entries.iter().filter(|e| matches!(e.value, Value::Transformation(_))).map(|e| (e.name.as_str(), e)).collect();
         let mut out = Pairing::default();
@@ -211,6 +222,120 @@ impl Listing {
     }
 }
 
+/// How far the model's location for one pair's joints is from the listed one.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Discrepancy {
+    pub name: String,
+    /// Listed minus model, world axes (mm).
+    pub dp_mm: [f64; 3],
+    pub position_mm: f64,
+    /// The rotation between the listed and the model's orientation (degrees).
+    pub orientation_deg: f64,
+}
+
+/// Discrepancies of a listing against a model, with their RMS and maximum.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ListingCheck {
+    pub per_pair: Vec<Discrepancy>,
+    pub position_rms_mm: f64,
+    pub position_max_mm: f64,
+    pub position_max_at: String,
+    pub orientation_rms_deg: f64,
+    pub orientation_max_deg: f64,
+    pub orientation_max_at: String,
+}
+
+/// Compares every pair with `robot`'s location for the pair's joints.
+pub fn check(robot: &Robot, pairs: &[Pair]) -> ListingCheck {
+    let per_pair: Vec<Discrepancy> = pairs
+        .iter()
+        .map(|p| {
+            let model = robot.fk(&p.joints.to_rad());
+            let listed = p.location.to_pose();
+            let dp = listed.translation.vector - model.translation.vector;
+            Discrepancy {
+                name: p.name.clone(),
+                dp_mm: [dp.x, dp.y, dp.z],
+                position_mm: dp.norm(),
+                orientation_deg: listed.rotation.angle_to(&model.rotation).to_degrees(),
+            }
+        })
+        .collect();
+    let rms = |f: fn(&Discrepancy) -> f64| (per_pair.iter().map(|d| f(d).powi(2)).sum::<f64>() / per_pair.len().max(1) as f64).sqrt();
+    let max = |f: fn(&Discrepancy) -> f64| per_pair.iter().max_by(|a, b| f(a).total_cmp(&f(b))).map(|d| (f(d), d.name.clone())).unwrap_or((0.0, String::new()));
+    let (position_max_mm, position_max_at) = max(|d| d.position_mm);
+    let (orientation_max_deg, orientation_max_at) = max(|d| d.orientation_deg);
+    ListingCheck {
+        position_rms_mm: rms(|d| d.position_mm),
+        orientation_rms_deg: rms(|d| d.orientation_deg),
+        per_pair,
+        position_max_mm,
+        position_max_at,
+        orientation_max_deg,
+        orientation_max_at,
+    }
+}
+
+/// The TOOL translation that best explains a listing's positions.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ToolFit {
+    /// Tool translation in frame-6 axes (mm).
+    pub translation_mm: [f64; 3],
+    /// One standard deviation of each component (mm), from the residual covariance
+    /// `σ² (AᵀA)⁻¹` with `σ² = RSS / (3n − 3)`.
+    pub std_mm: [f64; 3],
+    /// RMS of the 3n position residuals after the fit (mm).
+    pub residual_rms_mm: f64,
+    pub pairs: usize,
+}
+
+impl ToolFit {
+    pub fn tool(&self) -> Tool {
+        let [x, y, z] = self.translation_mm;
+        Tool::offset(x, y, z)
+    }
+}
+
+/// Too few pairs to fit a tool and say how uncertain it is.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "fitting the TOOL translation needs at least 2 pairs of name and #name (3 unknowns, and residuals left to estimate the uncertainty); the listing has {pairs}"
+)]
+pub struct TooFewPairs {
+    pub pairs: usize,
+}
+
+/// Least-squares TOOL translation: minimises Σ |p_listed − p6(q) − R6(q) · t|²
+/// over t, keeping `robot`'s tool rotation: the TOOL transform is
+/// `Trans(t) · Rot(…)`, so its rotation does not move the tool point.
+pub fn fit_tool_translation(robot: &Robot, pairs: &[Pair]) -> Result<ToolFit, TooFewPairs> {
+    let n = pairs.len();
+    if n < 2 {
+        return Err(TooFewPairs { pairs: n });
+    }
+    let rows: Vec<(Matrix3<f64>, Vector3<f64>)> = pairs
+        .iter()
+        .map(|p| {
+            let flange = robot.flange(&p.joints.to_rad());
+            let r6 = flange.rotation.to_rotation_matrix().into_inner();
+            let listed = Vector3::new(p.location.x, p.location.y, p.location.z);
+            (r6, listed - flange.translation.vector)
+        })
+        .collect();
+    let (ata, atb) = rows.iter().fold((Matrix3::zeros(), Vector3::zeros()), |(m, v), (a, b)| (m + a.transpose() * a, v + a.transpose() * b));
+    // Every R6 is a rotation, so AᵀA = n·I: always invertible.
+    let inv = ata.try_inverse().expect("AᵀA = n I for rotations");
+    let t = inv * atb;
+    let rss: f64 = rows.iter().map(|(a, b)| (b - a * t).norm_squared()).sum();
+    let sigma2 = rss / (3 * n - 3) as f64;
+    Ok(ToolFit {
+        translation_mm: [t.x, t.y, t.z],
+        std_mm: std::array::from_fn(|i| (sigma2 * inv[(i, i)]).sqrt()),
+        residual_rms_mm: (rss / (3 * n) as f64).sqrt(),
+        pairs: n,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -246,13 +371,46 @@ home.1 0 0 0 0 90 0
             ("; c\n#p 1 2 3 4 5 6 7\n", "line 2: #p needs 6 values (J1 … J6), found 7"),
             ("\n\nloc[2] 1 2 x 4 5 6\n", "line 3: loc[2]: Z is \"x\", not a number"),
             ("#q 1 2 3 4 nan 6\n", "line 1: #q: J5 is \"nan\", not a number"),
-            ("7up 1 2 3 4 5 6\n", "line 1: \"7up\" is not a location name (a letter, then letters, digits, '.' or '_', optionally an index such as [7]; '#' for a precision point)"),
-            ("loc[x] 1 2 3 4 5 6\n", "line 1: \"loc[x]\" is not a location name (a letter, then letters, digits, '.' or '_', optionally an index such as [7]; '#' for a precision point)"),
+            (
+                "7up 1 2 3 4 5 6\n",
+                "line 1: \"7up\" is not a location name (a letter, then letters, digits, '.' or '_', optionally an index such as [7]; '#' for a precision point)",
+            ),
+            (
+                "loc[x] 1 2 3 4 5 6\n",
+                "line 1: \"loc[x]\" is not a location name (a letter, then letters, digits, '.' or '_', optionally an index such as [7]; '#' for a precision point)",
+            ),
             ("p 1 2 3 4 5 6\n#p 1 2 3 4 5 6\np 1 2 3 4 5 6\n", "line 3: p is listed twice (first on line 1)"),
         ];
         for (text, message) in cases {
             assert_eq!(Listing::parse(text).unwrap_err().to_string(), message, "{text:?}");
         }
+    }
+
+    /// On exact data (no print rounding) the fit returns the TOOL the locations
+    /// were made with, with zero residual and zero uncertainty, and the check
+    /// against the fitted tool finds nothing.
+    #[test]
+    fn tool_fit_is_exact_on_exact_data() {
+        use crate::kinematics::presets::puma560_probe;
+        let truth = puma560_probe().with_tool(Tool::offset(3.0, -2.0, 250.0));
+        let postures = [[10.0, -40.0, 150.0, 20.0, 35.0, -60.0], [-35.0, -100.0, 60.0, -80.0, -50.0, 120.0], [70.0, -20.0, 190.0, 140.0, 80.0, 10.0]];
+        let pairs: Vec<Pair> = postures
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                let joints = JointsDeg(*d);
+                Pair { name: format!("p{i}"), location: Location::from_pose(&truth.fk(&joints.to_rad())), joints, location_line: 0, joints_line: 0 }
+            })
+            .collect();
+        let model = puma560_probe();
+        let fit = fit_tool_translation(&model, &pairs).unwrap();
+        for (got, want) in fit.translation_mm.iter().zip([3.0, -2.0, 250.0]) {
+            assert!((got - want).abs() < 1e-9, "{fit:?}");
+        }
+        assert!(fit.std_mm.iter().all(|s| *s < 1e-9) && fit.residual_rms_mm < 1e-9, "{fit:?}");
+        let c = check(&model.clone().with_tool(fit.tool()), &pairs);
+        assert!(c.position_max_mm < 1e-9 && c.orientation_max_deg < 1e-9, "{c:?}");
+        assert_eq!(fit_tool_translation(&model, &pairs[..1]).unwrap_err(), TooFewPairs { pairs: 1 });
     }
 
     /// What `to_text` prints, `parse` reads back (at print resolution).

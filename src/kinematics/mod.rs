@@ -15,6 +15,7 @@ pub mod val2;
 pub use identifiability::Identifiability;
 pub use inverse::{Arm, Configuration, Elbow, IkError, JointLimits, Wrist, configuration_of, inverse, inverse_all, inverse_nearest, refine, refine_position};
 pub use link::Link;
+pub use listing::Listing;
 pub use params::{LinkParam, ParamId, ParamSet, ParamVector, ToolParam};
 pub use robot::{Joints, Robot, Tool};
 pub use transform::{Pose, pose_error};

@@ -103,10 +103,7 @@ impl Location {
 
     /// The frame this location names: `Trans(x, y, z) · Rz(O − 90°) · Ry(A + 90°) · Rz(T)`.
     pub fn to_pose(&self) -> Pose {
-        trans(self.x, self.y, self.z)
-            * rot_z((self.o - 90.0).to_radians())
-            * rot_y((self.a + 90.0).to_radians())
-            * rot_z(self.t.to_radians())
+        trans(self.x, self.y, self.z) * rot_z((self.o - 90.0).to_radians()) * rot_y((self.a + 90.0).to_radians()) * rot_z(self.t.to_radians())
     }
 
     /// The location VAL prints for a frame. O and T come out in (−180, 180], A in

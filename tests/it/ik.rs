@@ -9,8 +9,8 @@ use probecal::kinematics::inverse::ReachLimit;
 use probecal::kinematics::presets::{puma560_modified_with_base, puma560_probe, puma560_standard};
 use probecal::kinematics::transform::{rot_x, rot_z, trans};
 use probecal::kinematics::{
-    Configuration, IkError, JointLimits, Joints, ParamSet, ParamVector, Pose, Robot, Tool, configuration_of, inverse, inverse_all,
-    inverse_nearest, refine, refine_position,
+    Configuration, IkError, JointLimits, Joints, ParamSet, ParamVector, Pose, Robot, Tool, configuration_of, inverse, inverse_all, inverse_nearest, refine,
+    refine_position,
 };
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
@@ -109,7 +109,9 @@ fn fk_of_ik_round_trips_in_all_eight_configurations() {
 fn targets_beyond_reach_say_by_how_much() {
     let robot = puma560_probe();
     let reach = 431.8 + 20.32f64.hypot(433.07);
-    for (centre, expected_by) in [(Vector3::new(600.0, 149.09, 700.0), (600.0f64.powi(2) + 700.0f64.powi(2)).sqrt() - reach), (Vector3::new(0.0, 149.09, -1000.0), 1000.0 - reach)] {
+    for (centre, expected_by) in
+        [(Vector3::new(600.0, 149.09, 700.0), (600.0f64.powi(2) + 700.0f64.powi(2)).sqrt() - reach), (Vector3::new(0.0, 149.09, -1000.0), 1000.0 - reach)]
+    {
         // A flange pointing down (A = 90) with the wrist centre at `centre`.
         let flange = trans(centre.x, centre.y, centre.z - 56.25) * rot_x(PI);
         let target = flange * robot.tool.transform();

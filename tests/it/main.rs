@@ -1,4 +1,5 @@
 //! probecal's integration tests, one binary with a module per area.
 
+mod cli;
 mod ik;
 mod kinematics;
