@@ -5,3 +5,9 @@
 //! form, shared with the mock controller.
 
 pub mod dialect;
+pub mod client;
+pub mod transport;
+
+pub use client::{Fault, Link, LinkConfig, LinkError, Where};
+pub use dialect::{Command, ControllerError, LocationName, Reply, Target};
+pub use transport::{SerialSettings, Transport};

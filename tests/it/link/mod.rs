@@ -1,4 +1,6 @@
 //! Tests of the controller link (issue 4): the dialect, the client against a
 //! scripted fake controller, capture and replay.
 
+mod client;
 mod dialect;
+mod fake;

@@ -1,0 +1,333 @@
+//! The link against the scripted fake controller, under tokio's paused clock:
+//! every fault on the line ends in a clear error or a clean recovery, never a
+//! hang, and no motion is executed twice.
+
+use std::time::Duration;
+
+use probecal::link::dialect::{CR, ControllerError, Reply, Target};
+use probecal::link::{Fault, Link, LinkConfig, LinkError, Where};
+
+use super::fake::{Step, Transcript, exchange, exchange_raw, expect, lost_reply, send, spawn, sync};
+
+const PORT: &str = "/dev/fake0";
+
+const HOME: Where = Where { location: [400.0, 150.0, -300.0, 0.0, 90.0, 0.0], joints: [10.0, -40.0, 170.0, 0.0, 40.0, 10.0] };
+const BELOW: Where = Where { location: [400.0, 150.0, -300.5, 0.0, 90.0, 0.0], joints: [10.0, -40.05, 170.09, 0.0, 40.04, 10.0] };
+
+fn where_reply(w: &Where) -> Reply {
+    Reply::Where { location: w.location, joints: w.joints }
+}
+
+/// Runs `body` against a fake playing `script` (sync first), then checks that
+/// the host kept to the script.
+async fn with_fake<T>(script: Vec<Step>, body: impl AsyncFnOnce(&mut Link<tokio::io::DuplexStream>) -> T) -> (T, Transcript) {
+    let mut all = sync();
+    all.extend(script);
+    let (io, fake) = spawn(all);
+    let mut link = Link::connect(io, PORT, LinkConfig::default()).await.expect("connect");
+    let out = body(&mut link).await;
+    drop(link);
+    let transcript = fake.await.unwrap().unwrap_or_else(|e| panic!("the host left the script: {e}"));
+    (out, transcript)
+}
+
+fn concat(parts: Vec<Vec<Step>>) -> Vec<Step> {
+    parts.into_iter().flatten().collect()
+}
+
+#[tokio::test(start_paused = true)]
+async fn where_parses_and_stale_input_on_connect_is_flushed() {
+    // Output left over from before we connected: it must not be taken for a reply.
+    let mut script = vec![send("*Aborted*\r\n.junk")];
+    script.extend(sync());
+    script.extend(exchange("WHERE", &where_reply(&HOME)));
+    let (io, fake) = spawn(script);
+    let mut link = Link::connect(io, PORT, LinkConfig::default()).await.unwrap();
+    assert_eq!(link.where_().await.unwrap(), HOME);
+    drop(link);
+    fake.await.unwrap().unwrap();
+}
+
+#[tokio::test(start_paused = true)]
+async fn the_typed_api_speaks_the_spec() {
+    let status = probecal::link::dialect::Status {
+        power: true,
+        calibrated: true,
+        speed: 50.0,
+        accuracy: probecal::link::dialect::Accuracy::Fine,
+        tool: [0.0, 0.0, 302.34, 0.0, 0.0, 0.0],
+        probe: probecal::link::dialect::ProbeState::Off,
+        last_error: None,
+    };
+    let script = concat(vec![
+        exchange("ENABLE POWER", &Reply::Ok),
+        exchange("CALIBRATE", &Reply::Ok),
+        exchange("SPEED 50 ALWAYS", &Reply::Ok),
+        exchange("TOOL TRANS(0, 0, 302.34, 0, 0, 0)", &Reply::Ok),
+        exchange("TOOL", &Reply::Tool([0.0, 0.0, 302.34, 0.0, 0.0, 0.0])),
+        exchange("FINE ALWAYS", &Reply::Ok),
+        exchange("DO MOVE #start", &Reply::Ok),
+        exchange("DO TYPE SIG(1001)", &Reply::Signal(false)),
+        exchange("DO MOVES SHIFT(HERE BY 0, 0, -0.5)", &Reply::Ok),
+        exchange("DO TYPE SIG(1001)", &Reply::Signal(true)),
+        exchange("HERE #touch[0]", &Reply::Ok),
+        exchange("STATUS", &Reply::Status(status.clone())),
+        exchange("DELAY 0.5", &Reply::Ok),
+    ]);
+    let (r, t) = with_fake(script, async |l| {
+        l.enable_power().await?;
+        l.calibrate().await?;
+        l.speed(50.0).await?;
+        l.set_tool([0.0, 0.0, 302.34, 0.0, 0.0, 0.0]).await?;
+        assert_eq!(l.tool().await?, [0.0, 0.0, 302.34, 0.0, 0.0, 0.0]);
+        l.fine().await?;
+        l.move_to(Target::Named(probecal::link::LocationName::PrecisionPoint("start".into()))).await?;
+        assert!(!l.probe_triggered().await?);
+        l.shift(0.0, 0.0, -0.5).await?;
+        assert!(l.probe_triggered().await?);
+        l.here(probecal::link::LocationName::PrecisionPoint("touch[0]".into())).await?;
+        assert_eq!(l.status().await?, status);
+        l.delay(0.5).await?;
+        Ok::<_, LinkError>(())
+    })
+    .await;
+    r.unwrap();
+    assert_eq!(t.executed("DO MOVES SHIFT(HERE BY 0, 0, -0.5)"), 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn an_error_line_is_a_typed_error_naming_the_command_and_port_and_is_not_retried() {
+    let line = "DO MOVES TRANS(2000, 0, 0, 0, 90, 0)";
+    let script = exchange(line, &Reply::Error(ControllerError::LocationOutOfRange));
+    let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans([2000.0, 0.0, 0.0, 0.0, 90.0, 0.0])).await).await;
+    let err = r.unwrap_err();
+    assert_eq!(err.controller_error(), Some(&ControllerError::LocationOutOfRange));
+    let msg = err.to_string();
+    assert!(msg.contains(line) && msg.contains(PORT) && msg.contains("*Location out of range*"), "{msg}");
+    assert_eq!(t.executed(line), 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_garbled_query_reply_is_retried() {
+    let mut garbled = where_reply(&HOME).format().into_bytes();
+    let k = garbled.iter().position(|b| *b == b'4').unwrap();
+    garbled[k] = 0xB5;
+    let script = concat(vec![exchange_raw("WHERE", &garbled), sync(), exchange("WHERE", &where_reply(&HOME))]);
+    let (r, _) = with_fake(script, async |l| l.where_().await).await;
+    assert_eq!(r.unwrap(), HOME);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lost_query_reply_times_out_and_is_retried() {
+    let start = tokio::time::Instant::now();
+    let script = concat(vec![lost_reply("DO TYPE SIG(1001)"), sync(), exchange("DO TYPE SIG(1001)", &Reply::Signal(true))]);
+    let (r, _) = with_fake(script, async |l| l.probe_triggered().await).await;
+    assert!(r.unwrap());
+    // The query timeout of the spec (2 s to the first byte), not a motion's.
+    let waited = start.elapsed();
+    assert!(waited >= Duration::from_secs(2) && waited < Duration::from_secs(10), "{waited:?}");
+}
+
+#[tokio::test(start_paused = true)]
+async fn delayed_bytes_within_the_idle_timeout_are_not_a_fault() {
+    let text = where_reply(&HOME).format().into_bytes();
+    let (a, b) = text.split_at(text.len() / 2);
+    let script = vec![
+        expect("WHERE"),
+        send("WH"),
+        Step::Wait(Duration::from_millis(400)),
+        send("ERE"),
+        expect([CR]),
+        send("\r\n"),
+        Step::Wait(Duration::from_millis(1500)),
+        send(a),
+        Step::Wait(Duration::from_millis(900)),
+        send(b),
+    ];
+    let (r, _) = with_fake(script, async |l| l.where_().await).await;
+    assert_eq!(r.unwrap(), HOME);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_reply_that_never_ends_is_given_up_on_after_the_retries() {
+    let mut script = Vec::new();
+    for _ in 0..4 {
+        script.extend(exchange_raw("WHERE", b"     X  Y"));
+        script.extend(sync());
+    }
+    let (r, t) = with_fake(script, async |l| l.where_().await).await;
+    match r.unwrap_err() {
+        LinkError::Exhausted { command, port, attempts, fault: Fault::ReplyTimeout { got, .. } } => {
+            assert_eq!((command.as_str(), port.as_str(), attempts), ("WHERE", PORT, 4));
+            assert!(got.contains("X  Y"), "{got}");
+        }
+        e => panic!("{e}"),
+    }
+    assert_eq!(t.executed("WHERE"), 4);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_dead_line_is_reported_naming_the_port_without_hanging() {
+    let (io, fake) = spawn(vec![Step::Silent]);
+    let start = tokio::time::Instant::now();
+    let err = Link::connect(io, PORT, LinkConfig::default()).await.err().expect("a dead line must not connect");
+    assert!(matches!(&err, LinkError::DeadLine { port, attempts: 5, .. } if port == PORT), "{err}");
+    assert!(err.to_string().contains(PORT));
+    assert!(start.elapsed() < Duration::from_secs(60));
+    fake.await.unwrap().unwrap();
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_line_that_goes_dead_mid_session_is_reported() {
+    let script = vec![expect("WHERE"), Step::Silent];
+    let (r, _) = with_fake(script, async |l| l.where_().await).await;
+    let err = r.unwrap_err();
+    assert!(matches!(&err, LinkError::DeadLine { port, .. } if port == PORT), "{err}");
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_hangup_is_reported_as_a_closed_line() {
+    let script = vec![expect("WHERE"), Step::Hangup];
+    let (r, _) = with_fake(script, async |l| l.where_().await).await;
+    assert!(matches!(r.unwrap_err(), LinkError::Closed { port } if port == PORT));
+}
+
+#[tokio::test(start_paused = true)]
+async fn an_echo_mismatch_cancels_the_line_before_it_runs_and_sends_it_again() {
+    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    // The controller got `-7.5`: its echo shows it, the host cancels with
+    // Ctrl-U before the CR, so the wrong step is never executed.
+    let script = concat(vec![vec![expect(line), send(line.replace("-0.5", "-7.5"))], sync(), exchange(line, &Reply::Ok)]);
+    let (r, t) = with_fake(script, async |l| l.shift(0.0, 0.0, -0.5).await).await;
+    r.unwrap();
+    assert_eq!(t.executed(line), 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lost_motion_reply_is_settled_by_where_showing_the_target() {
+    let target = BELOW.location;
+    let line = "DO MOVES TRANS(400, 150, -300.5, 0, 90, 0)";
+    let start = tokio::time::Instant::now();
+    let script = concat(vec![lost_reply(line), sync(), exchange("WHERE", &where_reply(&BELOW))]);
+    let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans(target)).await).await;
+    r.unwrap();
+    assert_eq!(t.executed(line), 1, "a motion whose reply was lost must not be sent again");
+    // It waited the motion timeout, not the query timeout, before deciding.
+    assert!(start.elapsed() >= Duration::from_secs(120));
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_motion_still_running_past_its_timeout_is_waited_for_not_resent() {
+    let line = "DO MOVES TRANS(400, 150, -300.5, 0, 90, 0)";
+    // The controller holds the host's Ctrl-U CR until the motion ends, then
+    // prints the motion's prompt and answers them.
+    let script = concat(vec![
+        lost_reply(line),
+        vec![Step::Wait(Duration::from_secs(125)), expect([probecal::link::dialect::CTRL_U, CR]), send(".\r\n.\r\n.")],
+        exchange("WHERE", &where_reply(&BELOW)),
+    ]);
+    let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans(BELOW.location)).await).await;
+    r.unwrap();
+    assert_eq!(t.executed(line), 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lost_motion_reply_with_the_arm_unmoved_is_sent_once_more() {
+    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let script = concat(vec![
+        exchange("WHERE", &where_reply(&HOME)),
+        lost_reply(line),
+        sync(),
+        exchange("WHERE", &where_reply(&HOME)),
+        exchange(line, &Reply::Ok),
+    ]);
+    let (r, t) = with_fake(script, async |l| {
+        l.where_().await?;
+        l.shift(0.0, 0.0, -0.5).await
+    })
+    .await;
+    r.unwrap();
+    assert_eq!(t.executed(line), 2, "sent again only after WHERE showed it had not run");
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_shift_whose_reply_was_lost_counts_as_done_when_where_shows_the_step() {
+    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let script = concat(vec![exchange("WHERE", &where_reply(&HOME)), lost_reply(line), sync(), exchange("WHERE", &where_reply(&BELOW))]);
+    let (r, t) = with_fake(script, async |l| {
+        l.where_().await?;
+        l.shift(0.0, 0.0, -0.5).await
+    })
+    .await;
+    r.unwrap();
+    assert_eq!(t.executed(line), 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_garbled_motion_reply_with_the_arm_elsewhere_is_unconfirmed_and_not_resent() {
+    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let halfway = Where { location: [400.0, 150.0, -300.2, 0.0, 90.0, 0.0], joints: [10.0, -40.01, 170.01, 0.0, 40.0, 10.0] };
+    let script = concat(vec![
+        exchange("WHERE", &where_reply(&HOME)),
+        exchange_raw(line, b"*Pr\xB5be damaged*\r\n."),
+        sync(),
+        exchange("WHERE", &where_reply(&halfway)),
+    ]);
+    let (r, t) = with_fake(script, async |l| {
+        l.where_().await?;
+        l.shift(0.0, 0.0, -0.5).await
+    })
+    .await;
+    match r.unwrap_err() {
+        LinkError::MotionUnconfirmed { command, port, now, fault: Fault::Garbled(_) } => {
+            assert_eq!((command.as_str(), port.as_str(), now), (line, PORT, halfway));
+        }
+        e => panic!("{e}"),
+    }
+    assert_eq!(t.executed(line), 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lost_reply_to_a_named_target_is_checked_against_its_listing() {
+    let line = "DO MOVE #start";
+    let listed = Reply::Listing(vec![probecal::link::dialect::ListedLocation {
+        name: probecal::link::LocationName::PrecisionPoint("start".into()),
+        values: HOME.joints,
+    }]);
+    let script = concat(vec![lost_reply(line), sync(), exchange("WHERE", &where_reply(&HOME)), exchange("LISTL #start", &listed)]);
+    let (r, t) = with_fake(script, async |l| l.move_to(Target::Named(probecal::link::LocationName::PrecisionPoint("start".into()))).await).await;
+    r.unwrap();
+    assert_eq!(t.executed(line), 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn an_echo_that_ends_the_line_early_is_treated_as_possibly_executed() {
+    // A byte turned into CR: the controller ran a truncated line. The host must
+    // not assume it did nothing.
+    let line = "DO MOVE #start2";
+    let script = concat(vec![
+        vec![expect(line), send("DO MOVE #start\r\n*Undefined location*\r\n.")],
+        sync(),
+        exchange("WHERE", &where_reply(&BELOW)),
+        exchange("LISTL #start2", &Reply::Listing(vec![probecal::link::dialect::ListedLocation {
+            name: probecal::link::LocationName::PrecisionPoint("start2".into()),
+            values: HOME.joints,
+        }])),
+    ]);
+    let (r, _) = with_fake(script, async |l| l.move_to(Target::Named(probecal::link::LocationName::PrecisionPoint("start2".into()))).await).await;
+    assert!(matches!(r.unwrap_err(), LinkError::MotionUnconfirmed { fault: Fault::EchoMismatch { .. }, .. }));
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_reply_of_the_wrong_kind_is_a_fault_not_an_answer() {
+    let script = concat(vec![exchange("WHERE", &Reply::Signal(true)), sync(), exchange("WHERE", &where_reply(&HOME))]);
+    let (r, _) = with_fake(script, async |l| l.where_().await).await;
+    assert_eq!(r.unwrap(), HOME);
+}
+
+#[tokio::test(start_paused = true)]
+async fn bad_arguments_are_refused_before_anything_is_sent() {
+    let (r, t) = with_fake(vec![], async |l| l.shift(f64::NAN, 0.0, 0.0).await).await;
+    assert!(matches!(r.unwrap_err(), LinkError::Encode { .. }));
+    assert_eq!(t.host.iter().filter(|b| **b == b'D').count(), 0);
+}
