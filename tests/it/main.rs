@@ -3,3 +3,4 @@
 mod cli;
 mod ik;
 mod kinematics;
+mod link;
