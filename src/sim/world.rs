@@ -1,0 +1,427 @@
+//! The simulated world as one seeded, stateful value: the true robot (the nominal
+//! model plus induced parameter errors, drawn uniformly in ±mm / ±rad as thesis
+//! Tables 5.2 and 5.4 do, or given), the faces it may touch, the probe, and the
+//! arm's repeatability.
+//!
+//! Two robots live here. The *nominal* one is all the controller knows: it turns
+//! Cartesian targets into joints with the nominal inverse and reports locations
+//! with the nominal forward kinematics. The *true* one decides where the probe
+//! ball actually goes. The joint *reading* is what the controller's encoders say;
+//! the true link angle differs from it by the repeatability noise (gear backlash
+//! and compliance between motor encoder and link), drawn afresh for every motion.
+
+use super::SimError;
+use super::motion::{JointPath, ProbeState, Scene, Sweep, SweepEvent, sweep};
+use super::plane::{ConstraintPlane, Flatness, LengthReference};
+use super::probe::Probe;
+use crate::kinematics::presets::puma560_probe;
+use crate::kinematics::{Joints, ParamId, ParamSet, ParamVector, Pose, Robot};
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The controller's print resolution (`../shared/reference/val2.md`): joints to
+/// 0.001°, Cartesian X Y Z to 0.01 mm, O A T to 0.001°.
+pub const JOINT_RESOLUTION_DEG: f64 = 0.001;
+pub const CARTESIAN_RESOLUTION_MM: f64 = 0.01;
+pub const ANGLE_RESOLUTION_DEG: f64 = 0.001;
+
+/// Rounds to a multiple of `resolution`, as the controller prints.
+pub fn quantize(x: f64, resolution: f64) -> f64 {
+    (x / resolution).round() * resolution
+}
+
+/// How the true robot's parameter errors are made.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum InducedErrors {
+    /// The true robot is the nominal one.
+    #[default]
+    None,
+    /// Uniform in ±`linear_mm` for lengths and ±`angular_rad` for angles, for
+    /// the parameters of `params` (a comma list of names, or `probe_position` for
+    /// the 23 of §5.5, the default).
+    Uniform {
+        linear_mm: f64,
+        angular_rad: f64,
+        #[serde(default)]
+        params: Option<String>,
+    },
+    /// Named values, e.g. `{ a1 = 0.087, alpha1 = 0.008 }` (mm, rad).
+    Given { values: BTreeMap<String, f64> },
+}
+
+impl InducedErrors {
+    /// The error vector, drawn from `rng` for `Uniform`.
+    pub fn draw(&self, rng: &mut ChaCha8Rng) -> Result<ParamVector, SimError> {
+        match self {
+            InducedErrors::None => Ok(ParamVector::zeros(ParamSet::new([]))),
+            InducedErrors::Uniform { linear_mm, angular_rad, params } => {
+                for (field, v) in [("errors.linear_mm", linear_mm), ("errors.angular_rad", angular_rad)] {
+                    if !(v.is_finite() && *v >= 0.0) {
+                        return Err(SimError::Field { field: field.into(), why: format!("must be a finite non-negative number, got {v}") });
+                    }
+                }
+                let set = match params.as_deref() {
+                    None | Some("probe_position") => ParamSet::probe_position(),
+                    Some(list) => ParamSet::parse_list(list).map_err(|e| SimError::Field { field: "errors.params".into(), why: e.to_string() })?,
+                };
+                Ok(ParamVector::uniform(set, *linear_mm, *angular_rad, rng))
+            }
+            InducedErrors::Given { values } => {
+                let mut ids = Vec::new();
+                let mut vals = Vec::new();
+                for (name, v) in values {
+                    let id: ParamId = name.parse().map_err(|e: crate::kinematics::params::UnknownParam| SimError::Field {
+                        field: format!("errors.values.{name}"),
+                        why: e.to_string(),
+                    })?;
+                    if matches!(id, ParamId::Link { link: 0, .. }) {
+                        return Err(SimError::Field { field: format!("errors.values.{name}"), why: "the probe model has no base link 0".into() });
+                    }
+                    if !v.is_finite() {
+                        return Err(SimError::Field { field: format!("errors.values.{name}"), why: "not a finite number".into() });
+                    }
+                    ids.push(id);
+                    vals.push(*v);
+                }
+                Ok(ParamVector::new(ParamSet::new(ids), vals))
+            }
+        }
+    }
+}
+
+/// A face as a scenario states it. Lengths in mm, in the robot's world frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneConfig {
+    pub name: String,
+    /// The face's centre.
+    pub point: [f64; 3],
+    /// Its normal, toward the side the probe comes from.
+    pub normal: [f64; 3],
+    /// The direction of its first side; any vector not along the normal.
+    #[serde(default)]
+    pub u: Option<[f64; 3]>,
+    /// Its size along u and along v, mm.
+    pub size_mm: [f64; 2],
+    /// ± deviation from flat, mm.
+    #[serde(default)]
+    pub flatness_mm: f64,
+    #[serde(default = "default_thickness")]
+    pub thickness_mm: f64,
+}
+
+fn default_thickness() -> f64 {
+    25.0
+}
+
+/// A step plate as a scenario states it: two faces side by side along u, the
+/// second `step_mm` higher along the normal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepPlateConfig {
+    pub name: String,
+    /// The step's midpoint on the lower face's level.
+    pub point: [f64; 3],
+    pub normal: [f64; 3],
+    #[serde(default)]
+    pub u: Option<[f64; 3]>,
+    /// Size of each face, mm.
+    pub face_mm: [f64; 2],
+    /// The calibrated separation of the faces, mm.
+    pub step_mm: f64,
+    #[serde(default)]
+    pub flatness_mm: f64,
+}
+
+/// The arm's repeatability: the true link angle differs from the joint reading by
+/// a normal deviation of this standard deviation, drawn per joint per motion.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Repeatability {
+    pub joint_sigma_deg: f64,
+}
+
+/// Everything that defines a world. `seed` makes every random draw repeatable.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    #[serde(default)]
+    pub errors: InducedErrors,
+    #[serde(default)]
+    pub planes: Vec<PlaneConfig>,
+    #[serde(default)]
+    pub step_plates: Vec<StepPlateConfig>,
+    #[serde(default)]
+    pub probe: Probe,
+    #[serde(default)]
+    pub repeatability: Repeatability,
+}
+
+fn vec3(v: [f64; 3]) -> Vector3<f64> {
+    Vector3::new(v[0], v[1], v[2])
+}
+
+/// Any vector not parallel to `n`, for a face whose u was not given.
+fn default_u(n: &Vector3<f64>) -> Vector3<f64> {
+    if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }
+}
+
+/// A probe trigger as the world recorded it: the TRUE contact, for checks of the
+/// physics against what the controller reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrueTouch {
+    pub plane: String,
+    /// The true ball centre and the true surface point under it at the trigger.
+    pub centre: [f64; 3],
+    pub contact: [f64; 3],
+    /// The joint readings (rad) at the trigger instant.
+    pub reading: Joints,
+}
+
+/// The outcome of one motion.
+#[derive(Debug, Clone)]
+pub struct MotionReport {
+    pub sweep: Sweep,
+    /// The fraction of the path completed (1 unless the motion was cut short).
+    pub completed: f64,
+    /// Triggers of this motion, in order.
+    pub touches: Vec<TrueTouch>,
+    /// True if the stylus over-travelled during this motion.
+    pub damaged_now: bool,
+}
+
+/// The world.
+#[derive(Debug, Clone)]
+pub struct World {
+    pub nominal: Robot,
+    pub truth: Robot,
+    pub errors: ParamVector,
+    pub planes: Vec<ConstraintPlane>,
+    pub references: Vec<LengthReference>,
+    pub probe: Probe,
+    pub repeatability: Repeatability,
+    reading: Joints,
+    offset: Joints,
+    state: ProbeState,
+    touches: Vec<TrueTouch>,
+    rng: ChaCha8Rng,
+}
+
+impl World {
+    /// Builds the world of `config` around the nominal `puma560_probe()` model
+    /// (Table 5.1), with the arm at `reading` (rad).
+    pub fn new(config: &WorldConfig, seed: u64, reading: Joints) -> Result<World, SimError> {
+        Self::with_nominal(puma560_probe(), config, seed, reading)
+    }
+
+    /// As [`World::new`] with another nominal model.
+    pub fn with_nominal(nominal: Robot, config: &WorldConfig, seed: u64, reading: Joints) -> Result<World, SimError> {
+        // Separate streams, so that adding a plane does not change the errors drawn.
+        let mut err_rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut shape_rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(0x9e37_79b9_7f4a_7c15));
+        let rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(0x3c6e_f372_fe94_f82b));
+        let errors = config.errors.draw(&mut err_rng)?;
+        let truth = nominal.perturbed(&errors).ok_or_else(|| SimError::Field { field: "errors".into(), why: "names a parameter the model lacks".into() })?;
+        let p = &config.probe;
+        for (field, v, positive) in [
+            ("probe.ball_radius_mm", p.ball_radius_mm, false),
+            ("probe.stylus_length_mm", p.stylus_length_mm, true),
+            ("probe.repeatability_mm", p.repeatability_mm, false),
+            ("probe.overtravel_xy_deg", p.overtravel_xy_deg, true),
+            ("probe.overtravel_z_mm", p.overtravel_z_mm, true),
+            ("repeatability.joint_sigma_deg", config.repeatability.joint_sigma_deg, false),
+        ] {
+            if !(v.is_finite() && v >= 0.0 && (!positive || v > 0.0)) {
+                return Err(SimError::Field { field: field.into(), why: format!("must be a finite {} number, got {v}", if positive { "positive" } else { "non-negative" }) });
+            }
+        }
+        let mut planes = Vec::new();
+        for (i, pc) in config.planes.iter().enumerate() {
+            let field = |f: &str| format!("planes[{i}].{f}");
+            if !(pc.flatness_mm.is_finite() && pc.flatness_mm >= 0.0) {
+                return Err(SimError::Field { field: field("flatness_mm"), why: "must be finite and non-negative".into() });
+            }
+            if !(pc.thickness_mm.is_finite() && pc.thickness_mm > 0.0) {
+                return Err(SimError::Field { field: field("thickness_mm"), why: "must be finite and positive".into() });
+            }
+            let n = vec3(pc.normal);
+            let u = pc.u.map(vec3).unwrap_or_else(|| default_u(&n));
+            let mut plane = ConstraintPlane::new(&pc.name, vec3(pc.point), n, u, [pc.size_mm[0] / 2.0, pc.size_mm[1] / 2.0])
+                .map_err(|e| SimError::Field { field: format!("planes[{i}]"), why: e.to_string() })?;
+            plane.thickness_mm = pc.thickness_mm;
+            let flat = Flatness::random(pc.flatness_mm, pc.size_mm[0].max(pc.size_mm[1]), &mut shape_rng);
+            planes.push(plane.with_flatness(flat));
+        }
+        let mut references = Vec::new();
+        for (i, sc) in config.step_plates.iter().enumerate() {
+            let n = vec3(sc.normal);
+            let u = sc.u.map(vec3).unwrap_or_else(|| default_u(&n));
+            let faces = LengthReference::step_plate(&sc.name, vec3(sc.point), n, u, [sc.face_mm[0] / 2.0, sc.face_mm[1] / 2.0], sc.step_mm)
+                .map_err(|e| SimError::Field { field: format!("step_plates[{i}]"), why: e.to_string() })?;
+            let first = planes.len();
+            for f in faces {
+                let flat = Flatness::random(sc.flatness_mm, sc.face_mm[0].max(sc.face_mm[1]), &mut shape_rng);
+                planes.push(f.with_flatness(flat));
+            }
+            references.push(LengthReference { name: sc.name.clone(), faces: [first, first + 1], separation_mm: sc.step_mm });
+        }
+        let mut names: Vec<&str> = planes.iter().map(|p| p.name.as_str()).collect();
+        names.sort_unstable();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            return Err(SimError::Field { field: "planes".into(), why: format!("two faces are named {:?}", w[0]) });
+        }
+        let mut world = World {
+            nominal,
+            truth,
+            errors,
+            planes,
+            references,
+            probe: config.probe,
+            repeatability: config.repeatability,
+            reading,
+            offset: [0.0; 6],
+            state: ProbeState { on: false, threshold_mm: 0.0, damaged: false },
+            touches: Vec::new(),
+            rng,
+        };
+        world.state.threshold_mm = world.probe.draw_threshold(&mut world.rng);
+        world.offset = world.draw_offset();
+        // The arm may start pressed into a face; settle the signal without motion.
+        let here = world.reading;
+        world.execute(&JointPath::Line { from: here, to: here }, None);
+        world.touches.clear();
+        Ok(world)
+    }
+
+    fn draw_offset(&mut self) -> Joints {
+        let sigma = self.repeatability.joint_sigma_deg.to_radians();
+        match Normal::new(0.0, sigma) {
+            Ok(n) if sigma > 0.0 => std::array::from_fn(|_| n.sample(&mut self.rng)),
+            _ => [0.0; 6],
+        }
+    }
+
+    /// The joint reading (rad): what the controller's encoders say.
+    pub fn reading(&self) -> Joints {
+        self.reading
+    }
+
+    /// The true link angles (rad).
+    pub fn true_joints(&self) -> Joints {
+        std::array::from_fn(|i| self.reading[i] + self.offset[i])
+    }
+
+    /// The true TOOL frame (the ball centre) in the world frame.
+    pub fn true_tool(&self) -> Pose {
+        self.truth.fk(&self.true_joints())
+    }
+
+    /// The probe signal: ON while the ball is pressed into a face (and the probe
+    /// is not damaged: a broken stylus switches nothing).
+    pub fn signal(&self) -> bool {
+        self.state.on && !self.state.damaged
+    }
+
+    pub fn probe_state(&self) -> ProbeState {
+        self.state
+    }
+
+    pub fn damaged(&self) -> bool {
+        self.state.damaged
+    }
+
+    /// Every trigger so far, in order.
+    pub fn touches(&self) -> &[TrueTouch] {
+        &self.touches
+    }
+
+    /// The scene a motion interacts with.
+    pub fn scene(&self) -> Scene<'_> {
+        Scene { truth: &self.truth, planes: &self.planes, probe: &self.probe }
+    }
+
+    /// The index of a face by name.
+    pub fn plane_index(&self, name: &str) -> Option<usize> {
+        self.planes.iter().position(|p| p.name == name)
+    }
+
+    /// Moves the arm along a path of joint readings, to its end or — if `stop_at`
+    /// is given (power lost, an abort) — to that fraction of it. The true joints
+    /// carry the repeatability noise, blended from the old deviation to a new one
+    /// along the path. The probe deflects and triggers as the physics says; the
+    /// motion does not stop for it.
+    pub fn execute(&mut self, path: &JointPath, stop_at: Option<f64>) -> MotionReport {
+        let completed = stop_at.unwrap_or(1.0).clamp(0.0, 1.0);
+        let old = self.offset;
+        let new = if completed > 0.0 { self.draw_offset() } else { old };
+        let q = |s: f64| {
+            let r = path.at(s);
+            std::array::from_fn(|i| r[i] + old[i] + (new[i] - old[i]) * s)
+        };
+        let mut state = self.state;
+        let was_damaged = state.damaged;
+        let mut rng = self.rng.clone();
+        let result = sweep(&self.scene(), &q, completed, &mut state, &mut rng);
+        self.rng = rng;
+        self.state = state;
+        // A stop part-way leaves a deviation part-way too; the blend is linear in s.
+        self.offset = std::array::from_fn(|i| old[i] + (new[i] - old[i]) * completed);
+        self.reading = path.at(completed);
+        let mut touches = Vec::new();
+        for e in &result.events {
+            if let SweepEvent::Trigger { s, plane, centre, contact, .. } = e {
+                let t = TrueTouch { plane: self.planes[*plane].name.clone(), centre: (*centre).into(), contact: (*contact).into(), reading: path.at(*s) };
+                touches.push(t);
+            }
+        }
+        self.touches.extend(touches.iter().cloned());
+        MotionReport { damaged_now: !was_damaged && state.damaged, sweep: result, completed, touches }
+    }
+
+    /// Replaces the probe after damage (a technician's job; scenarios and tests use it).
+    pub fn repair_probe(&mut self) {
+        self.state.damaged = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniform_errors_stay_in_their_bounds_and_follow_the_seed() {
+        let cfg = WorldConfig { errors: InducedErrors::Uniform { linear_mm: 0.15, angular_rad: 0.015, params: None }, ..Default::default() };
+        let a = World::new(&cfg, 11, [0.0; 6]).unwrap();
+        let b = World::new(&cfg, 11, [0.0; 6]).unwrap();
+        let c = World::new(&cfg, 12, [0.0; 6]).unwrap();
+        assert_eq!(a.errors, b.errors);
+        assert_ne!(a.errors, c.errors);
+        assert_eq!(a.errors.values.len(), 23, "the probe set of §5.5");
+        for (id, v) in a.errors.iter() {
+            assert!(v.abs() <= if id.is_length() { 0.15 } else { 0.015 }, "{id} = {v}");
+        }
+    }
+
+    #[test]
+    fn bad_config_names_its_field() {
+        let mut values = BTreeMap::new();
+        values.insert("gamma2".to_string(), 0.1);
+        let cfg = WorldConfig { errors: InducedErrors::Given { values }, ..Default::default() };
+        let e = World::new(&cfg, 1, [0.0; 6]).unwrap_err().to_string();
+        assert!(e.contains("errors.values.gamma2"), "{e}");
+        let cfg = WorldConfig { probe: Probe { stylus_length_mm: 0.0, ..Probe::default() }, ..Default::default() };
+        let e = World::new(&cfg, 1, [0.0; 6]).unwrap_err().to_string();
+        assert!(e.contains("probe.stylus_length_mm"), "{e}");
+    }
+
+    #[test]
+    fn print_resolution() {
+        assert!((quantize(12.34567, JOINT_RESOLUTION_DEG) - 12.346).abs() < 1e-12);
+        assert!((quantize(-0.004, CARTESIAN_RESOLUTION_MM) - 0.0).abs() < 1e-12);
+    }
+}
