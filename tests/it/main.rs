@@ -2,3 +2,4 @@
 
 mod ik;
 mod kinematics;
+mod link;
