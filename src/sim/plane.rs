@@ -67,6 +67,14 @@ pub struct ConstraintPlane {
     pub half_extent: [f64; 2],
     pub thickness_mm: f64,
     pub flatness: Flatness,
+    /// False for a face that is declared but not there (a fault: "no plate"):
+    /// the probe never meets it.
+    #[serde(default = "present")]
+    pub present: bool,
+}
+
+fn present() -> bool {
+    true
 }
 
 impl ConstraintPlane {
@@ -90,7 +98,7 @@ impl ConstraintPlane {
         if !(half_extent[0] > 0.0 && half_extent[1] > 0.0 && half_extent.iter().all(|h| h.is_finite())) {
             return Err(bad("extent must be positive and finite"));
         }
-        Ok(ConstraintPlane { name, origin, normal, u, half_extent, thickness_mm: 25.0, flatness: Flatness::perfect() })
+        Ok(ConstraintPlane { name, origin, normal, u, half_extent, thickness_mm: 25.0, flatness: Flatness::perfect(), present: true })
     }
 
     /// The same face with a flatness error.
@@ -120,7 +128,7 @@ impl ConstraintPlane {
     /// `None` when the ball is off the face or behind its material.
     pub fn clearance(&self, centre: &Vector3<f64>, radius: f64) -> Option<f64> {
         let (u, v, h) = self.local(centre);
-        if u.abs() > self.half_extent[0] || v.abs() > self.half_extent[1] {
+        if !self.present || u.abs() > self.half_extent[0] || v.abs() > self.half_extent[1] {
             return None;
         }
         let gap = h - self.flatness.height(u, v) - radius;
