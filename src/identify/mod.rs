@@ -1,2 +1,53 @@
-//! The identifier (issue 6): error models, the Hopfield network and its
-//! comparators.
+//! The identifier (issue 6): touches in, kinematic parameter errors out.
+//!
+//! * [`planes`]: the plane-constraint error models of thesis §5.2 (Eq. 5.1–5.12),
+//!   a per-touch plane fit beside them, and the length reference.
+//! * [`fullpose`]: the full-pose model of §4.3 (Eq. 4.3, 4.10).
+//! * [`gauge`]: the motions plane data cannot see (shift along z0, uniform scale,
+//!   rotation about z0), found from the data.
+//! * [`rnn`]: the Hopfield network of §4.2–4.3 and §5.3 (Eq. 4.7–4.18,
+//!   5.13–5.17).
+//! * [`solve`]: the outer iteration, the SVD and Levenberg–Marquardt comparators
+//!   and the report.
+//! * [`study`]: the simulation study of §5.5.1.
+//!
+//! The identifier takes touches, not a transport: [`identify_touches`] gives the
+//! same answer on a live run's [`TouchSet`], a log file or a replayed session.
+
+pub mod fullpose;
+pub mod gauge;
+pub mod planes;
+pub mod rnn;
+pub mod solve;
+pub mod study;
+
+pub use fullpose::FullPoseProblem;
+pub use gauge::{Motion, UnseenMotion};
+pub use planes::{Facing, LinearSystem, PlaneModel, PlaneOptions, PlaneProblem};
+pub use rnn::RnnOptions;
+pub use solve::{ErrorModel, IdentifyReport, SolveOptions, Solver, Termination, solve};
+
+use crate::kinematics::{ParamSet, Robot};
+use crate::touch::TouchSet;
+
+/// Why an identification could not be done. Preconditions only: a solve that
+/// ran returns a report, whatever its outcome.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IdentifyError {
+    #[error("bad parameter set: {reason}")]
+    ParameterSet { reason: String },
+    #[error("bad touch declarations: {what}")]
+    Declaration { what: String },
+    #[error("too few touches: {detail}; at least {more_needed} more touches needed")]
+    TooFewTouches { detail: String, more_needed: usize },
+    #[error("the touches cannot determine these parameter combinations: {}; fix one parameter of each (leave it out of the set) or add touches in more varied configurations", directions.join("; "))]
+    Undetermined { directions: Vec<String> },
+    #[error("the identification diverged: {detail}")]
+    Diverged { detail: String },
+}
+
+/// Identifies `set` from plane touches: builds the plane problem and solves it.
+pub fn identify_touches(nominal: &Robot, set: &ParamSet, touches: &TouchSet, planes: &PlaneOptions, solve_options: &SolveOptions) -> Result<IdentifyReport, IdentifyError> {
+    let problem = PlaneProblem::new(touches, nominal, set, planes)?;
+    solve(&problem, nominal, solve_options)
+}

@@ -1,0 +1,190 @@
+//! What plane data cannot see (issue 6; `val2.md`, "Misprints"): motions of the
+//! whole arm that map every constraint onto itself, so no residual of Eq. 5.9
+//! changes — a shift along z0 (Δd1) and a uniform scale of the arm for aligned
+//! planes, and for planes of unknown orientation also a rotation about z0 (Δθ1).
+//!
+//! They are found from the data, in two steps. First, which rigid or similarity
+//! motions of the base frame the parameter set can represent: the parameter
+//! direction `v` whose tip displacements `J_l v` (position rows of the special
+//! Jacobian at every touch) reproduce the motion's displacement field exactly.
+//! Second, which of those the constraints cannot see: `H v` must be a multiple of
+//! `ΔX`. (A rigid motion leaves every residual unchanged, `H v = 0`; a uniform
+//! scale multiplies every residual by the same factor, `H v = k ΔX`. That is why
+//! the scale direction is invisible only where the residual vanishes, and why a
+//! plain least-squares step slides towards an arm of zero size: `Δρ = −v_scale`
+//! zeroes the linearised residual exactly.)
+//!
+//! The identifier leaves these directions at their nominal values, and the
+//! numerical rank of what remains (singular values, [`Identifiability`]) catches
+//! any further deficiency such as the parallel-axis singularity of the standard
+//! D-H model.
+//!
+//! [`Identifiability`]: crate::kinematics::Identifiability
+
+use super::planes::LinearSystem;
+use crate::kinematics::{Joints, ParamSet, ParamVector, Robot};
+use nalgebra::{DMatrix, DVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A motion of the whole arm relative to the base frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Motion {
+    ShiftX,
+    ShiftY,
+    ShiftZ,
+    RotationX,
+    RotationY,
+    RotationZ,
+    Scale,
+}
+
+impl Motion {
+    pub const ALL: [Motion; 7] = [Motion::ShiftX, Motion::ShiftY, Motion::ShiftZ, Motion::RotationX, Motion::RotationY, Motion::RotationZ, Motion::Scale];
+
+    pub fn describe(self) -> &'static str {
+        match self {
+            Motion::ShiftX => "shift of every tip along x0",
+            Motion::ShiftY => "shift of every tip along y0",
+            Motion::ShiftZ => "shift of every tip along z0",
+            Motion::RotationX => "rotation of the arm about x0",
+            Motion::RotationY => "rotation of the arm about y0",
+            Motion::RotationZ => "rotation of the arm about z0",
+            Motion::Scale => "uniform scale of the arm about the base origin",
+        }
+    }
+
+    /// The amount the report quotes the motion's effect for, and its unit.
+    pub fn report_unit(self) -> (f64, &'static str) {
+        match self {
+            Motion::ShiftX | Motion::ShiftY | Motion::ShiftZ => (1.0, "1 mm"),
+            Motion::RotationX | Motion::RotationY | Motion::RotationZ => (1e-3, "1 mrad"),
+            Motion::Scale => (1e-4, "100 ppm"),
+        }
+    }
+
+    /// The displacement of point `p` per unit of the motion.
+    fn field(self, p: &Vector3<f64>) -> Vector3<f64> {
+        match self {
+            Motion::ShiftX => Vector3::x(),
+            Motion::ShiftY => Vector3::y(),
+            Motion::ShiftZ => Vector3::z(),
+            Motion::RotationX => Vector3::x().cross(p),
+            Motion::RotationY => Vector3::y().cross(p),
+            Motion::RotationZ => Vector3::z().cross(p),
+            Motion::Scale => *p,
+        }
+    }
+}
+
+/// A motion the data cannot see, as the parameters express it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UnseenMotion {
+    pub motion: Motion,
+    pub description: String,
+    /// The parameter errors that produce one unit of the motion (1 mm, 1 rad, or a
+    /// scale factor of 1 + 1).
+    pub direction: ParamVector,
+    /// The largest tip displacement over the touches for the report unit
+    /// ([`Motion::report_unit`]), mm.
+    pub max_tip_displacement_mm: f64,
+    pub report_unit: String,
+    /// How far the constraints are from seeing it (0: not at all).
+    pub visibility: f64,
+}
+
+impl UnseenMotion {
+    /// The leading terms of the parameter combination, e.g. `+1.000·d1`.
+    pub fn combination(&self) -> String {
+        let max = self.direction.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (unit, _) = self.motion.report_unit();
+        self.direction
+            .iter()
+            .filter(|(_, v)| v.abs() > 1e-3 * max)
+            .map(|(id, v)| format!("{:+.4}{}·{id}", v * unit, id.unit()))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+/// A representable motion must be reproduced to this fraction of its field.
+const REPRESENTABLE: f64 = 1e-6;
+/// A motion is invisible if `H v` differs from a multiple of `ΔX` by at most
+/// this fraction of what a generic motion of its size would give. Exact invariances give rounding (≈1e-13);
+/// a visible motion gives order one.
+const INVISIBLE: f64 = 1e-7;
+
+/// The motions of the arm the system `sys` cannot see.
+pub fn unseen_motions(robot: &Robot, set: &ParamSet, joints: &[Joints], sys: &LinearSystem) -> Vec<UnseenMotion> {
+    let n = set.len();
+    let mut ata = DMatrix::<f64>::zeros(n, n);
+    let mut atb = DMatrix::<f64>::zeros(n, Motion::ALL.len());
+    let mut bb = [0.0; 7];
+    let mut positions = Vec::with_capacity(joints.len());
+    let mut jacs = Vec::with_capacity(joints.len());
+    for q in joints {
+        let p = robot.fk(q).translation.vector;
+        let j = robot.special_jacobian(q, set).expect("set checked").fixed_rows::<3>(0).into_owned();
+        ata += j.transpose() * &j;
+        for (k, m) in Motion::ALL.iter().enumerate() {
+            let f = m.field(&p);
+            atb.column_mut(k).axpy(1.0, &(j.transpose() * f), 1.0);
+            bb[k] += f.norm_squared();
+        }
+        positions.push(p);
+        jacs.push(j);
+    }
+    let svd = ata.clone().svd(true, true);
+    let tol = 1e-13 * svd.singular_values.max();
+    // How large `H v` would be for a generic motion of the same size: the ratio of
+    // the constraint matrix's size to the position Jacobian's, times the size of
+    // the motion's displacement field.
+    let gain = sys.h.norm() / ata.trace().max(f64::MIN_POSITIVE).sqrt();
+    let mut out = Vec::new();
+    for (k, m) in Motion::ALL.iter().enumerate() {
+        let Ok(v) = svd.solve(&atb.column(k).into_owned(), tol) else { continue };
+        // ‖Jv − f‖² = vᵀAᵀAv − 2vᵀAᵀf + fᵀf.
+        let misfit2 = (v.dot(&(&ata * &v)) - 2.0 * v.dot(&atb.column(k)) + bb[k]).max(0.0);
+        if misfit2.sqrt() > REPRESENTABLE * bb[k].sqrt() {
+            continue;
+        }
+        let hv = &sys.h * &v;
+        let dd = sys.dx.norm_squared();
+        let c = if dd > 0.0 { sys.dx.dot(&hv) / dd } else { 0.0 };
+        let scale = gain * bb[k].sqrt();
+        let visibility = if scale > 0.0 { (&hv - &sys.dx * c).norm() / scale } else { 0.0 };
+        if visibility > INVISIBLE {
+            continue;
+        }
+        let (unit, unit_name) = m.report_unit();
+        let max_tip = jacs.iter().map(|j| (j * &v).norm() * unit).fold(0.0, f64::max);
+        out.push(UnseenMotion {
+            motion: *m,
+            description: m.describe().to_string(),
+            direction: ParamVector::new(set.clone(), v.iter().copied().collect()),
+            max_tip_displacement_mm: max_tip,
+            report_unit: unit_name.to_string(),
+            visibility,
+        });
+    }
+    out
+}
+
+/// An orthonormal basis (in column-scaled coordinates `x = S Δρ`) of the unseen
+/// motions' directions.
+pub fn scaled_basis(motions: &[UnseenMotion], scales: &DVector<f64>) -> Vec<DVector<f64>> {
+    let mut basis: Vec<DVector<f64>> = Vec::new();
+    for m in motions {
+        let mut g = DVector::from_iterator(scales.len(), m.direction.values.iter().zip(scales.iter()).map(|(v, s)| v * s));
+        for b in &basis {
+            let c = b.dot(&g);
+            g.axpy(-c, b, 1.0);
+        }
+        let nrm = g.norm();
+        if nrm > 1e-9 {
+            basis.push(g / nrm);
+        }
+    }
+    basis
+}
+

@@ -1,0 +1,220 @@
+//! The identifier against the thesis's simulation protocols (§5.5.1) and the
+//! issue's bounds; every analytic `H` against central finite differences.
+
+use nalgebra::DVector;
+use probecal::identify::study::{self, StudyConfig};
+use probecal::identify::{
+    ErrorModel, FullPoseProblem, IdentifyError, Motion, PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, Solver, identify_touches, solve,
+};
+use probecal::kinematics::presets::{puma560_modified_with_base, puma560_probe, puma560_standard};
+use probecal::kinematics::{ParamSet, ParamVector, Robot};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn small(seed: u64) -> StudyConfig {
+    StudyConfig { per_plane: 12, calibration_per_plane: 8, volume_points: 20, ..StudyConfig::table_5_4(seed) }
+}
+
+/// Central differences of ΔX against H at a perturbed model. Steps 1e-4 mm and
+/// 1e-6 rad (as the kinematics tests): truncation and rounding both far below
+/// the 1e-6 relative bound. Columns the constraints cannot see are zero up to
+/// rounding, amplified in the plane fit by the eigenvalue gaps of its scatter
+/// matrix; they get an absolute floor of 1e-8 of the largest column.
+fn check_h(problem: &dyn ErrorModel, at: &Robot) {
+    let set = problem.parameters().clone();
+    let sys = problem.linearise(at);
+    let largest = (0..set.len()).map(|k| sys.h.column(k).norm()).fold(0.0, f64::max);
+    for (k, id) in set.iter().enumerate() {
+        let h = if id.is_length() { 1e-4 } else { 1e-6 };
+        let mut v = vec![0.0; set.len()];
+        v[k] = h;
+        let plus = problem.linearise(&at.perturbed(&ParamVector::new(set.clone(), v.clone())).unwrap()).dx;
+        v[k] = -h;
+        let minus = problem.linearise(&at.perturbed(&ParamVector::new(set.clone(), v)).unwrap()).dx;
+        let fd: DVector<f64> = (plus - minus) / (2.0 * h);
+        let an = sys.h.column(k);
+        let err = (&fd - an).norm();
+        let scale = fd.norm().max(an.norm());
+        assert!(err <= 1e-6 * scale + 1e-8 * largest, "{} column {id}: |fd − H| = {err:e}, |H| = {scale:e}", problem.name());
+    }
+}
+
+#[test]
+fn every_plane_model_jacobian_matches_finite_differences() {
+    let cfg = StudyConfig { length_reference_mm: Some(100.0), ..small(3) };
+    let data = study::generate(&cfg).unwrap();
+    // Linearise away from both the nominal and the actual model.
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let at = data.nominal.perturbed(&ParamVector::uniform(data.set.clone(), 1.0, 0.01, &mut rng)).unwrap();
+    for model in PlaneModel::ALL {
+        let opts = PlaneOptions { model, ball_radius_mm: 3.0, facings: vec![] };
+        let p = PlaneProblem::new(&data.calibration, &data.nominal, &data.set, &opts).unwrap();
+        check_h(&p, &at);
+    }
+    let _ = rng.random::<u8>();
+}
+
+#[test]
+fn full_pose_jacobian_matches_finite_differences_and_recovers_table_4_5_errors() {
+    let nominal = puma560_modified_with_base();
+    let set = ParamSet::full_pose_with_base();
+    let mut rng = ChaCha8Rng::seed_from_u64(45);
+    let induced = ParamVector::uniform(set.clone(), 1.0, 0.005, &mut rng);
+    let actual = nominal.perturbed(&induced).unwrap();
+    let meas = (0..30)
+        .map(|_| {
+            let q: [f64; 6] = std::array::from_fn(|_| rng.random_range(-1.5..1.5));
+            (q, actual.fk(&q))
+        })
+        .collect();
+    let p = FullPoseProblem::new(set.clone(), meas, FullPoseProblem::TABLE_4_7_WEIGHTS);
+    // Eq. 4.10's J is the derivative of the pose error where that error vanishes
+    // (away from it the rotation vector's log map adds second-order terms).
+    check_h(&p, &actual);
+    for solver in Solver::ALL {
+        let r = solve(&p, &nominal, &SolveOptions::default().with_solver(solver)).unwrap();
+        // Full poses see every motion of the base: nothing left at nominal.
+        assert!(r.unseen_motions.is_empty(), "{:?}", r.unseen_motions);
+        let worst = r.errors.values.iter().zip(&induced.values).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        // Noise-free data and a full-rank model: the errors come back to rounding
+        // of the nonlinear iteration (1e-6 of a millimetre or of a radian).
+        assert!(worst < 1e-6, "{solver:?}: worst error {worst:e}");
+    }
+}
+
+/// Table 4.1's standard D-H model is singular for full-pose identification
+/// (joints 2 and 3 are parallel; the thesis quotes a condition number of
+/// 3.2e17): the SVD path reports the undetermined combination, and the RNN's α
+/// keeps its answer bounded.
+#[test]
+fn standard_dh_singularity_is_reported_and_rnn_stays_bounded() {
+    let nominal = puma560_standard();
+    let set = ParamSet::full_pose_standard();
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let actual = nominal.perturbed(&ParamVector::uniform(set.clone(), 0.5, 0.005, &mut rng)).unwrap();
+    let meas: Vec<_> = (0..30)
+        .map(|_| {
+            let q: [f64; 6] = std::array::from_fn(|_| rng.random_range(-1.5..1.5));
+            (q, actual.fk(&q))
+        })
+        .collect();
+    let p = FullPoseProblem::new(set.clone(), meas, FullPoseProblem::TABLE_4_7_WEIGHTS);
+    let svd = solve(&p, &nominal, &SolveOptions::default().with_solver(Solver::Svd)).unwrap();
+    assert!(!svd.undetermined.is_empty(), "the SVD path must report the singularity");
+    let names: Vec<String> = svd.undetermined[0].combination.iter().map(|(id, _)| id.to_string()).collect();
+    assert!(names.contains(&"d2".to_string()) && names.contains(&"d3".to_string()), "{names:?}");
+    let at_nominal = probecal::kinematics::Identifiability::analyse(&p.linearise(&nominal).h, &set, 1e-8);
+    assert!(at_nominal.condition_number > 1e12, "{}", at_nominal.condition_number);
+    let opts = SolveOptions { reject_undetermined: true, ..SolveOptions::default() };
+    assert!(matches!(solve(&p, &nominal, &opts), Err(IdentifyError::Undetermined { .. })));
+    let rnn = solve(&p, &nominal, &SolveOptions::default().with_solver(Solver::Rnn)).unwrap();
+    let max = rnn.errors.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    // Bounded: no parameter error beyond the induced range (0.5 mm) by more than
+    // the part of d2/d3 the data cannot split.
+    assert!(max.is_finite() && max < 5.0, "{max}");
+}
+
+fn names(motions: &[probecal::identify::UnseenMotion]) -> Vec<Motion> {
+    motions.iter().map(|m| m.motion).collect()
+}
+
+/// Table 5.4 protocol, noise-free, aligned model.
+#[test]
+fn aligned_model_table_5_4_noise_free() {
+    let r = study::run(&StudyConfig::table_5_4(11)).unwrap();
+    assert!(r.report.was_successful(), "{:?}", r.report.termination);
+    let unseen = names(&r.report.unseen_motions);
+    assert!(unseen.contains(&Motion::ShiftZ) && unseen.contains(&Motion::Scale) && unseen.len() == 2, "{unseen:?}");
+    // The bound: 0.01 mm once each plane's parallel offset is removed
+    // (the thesis reached 0.12 mm, Table 5.5).
+    for row in &r.test {
+        assert!(row.after.max_offset_removed < 0.01, "{}: {:?}", row.plane, row.after);
+        assert!(row.before.max_offset_removed > 1.0, "errors this size must show before: {:?}", row.before);
+    }
+    assert!(r.volumetric_after.similarity.max < 0.01, "{:?}", r.volumetric_after);
+    assert!(r.volumetric_before.similarity.max > 1.0, "{:?}", r.volumetric_before);
+}
+
+/// With a gauge block the scale is determined: rigid alignment suffices.
+#[test]
+fn length_reference_determines_the_scale() {
+    let cfg = StudyConfig { length_reference_mm: Some(100.0), ..StudyConfig::table_5_4(12) };
+    let r = study::run(&cfg).unwrap();
+    let unseen = names(&r.report.unseen_motions);
+    assert_eq!(unseen, vec![Motion::ShiftZ]);
+    assert!(r.volumetric_after.rigid.max < 0.01, "{:?}", r.volumetric_after);
+}
+
+/// Table 5.2 protocol, noise-free, general model: rotation about z0 unseen too.
+#[test]
+fn general_model_table_5_2_noise_free() {
+    let r = study::run(&StudyConfig::table_5_2(13)).unwrap();
+    let unseen = names(&r.report.unseen_motions);
+    assert!(unseen.contains(&Motion::RotationZ) && unseen.contains(&Motion::ShiftZ) && unseen.contains(&Motion::Scale), "{unseen:?}");
+    for row in &r.test {
+        assert!(row.after.max_from_fitted_plane < 0.02, "{}: {:?}", row.plane, row.after);
+    }
+    assert!(r.volumetric_after.similarity.max < 0.02, "{:?}", r.volumetric_after);
+}
+
+/// RNN, SVD and LM agree on what the data determine: their models predict the
+/// same tips up to the unseen similarity.
+#[test]
+fn solvers_agree_on_what_the_data_determine() {
+    let cfg = StudyConfig::table_5_4(14);
+    let data = study::generate(&cfg).unwrap();
+    let opts = PlaneOptions::default();
+    let models: Vec<Robot> = Solver::ALL
+        .iter()
+        .map(|&s| {
+            let r = identify_touches(&data.nominal, &data.set, &data.calibration, &opts, &SolveOptions::default().with_solver(s)).unwrap();
+            assert!(r.was_successful(), "{s:?}: {:?}", r.termination);
+            data.nominal.perturbed(&r.errors).unwrap()
+        })
+        .collect();
+    for m in &models[1..] {
+        let v = study::volumetric(m, &models[0], &data.volume);
+        assert!(v.similarity.max < 1e-4, "{v:?}");
+    }
+}
+
+/// A plain solve without fixing the unseen motions must not return a collapsed
+/// arm: it either stays near nominal size or is refused.
+#[test]
+fn no_solver_returns_a_collapsed_arm() {
+    let data = study::generate(&StudyConfig::table_5_4(15)).unwrap();
+    for solver in Solver::ALL {
+        let opts = SolveOptions { fix_unseen_motions: false, ..SolveOptions::default().with_solver(solver) };
+        match identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &opts) {
+            Ok(r) => {
+                let m = data.nominal.perturbed(&r.errors).unwrap();
+                let v = study::volumetric(&m, &data.nominal, &data.volume);
+                assert!(v.similarity_scale_minus_one.abs() < 0.05, "{solver:?} {v:?}");
+            }
+            Err(IdentifyError::Diverged { .. }) => {}
+            Err(e) => panic!("{solver:?}: {e}"),
+        }
+    }
+}
+
+#[test]
+fn too_few_touches_say_how_many_more() {
+    let cfg = StudyConfig { per_plane: 8, calibration_per_plane: 6, ..small(16) };
+    let data = study::generate(&cfg).unwrap();
+    let err = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &SolveOptions::default()).unwrap_err();
+    // 3 planes × 5 differences = 15 equations for 23 − 2 determinable parameters.
+    assert_eq!(err, IdentifyError::TooFewTouches { detail: err_detail(&err), more_needed: 6 });
+    let mut ts = data.calibration.clone();
+    ts.touches[0].plane = "nowhere".into();
+    let err = identify_touches(&data.nominal, &data.set, &ts, &PlaneOptions::default(), &SolveOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("nowhere"), "{err}");
+    let _ = puma560_probe();
+}
+
+fn err_detail(e: &IdentifyError) -> String {
+    match e {
+        IdentifyError::TooFewTouches { detail, .. } => detail.clone(),
+        _ => String::new(),
+    }
+}
+
