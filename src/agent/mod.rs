@@ -1,1 +1,2 @@
 //! The unattended probe-collection agent (issue 5).
+pub mod log;

@@ -11,6 +11,9 @@
 //! | 4 | the job ran, but the result did not pass the user's threshold |
 
 use clap::{Parser, Subcommand};
+
+pub mod identify;
+pub mod simulate;
 use std::process::ExitCode;
 
 /// Exit codes, as documented above.
@@ -66,7 +69,12 @@ pub struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-pub enum Command {}
+pub enum Command {
+    /// Identify the kinematic errors from a touch log (thesis §5.2–5.3).
+    Identify(identify::IdentifyArgs),
+    /// Run the simulation study of thesis §5.5.1.
+    Simulate(simulate::SimulateArgs),
+}
 
 /// Runs the command line and returns the process exit code.
 pub fn main() -> ExitCode {
@@ -79,7 +87,10 @@ pub fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<Exit> {
-    match cli.command {}
+    match cli.command {
+        Command::Identify(args) => identify::run(args),
+        Command::Simulate(args) => simulate::run(args),
+    }
 }
 
 fn init_logging(verbose: u8) {

@@ -20,6 +20,7 @@ pub mod planes;
 pub mod rnn;
 pub mod solve;
 pub mod study;
+pub mod table;
 
 pub use fullpose::FullPoseProblem;
 pub use gauge::{Motion, UnseenMotion};

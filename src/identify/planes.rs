@@ -496,3 +496,49 @@ pub fn fit_plane(p: &[Vector3<f64>], j: &[Matrix3xX<f64>], n0: Vector3<f64>) -> 
     }
     PlaneFit { centroid: c, normal: nrm, residuals, normal_jacobian, residual_jacobian }
 }
+
+/// Splits each plane's touches: the last `fraction` of them (rounded down) are
+/// held out for testing, the rest calibrate.
+pub fn split_holdout(touches: &TouchSet, fraction: f64) -> (TouchSet, TouchSet) {
+    let mut cal = TouchSet { planes: touches.planes.clone(), references: touches.references.clone(), touches: Vec::new() };
+    let mut test = cal.clone();
+    for spec in &touches.planes {
+        let on: Vec<_> = touches.on_plane(&spec.name).cloned().collect();
+        let held = ((on.len() as f64) * fraction.clamp(0.0, 0.9)).floor() as usize;
+        let (a, b) = on.split_at(on.len() - held);
+        cal.touches.extend_from_slice(a);
+        test.touches.extend_from_slice(b);
+    }
+    (cal, test)
+}
+
+/// Deviations of held-out touches from each plane as the calibration touches
+/// place it under `robot` (Table 5.7 without external truth): the plane's offset
+/// (aligned) or offset and normal (general, or all planes for the general
+/// models) are fitted to the calibration touches, then each test touch's signed
+/// distance is taken.
+pub fn holdout_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet, model: PlaneModel) -> Vec<(String, Vec<f64>)> {
+    let pos = |ts: &TouchSet, name: &str| -> Vec<Vector3<f64>> { ts.on_plane(name).map(|t| robot.fk(&t.joints_rad()).translation.vector).collect() };
+    let mut out = Vec::new();
+    for spec in &calibration.planes {
+        let cal = pos(calibration, &spec.name);
+        let tst = pos(test, &spec.name);
+        if cal.len() < 3 || tst.is_empty() {
+            continue;
+        }
+        let c = centroid(&cal);
+        let n = match (spec.kind, model.treats_all_as_general()) {
+            (PlaneKind::Aligned { axis }, false) => axis_vector(axis),
+            (kind, _) => {
+                let n0 = match kind {
+                    PlaneKind::Aligned { axis } => axis_vector(axis),
+                    PlaneKind::General { normal } => Vector3::from(normal),
+                };
+                let j: Vec<Matrix3xX<f64>> = cal.iter().map(|_| Matrix3xX::zeros(1)).collect();
+                fit_plane(&cal, &j, n0).normal
+            }
+        };
+        out.push((spec.name.clone(), tst.iter().map(|p| n.dot(&(p - c))).collect()));
+    }
+    out
+}

@@ -218,3 +218,43 @@ fn err_detail(e: &IdentifyError) -> String {
     }
 }
 
+
+/// Mean over `seeds` of the test residual and of the noise floor for one model.
+fn noisy_residuals(base: impl Fn(u64) -> StudyConfig, model: PlaneModel, seeds: std::ops::Range<u64>) -> (f64, f64) {
+    let (mut fit, mut floor) = (0.0, 0.0);
+    let n = seeds.end - seeds.start;
+    for seed in seeds {
+        let cfg = StudyConfig { model, probe_noise_mm: 0.001, joint_noise_deg: 0.005, ..base(seed) };
+        let r = study::run(&cfg).unwrap();
+        let (a, b) = r.test_residual();
+        fit += a;
+        floor += b;
+    }
+    (fit / n as f64, floor / n as f64)
+}
+
+/// The noise bound: with 1 µm probe noise and 0.005° joint noise, over
+/// 10 seeds, the mean test residual of the better plane formulation is within
+/// 1.3× the residual the noise alone gives (the actual robot on the same data).
+/// Both formulations are measured, for the aligned (Table 5.4) and the general
+/// (Table 5.2) protocol.
+#[test]
+fn noisy_data_reach_the_noise_floor() {
+    for (protocol, base, pair) in [
+        ("Table 5.4", StudyConfig::table_5_4 as fn(u64) -> StudyConfig, [PlaneModel::Difference, PlaneModel::Fit]),
+        ("Table 5.2", StudyConfig::table_5_2 as fn(u64) -> StudyConfig, [PlaneModel::General, PlaneModel::FitGeneral]),
+    ] {
+        let results: Vec<(PlaneModel, f64, f64)> = pair
+            .iter()
+            .map(|&m| {
+                let (fit, floor) = noisy_residuals(base, m, 100..110);
+                (m, fit, floor)
+            })
+            .collect();
+        for (m, fit, floor) in &results {
+            eprintln!("{protocol} {:>12}: test residual {:.5} mm, noise floor {:.5} mm, ratio {:.3}", m.name(), fit, floor, fit / floor);
+        }
+        let best = results.iter().map(|(_, f, n)| f / n).fold(f64::INFINITY, f64::min);
+        assert!(best < 1.3, "{protocol}: best ratio {best}");
+    }
+}

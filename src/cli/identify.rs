@@ -1,0 +1,109 @@
+//! `probecal identify LOG`: identify the kinematic errors from a touch log.
+
+use super::{CliError, Exit};
+use crate::agent::log::read_log;
+use crate::identify::planes::{holdout_deviations, split_holdout};
+use crate::identify::table::{self, Stats};
+use crate::identify::{IdentifyError, PlaneModel, PlaneOptions, SolveOptions, Solver, identify_touches};
+use crate::kinematics::presets::puma560_probe;
+use crate::kinematics::{ParamId, ParamSet};
+use anyhow::Context;
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct IdentifyArgs {
+    /// The touch log (JSON Lines, written by the agent or `probecal simulate --write-log`).
+    pub log: PathBuf,
+    /// Solver: rnn (Hopfield network), svd (least squares) or lm (Levenberg–Marquardt).
+    #[arg(long, default_value = "rnn")]
+    pub solver: Solver,
+    /// Error model: difference (thesis Eq. 5.2–5.12 per declared plane kind), general
+    /// (Eq. 5.2–5.9 for every plane), fit (per-touch plane fit), fit-general.
+    #[arg(long, default_value = "fit")]
+    pub model: PlaneModel,
+    /// Parameters to identify, comma-separated (default: the thesis's 23, §5.5).
+    #[arg(long)]
+    pub params: Option<String>,
+    /// Parameters to hold at nominal, comma-separated.
+    #[arg(long)]
+    pub fix: Option<String>,
+    /// Fraction of each plane's touches (the last ones) held out for testing.
+    #[arg(long, default_value_t = 1.0 / 3.0)]
+    pub holdout: f64,
+    /// Outer iterations at most (the thesis uses 3).
+    #[arg(long, default_value_t = 20)]
+    pub iterations: usize,
+    /// Identify from the touches before a damaged line instead of refusing.
+    #[arg(long)]
+    pub keep_partial: bool,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
+    let log = read_log(&args.log).map_err(CliError::bad_input)?;
+    for w in &log.warnings {
+        tracing::warn!("{w}");
+        eprintln!("warning: {w}");
+    }
+    if let Some(d) = &log.damaged {
+        let msg = format!("{}: line {} is damaged ({}); {} touches before it", args.log.display(), d.line, d.message, log.touches.len());
+        if !args.keep_partial {
+            return Err(CliError::bad_input(anyhow::anyhow!(msg)).with_hint("repair the line, or pass --keep-partial to identify from the touches before it").into());
+        }
+        eprintln!("warning: {msg}");
+    }
+    let mut set = match &args.params {
+        Some(list) => ParamSet::parse_list(list).map_err(CliError::bad_input).context("--params")?,
+        None => ParamSet::probe_position(),
+    };
+    if let Some(list) = &args.fix {
+        let fixed: Vec<ParamId> = ParamSet::parse_list(list).map_err(CliError::bad_input).context("--fix")?.iter().collect();
+        set = set.without(&fixed);
+    }
+    if !(0.0..0.9).contains(&args.holdout) {
+        return Err(CliError::bad_input(anyhow::anyhow!("--holdout must be in [0, 0.9), got {}", args.holdout)).into());
+    }
+    let nominal = puma560_probe();
+    let all = log.touch_set();
+    let (cal, test) = split_holdout(&all, args.holdout);
+    let planes = PlaneOptions { model: args.model, ball_radius_mm: log.header.ball_radius_mm, facings: log.facings() };
+    let opts = SolveOptions { reject_undetermined: true, ..SolveOptions::default().with_solver(args.solver).with_max_iterations(args.iterations) };
+    let report = identify_touches(&nominal, &set, &cal, &planes, &opts).map_err(|e| {
+        let hint = match &e {
+            IdentifyError::TooFewTouches { .. } => Some("record more touches (spread over the planes), or lower --holdout"),
+            IdentifyError::Undetermined { .. } => Some("hold a parameter of each combination at nominal with --fix"),
+            _ => None,
+        };
+        let c = CliError::bad_input(e);
+        match hint {
+            Some(h) => c.with_hint(h),
+            None => c,
+        }
+    })?;
+    let identified = nominal.perturbed(&report.errors).expect("same set");
+    let before = holdout_deviations(&nominal, &cal, &test, args.model);
+    let after = holdout_deviations(&identified, &cal, &test, args.model);
+    let rows: Vec<(String, Stats, Stats)> = before.iter().zip(&after).map(|((n, b), (_, a))| (n.clone(), Stats::of(b), Stats::of(a))).collect();
+    if args.json {
+        let params: serde_json::Map<String, serde_json::Value> = report.errors.iter().map(|(id, v)| (id.to_string(), serde_json::json!(v))).collect();
+        let holdout: Vec<_> = rows.iter().map(|(n, b, a)| serde_json::json!({"plane": n, "before": b, "after": a})).collect();
+        let out = serde_json::json!({"errors": params, "report": report, "holdout": holdout, "calibration_touches": cal.touches.len(), "test_touches": test.touches.len(), "warnings": log.warnings});
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("Identified kinematic errors (Table 5.6 layout); standard deviations in parentheses\n");
+        let std = crate::kinematics::ParamVector::new(set.clone(), report.std_dev.iter().map(|(_, s)| *s).collect());
+        print!("{}", table::parameter_table(&report.errors, Some(("σ", &std))));
+        println!();
+        print!("{}", table::diagnostics(&report));
+        println!();
+        if rows.is_empty() {
+            println!("no touches held out (--holdout 0): no test accuracy");
+        } else {
+            print!("{}", table::deviation_table(&format!("Deviation of {} held-out touches from the planes the {} calibration touches place (Table 5.7 layout)", test.touches.len(), cal.touches.len()), &rows));
+        }
+    }
+    Ok(if report.was_successful() { Exit::Success } else { Exit::NotPassed })
+}

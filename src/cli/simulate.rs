@@ -1,0 +1,125 @@
+//! `probecal simulate`: the simulation study of thesis §5.5.1 (Tables 5.2–5.5).
+
+use super::{CliError, Exit};
+use crate::agent::log::{LogHeader, ReferenceDecl, TouchLogWriter};
+use crate::identify::study::{self, StudyConfig, StudyResult};
+use crate::identify::table::{self, Stats};
+use crate::identify::{Facing, PlaneModel, Solver};
+use clap::{Args, ValueEnum};
+use std::fmt::Write;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Protocol {
+    /// Tables 5.2–5.3: errors ±0.15 mm / ±0.015 rad, general model.
+    #[value(name = "table-5-2")]
+    Table52,
+    /// Tables 5.4–5.5: errors ±2 mm / ±0.02 rad, aligned (difference) model.
+    #[value(name = "table-5-4")]
+    Table54,
+}
+
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    #[arg(long, value_enum, default_value = "table-5-4")]
+    pub protocol: Protocol,
+    /// Seed of the induced errors, configurations and noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Error model (default: the protocol's).
+    #[arg(long)]
+    pub model: Option<PlaneModel>,
+    #[arg(long, default_value = "rnn")]
+    pub solver: Solver,
+    /// Probe trigger noise, 1σ, mm.
+    #[arg(long, default_value_t = 0.0)]
+    pub probe_noise_mm: f64,
+    /// Joint reading noise, 1σ, degrees.
+    #[arg(long, default_value_t = 0.0)]
+    pub joint_noise_deg: f64,
+    /// Add a gauge block of this length on the y plane as a length reference, mm.
+    #[arg(long)]
+    pub length_reference_mm: Option<f64>,
+    /// Touches per plane, and how many of them calibrate (the rest test).
+    #[arg(long, default_value_t = 60)]
+    pub per_plane: usize,
+    #[arg(long, default_value_t = 40)]
+    pub calibration: usize,
+    /// Outer iterations at most (the thesis uses 3).
+    #[arg(long, default_value_t = 20)]
+    pub iterations: usize,
+    /// Also write all touches (calibration first per plane) as a touch log.
+    #[arg(long)]
+    pub write_log: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
+    let mut cfg = match args.protocol {
+        Protocol::Table52 => StudyConfig::table_5_2(args.seed),
+        Protocol::Table54 => StudyConfig::table_5_4(args.seed),
+    };
+    if let Some(m) = args.model {
+        cfg.model = m;
+    }
+    cfg.solver = args.solver;
+    cfg.probe_noise_mm = args.probe_noise_mm;
+    cfg.joint_noise_deg = args.joint_noise_deg;
+    cfg.length_reference_mm = args.length_reference_mm;
+    cfg.per_plane = args.per_plane;
+    cfg.calibration_per_plane = args.calibration;
+    cfg.solve.max_iterations = args.iterations.max(1);
+    cfg.solve.trace_samples = 40;
+    let data = study::generate(&cfg).map_err(CliError::bad_input)?;
+    if let Some(path) = &args.write_log {
+        let mut header = LogHeader::new(data.calibration.planes.clone());
+        header.seed = Some(cfg.seed);
+        header.plan = serde_json::json!({"study": "thesis §5.5.1", "config": cfg});
+        header.controller = serde_json::json!({"kind": "simulated", "note": "nominal forward kinematics of the reported joints"});
+        header.ball_radius_mm = cfg.ball_radius_mm;
+        header.references = data.calibration.references.iter().map(|r| ReferenceDecl { reference: r.clone(), facing: Facing::Outward }).collect();
+        let mut w = TouchLogWriter::create(path, &header).map_err(CliError::bad_input)?;
+        for spec in &data.calibration.planes {
+            for t in data.calibration.on_plane(&spec.name).chain(data.test.on_plane(&spec.name)) {
+                w.write_touch(t).map_err(CliError::bad_input)?;
+            }
+        }
+    }
+    let planes = crate::identify::PlaneOptions { model: cfg.model, ball_radius_mm: cfg.ball_radius_mm, facings: vec![Facing::Outward; data.calibration.references.len()] };
+    let opts = crate::identify::SolveOptions { solver: cfg.solver, ..cfg.solve.clone() };
+    let report = crate::identify::identify_touches(&data.nominal, &data.set, &data.calibration, &planes, &opts).map_err(CliError::bad_input)?;
+    let result = study::evaluate(&cfg, &data, report).map_err(CliError::bad_input)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&result)?);
+    } else {
+        print!("{}", render(&result));
+    }
+    Ok(if result.report.was_successful() { Exit::Success } else { Exit::NotPassed })
+}
+
+/// The study as text: Tables 5.2/5.4, 5.3/5.5 and the volumetric accuracy.
+pub fn render(r: &StudyResult) -> String {
+    let c = &r.config;
+    let mut s = String::new();
+    let _ = writeln!(s, "Simulation study of §5.5.1: seed {}, errors ±{} mm / ±{} rad, {} model, {} solver, noise {} mm (probe) / {}° (joints){}", c.seed, c.linear_error_mm, c.angular_error_rad, c.model.name(), c.solver.name(), c.probe_noise_mm, c.joint_noise_deg, c.length_reference_mm.map(|d| format!(", gauge block {d} mm")).unwrap_or_default());
+    let _ = writeln!(s, "\nIdentified errors, induced errors in parentheses, the induced ones moved along the unseen motions to where the data put them (Table 5.2/5.4 layout):\n");
+    s += &table::parameter_table(&r.report.errors, Some(("induced", &r.induced_determined)));
+    let _ = writeln!(s);
+    s += &table::diagnostics(&r.report);
+    for (title, rows) in [("calibration", &r.calibration), ("test", &r.test)] {
+        let t: Vec<(String, Stats, Stats)> = rows.iter().map(|p| (p.plane.clone(), Stats { avg: p.before.avg, stdev: p.before.stdev, max: p.before.max }, Stats { avg: p.after.avg, stdev: p.after.stdev, max: p.after.max })).collect();
+        let _ = writeln!(s);
+        s += &table::deviation_table(&format!("Deviation of the {title} touches from the true planes (Table 5.3/5.5 layout)"), &t);
+        let _ = writeln!(s, "{:<8}{}", "", rows.iter().map(|p| format!("d{}: max {:.4} → {:.4} with the parallel offset removed, {:.4} → {:.4} from the fitted plane", p.plane, p.before.max_offset_removed, p.after.max_offset_removed, p.before.max_from_fitted_plane, p.after.max_from_fitted_plane)).collect::<Vec<_>>().join("\n        "));
+    }
+    let (fit, floor) = r.test_residual();
+    let _ = writeln!(s, "\ntest residual RMS {fit:.5} mm; the actual robot on the same data (the noise alone): {floor:.5} mm");
+    let _ = writeln!(s, "\nTrue volumetric accuracy over {} configurations in the calibration volume (distance from the actual tip, mm):", c.volume_points);
+    let _ = writeln!(s, "{:<28}{:>12}{:>12}{:>12}{:>12}", "", "before rms", "before max", "after rms", "after max");
+    for (label, b, a) in [("raw", r.volumetric_before.raw, r.volumetric_after.raw), ("after rigid alignment", r.volumetric_before.rigid, r.volumetric_after.rigid), ("after similarity alignment", r.volumetric_before.similarity, r.volumetric_after.similarity)] {
+        let _ = writeln!(s, "{label:<28}{:>12.4}{:>12.4}{:>12.4}{:>12.4}", b.rms, b.max, a.rms, a.max);
+    }
+    let _ = writeln!(s, "(similarity scale − 1 after calibration: {:.3e})", r.volumetric_after.similarity_scale_minus_one);
+    s
+}
