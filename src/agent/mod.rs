@@ -8,6 +8,7 @@
 pub mod collect;
 pub mod controller;
 pub mod cycle;
+pub mod log;
 pub mod plan;
 pub mod reach;
 

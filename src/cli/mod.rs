@@ -15,8 +15,10 @@ use std::process::ExitCode;
 
 pub mod check_listing;
 pub mod fk;
+pub mod identify;
 pub mod ik;
 pub mod model;
+pub mod simulate;
 
 /// Exit codes, as documented above.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,6 +80,10 @@ pub enum Command {
     Fk(fk::Args),
     /// The joint readings for a location X Y Z O A T (closed-form PUMA inverse).
     Ik(ik::Args),
+    /// Identify the kinematic errors from a touch log (thesis §5.2–5.3).
+    Identify(identify::IdentifyArgs),
+    /// Run the simulation study of thesis §5.5.1.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Runs the command line and returns the process exit code.
@@ -95,6 +101,8 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::CheckListing(args) => check_listing::run(args),
         Command::Fk(args) => fk::run(args),
         Command::Ik(args) => ik::run(args),
+        Command::Identify(args) => identify::run(args),
+        Command::Simulate(args) => simulate::run(args),
     }
 }
 

@@ -3,4 +3,5 @@
 mod cli;
 mod ik;
 mod kinematics;
+mod identify;
 mod link;
