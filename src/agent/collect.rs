@@ -9,7 +9,8 @@
 //! uninterrupted run would have.
 
 use super::controller::{Controller, Fault};
-use super::cycle::{Reachability, StopFlag, TouchOutcome, touch};
+
+use super::cycle::{Located, Reachability, StopFlag, TouchOutcome, locate, touch};
 use super::plan::{OnFailedTouch, Plan};
 use crate::touch::Touch;
 
@@ -84,6 +85,8 @@ pub async fn collect<C: Controller>(
     stop: &dyn StopFlag,
 ) -> Result<CollectReport, SinkError> {
     let total = plan.total_touches();
+    let mut memo = super::controller::Memo::new(controller);
+    let controller = &mut memo;
     let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
     if let Some(tool) = plan.tool
         && let Err(f) = controller.set_tool(tool).await
@@ -95,13 +98,49 @@ pub async fn collect<C: Controller>(
         OnFailedTouch::Retry => plan.max_retries + 1,
         OnFailedTouch::Skip | OnFailedTouch::Abort => 1,
     };
+    // Where each plate is, as the arm perceives it: found on its first touch of
+    // the session (`None`: not yet looked for).
+    let mut located: Vec<Option<Located>> = vec![None; plan.planes.len()];
     for index in first_index..total {
         let plane_index = plan.plane_of(index).expect("index below the plan's total");
         let plane = plan.planes[plane_index].name.clone();
+        if located[plane_index].is_none() {
+            match locate(plan, plane_index, controller, stop).await {
+                Ok(l) => {
+                    tracing::info!(%plane, ?l, "located the plate");
+                    located[plane_index] = Some(l);
+                }
+                Err(fault) => {
+                    report.ended = Ended::Fault(fault);
+                    return Ok(report);
+                }
+            }
+        }
+        let offset_mm = match located[plane_index] {
+            Some(Located::Found { offset_mm }) => offset_mm,
+            Some(Located::Stopped) => {
+                report.ended = Ended::Stopped;
+                return Ok(report);
+            }
+            Some(Located::NotFound { reason }) => {
+                let reason = format!("plate {plane:?} not found: {reason}");
+                report.next_index = index + 1;
+                report.failures.push((index, plane.clone(), reason.clone()));
+                if let Err(source) = sink.record_failure(index, &plane, &reason) {
+                    return Err(SinkError { index, source, report: Box::new(report) });
+                }
+                if plan.on_failed_touch == OnFailedTouch::Abort {
+                    report.ended = Ended::Aborted { index, reason };
+                    return Ok(report);
+                }
+                continue;
+            }
+            None => unreachable!("located above"),
+        };
         let mut last_reason = String::new();
         let mut done = false;
         for attempt in 0..attempts {
-            let outcome = match touch(plan, plane_index, index, attempt, controller, reach, stop).await {
+            let outcome = match touch(plan, plane_index, offset_mm, index, attempt, controller, reach, stop).await {
                 Ok(o) => o,
                 Err(fault) => {
                     tracing::error!(index, %plane, %fault, "collection stopped by a controller fault");

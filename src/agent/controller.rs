@@ -56,13 +56,79 @@ pub trait Controller {
     async fn trigger(&mut self) -> Result<bool, Fault>;
     /// A joint-interpolated move to a location X Y Z O A T (`MOVE TRANS(…)`).
     async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault>;
+    /// A straight-line move to a location X Y Z O A T (`MOVES TRANS(…)`).
+    async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault>;
     /// A straight-line move by a displacement in base axes
     /// (`MOVES SHIFT(HERE BY dx, dy, dz)`).
     async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault>;
     /// `SPEED n ALWAYS`.
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault>;
+    /// `FINE ALWAYS` (true) or `COARSE ALWAYS` (false): the servo's end-of-motion
+    /// tolerance, and with it the settling time.
+    async fn set_fine(&mut self, fine: bool) -> Result<(), Fault>;
     /// `DELAY s`, on the controller's clock.
     async fn delay(&mut self, seconds: f64) -> Result<(), Fault>;
     /// Sets the TOOL translation (frame-6 axes, mm).
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault>;
+}
+
+/// A controller that skips settings it already has: `SPEED` and `FINE`/`COARSE`
+/// cost a command and its echo on a 9600-baud line each, and the cycle asks for
+/// them before every phase. The first request of each is always sent.
+pub struct Memo<'a, C> {
+    inner: &'a mut C,
+    speed: Option<f64>,
+    fine: Option<bool>,
+}
+
+impl<'a, C> Memo<'a, C> {
+    pub fn new(inner: &'a mut C) -> Self {
+        Memo { inner, speed: None, fine: None }
+    }
+
+    /// Forgets the settings (after a fault the controller's state is unknown).
+    pub fn forget(&mut self) {
+        self.speed = None;
+        self.fine = None;
+    }
+}
+
+impl<C: Controller> Controller for Memo<'_, C> {
+    async fn readings(&mut self) -> Result<Readings, Fault> {
+        self.inner.readings().await
+    }
+    async fn trigger(&mut self) -> Result<bool, Fault> {
+        self.inner.trigger().await
+    }
+    async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        self.inner.move_to(location).await
+    }
+    async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        self.inner.move_straight_to(location).await
+    }
+    async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
+        self.inner.move_straight_by(displacement).await
+    }
+    async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
+        if self.speed != Some(percent) {
+            self.speed = None;
+            self.inner.set_speed(percent).await?;
+            self.speed = Some(percent);
+        }
+        Ok(())
+    }
+    async fn set_fine(&mut self, fine: bool) -> Result<(), Fault> {
+        if self.fine != Some(fine) {
+            self.fine = None;
+            self.inner.set_fine(fine).await?;
+            self.fine = Some(fine);
+        }
+        Ok(())
+    }
+    async fn delay(&mut self, seconds: f64) -> Result<(), Fault> {
+        self.inner.delay(seconds).await
+    }
+    async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
+        self.inner.set_tool(offset).await
+    }
 }

@@ -15,7 +15,7 @@
 //!   the normal first, which is always a safe direction.
 
 use super::controller::{Controller, Fault, Readings};
-use super::plan::{Plan, PlanePlan, Strategy};
+use super::plan::{Motion, Plan, PlanePlan, Strategy};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -50,7 +50,7 @@ pub enum TouchOutcome {
 ///
 /// Each touch index draws from its own ChaCha stream of the plan's seed, so a
 /// resumed collection touches exactly where an uninterrupted one would have.
-pub fn random_location(plan: &Plan, plane: &PlanePlan, index: u64, attempt: u32) -> [f64; 6] {
+pub fn random_location(plan: &Plan, plane: &PlanePlan, offset_mm: f64, index: u64, attempt: u32) -> [f64; 6] {
     let mut rng = ChaCha8Rng::seed_from_u64(plan.seed);
     rng.set_stream(index);
     let ranges = plane.random.as_array();
@@ -59,10 +59,11 @@ pub fn random_location(plan: &Plan, plane: &PlanePlan, index: u64, attempt: u32)
     for _ in 0..attempt {
         offsets = draw();
     }
-    let mut loc: [f64; 6] = std::array::from_fn(|k| plane.start[k] + offsets[k]);
     let n = plane.unit_normal();
+    // The start and the offsets move with the plate as the arm perceives it.
+    let mut loc: [f64; 6] = std::array::from_fn(|k| plane.start[k] + offsets[k] + if k < 3 { n[k] * offset_mm } else { 0.0 });
     let p = Vector3::new(loc[0], loc[1], loc[2]);
-    let height = n.dot(&(p - Vector3::from(plane.point))) - plan.probe.ball_radius_mm;
+    let height = n.dot(&(p - Vector3::from(plane.point))) - offset_mm - plan.probe.ball_radius_mm;
     let lift = plan.motion.approach_clearance_mm - height;
     if lift > 0.0 {
         let q = p + n * lift;
@@ -73,9 +74,9 @@ pub fn random_location(plan: &Plan, plane: &PlanePlan, index: u64, attempt: u32)
     loc
 }
 
-/// The height of the ball above the plane's declared surface, mm.
-fn clearance_of(plan: &Plan, plane: &PlanePlan, loc: &[f64; 6]) -> f64 {
-    plane.unit_normal().dot(&(Vector3::new(loc[0], loc[1], loc[2]) - Vector3::from(plane.point))) - plan.probe.ball_radius_mm
+/// The height of the ball above the plate's surface as the arm perceives it, mm.
+fn clearance_of(plan: &Plan, plane: &PlanePlan, offset_mm: f64, loc: &[f64; 6]) -> f64 {
+    plane.unit_normal().dot(&(Vector3::new(loc[0], loc[1], loc[2]) - Vector3::from(plane.point))) - offset_mm - plan.probe.ball_radius_mm
 }
 
 fn scaled(n: &Vector3<f64>, s: f64) -> [f64; 3] {
@@ -93,10 +94,76 @@ impl StopFlag for std::sync::atomic::AtomicBool {
     }
 }
 
-/// One touch of plane `plane_index`, attempt `attempt`.
+/// Where the arm perceives a plate, found by [`locate`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Located {
+    /// The perceived surface lies `offset_mm` along the normal from the declared
+    /// point (the arm's model errors move it by millimetres: Table 5.3).
+    Found { offset_mm: f64 },
+    NotFound { reason: &'static str },
+    Stopped,
+}
+
+/// Finds the plate before its first touch of a session, as a technician teaches
+/// `start` just above it (Appendix 5's `HERE start`): the arm takes the plane's
+/// clear path, comes straight down to `search_height_mm` above the declared
+/// start, and searches along the normal in fast steps for up to
+/// `search_travel_mm`, then brackets the edge to a tenth of a millimetre. The
+/// touch targets of the plane then follow the plate as the arm perceives it, so
+/// a short approach clearance is enough even when the arm is millimetres off.
+pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: &mut C, stop: &dyn StopFlag) -> Result<Located, Fault> {
+    let plane = &plan.planes[plane_index];
+    let m = &plan.motion;
+    controller.set_speed(m.speed).await?;
+    for via in plane.via_path(m.via_height_mm) {
+        match controller.move_to(via).await {
+            Err(Fault::Refused(why)) => return Err(Fault::Refused(format!("the clear path to plane {:?} is not reachable at {}: {why}", plane.name, fmt_loc(&via)))),
+            other => other?,
+        }
+    }
+    let n = plane.unit_normal();
+    let start_height = clearance_of(plan, plane, 0.0, &plane.start);
+    let lift = m.search_height_mm - start_height;
+    let mut above = plane.start;
+    for k in 0..3 {
+        above[k] += n[k] * lift;
+    }
+    controller.move_straight_to(above).await?;
+    if controller.trigger().await? {
+        return Err(Fault::Controller(format!("the probe is triggered {:.0} mm above plane {:?}, before searching for it: the signal is stuck on or something is in the way", m.search_height_mm, plane.name)));
+    }
+    let search = Plan { motion: Motion { max_probe_travel_mm: m.search_travel_mm, edge_resolution_mm: 0.1, ..*m }, ..plan.clone() };
+    let mut motions = 0;
+    Ok(match edge_search(&search, &n, controller, stop, &mut motions).await? {
+        Probe::Edge { .. } => {
+            let here = controller.readings().await?;
+            let perceived = clearance_of(plan, plane, 0.0, &here.location);
+            controller.move_straight_by(scaled(&n, m.retract_height_mm)).await?;
+            Located::Found { offset_mm: perceived }
+        }
+        Probe::NoContact { travel } => {
+            controller.move_straight_by(scaled(&n, travel)).await?;
+            Located::NotFound { reason: "no contact within the search travel" }
+        }
+        Probe::Stopped { travel } => {
+            controller.move_straight_by(scaled(&n, travel + m.retract_height_mm)).await?;
+            Located::Stopped
+        }
+    })
+}
+
+/// One touch of plane `plane_index`, attempt `attempt`, with the plate where
+/// [`locate`] found it (`offset_mm` along the normal from its declared point).
+///
+/// Near the plate every motion is a straight line (`MOVES`) between locations
+/// above it, which cannot cross it; the thesis's `MOVE #start` and
+/// `MOVE random.loc` were joint-interpolated, whose tool path can dip between
+/// two locations of different orientation.
+#[allow(clippy::too_many_arguments)]
 pub async fn touch<C: Controller>(
     plan: &Plan,
     plane_index: usize,
+    offset_mm: f64,
     index: u64,
     attempt: u32,
     controller: &mut C,
@@ -104,9 +171,9 @@ pub async fn touch<C: Controller>(
     stop: &dyn StopFlag,
 ) -> Result<TouchOutcome, Fault> {
     let plane = &plan.planes[plane_index];
-    let target = random_location(plan, plane, index, attempt);
+    let target = random_location(plan, plane, offset_mm, index, attempt);
     // The lift above guarantees the clearance; this guards the invariant.
-    debug_assert!(clearance_of(plan, plane, &target) >= plan.motion.approach_clearance_mm - 1e-9);
+    debug_assert!(clearance_of(plan, plane, offset_mm, &target) >= plan.motion.approach_clearance_mm - 1e-9);
     if let Err(why) = reach.check(&target) {
         return Ok(TouchOutcome::Failed { reason: format!("random location {} is not reachable: {why}", fmt_loc(&target)) });
     }
@@ -116,25 +183,37 @@ pub async fn touch<C: Controller>(
     let m = &plan.motion;
     let mut motions = 0u32;
     controller.set_speed(m.speed).await?;
+    let n = plane.unit_normal();
     if plan.strategy == Strategy::Thesis {
-        // Appendix 5, `main`: MOVE #start before every touch.
-        controller.move_to(plane.start).await?;
+        // Appendix 5, `main`: MOVE #start before every touch (the start as
+        // taught, above the plate as the arm perceives it).
+        let mut start = plane.start;
+        for k in 0..3 {
+            start[k] += n[k] * offset_mm;
+        }
+        controller.move_straight_to(start).await?;
         motions += 1;
     }
-    match controller.move_to(target).await {
+    match controller.move_straight_to(target).await {
         Ok(()) => motions += 1,
         Err(Fault::Refused(why)) => return Ok(TouchOutcome::Failed { reason: format!("the controller refused the approach to {}: {why}", fmt_loc(&target)) }),
         Err(e) => return Err(e),
     }
     if plan.strategy == Strategy::Thesis {
+        // Appendix 5: `random` ends with DELAY 0.5 and `probe` starts with one.
+        controller.delay(m.settle_delay_s).await?;
         controller.delay(m.settle_delay_s).await?;
     }
-    // GRBL's rule: probing with the trigger already on would record nonsense and
-    // may mean the stylus is jammed against something.
+    // GRBL's rule: never probe with the trigger already on. The plate may be
+    // closer than expected here (the arm's errors vary over the plate): back off
+    // and fail the touch. If backing off does not clear it, the signal is stuck.
     if controller.trigger().await? {
-        return Err(Fault::Controller(format!("the probe is triggered before probing at {}: the stylus touches something or the signal is stuck on", fmt_loc(&target))));
+        controller.move_straight_by(scaled(&n, m.retract_height_mm)).await?;
+        if controller.trigger().await? {
+            return Err(Fault::Controller(format!("the probe is triggered before probing at {} and stays on {:.0} mm higher: the signal is stuck on", fmt_loc(&target), m.retract_height_mm)));
+        }
+        return Ok(TouchOutcome::Failed { reason: format!("the probe touched before probing at {}: the plate is closer than the approach clearance there", fmt_loc(&target)) });
     }
-    let n = plane.unit_normal();
     let outcome = match plan.strategy {
         Strategy::Thesis => thesis_probe(plan, &n, controller, stop, &mut motions).await?,
         Strategy::EdgeSearch => edge_search(plan, &n, controller, stop, &mut motions).await?,
@@ -142,9 +221,16 @@ pub async fn touch<C: Controller>(
     Ok(match outcome {
         Probe::Edge { resolution_mm } => {
             if plan.strategy == Strategy::Thesis {
+                // Appendix 5: DELAY 0.2 before `record.loc`, which waits 0.5 s
+                // before each of its two HERE commands and after them.
+                controller.delay(0.4 * m.settle_delay_s).await?;
                 controller.delay(m.settle_delay_s).await?;
             }
             let readings = controller.readings().await?;
+            if plan.strategy == Strategy::Thesis {
+                controller.delay(m.settle_delay_s).await?;
+                controller.delay(m.settle_delay_s).await?;
+            }
             controller.set_speed(m.speed).await?;
             controller.move_straight_by(scaled(&n, m.retract_height_mm)).await?;
             motions += 1;
@@ -175,6 +261,9 @@ enum Probe {
 async fn thesis_probe<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, stop: &dyn StopFlag, motions: &mut u32) -> Result<Probe, Fault> {
     let m = &plan.motion;
     c.set_speed(m.probe_speed).await?;
+    // Appendix 5, `probe`: COARSE ALWAYS while stepping toward the plate, FINE
+    // ALWAYS for the fine tuning.
+    c.set_fine(false).await?;
     let step = m.probe_step_mm;
     let mut travel = 0.0;
     loop {
@@ -191,6 +280,7 @@ async fn thesis_probe<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, s
             break;
         }
     }
+    c.set_fine(true).await?;
     let back = step * m.retract_factor;
     // The trigger goes off within one probing step of backing off; more than
     // that means the signal is stuck.
@@ -212,6 +302,9 @@ async fn edge_search<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, st
     let m = &plan.motion;
     let step = m.fast_step_mm;
     let mut travel = 0.0;
+    // The fast approach only has to find the trigger: COARSE settling will do.
+    // The bisection decides the edge: FINE.
+    c.set_fine(false).await?;
     loop {
         if stop.stop_requested() {
             return Ok(Probe::Stopped { travel });
@@ -231,6 +324,7 @@ async fn edge_search<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, st
     let (mut off, mut on) = (travel - step.min(travel), travel);
     let mut at = travel;
     c.set_speed(m.probe_speed).await?;
+    c.set_fine(true).await?;
     while on - off > m.edge_resolution_mm {
         if stop.stop_requested() {
             return Ok(Probe::Stopped { travel: at });
@@ -250,8 +344,20 @@ async fn edge_search<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, st
     if at != off {
         c.move_straight_by(scaled(n, -(off - at))).await?;
         *motions += 1;
-        if c.trigger().await? {
-            return Err(Fault::Controller("the probe trigger is on at a point where it was off a moment ago: signal unreliable".into()));
+        // Within a few micrometres of the edge the probe's repeatability and the
+        // arm's servo noise can put a point that read off a moment ago on the
+        // other side: step back by half the resolution until it reads off, and
+        // widen the bracket by as much. Many steps mean the signal is unreliable.
+        let back = 0.5 * m.edge_resolution_mm;
+        let mut extra = 0;
+        while c.trigger().await? {
+            if extra == 10 {
+                return Err(Fault::Controller(format!("the probe trigger stays on {:.3} mm back from where it was off: signal unreliable", 10.0 * back)));
+            }
+            c.move_straight_by(scaled(n, back)).await?;
+            *motions += 1;
+            off -= back;
+            extra += 1;
         }
     }
     Ok(Probe::Edge { resolution_mm: on - off })
@@ -307,6 +413,9 @@ mod tests {
             self.max_deflection = self.max_deflection.max(self.deflection());
             Ok(())
         }
+        async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+            self.move_to(location).await
+        }
         async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
             if d[2] < 0.0 {
                 self.max_step_down = self.max_step_down.max(-d[2]);
@@ -322,6 +431,9 @@ mod tests {
             Ok(())
         }
         async fn delay(&mut self, _: f64) -> Result<(), Fault> {
+            Ok(())
+        }
+        async fn set_fine(&mut self, _: bool) -> Result<(), Fault> {
             Ok(())
         }
         async fn set_tool(&mut self, _: [f64; 3]) -> Result<(), Fault> {
@@ -358,7 +470,7 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
 
     fn run(plan: &Plan, fake: &mut Fake, index: u64) -> Result<TouchOutcome, Fault> {
         let stop = AtomicBool::new(false);
-        tokio::runtime::Builder::new_current_thread().build().unwrap().block_on(touch(plan, 0, index, 0, fake, &Anywhere, &stop))
+        tokio::runtime::Builder::new_current_thread().build().unwrap().block_on(touch(plan, 0, 0.0, index, 0, fake, &Anywhere, &stop))
     }
 
     /// The recorded point is off the plate (trigger off) and within one
@@ -407,7 +519,37 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
         fake.stuck_on = true;
         let err = run(&plan("edge-search"), &mut fake, 0).unwrap_err();
         assert!(err.to_string().contains("triggered before probing"), "{err}");
-        assert_eq!(fake.moves, 1, "only the approach move may have been made");
+        assert_eq!(fake.moves, 2, "only the approach and the back-off may have been made");
+        assert!(fake.max_step_down == 0.0, "no probing step toward the plate");
+    }
+
+    /// A plate closer than the clearance: the approach ends in contact, the
+    /// touch fails after backing off, and the collection may go on.
+    #[test]
+    fn contact_before_probing_fails_the_touch() {
+        let p = plan("edge-search");
+        let mut fake = Fake::new();
+        let stop = AtomicBool::new(false);
+        let target = random_location(&p, &p.planes[0], 0.0, 0, 0);
+        let below = target[2] - (PLATE_Z + fake.radius);
+        // Put the fake plate just under the target: contact at the approach.
+        fake.radius += below + 1.0;
+        let out = tokio::runtime::Builder::new_current_thread().build().unwrap().block_on(touch(&p, 0, 0.0, 0, 0, &mut fake, &Anywhere, &stop)).unwrap();
+        let TouchOutcome::Failed { reason } = out else { panic!("{out:?}") };
+        assert!(reason.contains("touched before probing"), "{reason}");
+    }
+
+    /// `locate` finds the plate from the search height and reports its offset.
+    #[test]
+    fn locate_finds_the_perceived_plate() {
+        let p = plan("edge-search");
+        let mut fake = Fake::new();
+        fake.radius += 4.0; // the arm perceives the surface 4 mm higher than declared
+        let stop = AtomicBool::new(false);
+        let found = tokio::runtime::Builder::new_current_thread().build().unwrap().block_on(locate(&p, 0, &mut fake, &stop)).unwrap();
+        let Located::Found { offset_mm } = found else { panic!("{found:?}") };
+        assert!((offset_mm - 4.0).abs() <= 0.1, "{offset_mm}");
+        assert!(fake.max_deflection <= p.motion.fast_step_mm + 1e-9);
     }
 
     #[test]
@@ -418,7 +560,7 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
             fake.plate = false;
             let TouchOutcome::Failed { reason } = run(&p, &mut fake, 0).unwrap() else { panic!() };
             assert!(reason.contains("no contact"), "{reason}");
-            let approach = random_location(&p, &p.planes[0], 0, 0);
+            let approach = random_location(&p, &p.planes[0], 0.0, 0, 0);
             assert!((fake.at[2] - approach[2]).abs() < 1e-9, "{strategy}: back at the approach point");
         }
     }
@@ -430,7 +572,7 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
         let mut p = plan("thesis");
         p.planes[0].random.z = [-40.0, 0.0];
         for index in 0..200 {
-            let loc = random_location(&p, &p.planes[0], index, 0);
+            let loc = random_location(&p, &p.planes[0], 0.0, index, 0);
             assert!(loc[2] - (PLATE_Z + p.probe.ball_radius_mm) >= p.motion.approach_clearance_mm - 1e-9);
         }
     }
@@ -439,10 +581,10 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
     #[test]
     fn random_locations_depend_only_on_seed_index_and_attempt() {
         let p = plan("thesis");
-        let a = random_location(&p, &p.planes[0], 17, 1);
-        let b = random_location(&p, &p.planes[0], 17, 1);
+        let a = random_location(&p, &p.planes[0], 0.0, 17, 1);
+        let b = random_location(&p, &p.planes[0], 0.0, 17, 1);
         assert_eq!(a, b);
-        assert_ne!(a, random_location(&p, &p.planes[0], 17, 0));
-        assert_ne!(a, random_location(&p, &p.planes[0], 16, 1));
+        assert_ne!(a, random_location(&p, &p.planes[0], 0.0, 17, 0));
+        assert_ne!(a, random_location(&p, &p.planes[0], 0.0, 16, 1));
     }
 }

@@ -9,6 +9,7 @@
 //!  "references":[{"planes":["y","y_far"],"separation_mm":100.0,"facing":"outward"}],
 //!  "ball_radius_mm":3.0}
 //! {"kind":"touch","index":0,"plane":"x","joints_deg":[…6],"location":[X,Y,Z,O,A,T]}
+//! {"kind":"failure","index":1,"plane":"x","reason":"no contact within 12.0 mm …"}
 //! ```
 //!
 //! * `plan`, `controller`: free JSON for the agent (the plan it ran, what the
@@ -19,6 +20,9 @@
 //!   the default; `same-way`; `inward`); `ball_radius_mm`: the probe ball's
 //!   radius, needed only with references (default 0).
 //! * Touch fields are [`Touch`]'s, in the controller's units.
+//! * A `failure` line records a touch index the agent gave up (the plan said
+//!   skip, or retries ran out), so that a resumed collection neither retries it
+//!   nor reuses its index.
 //!
 //! The reader keeps the touches before a damaged line and reports its number; a
 //! last line without its newline that does not parse is a write torn by a crash,
@@ -70,6 +74,15 @@ impl LogHeader {
 enum Record {
     Header(LogHeader),
     Touch(Touch),
+    Failure(FailedTouch),
+}
+
+/// A touch index given up, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailedTouch {
+    pub index: u64,
+    pub plane: String,
+    pub reason: String,
 }
 
 /// Why a log could not be read or written.
@@ -95,6 +108,7 @@ pub struct Damage {
 pub struct TouchLog {
     pub header: LogHeader,
     pub touches: Vec<Touch>,
+    pub failures: Vec<FailedTouch>,
     /// Set if a line other than a torn last one failed to parse; `touches` holds
     /// those before it.
     pub damaged: Option<Damage>,
@@ -105,6 +119,14 @@ impl TouchLog {
     /// The touches with their declarations, for the identifier.
     pub fn touch_set(&self) -> TouchSet {
         TouchSet { planes: self.header.planes.clone(), references: self.header.references.iter().map(|r| r.reference.clone()).collect(), touches: self.touches.clone() }
+    }
+
+    /// The index a resumed collection starts at: one past the last index the
+    /// log accounts for, touched or given up.
+    pub fn next_index(&self) -> u64 {
+        let touched = self.touches.iter().map(|t| t.index + 1);
+        let failed = self.failures.iter().map(|f| f.index + 1);
+        touched.chain(failed).max().unwrap_or(0)
     }
 
     pub fn facings(&self) -> Vec<Facing> {
@@ -152,6 +174,10 @@ impl TouchLogWriter {
         self.write_record(&Record::Touch(touch.clone()))
     }
 
+    pub fn write_failure(&mut self, failure: &FailedTouch) -> Result<(), LogError> {
+        self.write_record(&Record::Failure(failure.clone()))
+    }
+
     fn write_record(&mut self, r: &Record) -> Result<(), LogError> {
         let mut line = serde_json::to_string(r).expect("records serialise");
         line.push('\n');
@@ -181,13 +207,14 @@ pub fn parse_log(path: &Path, bytes: &[u8]) -> Result<TouchLog, LogError> {
     };
     let header = match serde_json::from_str::<Record>(first.trim_end_matches('\r')) {
         Ok(Record::Header(h)) => h,
-        Ok(Record::Touch(_)) => return Err(LogError::Header { path: pb(), message: "expected the header, found a touch".into() }),
+        Ok(Record::Touch(_) | Record::Failure(_)) => return Err(LogError::Header { path: pb(), message: "expected the header, found a touch".into() }),
         Err(e) => return Err(LogError::Header { path: pb(), message: format!("not a header: {e}") }),
     };
     if header.version != LOG_VERSION {
         return Err(LogError::Header { path: pb(), message: format!("version {} is not supported (this probecal reads version {LOG_VERSION})", header.version) });
     }
     let mut touches = Vec::new();
+    let mut failures = Vec::new();
     let mut warnings = Vec::new();
     let mut damaged = None;
     for (k, raw) in lines.iter().enumerate().skip(1) {
@@ -207,6 +234,7 @@ pub fn parse_log(path: &Path, bytes: &[u8]) -> Result<TouchLog, LogError> {
                 }
                 touches.push(t);
             }
+            Ok(Record::Failure(f)) => failures.push(f),
             Ok(Record::Header(_)) => {
                 damaged = Some(Damage { line: line_no, message: "a second header".into() });
                 break;
@@ -220,7 +248,17 @@ pub fn parse_log(path: &Path, bytes: &[u8]) -> Result<TouchLog, LogError> {
             }
         }
     }
-    Ok(TouchLog { header, touches, damaged, warnings })
+    Ok(TouchLog { header, touches, failures, damaged, warnings })
+}
+
+impl crate::agent::collect::TouchSink for TouchLogWriter {
+    fn record(&mut self, touch: &Touch) -> io::Result<()> {
+        self.write_touch(touch).map_err(io::Error::other)
+    }
+
+    fn record_failure(&mut self, index: u64, plane: &str, reason: &str) -> io::Result<()> {
+        self.write_failure(&FailedTouch { index, plane: plane.to_string(), reason: reason.to_string() }).map_err(io::Error::other)
+    }
 }
 
 #[cfg(test)]

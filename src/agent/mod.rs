@@ -11,6 +11,7 @@ pub mod cycle;
 pub mod log;
 pub mod plan;
 pub mod reach;
+pub mod serial;
 
 pub use collect::{CollectReport, Ended, Progress, TouchSink, collect};
 pub use controller::{Controller, Fault, Readings};

@@ -84,9 +84,31 @@ pub struct PlanePlan {
     /// Overrides the plan's `touches_per_plane` for this plane.
     #[serde(default)]
     pub touches: Option<u32>,
+    /// Locations the arm passes through, joint-interpolated, when it arrives at
+    /// this plane from elsewhere (a technician's taught clear path). Default:
+    /// the start lifted `motion.via_height_mm` along the normal. From there every
+    /// motion near the plate is a straight line above it.
+    #[serde(default)]
+    pub via: Option<Vec<[f64; 6]>>,
 }
 
 impl PlanePlan {
+    /// The clear path to this plane: the declared `via` locations, or the start
+    /// lifted `height` along the normal.
+    pub fn via_path(&self, height: f64) -> Vec<[f64; 6]> {
+        match &self.via {
+            Some(v) => v.clone(),
+            None => {
+                let n = self.unit_normal() * height;
+                let mut v = self.start;
+                v[0] += n.x;
+                v[1] += n.y;
+                v[2] += n.z;
+                vec![v]
+            }
+        }
+    }
+
     /// The unit outward normal.
     pub fn unit_normal(&self) -> nalgebra::Vector3<f64> {
         nalgebra::Vector3::from(self.normal).normalize()
@@ -134,6 +156,27 @@ pub struct Motion {
     pub retract_height_mm: f64,
     /// Thesis strategy: the program's settling delays, s (Appendix 5: 0.5).
     pub settle_delay_s: f64,
+    /// Height of the default clear location above a plane's start, mm.
+    #[serde(default = "default_via_height")]
+    pub via_height_mm: f64,
+    /// Locating a plate: the search starts this high above it, mm.
+    #[serde(default = "default_search_height")]
+    pub search_height_mm: f64,
+    /// Locating a plate: how far the search goes, mm.
+    #[serde(default = "default_search_travel")]
+    pub search_travel_mm: f64,
+}
+
+fn default_search_height() -> f64 {
+    30.0
+}
+
+fn default_search_travel() -> f64 {
+    60.0
+}
+
+fn default_via_height() -> f64 {
+    150.0
 }
 
 impl Default for Motion {
@@ -149,6 +192,9 @@ impl Default for Motion {
             approach_clearance_mm: 5.0,
             retract_height_mm: 50.0,
             settle_delay_s: 0.5,
+            via_height_mm: default_via_height(),
+            search_height_mm: default_search_height(),
+            search_travel_mm: default_search_travel(),
         }
     }
 }
@@ -263,6 +309,9 @@ impl Plan {
             ("motion.edge_resolution_mm", m.edge_resolution_mm),
             ("motion.max_probe_travel_mm", m.max_probe_travel_mm),
             ("motion.retract_height_mm", m.retract_height_mm),
+            ("motion.via_height_mm", m.via_height_mm),
+            ("motion.search_height_mm", m.search_height_mm),
+            ("motion.search_travel_mm", m.search_travel_mm),
             ("probe.overtravel_z_mm", self.probe.overtravel_z_mm),
             ("probe.overtravel_xy_deg", self.probe.overtravel_xy_deg),
             ("probe.stylus_length_mm", self.probe.stylus_length_mm),
@@ -296,6 +345,9 @@ impl Plan {
         }
         if m.max_probe_travel_mm <= m.approach_clearance_mm {
             return Err(field("motion.max_probe_travel_mm", format!("must exceed motion.approach_clearance_mm ({} mm) or no touch can reach the plane, got {}", m.approach_clearance_mm, m.max_probe_travel_mm)));
+        }
+        if m.search_travel_mm <= m.search_height_mm {
+            return Err(field("motion.search_travel_mm", format!("must exceed motion.search_height_mm ({} mm), or the search cannot reach the plate, got {}", m.search_height_mm, m.search_travel_mm)));
         }
         if self.touches_per_plane == 0 {
             return Err(field("touches_per_plane", "must be at least 1".into()));
@@ -398,10 +450,17 @@ mod tests {
     }
 
     #[test]
+    fn realistic_plan_is_valid() {
+        let plan = Plan::parse(&example("realistic-step-plate.toml"), "realistic").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(plan.total_touches(), 3 * 60 + 2 * 20);
+        assert_eq!(plan.references.len(), 1);
+    }
+
+    #[test]
     fn example_plans_are_valid() {
         for name in ["thesis-three-planes.toml", "edge-search-three-planes.toml"] {
             let plan = Plan::parse(&example(name), name).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(plan.total_touches(), 180);
+            assert_eq!(plan.total_touches(), 180, "{name}");
             assert_eq!(plan.plane_of(59), Some(0));
             assert_eq!(plan.plane_of(60), Some(1));
             assert_eq!(plan.plane_of(180), None);
@@ -414,11 +473,11 @@ mod tests {
         let good = example("thesis-three-planes.toml");
         let cases = [
             ("probe_step_mm = 0.5", "probe_step_mm = 5.0", "motion.probe_step_mm"),
-            ("speed = 50\n", "speed = 150\n", "motion.speed"),
+            ("speed = 100\n", "speed = 150\n", "motion.speed"),
             ("touches_per_plane = 60", "touches_per_plane = 0", "touches_per_plane"),
             ("normal = [0, 0, 1]", "normal = [0, 0, 0]", "planes[2].normal"),
             ("normal = [0, 0, 1]", "normal = [0, 0.6, 0.8]", "planes[2].aligned"),
-            ("start = [400.0, 300.0, -443.0", "start = [400.0, 300.0, -460.0", "planes[2].start"),
+            ("start = [-200.0, -50.0, -437.0", "start = [-200.0, -50.0, -460.0", "planes[2].start"),
             ("random = { x = [-100, 100], y = [-100, 100], z = [0, 2]", "random = { x = [100, -100], y = [-100, 100], z = [0, 2]", "planes[2].random.x"),
         ];
         for (from, to, field) in cases {

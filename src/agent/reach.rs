@@ -69,13 +69,15 @@ mod tests {
     fn example_plans_mostly_reachable() {
         use crate::agent::cycle::random_location;
         use crate::agent::plan::Plan;
-        let path = format!("{}/scripts/plans/thesis-three-planes.toml", env!("CARGO_MANIFEST_DIR"));
-        let plan = Plan::load(std::path::Path::new(&path)).unwrap();
-        let reach = NominalReach::new(puma560_probe(), plan.tool, None);
-        for (i, plane) in plan.planes.iter().enumerate() {
-            let n = plan.touches_on(i) as u64;
-            let ok = (0..n).filter(|&k| reach.check(&random_location(&plan, plane, k, 0)).is_ok()).count() as u64;
-            assert!(ok * 10 >= n * 9, "plane {}: only {ok} of {n} random locations reachable", plane.name);
+        for name in ["thesis-three-planes", "edge-search-three-planes", "realistic-step-plate"] {
+            let path = format!("{}/scripts/plans/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+            let plan = Plan::load(std::path::Path::new(&path)).unwrap();
+            let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+            for (i, plane) in plan.planes.iter().enumerate() {
+                let n = plan.touches_on(i) as u64;
+                let ok = (0..n).filter(|&k| reach.check(&random_location(&plan, plane, 0.0, k, 0)).is_ok()).count() as u64;
+                assert!(ok * 10 >= n * 9, "{name}, plane {}: only {ok} of {n} random locations reachable", plane.name);
+            }
         }
     }
 }
