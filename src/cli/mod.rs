@@ -14,10 +14,12 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 pub mod check_listing;
+pub mod collect;
 pub mod fk;
 pub mod identify;
 pub mod ik;
 pub mod model;
+pub mod run;
 pub mod simulate;
 
 /// Exit codes, as documented above.
@@ -74,6 +76,10 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The whole job: collect touches, identify, verify, report (`--sim`: against the simulated PUMA).
+    Run(run::RunArgs),
+    /// Collect a plan's touches from a controller into a touch log.
+    Collect(collect::CollectArgs),
     /// Compare a VAL II location listing (name / #name pairs) with the probe model.
     CheckListing(check_listing::Args),
     /// The TOOL location (X Y Z O A T) for joint readings J1 … J6 (degrees).
@@ -98,6 +104,8 @@ pub fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<Exit> {
     match cli.command {
+        Command::Run(args) => run::run(args),
+        Command::Collect(args) => collect::run(args),
         Command::CheckListing(args) => check_listing::run(args),
         Command::Fk(args) => fk::run(args),
         Command::Ik(args) => ik::run(args),
@@ -128,11 +136,15 @@ fn report(err: &anyhow::Error) -> ExitCode {
         None => (Exit::Failure, None),
     };
     eprintln!("error: {err}");
+    // A CliError displays as the error it wraps, which is also its source: print
+    // each distinct message of the chain once.
+    let mut last = err.to_string();
     for cause in err.chain().skip(1) {
-        // A CliError displays as its inner error; don't print it twice.
-        if cause.downcast_ref::<CliError>().is_none() {
-            eprintln!("  caused by: {cause}");
+        let text = cause.to_string();
+        if text != last {
+            eprintln!("  caused by: {text}");
         }
+        last = text;
     }
     if let Some(h) = hint {
         eprintln!("  hint: {h}");

@@ -1,0 +1,187 @@
+//! `probecal collect`: run a plan's touches on a controller and keep them in a
+//! touch log, with a progress bar on a terminal; `--resume` continues a log.
+
+use super::{CliError, Exit};
+use crate::agent::collect::{CollectReport, Ended, Progress, collect};
+use crate::agent::cycle::TouchOutcome;
+use crate::agent::log::{LogHeader, ReferenceDecl, TouchLogWriter};
+use crate::agent::plan::Plan;
+use crate::agent::reach::NominalReach;
+use crate::identify::Facing;
+use crate::kinematics::presets::puma560_probe;
+use crate::link::client::{Link, LinkConfig};
+use crate::link::transport::SerialSettings;
+use anyhow::Context;
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+#[derive(Debug, Args)]
+pub struct CollectArgs {
+    /// The controller's serial device (e.g. /dev/ttyUSB0).
+    #[arg(long)]
+    pub port: String,
+    /// The collection plan (TOML; see scripts/plans/).
+    #[arg(long)]
+    pub plan: PathBuf,
+    /// The touch log to write (JSON Lines).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue the log after its last complete touch.
+    #[arg(long)]
+    pub resume: bool,
+    #[command(flatten)]
+    pub line: LineArgs,
+}
+
+/// How to bring up the controller.
+#[derive(Debug, Clone, Args)]
+pub struct LineArgs {
+    /// Baud rate of the serial line.
+    #[arg(long, default_value_t = 9600)]
+    pub baud: u32,
+    /// Switch arm power on and calibrate if the controller needs it (otherwise
+    /// a controller with power off is an error: a person should be there).
+    #[arg(long)]
+    pub power_on: bool,
+}
+
+/// Progress on a terminal: touches done, the plane, the ETA.
+pub struct Bar(indicatif::ProgressBar);
+
+impl Bar {
+    pub fn new(total: u64, done: u64) -> Self {
+        let bar = indicatif::ProgressBar::new(total);
+        bar.set_style(indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} touches  plane {msg}  ETA {eta}").expect("valid template"));
+        bar.set_position(done);
+        Bar(bar)
+    }
+
+    pub fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+}
+
+impl Progress for Bar {
+    fn touch_done(&self, _index: u64, plane: &str, _total: u64, outcome: &TouchOutcome) {
+        self.0.set_message(plane.to_string());
+        match outcome {
+            TouchOutcome::Touched { .. } => self.0.inc(1),
+            TouchOutcome::Failed { reason } => self.0.println(format!("touch failed on plane {plane}: {reason}")),
+            TouchOutcome::Stopped => {}
+        }
+    }
+}
+
+/// The log's header for a plan.
+pub fn header(plan: &Plan, controller: serde_json::Value) -> LogHeader {
+    let mut h = LogHeader::new(plan.plane_specs());
+    h.plan = serde_json::to_value(plan).expect("plans serialise");
+    h.seed = Some(plan.seed);
+    h.controller = controller;
+    // The plan requires reference faces to face the same way (a step plate).
+    h.references = plan.references.iter().map(|r| ReferenceDecl { reference: r.clone(), facing: Facing::SameWay }).collect();
+    h.ball_radius_mm = plan.probe.ball_radius_mm;
+    h
+}
+
+/// Opens the log: a new one, or the existing one to resume, checked against the
+/// plan. Returns the writer and the first touch index to collect.
+pub fn open_log(path: &Path, plan: &Plan, resume: bool, controller: serde_json::Value) -> anyhow::Result<(TouchLogWriter, u64)> {
+    if resume {
+        let (w, log) = TouchLogWriter::append(path).map_err(CliError::bad_input)?;
+        let same = log.header.seed == Some(plan.seed) && log.header.plan.get("name").and_then(|n| n.as_str()) == Some(plan.name.as_str());
+        if !same {
+            return Err(CliError::bad_input(anyhow::anyhow!("{} was written by another plan or seed (its header names {:?}, seed {:?})", path.display(), log.header.plan.get("name"), log.header.seed))
+                .with_hint("resume with the plan that wrote the log")
+                .into());
+        }
+        let next = log.next_index();
+        eprintln!("resuming {} after {} touches and {} given-up indices: next touch {next}", path.display(), log.touches.len(), log.failures.len());
+        Ok((w, next))
+    } else {
+        if path.exists() {
+            return Err(CliError::bad_input(anyhow::anyhow!("{} exists; a touch log is never overwritten", path.display())).with_hint("pass --resume to continue it, or choose another --out").into());
+        }
+        Ok((TouchLogWriter::create(path, &header(plan, controller)).map_err(CliError::bad_input)?, 0))
+    }
+}
+
+/// Brings the controller to where a collection can start.
+pub async fn prepare<S: crate::link::transport::Transport>(link: &mut Link<S>, line: &LineArgs) -> anyhow::Result<()> {
+    let status = link.status().await.map_err(CliError::controller)?;
+    if !status.power {
+        if !line.power_on {
+            return Err(CliError::controller(anyhow::anyhow!("arm power is off on {}", link.port())).with_hint("switch it on at the controller, or pass --power-on").into());
+        }
+        link.enable_power().await.map_err(CliError::controller)?;
+    }
+    if !status.calibrated {
+        if !line.power_on {
+            return Err(CliError::controller(anyhow::anyhow!("the arm on {} is not calibrated", link.port())).with_hint("run CALIBRATE at the controller, or pass --power-on").into());
+        }
+        link.calibrate().await.map_err(CliError::controller)?;
+    }
+    Ok(())
+}
+
+/// A flag that Ctrl-C sets; the collection finishes its retract and stops.
+pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            eprintln!("stopping after the current touch's retract (Ctrl-C again to kill; the log stays consistent either way)");
+            flag.store(true, Ordering::SeqCst);
+        }
+    });
+    stop
+}
+
+/// Runs the plan on an open link into an open log.
+pub async fn collect_on<S: crate::link::transport::Transport>(plan: &Plan, first: u64, link: &mut Link<S>, log: &mut TouchLogWriter, stop: &AtomicBool) -> anyhow::Result<CollectReport> {
+    let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+    let bar = Bar::new(plan.total_touches(), first);
+    let result = collect(plan, first, link, &reach, log, &bar, stop).await;
+    bar.finish();
+    let report = result.map_err(|e| anyhow::anyhow!("{e}; {} touches are in the log", e.report.touches.len()))?;
+    Ok(report)
+}
+
+/// One line a human reads about how a collection ended, and its exit code.
+pub fn summarise(report: &CollectReport, log: &Path, total: u64) -> Exit {
+    let n = report.touches.len();
+    match &report.ended {
+        Ended::Complete => {
+            eprintln!("collected {n} touches ({} indices given up) into {}", report.failures.len(), log.display());
+            Exit::Success
+        }
+        Ended::Stopped => {
+            eprintln!("stopped at your request after {n} touches; {} holds everything so far — continue with --resume (next touch {} of {total})", log.display(), report.next_index);
+            Exit::Success
+        }
+        Ended::Aborted { index, reason } => {
+            eprintln!("aborted at touch {index} as the plan asks: {reason}; {n} touches are in {}", log.display());
+            Exit::Failure
+        }
+        Ended::Fault(f) => {
+            eprintln!("error: the collection stopped at touch {}: {f}\n  {n} touches are safe in {}; continue with --resume once the controller is fixed", report.next_index, log.display());
+            Exit::Controller
+        }
+    }
+}
+
+pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
+    let plan = Plan::load(&args.plan).map_err(CliError::bad_input)?;
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        let settings = SerialSettings::new(args.port.clone()).with_baud(args.line.baud);
+        let (mut log, first) = open_log(&args.out, &plan, args.resume, serde_json::json!({"port": args.port, "baud": args.line.baud}))?;
+        let mut link = Link::open(&settings, LinkConfig::default()).await.map_err(CliError::controller).with_context(|| format!("opening {}", args.port))?;
+        prepare(&mut link, &args.line).await?;
+        let stop = stop_on_ctrl_c();
+        let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
+        Ok(summarise(&report, &args.out, plan.total_touches()))
+    })
+}

@@ -1,0 +1,187 @@
+//! `probecal run`: the whole job — collect the plan's touches, identify the
+//! kinematic errors in the same process, verify on the held-out touches and
+//! report. `--sim` does it against the simulated PUMA (`puma-mock`), started as
+//! its own process on a pseudo-terminal and driven through the same serial code
+//! a real robot uses.
+
+use super::collect::{LineArgs, collect_on, open_log, prepare, stop_on_ctrl_c, summarise};
+use super::identify::IdentifyArgs;
+use super::{CliError, Exit};
+use crate::agent::plan::Plan;
+use crate::identify::{PlaneModel, Solver};
+use crate::link::client::{Link, LinkConfig};
+use crate::link::transport::SerialSettings;
+use anyhow::Context;
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use tokio::io::{AsyncBufReadExt, BufReader};
+
+/// The source tree this binary was built from: where the demo finds its
+/// default scenario and plan, and the mock's sources if it must build it.
+const SOURCE_DIR: &str = env!("CARGO_MANIFEST_DIR");
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Run against the simulated PUMA: `puma-mock` serves a scenario on a
+    /// pseudo-terminal and the job drives it like a real controller.
+    #[arg(long)]
+    pub sim: bool,
+    /// The mock's scenario (with --sim).
+    #[arg(long, requires = "sim")]
+    pub scenario: Option<PathBuf>,
+    /// Real seconds per simulated second for the mock (with --sim): 1 is real
+    /// time, 0 waits for nothing.
+    #[arg(long, default_value_t = 0.0, requires = "sim")]
+    pub time_scale: f64,
+    /// The controller's serial device (without --sim).
+    #[arg(long, required_unless_present = "sim", conflicts_with = "sim")]
+    pub port: Option<String>,
+    /// The collection plan (default with --sim: scripts/plans/edge-search-three-planes.toml).
+    #[arg(long, required_unless_present = "sim")]
+    pub plan: Option<PathBuf>,
+    /// Where the touch log and the results go (a directory; default: a new
+    /// probecal-runs/<plan>-<time> directory).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the touch log in --out after its last complete touch.
+    #[arg(long, requires = "out")]
+    pub resume: bool,
+    /// Solver: rnn (the thesis's Hopfield network), svd or lm.
+    #[arg(long, default_value = "rnn")]
+    pub solver: Solver,
+    /// Plane-constraint model (see `probecal identify --help`).
+    #[arg(long, default_value = "fit")]
+    pub model: PlaneModel,
+    /// Print the identification summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub line: LineArgs,
+}
+
+pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
+    let source = Path::new(SOURCE_DIR);
+    let plan_path = match &args.plan {
+        Some(p) => p.clone(),
+        None => source.join("scripts/plans/edge-search-three-planes.toml"),
+    };
+    let plan = Plan::load(&plan_path).map_err(CliError::bad_input)?;
+    let out = match &args.out {
+        Some(d) => d.clone(),
+        None => {
+            let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+            PathBuf::from("probecal-runs").join(format!("{}-{secs}", plan.name))
+        }
+    };
+    std::fs::create_dir_all(&out).map_err(CliError::bad_input).with_context(|| format!("creating {}", out.display()))?;
+    let log_path = out.join("touches.jsonl");
+    if args.sim {
+        // The simulated controller is there to be driven: power and calibrate it.
+        args.line.power_on = true;
+    }
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let exit = rt.block_on(async {
+        let mut mock = None;
+        let port = if args.sim {
+            let scenario = args.scenario.clone().unwrap_or_else(|| source.join("mocks/scenarios/thesis-small.toml"));
+            let (child, path) = spawn_mock(&scenario, args.time_scale).await?;
+            eprintln!("simulated PUMA 560 ({}) on {path}", scenario.display());
+            mock = Some(child);
+            path
+        } else {
+            args.port.clone().expect("clap requires --port without --sim")
+        };
+        let controller = serde_json::json!({"port": port, "baud": args.line.baud, "sim": args.sim, "scenario": args.scenario});
+        let (mut log, first) = open_log(&log_path, &plan, args.resume, controller)?;
+        let settings = SerialSettings::new(port.clone()).with_baud(args.line.baud);
+        let mut link = Link::open(&settings, LinkConfig::default()).await.map_err(CliError::controller).with_context(|| format!("opening {port}"))?;
+        prepare(&mut link, &args.line).await?;
+        let stop = stop_on_ctrl_c();
+        let started = std::time::Instant::now();
+        let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
+        eprintln!("collection took {:.1} s of wall time", started.elapsed().as_secs_f64());
+        drop(link);
+        if let Some(mut child) = mock {
+            let _ = child.kill().await;
+        }
+        anyhow::Ok(summarise(&report, &log_path, plan.total_touches()))
+    })?;
+    if exit != Exit::Success {
+        return Ok(exit);
+    }
+    eprintln!();
+    super::identify::run(IdentifyArgs {
+        log: log_path,
+        solver: args.solver,
+        model: args.model,
+        params: None,
+        fix: None,
+        holdout: plan.holdout_fraction,
+        iterations: 20,
+        keep_partial: false,
+        json: args.json,
+    })
+}
+
+/// Starts `puma-mock` on a pseudo-terminal and returns it with the device path
+/// it printed.
+async fn spawn_mock(scenario: &Path, time_scale: f64) -> anyhow::Result<(tokio::process::Child, String)> {
+    let binary = mock_binary()?;
+    let mut child = tokio::process::Command::new(&binary)
+        .arg("--scenario")
+        .arg(scenario)
+        .arg("--time-scale")
+        .arg(time_scale.to_string())
+        .stdout(Stdio::piped())
+        .stdin(Stdio::null())
+        .kill_on_drop(true)
+        .spawn()
+        .with_context(|| format!("starting {}", binary.display()))?;
+    let stdout = child.stdout.take().expect("piped");
+    let mut lines = BufReader::new(stdout).lines();
+    let first = tokio::time::timeout(std::time::Duration::from_secs(10), lines.next_line()).await.context("puma-mock did not print its device path within 10 s")??;
+    match first {
+        Some(path) if !path.trim().is_empty() => Ok((child, path.trim().to_string())),
+        _ => {
+            let status = child.wait().await?;
+            Err(CliError::bad_input(anyhow::anyhow!("puma-mock exited ({status}) without serving {}", scenario.display())).into())
+        }
+    }
+}
+
+/// Finds the `puma-mock` executable: `$PROBECAL_MOCK`, or beside this one. A
+/// `cargo run` of probecal builds only probecal, so on a first run from the
+/// source tree the mock is built with the same cargo and profile.
+fn mock_binary() -> anyhow::Result<PathBuf> {
+    if let Some(p) = std::env::var_os("PROBECAL_MOCK") {
+        return Ok(PathBuf::from(p));
+    }
+    let exe = std::env::current_exe().context("locating the probecal executable")?;
+    let dir = exe.parent().map(Path::to_path_buf).unwrap_or_default();
+    // Beside probecal, or one level up when running from target/*/deps (tests).
+    let candidates = [dir.join("puma-mock"), dir.join("../puma-mock")];
+    if let Some(found) = candidates.iter().find(|p| p.is_file()) {
+        return Ok(found.clone());
+    }
+    let manifest = Path::new(SOURCE_DIR).join("mocks/Cargo.toml");
+    if !manifest.is_file() {
+        return Err(CliError::bad_input(anyhow::anyhow!("puma-mock is not beside {} and the sources are not at {SOURCE_DIR}", exe.display())).with_hint("set PROBECAL_MOCK to the puma-mock executable").into());
+    }
+    eprintln!("building the simulated controller (puma-mock) once …");
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let mut build = std::process::Command::new(cargo);
+    build.current_dir(SOURCE_DIR).args(["build", "--quiet", "-p", "puma-mock", "--bin", "puma-mock"]);
+    if !cfg!(debug_assertions) {
+        build.arg("--release");
+    }
+    // Build into the target directory this binary lives in, so the next run finds it.
+    if let Some(target) = dir.parent().filter(|_| dir.file_name().is_some_and(|n| n == "release" || n == "debug")) {
+        build.env("CARGO_TARGET_DIR", target);
+    }
+    let status = build.status().context("running cargo to build puma-mock")?;
+    if !status.success() {
+        anyhow::bail!("building puma-mock failed ({status})");
+    }
+    candidates.into_iter().find(|p| p.is_file()).ok_or_else(|| anyhow::anyhow!("built puma-mock, but it is not beside {}", exe.display()))
+}
