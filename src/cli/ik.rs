@@ -39,11 +39,6 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     // report treats as success, not a panic.
     let mut out = std::io::stdout().lock();
     let v = finite(&args.location, ["X", "Y", "Z", "O", "A", "T"]).map_err(|e| bad_input("bad location", e))?;
-    if !(-90.0..=90.0).contains(&v[4]) {
-        // Any A names a rotation, but the controller prints A in [−90, 90]; an A
-        // outside is more likely a typo than a wish.
-        return Err(bad_input("bad location", anyhow::anyhow!("A is {}°, outside the −90° … 90° VAL prints", v[4])));
-    }
     let location = Location::new(v[0], v[1], v[2], normalize_deg(v[3]), v[4], normalize_deg(v[5]));
     let robot = args.model.robot();
     let target = location.to_pose();

@@ -18,10 +18,12 @@
 //! * ARM = +1 (RIGHT) when u ≤ 0: positive θ2 raises the wrist (the code's
 //!   `−px c1 − py s1 ≥ 0`);
 //! * ELBOW = +1 (ABOVE) when ARM · (d4 c3 − a3 s3) ≥ 0;
-//! * WRIST = +1 (DOWN) when s · z4 ≥ 0, s the hand's y axis (falling back to
-//!   n · z4 when s · z4 = 0). In these frames s · z4 = cos θ6 and n · z4 = sin θ6,
-//!   so DOWN means θ6 ∈ (−90°, 90°]. The two wrist solutions are
-//!   (θ4, θ5, θ6) and (θ4 + 180°, −θ5, θ6 + 180°).
+//! * WRIST = +1 (DOWN) when s · z4 ≥ 0, s the y axis of frame 6 (the flange,
+//!   before the TOOL; falling back to n · z4 when s · z4 = 0). In these frames
+//!   s · z4 = cos θ6 and n · z4 = sin θ6, so DOWN means θ6 ∈ (−90°, 90°]. The two
+//!   wrist solutions are (θ4, θ5, θ6) and (θ4 + 180°, −θ5, θ6 + 180°). (VAL's own
+//!   FLIP / NOFLIP is the sign of J5 instead; [`inverse_nearest`] sidesteps the
+//!   difference by taking the nearer wrist solution.)
 //!
 //! READY (0, −90, 90, 0, 0, 0) is RIGHT, ABOVE, DOWN.
 
