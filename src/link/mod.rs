@@ -5,7 +5,9 @@
 //! form, shared with the mock controller.
 
 pub mod dialect;
+pub mod capture;
 pub mod client;
+pub mod replay;
 pub mod transport;
 
 pub use client::{Fault, Link, LinkConfig, LinkError, Where};

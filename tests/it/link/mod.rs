@@ -1,6 +1,7 @@
 //! Tests of the controller link (issue 4): the dialect, the client against a
 //! scripted fake controller, capture and replay.
 
+mod capture;
 mod client;
 mod dialect;
 mod fake;
