@@ -1,4 +1,5 @@
 //! probecal's integration tests, one binary with a module per area.
 
+mod ik;
 mod kinematics;
 mod link;
