@@ -68,6 +68,21 @@ impl Default for LinkConfig {
     }
 }
 
+/// Counts of what the link did, for a run's report on the line's health.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LinkStats {
+    /// Command lines sent (every attempt counts).
+    pub lines_sent: u64,
+    /// Attempts that met a fault on the line (echo, lost or garbled reply).
+    pub faults: u64,
+    /// Motions whose reply was lost and that `WHERE` showed had happened.
+    pub motions_confirmed_by_where: u64,
+    /// Motions sent a second time because `WHERE` showed they had not run.
+    pub motions_resent: u64,
+    /// Synchronisations after connecting.
+    pub resyncs: u64,
+}
+
 /// What went wrong with one attempt at a command, as the line showed it.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Fault {
@@ -117,6 +132,8 @@ pub enum LinkError {
     Controller { command: String, port: String, error: ControllerError },
     #[error("`{command}` on {port}: gave up after {attempts} attempts; last fault: {fault}")]
     Exhausted { command: String, port: String, attempts: u32, fault: Fault },
+    #[error("WHERE on {port}: no two readings in a row agreed in {attempts} readings (garbled line, or the arm is moving)")]
+    Unsteady { port: String, attempts: u32 },
     #[error(
         "`{command}` on {port}: {fault}; WHERE shows the arm at {now:?}, which is neither the target nor where it started, so the motion is not sent again"
     )]
@@ -212,6 +229,7 @@ pub struct Link<S> {
     /// The last location `WHERE` reported, while no motion has happened since;
     /// it tells whether a motion with a lost reply moved the arm.
     last_where: Option<Where>,
+    stats: LinkStats,
 }
 
 impl Link<tokio_serial::SerialStream> {
@@ -227,7 +245,7 @@ impl<S: Transport> Link<S> {
     /// pending is discarded, and Ctrl-U CR is sent until the prompt comes.
     /// `port` names the line in every error.
     pub async fn connect(io: S, port: impl Into<String>, cfg: LinkConfig) -> Result<Self, LinkError> {
-        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None };
+        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, stats: LinkStats::default() };
         link.sync(CommandClass::Query.timeouts().first_byte).await?;
         info!(port = %link.port, "controller at its prompt");
         Ok(link)
@@ -236,6 +254,11 @@ impl<S: Transport> Link<S> {
     /// The name of the line, as errors give it.
     pub fn port(&self) -> &str {
         &self.port
+    }
+
+    /// What the link has done so far.
+    pub fn stats(&self) -> LinkStats {
+        self.stats
     }
 
     pub fn config(&self) -> &LinkConfig {
@@ -259,6 +282,24 @@ impl<S: Transport> Link<S> {
             }
             other => unreachable!("run returns only the expected reply, got {other:?}"),
         }
+    }
+
+    /// `WHERE`, read until two readings in a row agree. The dialect has no
+    /// checksum, so a garbled digit (`604.19` → `604.29`) still parses; with the
+    /// arm standing still, two identical readings rule that out. This is what a
+    /// touch should be recorded with.
+    pub async fn where_confirmed(&mut self) -> Result<Where, LinkError> {
+        let mut last = self.where_().await?;
+        for _ in 0..=self.cfg.retries {
+            let next = self.where_().await?;
+            if next == last {
+                return Ok(next);
+            }
+            warn!(port = %self.port, first = ?last, second = ?next, "two WHERE readings of a still arm differ; reading again");
+            self.stats.faults += 1;
+            last = next;
+        }
+        Err(LinkError::Unsteady { port: self.port.clone(), attempts: self.cfg.retries + 2 })
     }
 
     /// `DO TYPE SIG(n)`: whether input n is on (for n < 0: whether −n is off).
@@ -441,7 +482,12 @@ impl<S: Transport> Link<S> {
     /// so that the next command starts clean. The fault comes back as `Err` of the
     /// inner result; a fatal error as the outer one.
     async fn attempt_with_sync(&mut self, line: &str, class: CommandClass, expect: Expect) -> Result<Result<Reply, Fault>, LinkError> {
-        match self.attempt(line, class, expect).await {
+        let r = self.attempt(line, class, expect).await;
+        if matches!(r, Err(AttemptError::NotExecuted(_) | AttemptError::MaybeExecuted(_))) {
+            self.stats.faults += 1;
+            self.stats.resyncs += 1;
+        }
+        match r {
             Ok(r) => Ok(Ok(r)),
             Err(AttemptError::Fatal(e)) => Err(e),
             Err(AttemptError::NotExecuted(f)) => {
@@ -471,21 +517,27 @@ impl<S: Transport> Link<S> {
                 Ok(_) => return Ok(()),
                 Err(AttemptError::Fatal(e)) => return Err(e),
                 Err(AttemptError::NotExecuted(f)) => {
+                    self.stats.faults += 1;
+                    self.stats.resyncs += 1;
                     warn!(port = %self.port, command = %line, fault = %f, "motion line cancelled before execution; sending it again");
                     self.sync(CommandClass::Query.timeouts().first_byte).await?;
                     last = Some(f);
                 }
                 Err(AttemptError::MaybeExecuted(f)) => {
+                    self.stats.faults += 1;
+                    self.stats.resyncs += 1;
                     self.sync(CommandClass::Motion.timeouts().first_byte).await?;
                     let now = self.where_().await?;
                     match self.verdict(&command, before.as_ref(), &now).await? {
                         Verdict::Reached => {
+                            self.stats.motions_confirmed_by_where += 1;
                             info!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm at the target");
                             return Ok(());
                         }
                         Verdict::NotMoved if !resent => {
                             warn!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm did not move; sending it once more");
                             resent = true;
+                            self.stats.motions_resent += 1;
                             last = Some(f);
                         }
                         _ => return Err(LinkError::MotionUnconfirmed { command: line, port: self.port.clone(), fault: f, now }),
@@ -550,6 +602,7 @@ impl<S: Transport> Link<S> {
         let t = class.timeouts();
         let sent = line.as_bytes();
         debug!(port = %self.port, command = %line, "send");
+        self.stats.lines_sent += 1;
         self.write(sent).await?;
         let waited = t.echo(sent.len(), self.cfg.baud);
         let deadline = Instant::now() + waited;

@@ -10,6 +10,6 @@ pub mod client;
 pub mod replay;
 pub mod transport;
 
-pub use client::{Fault, Link, LinkConfig, LinkError, Where};
+pub use client::{Fault, Link, LinkConfig, LinkError, LinkStats, Where};
 pub use dialect::{Command, ControllerError, LocationName, Reply, Target};
 pub use transport::{SerialSettings, Transport};

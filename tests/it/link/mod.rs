@@ -5,3 +5,4 @@ mod capture;
 mod client;
 mod dialect;
 mod fake;
+mod mock;

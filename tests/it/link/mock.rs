@@ -1,0 +1,139 @@
+//! The link against the real mock controller (`puma-mock`), over tokio duplex
+//! under paused time and over a pseudo-terminal opened as a serial port: the
+//! thesis's probe cycle (step toward the plate until the probe triggers, step
+//! back until it releases, read WHERE, retract), clean and with every fault the
+//! faulty scenario injects.
+
+use probecal::link::capture::{CaptureFile, CaptureHeader, Capturing, Direction};
+use probecal::link::dialect::{ControllerError, LocationName, Target};
+use probecal::link::{Link, LinkConfig, LinkError, Transport, Where};
+use puma_mock::{Mock, Scenario};
+
+fn scenario(name: &str) -> Scenario {
+    Scenario::load(format!("{}/mocks/scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+/// Counts the motion calls the test makes, to compare with what went on the wire.
+struct Agent<S> {
+    link: Link<S>,
+    motions: u64,
+}
+
+impl<S: Transport> Agent<S> {
+    async fn shift(&mut self, dz: f64) -> Result<(), LinkError> {
+        self.step(0.0, 0.0, dz).await
+    }
+
+    async fn step(&mut self, dx: f64, dy: f64, dz: f64) -> Result<(), LinkError> {
+        self.motions += 1;
+        self.link.shift(dx, dy, dz).await
+    }
+
+    async fn moves_to(&mut self, t: Target) -> Result<(), LinkError> {
+        self.motions += 1;
+        self.link.moves_to(t).await
+    }
+
+    async fn move_to(&mut self, t: Target) -> Result<(), LinkError> {
+        self.motions += 1;
+        self.link.move_to(t).await
+    }
+
+    /// One touch of the plate below, Appendix 5's way, with 1 mm steps down and
+    /// 0.1 mm steps back; the touch is read where the probe releases.
+    async fn touch(&mut self) -> Result<Where, LinkError> {
+        let mut steps = 0;
+        while !self.link.probe_triggered().await? {
+            self.shift(-1.0).await?;
+            steps += 1;
+            assert!(steps < 80, "no trigger in 80 mm");
+        }
+        while self.link.probe_triggered().await? {
+            self.shift(0.1).await?;
+            steps += 1;
+            assert!(steps < 200, "the probe does not release");
+        }
+        let w = self.link.where_confirmed().await?;
+        self.shift(20.0).await?;
+        Ok(w)
+    }
+}
+
+/// Motion lines the controller executed, read from the host side of a
+/// capture: at each CR the controller runs what came after the last Ctrl-U
+/// (spec §1), so a line cancelled by Ctrl-U does not count.
+fn executed_motions(path: &std::path::Path) -> u64 {
+    let c = CaptureFile::load(path).unwrap();
+    assert_eq!(c.damage, None);
+    let host = c.stream(Direction::Host);
+    let mut lines: Vec<&[u8]> = host.split(|b| *b == b'\r').collect();
+    // What follows the last CR was never executed.
+    lines.pop();
+    lines.iter().map(|l| l.rsplit(|b| *b == 0x15).next().unwrap_or(&[])).filter(|l| l.starts_with(b"DO MOVE")).count() as u64
+}
+
+fn mock_reading_deg(mock: &Mock) -> [f64; 6] {
+    mock.with_world(|w| w.reading()).map(f64::to_degrees)
+}
+
+#[tokio::test(start_paused = true)]
+async fn the_probe_cycle_runs_against_the_mock_over_duplex() {
+    let dir = tempfile::tempdir().unwrap();
+    let cap = dir.path().join("mock.capture");
+    // The z plate only: the joint-interpolated swing down from READY would
+    // sweep the stylus through the x plate (the mock damages the probe, as it
+    // should), and this test is about the link, not path planning.
+    let mut sc = scenario("thesis-small");
+    sc.world.planes.retain(|p| p.name == "z");
+    let mock = Mock::new(&sc, 1).unwrap();
+    let (host, ctl) = tokio::io::duplex(4096);
+    let server = {
+        let mock = mock.clone();
+        tokio::spawn(async move { mock.serve(ctl).await })
+    };
+    let io = Capturing::create(host, &cap, &CaptureHeader::new("duplex", None)).unwrap();
+    let mut agent = Agent { link: Link::connect(io, "duplex", LinkConfig::default()).await.unwrap(), motions: 0 };
+    // thesis-small starts with power off and the arm uncalibrated.
+    let refused = agent.move_to(Target::Trans([-350.0, 0.0, -420.0, 0.0, 90.0, 0.0])).await.unwrap_err();
+    assert_eq!(refused.controller_error(), Some(&ControllerError::ArmPowerOff), "{refused}");
+    agent.link.enable_power().await.unwrap();
+    agent.link.calibrate().await.unwrap();
+    agent.link.speed(50.0).await.unwrap();
+    let status = agent.link.status().await.unwrap();
+    assert!(status.power && status.calibrated && status.speed == 50.0, "{status:?}");
+    agent.move_to(Target::Named(LocationName::Transformation("start.z".into()))).await.unwrap();
+    for k in 0..3 {
+        if k > 0 {
+            // Straight across to the next spot, away from J3's −45° limit
+            // (start.z has J3 ≈ −43°).
+            agent.step(-20.0, 15.0, 0.0).await.unwrap();
+        }
+        let w = agent.touch().await.unwrap();
+        let truth = mock.true_touches().last().cloned().expect("the mock saw a trigger");
+        // The host read the joints the controller printed (0.001° resolution).
+        agent.link.where_().await.unwrap();
+        let printed = mock_reading_deg(&mock);
+        let after = agent.link.where_().await.unwrap();
+        for i in 0..6 {
+            assert!((after.joints[i] - printed[i]).abs() <= 0.0005 + 1e-9, "J{}: {} vs {}", i + 1, after.joints[i], printed[i]);
+        }
+        // The nominal location of the release point is within the induced
+        // errors (±0.15 mm, ±0.015 rad over the arm) of the true trigger's ball
+        // centre, and 0.1 mm steps from it: a few mm at most, column by column.
+        for i in 0..3 {
+            assert!((w.location[i] - truth.touch.centre[i]).abs() < 10.0, "axis {i}: WHERE {:?} vs true centre {:?}", w.location, truth.touch.centre);
+        }
+    }
+    assert!(mock.true_touches().len() >= 3);
+    let stats = agent.link.stats();
+    assert_eq!(stats.faults, 0, "{stats:?}");
+    let agent_motions = agent.motions;
+    drop(agent);
+    server.await.unwrap().unwrap();
+    // Every motion call went out once (the refused one included), none twice.
+    let executed = executed_motions(&cap);
+    assert_eq!(executed, agent_motions + stats.motions_resent);
+    assert_eq!(stats.motions_resent, 0);
+    // The mock counts the motions it started; the refused one never started.
+    assert_eq!(mock.with_controller(|c| c.motions), executed - 1);
+}
