@@ -17,6 +17,8 @@ fn scenario(name: &str) -> Scenario {
 struct Agent<S> {
     link: Link<S>,
     motions: u64,
+    /// When given, every touch read is checked against what the mock printed.
+    mock: Option<Mock>,
 }
 
 impl<S: Transport> Agent<S> {
@@ -27,11 +29,6 @@ impl<S: Transport> Agent<S> {
     async fn step(&mut self, dx: f64, dy: f64, dz: f64) -> Result<(), LinkError> {
         self.motions += 1;
         self.link.shift(dx, dy, dz).await
-    }
-
-    async fn moves_to(&mut self, t: Target) -> Result<(), LinkError> {
-        self.motions += 1;
-        self.link.moves_to(t).await
     }
 
     async fn move_to(&mut self, t: Target) -> Result<(), LinkError> {
@@ -54,6 +51,14 @@ impl<S: Transport> Agent<S> {
             assert!(steps < 200, "the probe does not release");
         }
         let w = self.link.where_confirmed().await?;
+        if let Some(mock) = &self.mock {
+            // The joints the host read are the ones the controller printed
+            // (0.001° resolution), faults on the line or not.
+            let printed = mock_reading_deg(mock);
+            for i in 0..6 {
+                assert!((w.joints[i] - printed[i]).abs() <= 0.0005 + 1e-9, "J{}: read {} but the controller printed {}", i + 1, w.joints[i], printed[i]);
+            }
+        }
         self.shift(20.0).await?;
         Ok(w)
     }
@@ -92,7 +97,7 @@ async fn the_probe_cycle_runs_against_the_mock_over_duplex() {
         tokio::spawn(async move { mock.serve(ctl).await })
     };
     let io = Capturing::create(host, &cap, &CaptureHeader::new("duplex", None)).unwrap();
-    let mut agent = Agent { link: Link::connect(io, "duplex", LinkConfig::default()).await.unwrap(), motions: 0 };
+    let mut agent = Agent { link: Link::connect(io, "duplex", LinkConfig::default()).await.unwrap(), motions: 0, mock: Some(mock.clone()) };
     // thesis-small starts with power off and the arm uncalibrated.
     let refused = agent.move_to(Target::Trans([-350.0, 0.0, -420.0, 0.0, 90.0, 0.0])).await.unwrap_err();
     assert_eq!(refused.controller_error(), Some(&ControllerError::ArmPowerOff), "{refused}");
@@ -110,13 +115,6 @@ async fn the_probe_cycle_runs_against_the_mock_over_duplex() {
         }
         let w = agent.touch().await.unwrap();
         let truth = mock.true_touches().last().cloned().expect("the mock saw a trigger");
-        // The host read the joints the controller printed (0.001° resolution).
-        agent.link.where_().await.unwrap();
-        let printed = mock_reading_deg(&mock);
-        let after = agent.link.where_().await.unwrap();
-        for i in 0..6 {
-            assert!((after.joints[i] - printed[i]).abs() <= 0.0005 + 1e-9, "J{}: {} vs {}", i + 1, after.joints[i], printed[i]);
-        }
         // The nominal location of the release point is within the induced
         // errors (±0.15 mm, ±0.015 rad over the arm) of the true trigger's ball
         // centre, and 0.1 mm steps from it: a few mm at most, column by column.
@@ -136,4 +134,89 @@ async fn the_probe_cycle_runs_against_the_mock_over_duplex() {
     assert_eq!(stats.motions_resent, 0);
     // The mock counts the motions it started; the refused one never started.
     assert_eq!(mock.with_controller(|c| c.motions), executed - 1);
+}
+
+#[tokio::test(start_paused = true)]
+async fn the_probe_cycle_survives_every_fault_of_the_faulty_scenario_without_a_motion_sent_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let cap = dir.path().join("faulty.capture");
+    let sc = scenario("faulty");
+    let mock = Mock::new(&sc, sc.seed).unwrap();
+    let (host, ctl) = tokio::io::duplex(4096);
+    let server = {
+        let mock = mock.clone();
+        tokio::spawn(async move { mock.serve(ctl).await })
+    };
+    let io = Capturing::create(host, &cap, &CaptureHeader::new("duplex", None)).unwrap();
+    let mut agent = Agent { link: Link::connect(io, "duplex", LinkConfig::default()).await.unwrap(), motions: 0, mock: Some(mock.clone()) };
+    let mut controller_errors = Vec::new();
+    let mut unconfirmed = 0;
+    let mut touches = 0;
+    let mut rounds = 0;
+    // An agent's outer loop, reduced: get the arm ready, touch, and after any
+    // error that leaves the arm somewhere unknown, ask where it is and go on.
+    while touches < 6 {
+        rounds += 1;
+        assert!(rounds < 40, "no progress: {controller_errors:?}");
+        let r: Result<(), LinkError> = async {
+            let st = agent.link.status().await?;
+            if !st.power {
+                agent.link.enable_power().await?;
+            }
+            if !st.calibrated {
+                agent.link.calibrate().await?;
+            }
+            if touches == 0 && rounds == 1 {
+                agent.link.speed(50.0).await?;
+                agent.move_to(Target::Named(LocationName::Transformation("start.z".into()))).await?;
+            }
+            agent.touch().await?;
+            touches += 1;
+            Ok(())
+        }
+        .await;
+        match r {
+            Ok(()) => {}
+            Err(LinkError::Controller { error, .. }) => controller_errors.push(error),
+            Err(LinkError::MotionUnconfirmed { .. }) => unconfirmed += 1,
+            Err(e) => panic!("the link failed where it should have recovered: {e}"),
+        }
+    }
+    let stats = agent.link.stats();
+    let agent_motions = agent.motions;
+    drop(agent);
+    server.await.unwrap().unwrap();
+    // The faults happened, so recovery was exercised …
+    assert!(stats.faults > 0, "{stats:?}");
+    assert!(controller_errors.contains(&ControllerError::PowerFailure), "{controller_errors:?}");
+    assert!(controller_errors.contains(&ControllerError::Collision), "{controller_errors:?}");
+    // … and no motion went out more often than the agent asked, except those
+    // WHERE showed had not run.
+    let executed = executed_motions(&cap);
+    assert_eq!(executed, agent_motions + stats.motions_resent, "{stats:?}, {unconfirmed} unconfirmed");
+    assert!(mock.with_controller(|c| c.motions) <= executed);
+}
+
+#[tokio::test]
+async fn the_link_drives_the_mock_through_a_pseudo_terminal_opened_as_a_serial_port() {
+    let mut sc = scenario("thesis-small");
+    sc.world.planes.retain(|p| p.name == "z");
+    let mock = Mock::new(&sc, 3).unwrap();
+    // Simulated time is not waited for: the pty's own pace is the test's.
+    let (path, server) = puma_mock::spawn_pty(mock.clone(), puma_mock::ServeOptions { time_scale: 0.0 }).unwrap();
+    let settings = probecal::link::SerialSettings::new(path.to_string_lossy());
+    let link = Link::open(&settings, LinkConfig::default()).await.unwrap();
+    let mut agent = Agent { link, motions: 0, mock: Some(mock.clone()) };
+    agent.link.enable_power().await.unwrap();
+    agent.link.calibrate().await.unwrap();
+    agent.move_to(Target::Named(LocationName::Transformation("start.z".into()))).await.unwrap();
+    let w = agent.touch().await.unwrap();
+    assert!(w.location[2] < -400.0, "{w:?}");
+    assert_eq!(agent.link.stats().faults, 0);
+    // A second client cannot open the port while we hold it.
+    let second = settings.open();
+    assert!(second.is_err(), "exclusive access was not enforced");
+    assert!(second.unwrap_err().to_string().contains(&settings.path));
+    drop(agent);
+    server.abort();
 }
