@@ -219,7 +219,9 @@ impl Command {
             Command::Move(t) => format!("DO MOVE {}", encode_target(t)?),
             Command::Moves(t) => format!("DO MOVES {}", encode_target(t)?),
             Command::Speed { percent, always } => {
-                let p = finite("speed", *percent)?;
+                // Checked as sent, after rounding to the 4 decimals of the line:
+                // a speed of 0.00001 would go out as `SPEED 0`.
+                let p = round4(finite("speed", *percent)?);
                 if !(p > 0.0 && p <= 100.0) {
                     return Err(EncodeError::OutOfRange { what: "speed", value: p, range: "0 < n <= 100" });
                 }
@@ -261,7 +263,7 @@ impl Command {
             Command::Status => "STATUS".into(),
             Command::Abort => "ABORT".into(),
             Command::Delay(s) => {
-                let s = finite("delay", *s)?;
+                let s = round4(finite("delay", *s)?);
                 if !(0.0..=MAX_DELAY_S).contains(&s) {
                     return Err(EncodeError::OutOfRange { what: "delay", value: s, range: "0 <= s <= 60" });
                 }
@@ -422,6 +424,10 @@ fn resolve(word: &str, words: &'static [&'static str]) -> Result<&'static str, P
 
 fn finite(what: &'static str, v: f64) -> Result<f64, EncodeError> {
     if v.is_finite() { Ok(v) } else { Err(EncodeError::NotFinite { what, value: v }) }
+}
+
+fn round4(v: f64) -> f64 {
+    num(v).parse().unwrap_or(v)
 }
 
 /// A command number: at most 4 decimals (spec §2), trailing zeros dropped.

@@ -167,9 +167,11 @@ fn the_command_parser_never_panics_on_arbitrary_text() {
     runner(3000)
         .run(&text, |t| {
             if let Ok(c) = Command::parse(&t) {
-                // Whatever parses, encodes to something that parses the same.
+                // Whatever parses encodes to a line that parses back to the same
+                // line (values may round once to the line's 4 decimals).
                 let line = c.encode().map_err(|e| TestCaseError::fail(format!("`{t}` parsed to {c:?}, which does not encode: {e}")))?;
-                prop_assert_eq!(Command::parse(&line), Ok(c));
+                let again = Command::parse(&line).map_err(|e| TestCaseError::fail(format!("`{line}` (from `{t}`) does not parse: {e}")))?;
+                prop_assert_eq!(again.encode(), Ok(line));
             }
             Ok(())
         })
@@ -246,6 +248,14 @@ fn malformed_commands_get_the_error_lines_of_the_spec() {
     }
     let long = format!("HERE {}", "a".repeat(MAX_LINE));
     assert_eq!(Command::parse(&long).map_err(|e| e.controller_error()), Err(E::LineTooLong));
+}
+
+#[test]
+fn numbers_are_checked_as_they_go_on_the_line() {
+    // 0.00001 % would be sent as `SPEED 0`, which the controller refuses.
+    assert!(matches!(Command::Speed { percent: 0.00001, always: false }.encode(), Err(EncodeError::OutOfRange { .. })));
+    let c = Command::parse("SPEED 0.00006").unwrap();
+    assert_eq!(c.encode(), Ok("SPEED 0.0001".into()));
 }
 
 #[test]
