@@ -220,3 +220,53 @@ async fn the_link_drives_the_mock_through_a_pseudo_terminal_opened_as_a_serial_p
     drop(agent);
     server.abort();
 }
+
+/// Issue 4's replay bound: a capture of a 100-touch simulated session replays
+/// to the same touches in under a second of wall time.
+#[tokio::test(start_paused = true)]
+async fn a_captured_100_touch_session_replays_identically_in_under_a_second() {
+    use probecal::link::replay::{Pace, Replay};
+    let dir = tempfile::tempdir().unwrap();
+    let cap = dir.path().join("hundred.capture");
+    let mut sc = scenario("thesis-small");
+    sc.world.planes.retain(|p| p.name == "z");
+    let mock = Mock::new(&sc, 5).unwrap();
+    let (host, ctl) = tokio::io::duplex(4096);
+    let server = {
+        let mock = mock.clone();
+        tokio::spawn(async move { mock.serve(ctl).await })
+    };
+
+    /// The session: the same calls live and in replay.
+    async fn hundred<S: Transport>(agent: &mut Agent<S>) -> Vec<Where> {
+        agent.link.enable_power().await.unwrap();
+        agent.link.calibrate().await.unwrap();
+        agent.link.speed(50.0).await.unwrap();
+        agent.move_to(Target::Named(LocationName::Transformation("start.z".into()))).await.unwrap();
+        let mut touches = Vec::new();
+        for k in 0..100 {
+            // A small square walk, away from J3's limit, so the spots differ.
+            let d = [(-2.0, 0.0), (0.0, 2.0), (2.0, 0.0), (0.0, -2.0)][k % 4];
+            agent.step(d.0, d.1, 0.0).await.unwrap();
+            touches.push(agent.touch().await.unwrap());
+        }
+        touches
+    }
+
+    let io = Capturing::create(host, &cap, &CaptureHeader::new("duplex", None)).unwrap();
+    let mut agent = Agent { link: Link::connect(io, "duplex", LinkConfig::default()).await.unwrap(), motions: 0, mock: None };
+    let live = hundred(&mut agent).await;
+    drop(agent);
+    server.await.unwrap().unwrap();
+    assert!(mock.true_touches().len() >= 100);
+
+    let capture = CaptureFile::load(&cap).unwrap();
+    let wall = std::time::Instant::now();
+    let (replay, handle) = Replay::new(&capture, Pace::AsFastAsPossible);
+    let mut agent = Agent { link: Link::connect(replay, "replay", LinkConfig::default()).await.unwrap(), motions: 0, mock: None };
+    let replayed = hundred(&mut agent).await;
+    let took = wall.elapsed();
+    assert_eq!(replayed, live);
+    assert!(handle.finished() && handle.divergence().is_none());
+    assert!(took < std::time::Duration::from_secs(1), "replay took {took:?}");
+}
