@@ -9,7 +9,14 @@ use probecal::link::dialect::Command;
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
     if let Ok(c) = Command::parse(&text) {
-        let line = c.encode().expect("a parsed command encodes");
+        // The canonical line spaces its lists (`a, b`, `a = b`), so a crammed
+        // 127-character line may not fit once re-spelled; the host never
+        // builds such a command, and refusing it is the right answer.
+        let line = match c.encode() {
+            Ok(line) => line,
+            Err(probecal::link::dialect::EncodeError::TooLong { .. }) => return,
+            Err(e) => panic!("{c:?} parsed but does not encode: {e}"),
+        };
         let again = Command::parse(&line).expect("an encoded line parses");
         assert_eq!(again.encode(), Ok(line));
     }

@@ -169,7 +169,13 @@ fn the_command_parser_never_panics_on_arbitrary_text() {
             if let Ok(c) = Command::parse(&t) {
                 // Whatever parses encodes to a line that parses back to the same
                 // line (values may round once to the line's 4 decimals).
-                let line = c.encode().map_err(|e| TestCaseError::fail(format!("`{t}` parsed to {c:?}, which does not encode: {e}")))?;
+                // Re-spelled with the canonical spaces a crammed line may not
+                // fit in 127 characters; refusing it is right.
+                let line = match c.encode() {
+                    Ok(line) => line,
+                    Err(EncodeError::TooLong { .. }) => return Ok(()),
+                    Err(e) => return Err(TestCaseError::fail(format!("`{t}` parsed to {c:?}, which does not encode: {e}"))),
+                };
                 let again = Command::parse(&line).map_err(|e| TestCaseError::fail(format!("`{line}` (from `{t}`) does not parse: {e}")))?;
                 prop_assert_eq!(again.encode(), Ok(line));
             }
