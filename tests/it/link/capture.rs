@@ -161,3 +161,27 @@ async fn the_capture_is_on_disk_as_it_goes() {
     let c = CaptureFile::read(std::fs::read(&path).unwrap().as_slice(), "live").unwrap();
     assert_eq!((c.damage.clone(), c.stream(Direction::Host)), (None, b"WHERE\r".to_vec()));
 }
+
+#[tokio::test(start_paused = true)]
+async fn realtime_replay_keeps_the_recorded_pace() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("session.capture");
+    let original = record(&path).await;
+    let capture = CaptureFile::load(&path).unwrap();
+    let last = capture.records.last().unwrap().at;
+    let start = tokio::time::Instant::now();
+    let (replay, handle) = Replay::new(&capture, Pace::Realtime);
+    let mut link = Link::connect(replay, "replay", LinkConfig::default()).await.unwrap();
+    assert_eq!(session(&mut link).await.unwrap(), original);
+    assert!(handle.finished());
+    // The last controller chunk came no earlier than it did in the recording.
+    assert!(start.elapsed() >= last, "{:?} < {last:?}", start.elapsed());
+}
+
+#[tokio::test(start_paused = true)]
+async fn open_names_the_port_it_cannot_open() {
+    let settings = SerialSettings::new("/dev/probecal-no-such-port");
+    let err = probecal::link::open(&settings, LinkConfig::default(), None).await.err().expect("no such port");
+    assert!(matches!(&err, LinkError::Open(e) if e.port == settings.path), "{err}");
+    assert!(err.to_string().contains("/dev/probecal-no-such-port"));
+}

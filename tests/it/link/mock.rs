@@ -205,7 +205,9 @@ async fn the_link_drives_the_mock_through_a_pseudo_terminal_opened_as_a_serial_p
     // Simulated time is not waited for: the pty's own pace is the test's.
     let (path, server) = puma_mock::spawn_pty(mock.clone(), puma_mock::ServeOptions { time_scale: 0.0 }).unwrap();
     let settings = probecal::link::SerialSettings::new(path.to_string_lossy());
-    let link = Link::open(&settings, LinkConfig::default()).await.unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cap = dir.path().join("pty.capture");
+    let link = probecal::link::open(&settings, LinkConfig::default(), Some(&cap)).await.unwrap();
     let mut agent = Agent { link, motions: 0, mock: Some(mock.clone()) };
     agent.link.enable_power().await.unwrap();
     agent.link.calibrate().await.unwrap();
@@ -219,6 +221,10 @@ async fn the_link_drives_the_mock_through_a_pseudo_terminal_opened_as_a_serial_p
     assert!(second.unwrap_err().to_string().contains(&settings.path));
     drop(agent);
     server.abort();
+    // The capture names the port and its settings, and holds the session.
+    let c = CaptureFile::load(&cap).unwrap();
+    assert_eq!(c.header.serial.as_ref(), Some(&settings));
+    assert_eq!(executed_motions(&cap), 1 + c.stream(Direction::Host).windows(5).filter(|w| *w == b"SHIFT").count() as u64);
 }
 
 /// Issue 4's replay bound: a capture of a 100-touch simulated session replays
