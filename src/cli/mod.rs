@@ -16,6 +16,11 @@ pub mod identify;
 pub mod simulate;
 use std::process::ExitCode;
 
+pub mod check_listing;
+pub mod fk;
+pub mod ik;
+pub mod model;
+
 /// Exit codes, as documented above.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Exit {
@@ -74,6 +79,12 @@ pub enum Command {
     Identify(identify::IdentifyArgs),
     /// Run the simulation study of thesis §5.5.1.
     Simulate(simulate::SimulateArgs),
+    /// Compare a VAL II location listing (name / #name pairs) with the probe model.
+    CheckListing(check_listing::Args),
+    /// The TOOL location (X Y Z O A T) for joint readings J1 … J6 (degrees).
+    Fk(fk::Args),
+    /// The joint readings for a location X Y Z O A T (closed-form PUMA inverse).
+    Ik(ik::Args),
 }
 
 /// Runs the command line and returns the process exit code.
@@ -90,6 +101,9 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
     match cli.command {
         Command::Identify(args) => identify::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::CheckListing(args) => check_listing::run(args),
+        Command::Fk(args) => fk::run(args),
+        Command::Ik(args) => ik::run(args),
     }
 }
 

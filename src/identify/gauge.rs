@@ -142,7 +142,16 @@ pub fn unseen_motions(robot: &Robot, set: &ParamSet, joints: &[Joints], sys: &Li
     let gain = sys.h.norm() / ata.trace().max(f64::MIN_POSITIVE).sqrt();
     let mut out = Vec::new();
     for (k, m) in Motion::ALL.iter().enumerate() {
-        let Ok(v) = svd.solve(&atb.column(k).into_owned(), tol) else { continue };
+        let Ok(mut v) = svd.solve(&atb.column(k).into_owned(), tol) else { continue };
+        // Drop the terms that only carry rounding (their share of the field below
+        // 1e-9): a rotation about z0 is θ1 alone, and a few 1e-11 of other
+        // parameters would, once columns are scaled, point the direction elsewhere
+        // wherever a column of H is numerically zero.
+        for i in 0..n {
+            if v[i].abs() * ata[(i, i)].sqrt() < 1e-9 * bb[k].sqrt() {
+                v[i] = 0.0;
+            }
+        }
         // ‖Jv − f‖² = vᵀAᵀAv − 2vᵀAᵀf + fᵀf.
         let misfit2 = (v.dot(&(&ata * &v)) - 2.0 * v.dot(&atb.column(k)) + bb[k]).max(0.0);
         if misfit2.sqrt() > REPRESENTABLE * bb[k].sqrt() {

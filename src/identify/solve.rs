@@ -219,10 +219,12 @@ struct Scaled {
 
 fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion]) -> Scaled {
     let n = sys.h.ncols();
-    let s = DVector::from_iterator(n, (0..n).map(|i| {
-        let c = sys.h.column(i).norm();
-        if c > 0.0 { c } else { 1.0 }
-    }));
+    // A column that is numerically zero (a parameter the constraints cannot see)
+    // must not be blown up to unit norm, or its rounding noise would look like
+    // information: scales have a floor of 1e-6 of the largest.
+    let largest = (0..n).map(|i| sys.h.column(i).norm()).fold(0.0, f64::max);
+    let floor = if largest > 0.0 { 1e-6 * largest } else { 1.0 };
+    let s = DVector::from_iterator(n, (0..n).map(|i| sys.h.column(i).norm().max(floor)));
     let mut hp = sys.h.clone();
     for (mut c, si) in hp.column_iter_mut().zip(s.iter()) {
         c /= *si;
@@ -456,11 +458,16 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         }
     }
     let std_dev: Vec<(ParamId, f64)> = set.iter().enumerate().map(|(i, id)| (id, cov[(i, i)].max(0.0).sqrt())).collect();
+    // Parameters whose scaled variance is rounding (those the unseen motions
+    // consist of) have no meaningful correlation.
+    let scaled_var: Vec<f64> = (0..n).map(|i| cov[(i, i)] * sc.s[i] * sc.s[i]).collect();
+    let var_max = scaled_var.iter().copied().fold(0.0, f64::max);
+    let meaningful = |i: usize| scaled_var[i] > 1e-12 * var_max;
     let mut correlated = Vec::new();
     for i in 0..n {
         for j in i + 1..n {
             let d = (cov[(i, i)] * cov[(j, j)]).sqrt();
-            if d > 0.0 && var > 0.0 {
+            if d > 0.0 && var > 0.0 && meaningful(i) && meaningful(j) {
                 let c = cov[(i, j)] / d;
                 if c.abs() >= opts.correlation_threshold {
                     correlated.push(Correlation { a: set.ids()[i], b: set.ids()[j], correlation: c });

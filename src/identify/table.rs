@@ -66,22 +66,23 @@ pub fn parameter_table(first: &ParamVector, second: Option<(&str, &ParamVector)>
 /// Before/after statistics per plane (Tables 5.3, 5.5, 5.7).
 pub fn deviation_table(title: &str, rows: &[(String, Stats, Stats)]) -> String {
     let mut s = format!("{title}\n");
+    let w = rows.iter().map(|(n, _, _)| n.chars().count() + 10).max().unwrap_or(12).max(12);
     let _ = write!(s, "{:<8}", "(mm)");
     for (name, _, _) in rows {
-        let _ = write!(s, "{:>12}", format!("before d{name}"));
+        let _ = write!(s, "{:>w$}", format!("before d{name}"));
     }
     for (name, _, _) in rows {
-        let _ = write!(s, "{:>12}", format!("after d{name}"));
+        let _ = write!(s, "{:>w$}", format!("after d{name}"));
     }
     s.push('\n');
     for (label, f) in [("avg.", 0usize), ("stdev.", 1), ("max.", 2)] {
         let _ = write!(s, "{label:<8}");
         let pick = |st: &Stats| [st.avg, st.stdev, st.max][f];
         for (_, b, _) in rows {
-            let _ = write!(s, "{:>12.4}", pick(b));
+            let _ = write!(s, "{:>w$.4}", pick(b));
         }
         for (_, _, a) in rows {
-            let _ = write!(s, "{:>12.4}", pick(a));
+            let _ = write!(s, "{:>w$.4}", pick(a));
         }
         s.push('\n');
     }
