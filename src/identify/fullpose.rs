@@ -39,15 +39,18 @@ impl ErrorModel for FullPoseProblem {
         let mut h = DMatrix::zeros(6 * m, n);
         let mut dx = DVector::zeros(6 * m);
         let w = self.weights.map(f64::sqrt);
+        let mut tips = Vec::with_capacity(m);
         for (k, (q, measured)) in self.measurements.iter().enumerate() {
-            let e = pose_error(measured, &robot.fk(q));
+            let pose = robot.fk(q);
+            let e = pose_error(measured, &pose);
             let j = robot.special_jacobian(q, &self.set).expect("set checked against the robot");
+            tips.push((pose.translation.vector, j.fixed_rows::<3>(0).into_owned()));
             for r in 0..6 {
                 dx[6 * k + r] = -w[r] * e[r];
                 h.row_mut(6 * k + r).copy_from(&(j.row(r) * w[r]));
             }
         }
-        LinearSystem { h, dx }
+        LinearSystem { h, dx, tips }
     }
 
     fn joints(&self) -> Vec<Joints> {

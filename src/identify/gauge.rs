@@ -22,7 +22,7 @@
 //! [`Identifiability`]: crate::kinematics::Identifiability
 
 use super::planes::LinearSystem;
-use crate::kinematics::{Joints, ParamSet, ParamVector, Robot};
+use crate::kinematics::{ParamSet, ParamVector};
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -114,26 +114,31 @@ const REPRESENTABLE: f64 = 1e-6;
 /// a visible motion gives order one.
 const INVISIBLE: f64 = 1e-7;
 
-/// The motions of the arm the system `sys` cannot see.
-pub fn unseen_motions(robot: &Robot, set: &ParamSet, joints: &[Joints], sys: &LinearSystem) -> Vec<UnseenMotion> {
+/// The motions of the arm the system `sys` cannot see, judged with the tip
+/// positions and Jacobians the linearisation left in `sys`.
+pub fn unseen_motions(set: &ParamSet, sys: &LinearSystem) -> Vec<UnseenMotion> {
     let n = set.len();
-    let mut ata = DMatrix::<f64>::zeros(n, n);
-    let mut atb = DMatrix::<f64>::zeros(n, Motion::ALL.len());
-    let mut bb = [0.0; 7];
-    let mut positions = Vec::with_capacity(joints.len());
-    let mut jacs = Vec::with_capacity(joints.len());
-    for q in joints {
-        let p = robot.fk(q).translation.vector;
-        let j = robot.special_jacobian(q, set).expect("set checked").fixed_rows::<3>(0).into_owned();
-        ata += j.transpose() * &j;
-        for (k, m) in Motion::ALL.iter().enumerate() {
-            let f = m.field(&p);
-            atb.column_mut(k).axpy(1.0, &(j.transpose() * f), 1.0);
-            bb[k] += f.norm_squared();
-        }
-        positions.push(p);
-        jacs.push(j);
+    if sys.tips.is_empty() {
+        return Vec::new();
     }
+    // Stack the position Jacobians (A, 3m × n) and the motions' displacement
+    // fields (F, 3m × 7), then two products give the normal equations. An exact
+    // representation holds at every touch, so a sample of the touches decides it
+    // as well as all of them, provided it has rows to spare over the unknowns.
+    let stride = (sys.tips.len() / (2 * n).div_ceil(3).max(1)).clamp(1, 4);
+    let sample: Vec<&(Vector3<f64>, nalgebra::Matrix3xX<f64>)> = sys.tips.iter().step_by(stride).collect();
+    let rows = 3 * sample.len();
+    let mut a = DMatrix::<f64>::zeros(rows, n);
+    let mut f = DMatrix::<f64>::zeros(rows, Motion::ALL.len());
+    for (l, (p, j)) in sample.into_iter().enumerate() {
+        a.view_mut((3 * l, 0), (3, n)).copy_from(j);
+        for (k, m) in Motion::ALL.iter().enumerate() {
+            f.view_mut((3 * l, k), (3, 1)).copy_from(&m.field(p));
+        }
+    }
+    let ata = a.tr_mul(&a);
+    let atb = a.tr_mul(&f);
+    let bb: Vec<f64> = f.column_iter().map(|c| c.norm_squared()).collect();
     let svd = ata.clone().svd(true, true);
     let tol = 1e-13 * svd.singular_values.max();
     // How large `H v` would be for a generic motion of the same size: the ratio of
@@ -166,7 +171,7 @@ pub fn unseen_motions(robot: &Robot, set: &ParamSet, joints: &[Joints], sys: &Li
             continue;
         }
         let (unit, unit_name) = m.report_unit();
-        let max_tip = jacs.iter().map(|j| (j * &v).norm() * unit).fold(0.0, f64::max);
+        let max_tip = sys.tips.iter().map(|(_, j)| (j * &v).norm() * unit).fold(0.0, f64::max);
         out.push(UnseenMotion {
             motion: *m,
             description: m.describe().to_string(),

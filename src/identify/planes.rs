@@ -161,6 +161,10 @@ impl Default for PlaneOptions {
 pub struct LinearSystem {
     pub h: DMatrix<f64>,
     pub dx: DVector<f64>,
+    /// The tip position at each observation and the position rows of its special
+    /// Jacobian, as the linearisation computed them (reused by the unseen-motion
+    /// analysis).
+    pub tips: Vec<(Vector3<f64>, Matrix3xX<f64>)>,
 }
 
 impl LinearSystem {
@@ -351,7 +355,16 @@ impl PlaneProblem {
     pub fn linearise(&self, robot: &Robot) -> LinearSystem {
         let n = self.set.len();
         let kins: Vec<Kin> = self.groups.iter().map(|g| kin(robot, &self.set, &g.joints)).collect();
-        let mut rows: Vec<(RowDVector<f64>, f64)> = Vec::with_capacity(self.equations());
+        // Rows are written straight into H and ΔX.
+        let m = self.equations();
+        let mut h = DMatrix::zeros(m, n);
+        let mut dx = DVector::zeros(m);
+        let mut i = 0;
+        let mut push = |row: &RowDVector<f64>, v: f64| {
+            h.set_row(i, row);
+            dx[i] = v;
+            i += 1;
+        };
         for (gi, (g, k)) in self.groups.iter().zip(&kins).enumerate() {
             if g.joints.is_empty() {
                 continue;
@@ -362,7 +375,7 @@ impl PlaneProblem {
                     let a = axis.index();
                     for l in 1..k.p.len() {
                         let h = k.j[l].row(a) - k.j[l - 1].row(a);
-                        rows.push((h, k.p[l][a] - k.p[l - 1][a]));
+                        push(&h, k.p[l][a] - k.p[l - 1][a]);
                     }
                 }
                 (GroupKind::General(_), false) => {
@@ -375,7 +388,7 @@ impl PlaneProblem {
                         // detm(ΔJ_a, Δp_b, Δp_c) = (Δp_b × Δp_c)ᵀ ΔJ_a, and cyclically.
                         let h = (db.cross(&dc)).transpose() * &dj[t] + (dc.cross(&da)).transpose() * &dj[t + 1] + (da.cross(&db)).transpose() * &dj[t + 2];
                         let det = da.dot(&db.cross(&dc));
-                        rows.push((h * self.det_scale, det * self.det_scale));
+                        push(&(h * self.det_scale), det * self.det_scale);
                     }
                 }
                 (GroupKind::Aligned(axis), true) => {
@@ -388,13 +401,13 @@ impl PlaneProblem {
                     }
                     mean_j /= m;
                     for l in 0..k.p.len() {
-                        rows.push((k.j[l].row(a) - &mean_j, k.p[l][a] - mean_p));
+                        push(&(k.j[l].row(a) - &mean_j), k.p[l][a] - mean_p);
                     }
                 }
                 (GroupKind::General(n0), true) => {
                     let fit = fit_plane(&k.p, &k.j, n0);
                     for l in 0..k.p.len() {
-                        rows.push((fit.residual_jacobian.row(l).into_owned(), fit.residuals[l]));
+                        push(&fit.residual_jacobian.row(l).into_owned(), fit.residuals[l]);
                     }
                 }
             }
@@ -417,15 +430,11 @@ impl PlaneProblem {
             // Weighted like the touches it summarises: a centroid difference of n
             // touches a side has √(2/n) times a touch's noise.
             let w = ((ka.p.len().min(kb.p.len()) as f64) / 2.0).sqrt();
-            rows.push((h * (r.sign * w), (r.sign * value - r.centre_separation) * w));
+            push(&(h * (r.sign * w)), (r.sign * value - r.centre_separation) * w);
         }
-        let mut h = DMatrix::zeros(rows.len(), n);
-        let mut dx = DVector::zeros(rows.len());
-        for (i, (row, v)) in rows.into_iter().enumerate() {
-            h.set_row(i, &row);
-            dx[i] = v;
-        }
-        LinearSystem { h, dx }
+        debug_assert_eq!(i, m, "equations() must count the rows linearise() writes");
+        let tips = kins.into_iter().flat_map(|k| k.p.into_iter().zip(k.j)).collect();
+        LinearSystem { h, dx, tips }
     }
 }
 

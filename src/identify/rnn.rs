@@ -99,6 +99,7 @@ pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
             };
             let norm_inf = xinf.iter().map(|v| v * v).sum::<f64>().sqrt();
             let err_at = |t: f64| (0..n).map(|k| (xinf[k] * (-mu * lam[k] * t).exp()).powi(2)).sum::<f64>().sqrt();
+            // The times need three digits, not sixteen: bisect to 1e-4 relative.
             let time_to = |frac: f64| -> f64 {
                 if norm_inf == 0.0 {
                     return 0.0;
@@ -112,7 +113,7 @@ pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
                 for _ in 0..200 {
                     let mid = 0.5 * (lo + hi);
                     if err_at(mid) > target { lo = mid } else { hi = mid }
-                    if hi - lo <= 1e-12 * hi {
+                    if hi - lo <= 1e-4 * hi {
                         break;
                     }
                 }

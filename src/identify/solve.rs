@@ -74,6 +74,12 @@ impl Solver {
     }
 }
 
+impl std::fmt::Display for Solver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl std::str::FromStr for Solver {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
@@ -88,7 +94,8 @@ pub struct SolveOptions {
     /// Outer iterations at most (the thesis uses 3).
     pub max_iterations: usize,
     /// Converged when no length changes by more than this (mm) and no angle by
-    /// more than this / 1000 mm (rad).
+    /// more than this / 1000 mm (rad). The default, 1 nm, is a thousandth of the
+    /// probe's repeatability.
     pub step_tolerance_mm: f64,
     /// Relative singular value below which a direction counts as unseen.
     pub rank_tolerance: f64,
@@ -110,7 +117,7 @@ impl Default for SolveOptions {
         SolveOptions {
             solver: Solver::Rnn,
             max_iterations: 20,
-            step_tolerance_mm: 1e-7,
+            step_tolerance_mm: 1e-6,
             rank_tolerance: DEFAULT_RANK_TOLERANCE,
             rnn: RnnOptions::default(),
             correlation_threshold: 0.95,
@@ -247,10 +254,9 @@ struct Decomposition {
     v_extra_null: Vec<DVector<f64>>,
 }
 
-fn decompose(sc: &Scaled, tol: f64) -> Decomposition {
+fn decompose(sc: &Scaled, tol: f64, with_u: bool) -> Decomposition {
     let n = sc.hp.ncols();
-    let svd = sc.hp.clone().svd(true, true);
-    let u = svd.u.expect("asked for U");
+    let svd = sc.hp.clone().svd(with_u, true);
     let vt = svd.v_t.expect("asked for V");
     let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
     order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
@@ -264,7 +270,9 @@ fn decompose(sc: &Scaled, tol: f64) -> Decomposition {
             rank += 1;
             sigma.push(sv);
             v_det.push(vt.row(i).transpose());
-            u_det.push(u.column(i).into_owned());
+            if let Some(u) = &svd.u {
+                u_det.push(u.column(i).into_owned());
+            }
         } else {
             null.push(vt.row(i).transpose());
         }
@@ -328,12 +336,12 @@ fn max_steps(set: &ParamSet, d: &DVector<f64>) -> (f64, f64) {
 
 /// Typical tip distance from the base over the observations: a collapsed arm is
 /// one whose tips have moved towards the base.
-fn arm_size(robot: &Robot, joints: &[Joints]) -> f64 {
-    joints.iter().map(|q| robot.fk(q).translation.vector.norm()).sum::<f64>() / joints.len().max(1) as f64
+fn arm_size(sys: &LinearSystem) -> f64 {
+    sys.tips.iter().map(|(p, _)| p.norm()).sum::<f64>() / sys.tips.len().max(1) as f64
 }
 
-fn unseen(model: &dyn ErrorModel, robot: &Robot, sys: &LinearSystem, opts: &SolveOptions, joints: &[Joints]) -> Vec<UnseenMotion> {
-    if opts.fix_unseen_motions { gauge::unseen_motions(robot, model.parameters(), joints, sys) } else { Vec::new() }
+fn unseen(model: &dyn ErrorModel, sys: &LinearSystem, opts: &SolveOptions) -> Vec<UnseenMotion> {
+    if opts.fix_unseen_motions { gauge::unseen_motions(model.parameters(), sys) } else { Vec::new() }
 }
 
 /// Identifies the parameter errors of `model` starting from `nominal`.
@@ -343,12 +351,11 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     if n == 0 {
         return Err(IdentifyError::ParameterSet { reason: "no parameters to identify".into() });
     }
-    let joints = model.joints();
     let sys0 = model.linearise(nominal);
     if !sys0.h.iter().chain(sys0.dx.iter()).all(|v| v.is_finite()) {
         return Err(IdentifyError::Declaration { what: "the touches give non-finite constraint values (coincident or degenerate touches)".into() });
     }
-    let motions0 = unseen(model, nominal, &sys0, opts, &joints);
+    let motions0 = unseen(model, &sys0, opts);
     let needed = n - motions0.len();
     let m = sys0.dx.len();
     if m < needed {
@@ -358,7 +365,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         });
     }
     let sc0 = scale_and_project(&sys0, &motions0);
-    let dec0 = decompose(&sc0, opts.rank_tolerance);
+    let dec0 = decompose(&sc0, opts.rank_tolerance, false);
     if opts.reject_undetermined && !dec0.v_extra_null.is_empty() {
         let dirs: Vec<String> = dec0.v_extra_null.iter().map(|v| describe_null(v, &sc0.s, &set).describe()).collect();
         return Err(IdentifyError::Undetermined { directions: dirs });
@@ -371,6 +378,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let mut first_rnn = None;
     let mut iterations = 0;
     let mut evaluations = 0;
+    let mut last_sys: Option<LinearSystem> = None;
     let tol_l = opts.step_tolerance_mm;
     let tol_a = opts.step_tolerance_mm / 1000.0;
 
@@ -379,10 +387,10 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             for it in 0..opts.max_iterations {
                 let sys = if it == 0 { sys0.clone() } else { model.linearise(&robot) };
                 evaluations += 1;
-                let motions = if it == 0 { motions0.clone() } else { unseen(model, &robot, &sys, opts, &joints) };
+                let motions = if it == 0 { motions0.clone() } else { unseen(model, &sys, opts) };
                 let sc = scale_and_project(&sys, &motions);
                 let x = match opts.solver {
-                    Solver::Svd => svd_step(&decompose(&sc, opts.rank_tolerance), &sys.dx, n),
+                    Solver::Svd => svd_step(&decompose(&sc, opts.rank_tolerance, true), &sys.dx, n),
                     _ => {
                         let mut ro = opts.rnn;
                         ro.trace_samples = if it == 0 { opts.trace_samples } else { 0 };
@@ -405,6 +413,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
                 }
                 if ml <= tol_l && ma <= tol_a {
                     termination = Termination::Converged;
+                    last_sys = Some(sys);
                     break;
                 }
             }
@@ -432,19 +441,24 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     if !total.iter().all(|v| v.is_finite()) {
         return Err(IdentifyError::Diverged { detail: "the identified errors are not finite".into() });
     }
-    let size0 = arm_size(nominal, &joints);
-    let size1 = arm_size(&robot, &joints);
-    if !((size1 / size0 - 1.0).abs() < 0.05) {
+    // The last linearisation is at the model before the last step; a converged
+    // step is below the tolerance, so it serves unless the step was large.
+    let sys = match last_sys {
+        Some(s) if matches!(termination, Termination::Converged) => s,
+        _ => model.linearise(&robot),
+    };
+    let size0 = arm_size(&sys0);
+    let size1 = arm_size(&sys);
+    if sys.tips.is_empty() || !((size1 / size0 - 1.0).abs() < 0.05) {
         return Err(IdentifyError::Diverged {
             detail: format!("the identified arm reaches {:.1} % of its nominal size: the solve slid along a direction the data cannot see", 100.0 * size1 / size0),
         });
     }
 
     // Diagnostics at the final model.
-    let sys = model.linearise(&robot);
-    let motions = unseen(model, &robot, &sys, opts, &joints);
+    let motions = unseen(model, &sys, opts);
     let sc = scale_and_project(&sys, &motions);
-    let dec = decompose(&sc, opts.rank_tolerance);
+    let dec = decompose(&sc, opts.rank_tolerance, false);
     let dof = sys.dx.len().saturating_sub(dec.rank);
     let var = if dof > 0 { sys.dx.norm_squared() / dof as f64 } else { 0.0 };
     let mut cov = DMatrix::zeros(n, n);

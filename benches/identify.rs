@@ -1,0 +1,81 @@
+//! One full identification per solver: 180 touches (60 on each plane of §5.5.1),
+//! the 23 parameters of §5.5, iterated to convergence (Table 5.4's protocol).
+//! The issue asks the RNN to take under 2 ms.
+
+use probecal::identify::study::{self, StudyConfig};
+use probecal::identify::{PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, Solver, solve};
+
+fn main() {
+    divan::main();
+}
+
+fn problem(model: PlaneModel) -> (study::StudyData, PlaneProblem) {
+    let cfg = StudyConfig { per_plane: 61, calibration_per_plane: 60, volume_points: 1, ..StudyConfig::table_5_4(1) };
+    let data = study::generate(&cfg).expect("study data");
+    assert_eq!(data.calibration.touches.len(), 180);
+    let p = PlaneProblem::new(&data.calibration, &data.nominal, &data.set, &PlaneOptions { model, ..PlaneOptions::default() }).expect("problem");
+    (data, p)
+}
+
+#[divan::bench(args = [Solver::Rnn, Solver::Svd, Solver::Lm])]
+fn aligned_difference_model(bencher: divan::Bencher, solver: Solver) {
+    let (data, p) = problem(PlaneModel::Difference);
+    let opts = SolveOptions::default().with_solver(solver);
+    bencher.bench(|| {
+        let r = solve(divan::black_box(&p), &data.nominal, &opts).expect("solve");
+        assert!(r.was_successful());
+        r
+    });
+}
+
+#[divan::bench(args = [Solver::Rnn, Solver::Svd, Solver::Lm])]
+fn per_touch_fit_model(bencher: divan::Bencher, solver: Solver) {
+    let (data, p) = problem(PlaneModel::Fit);
+    let opts = SolveOptions::default().with_solver(solver);
+    bencher.bench(|| {
+        let r = solve(divan::black_box(&p), &data.nominal, &opts).expect("solve");
+        assert!(r.was_successful());
+        r
+    });
+}
+
+/// The parts of one outer iteration, to see where the time goes.
+mod parts {
+    use super::*;
+    use probecal::identify::{gauge, rnn, ErrorModel};
+
+    #[divan::bench]
+    fn linearise_180_touches(bencher: divan::Bencher) {
+        let (data, p) = problem(PlaneModel::Difference);
+        bencher.bench(|| p.linearise(divan::black_box(&data.nominal)));
+    }
+
+    #[divan::bench]
+    fn unseen_motions(bencher: divan::Bencher) {
+        let (data, p) = problem(PlaneModel::Difference);
+        let sys = p.linearise(&data.nominal);
+        bencher.bench(|| gauge::unseen_motions(&data.set, divan::black_box(&sys)));
+    }
+
+    #[divan::bench]
+    fn hopfield_network(bencher: divan::Bencher) {
+        let (data, p) = problem(PlaneModel::Difference);
+        let sys = p.linearise(&data.nominal);
+        let mut h = sys.h.clone();
+        for mut c in h.column_iter_mut() {
+            let n = c.norm().max(1e-12);
+            c /= n;
+        }
+        bencher.bench(|| rnn::run(divan::black_box(&h), &sys.dx, &rnn::RnnOptions::default()));
+    }
+
+    #[divan::bench]
+    fn fk_and_special_jacobian(bencher: divan::Bencher) {
+        let (data, p) = problem(PlaneModel::Difference);
+        let q = p.all_joints()[0];
+        bencher.bench(|| {
+            let r = &data.nominal;
+            (r.fk(divan::black_box(&q)), r.special_jacobian(&q, &data.set))
+        });
+    }
+}
