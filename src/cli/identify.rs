@@ -34,6 +34,10 @@ pub struct IdentifyArgs {
     /// Outer iterations at most (the thesis uses 3).
     #[arg(long, default_value_t = 20)]
     pub iterations: usize,
+    /// RNN with sigmoid neurons saturating at ±V (Eq. 4.7–4.8, scaled units),
+    /// integrated numerically, instead of the exact linear network.
+    #[arg(long, value_name = "V")]
+    pub sigmoid: Option<f64>,
     /// Identify from the touches before a damaged line instead of refusing.
     #[arg(long)]
     pub keep_partial: bool,
@@ -70,7 +74,13 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     let all = log.touch_set();
     let (cal, test) = split_holdout(&all, args.holdout);
     let planes = PlaneOptions { model: args.model, ball_radius_mm: log.header.ball_radius_mm, facings: log.facings() };
-    let opts = SolveOptions { reject_undetermined: true, ..SolveOptions::default().with_solver(args.solver).with_max_iterations(args.iterations) };
+    let mut opts = SolveOptions { reject_undetermined: true, trace_samples: 40, ..SolveOptions::default().with_solver(args.solver).with_max_iterations(args.iterations) };
+    if let Some(v) = args.sigmoid {
+        if !(v > 0.0) {
+            return Err(CliError::bad_input(anyhow::anyhow!("--sigmoid must be positive, got {v}")).into());
+        }
+        opts.rnn.sigmoid_saturation = Some(v);
+    }
     let report = identify_touches(&nominal, &set, &cal, &planes, &opts).map_err(|e| {
         let hint = match &e {
             IdentifyError::TooFewTouches { .. } => Some("record more touches (spread over the planes), or lower --holdout"),

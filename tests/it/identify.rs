@@ -258,3 +258,85 @@ fn noisy_data_reach_the_noise_floor() {
         assert!(best < 1.3, "{protocol}: best ratio {best}");
     }
 }
+
+mod cli {
+    use std::process::Command;
+
+    fn probecal(args: &[&str]) -> std::process::Output {
+        Command::new(env!("CARGO_BIN_EXE_probecal")).args(args).output().expect("run probecal")
+    }
+
+    /// `simulate --write-log` then `identify LOG`: the log round-trips through the
+    /// command line, and held-out touches end up near their planes.
+    #[test]
+    fn simulate_writes_a_log_that_identify_reads() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("touches.jsonl");
+        let log_s = log.to_str().unwrap();
+        let out = probecal(&["simulate", "--seed", "5", "--write-log", log_s]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("uniform scale of the arm"), "{text}");
+        let out = probecal(&["identify", log_s, "--json"]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["calibration_touches"], 120);
+        assert_eq!(v["test_touches"], 60);
+        for row in v["holdout"].as_array().unwrap() {
+            // Noise-free data: held-out touches on the calibrated planes to well
+            // below the 0.01 mm of the study's bound.
+            let max = row["after"]["max"].as_f64().unwrap();
+            assert!(max < 0.01, "{row}");
+        }
+        assert!(v["errors"]["a2"].is_number());
+        for solver in ["svd", "lm"] {
+            let out = probecal(&["identify", log_s, "--solver", solver, "--model", "difference"]);
+            assert!(out.status.success(), "{solver}: {}", String::from_utf8_lossy(&out.stderr));
+            assert!(String::from_utf8_lossy(&out.stdout).contains("Table 5.7"));
+        }
+    }
+
+    #[test]
+    fn bad_logs_are_reported_with_file_and_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("touches.jsonl");
+        let log_s = log.to_str().unwrap();
+        assert!(probecal(&["simulate", "--seed", "6", "--write-log", log_s]).status.success());
+        let text = std::fs::read_to_string(&log).unwrap();
+        let mut lines: Vec<&str> = text.lines().collect();
+        lines[5] = "{\"kind\":\"touch\",\"index\":oops}";
+        std::fs::write(&log, lines.join("\n") + "\n").unwrap();
+        let out = probecal(&["identify", log_s]);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("line 6") && err.contains("touches.jsonl") && err.contains("--keep-partial"), "{err}");
+        // With --keep-partial the 4 touches before it are too few, and the error
+        // says how many more are needed.
+        let out = probecal(&["identify", log_s, "--keep-partial"]);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("more touches needed"), "{err}");
+        let out = probecal(&["identify", dir.path().join("missing.jsonl").to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2));
+    }
+}
+
+/// The sigmoid-neuron network of Eq. 4.7–4.8, integrated numerically, reaches
+/// the linear network's answer when its saturation is well above the states
+/// (scaled states here are of order 10³ at most).
+#[test]
+fn sigmoid_network_identifies_like_the_linear_one() {
+    let data = study::generate(&StudyConfig::table_5_4(17)).unwrap();
+    // Two outer iterations each (the integration is the slow part): the two
+    // networks must agree step by step, converged or not.
+    let linear = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &SolveOptions::default().with_max_iterations(2)).unwrap();
+    let mut opts = SolveOptions { trace_samples: 20, ..SolveOptions::default().with_max_iterations(2) };
+    opts.rnn.sigmoid_saturation = Some(1e5);
+    let sigmoid = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &opts).unwrap();
+    let run = sigmoid.rnn.as_ref().unwrap();
+    assert!(run.steps > 0 && run.final_energy < run.initial_energy, "{run:?}");
+    let a = data.nominal.perturbed(&linear.errors).unwrap();
+    let b = data.nominal.perturbed(&sigmoid.errors).unwrap();
+    let v = study::volumetric(&b, &a, &data.volume);
+    assert!(v.similarity.max < 1e-4, "{v:?}");
+}
