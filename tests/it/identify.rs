@@ -327,12 +327,11 @@ mod cli {
 #[test]
 fn sigmoid_network_identifies_like_the_linear_one() {
     let data = study::generate(&StudyConfig::table_5_4(17)).unwrap();
-    // Two outer iterations each (the integration is the slow part): the two
-    // networks must agree step by step, converged or not.
-    let linear = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &SolveOptions::default().with_max_iterations(2)).unwrap();
-    let mut opts = SolveOptions { trace_samples: 20, ..SolveOptions::default().with_max_iterations(2) };
+    let linear = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &SolveOptions::default()).unwrap();
+    let mut opts = SolveOptions { trace_samples: 20, ..SolveOptions::default() };
     opts.rnn.sigmoid_saturation = Some(1e5);
     let sigmoid = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &opts).unwrap();
+    assert!(sigmoid.was_successful(), "{:?}", sigmoid.termination);
     let run = sigmoid.rnn.as_ref().unwrap();
     assert!(run.steps > 0 && run.final_energy < run.initial_energy, "{run:?}");
     let a = data.nominal.perturbed(&linear.errors).unwrap();
