@@ -512,12 +512,29 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         determined_rank: dec.rank,
         singular_values: dec.sigma,
         condition_number,
-        identifiability: Identifiability::analyse(&sys.h, &set, opts.rank_tolerance),
+        identifiability: identifiability(&sys.h, &set, opts.rank_tolerance),
         std_dev,
         correlated,
         rnn: first_rnn,
         evaluations,
     })
+}
+
+/// [`Identifiability`] of a constraint matrix, with columns that are zero up to
+/// rounding (below 1e-9 of the largest: a parameter the constraints cannot see,
+/// like θ1 for general planes, whose column cancels only to rounding) set to
+/// exactly zero first — the analysis scales every non-zero column to unit length,
+/// which would turn such rounding into an apparently well-determined direction.
+pub fn identifiability(h: &DMatrix<f64>, set: &ParamSet, tolerance: f64) -> Identifiability {
+    let norms: Vec<f64> = h.column_iter().map(|c| c.norm()).collect();
+    let largest = norms.iter().copied().fold(0.0, f64::max);
+    let mut h = h.clone();
+    for (k, n) in norms.iter().enumerate() {
+        if *n <= 1e-9 * largest {
+            h.column_mut(k).fill(0.0);
+        }
+    }
+    Identifiability::analyse(&h, set, tolerance)
 }
 
 /// The nonlinear problem for Levenberg–Marquardt, over `Δρ = W z`.

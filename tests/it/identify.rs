@@ -339,3 +339,36 @@ fn sigmoid_network_identifies_like_the_linear_one() {
     let v = study::volumetric(&b, &a, &data.volume);
     assert!(v.similarity.max < 1e-4, "{v:?}");
 }
+
+/// Issue 2's plane-data identifiability: at a model that fits the data (the
+/// actual robot, where every residual vanishes), the singular values of the
+/// plane model's H find the directions plane differences cannot see — two for
+/// aligned planes (a shift along z0, a uniform scale), three for general ones
+/// (also a rotation about z0) — and the unseen-motion analysis names them.
+#[test]
+fn singular_values_find_what_plane_data_cannot_see() {
+    let data = study::generate(&StudyConfig::table_5_4(18)).unwrap();
+    for (model, count) in [(PlaneModel::Difference, 2), (PlaneModel::Fit, 2), (PlaneModel::General, 3), (PlaneModel::FitGeneral, 3)] {
+        let p = PlaneProblem::new(&data.calibration, &data.nominal, &data.set, &PlaneOptions { model, ..PlaneOptions::default() }).unwrap();
+        let sys = p.linearise(&data.actual);
+        let id = probecal::identify::solve::identifiability(&sys.h, &data.set, 1e-8);
+        assert_eq!(id.rank, data.set.len() - count, "{model:?}: {:?}", id.singular_values);
+        let shift = id.unseen.iter().any(|u| u.combination.len() == 1 && u.combination[0].0.to_string() == "d1");
+        let motions = names(&probecal::identify::gauge::unseen_motions(&data.set, &sys));
+        assert!(motions.contains(&Motion::ShiftZ) && motions.contains(&Motion::Scale), "{model:?}: {motions:?}");
+        assert_eq!(motions.len(), count, "{model:?}: {motions:?}");
+        assert!(shift || id.unseen.len() == count, "{model:?}");
+    }
+}
+
+/// d2 beside d3 (parallel axes) cannot be told apart by any data: the error names
+/// the combination and asks to fix one.
+#[test]
+fn undeterminable_parameters_are_named() {
+    let data = study::generate(&StudyConfig::table_5_4(19)).unwrap();
+    let set = data.set.with(&["d2".parse().unwrap()]);
+    let opts = SolveOptions { reject_undetermined: true, ..SolveOptions::default() };
+    let err = identify_touches(&data.nominal, &set, &data.calibration, &PlaneOptions::default(), &opts).unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("d2") && text.contains("d3") && text.contains("fix"), "{text}");
+}
