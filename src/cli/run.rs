@@ -119,6 +119,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         fix: None,
         holdout: plan.holdout_fraction,
         iterations: 20,
+        sigmoid: None,
         keep_partial: false,
         json: args.json,
     })

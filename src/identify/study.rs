@@ -4,12 +4,12 @@
 //! z = −450 mm (planes of probe-ball centres), 60 random configurations per plane
 //! (the first 40 for calibration, the last 20 for test). The "actual" robot is the
 //! nominal one with errors drawn uniformly in ±linear / ±angular. Each touch is
-//! generated as the thesis does it: a random configuration near the plane, then
-//! an iterative inverse-Jacobian correction on the actual robot so that its true
-//! tip lies on the plane (plus the probe's trigger noise along the normal); the
+//! generated as the thesis does it: a random Cartesian pose on the plane, the
+//! nominal closed-form inverse for its joints, then an iterative inverse-Jacobian
+//! correction on the actual robot so that its true tip lies on the plane (plus the probe's trigger noise along the normal); the
 //! controller reports the joints (plus joint noise) and the nominal forward
-//! kinematics of them. Optionally a length reference: the far face of a gauge
-//! block whose near face is the y plane, probed from beyond the block.
+//! kinematics of them. Optionally a length reference: the two measuring faces of
+//! a gauge block standing beside the y plane, each probed from outside.
 //!
 //! The study reports induced against identified errors on what the data
 //! determine, the deviations from the planes before and after (Tables 5.3/5.5),
@@ -23,25 +23,30 @@ use super::solve::{IdentifyReport, SolveOptions, Solver};
 use super::IdentifyError;
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::val2::Location;
-use crate::kinematics::{Joints, ParamSet, ParamVector, Robot};
+use crate::kinematics::{Configuration, Joints, JointLimits, ParamSet, ParamVector, Pose, Robot, inverse, refine_position};
 use crate::touch::{Axis, LengthReference, PlaneKind, PlaneSpec, Touch, TouchSet};
-use nalgebra::{DMatrix, Matrix3, RowVector6, Vector3};
+use nalgebra::{DMatrix, Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-/// The PUMA 560's joint ranges (degrees) the random configurations are drawn
-/// from: the arm's limits, with the wrist kept away from its own limits.
+/// The joint ranges (degrees) the volumetric configurations are drawn from: the
+/// PUMA 560's limits, with J6 kept to one turn.
 const JOINT_RANGES_DEG: [(f64, f64); 6] = [(-160.0, 160.0), (-225.0, 45.0), (-45.0, 225.0), (-110.0, 170.0), (-100.0, 100.0), (-180.0, 180.0)];
 
 /// One plane of the study: a plane of ball centres `n·p = offset`, approached
-/// along `approach` (the direction the probe moves when it touches).
+/// along `approach` (the direction the probe moves when it touches), touched
+/// around `centre`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StudyPlane {
     pub axis: Axis,
     pub offset: f64,
     pub approach: [f64; 3],
+    /// The touch points are drawn from a square of this half-width (mm) around
+    /// `centre` (a point of the plane).
+    pub centre: [f64; 3],
+    pub half_width: f64,
 }
 
 /// Study settings. `Default` is Table 5.4's protocol.
@@ -99,16 +104,20 @@ impl StudyConfig {
 
     /// The three planes of §5.5.1, and the gauge block's far face if asked for.
     pub fn planes(&self) -> Vec<(String, StudyPlane)> {
+        let w = PLANE_HALF_WIDTH_MM;
         let mut p = vec![
-            ("x".to_string(), StudyPlane { axis: Axis::X, offset: -550.0, approach: [-1.0, 0.0, 0.0] }),
-            ("y".to_string(), StudyPlane { axis: Axis::Y, offset: 300.0, approach: [0.0, 1.0, 0.0] }),
-            ("z".to_string(), StudyPlane { axis: Axis::Z, offset: -450.0, approach: [0.0, 0.0, -1.0] }),
+            ("x".to_string(), StudyPlane { axis: Axis::X, offset: -550.0, approach: [-1.0, 0.0, 0.0], centre: [-550.0, 0.0, 0.0], half_width: w }),
+            ("y".to_string(), StudyPlane { axis: Axis::Y, offset: 300.0, approach: [0.0, 1.0, 0.0], centre: [0.0, 300.0, 0.0], half_width: w }),
+            ("z".to_string(), StudyPlane { axis: Axis::Z, offset: -450.0, approach: [0.0, 0.0, -1.0], centre: [0.0, 0.0, -450.0], half_width: w }),
         ];
         if let Some(d) = self.length_reference_mm {
-            // The near face's ball centres are at y = 300; the block's far face is
-            // D beyond the near face, and its ball centres another 2r beyond.
-            let off = Facing::Outward.centre_separation(d, self.ball_radius_mm);
-            p.push(("y_far".to_string(), StudyPlane { axis: Axis::Y, offset: 300.0 + off, approach: [0.0, -1.0, 0.0] }));
+            // A gauge block of length D standing on the table beside the y plane,
+            // its measuring faces perpendicular to x at x = ±D/2, each probed
+            // from outside: the planes of ball centres lie at ±(D/2 + r).
+            let half = Facing::Outward.centre_separation(d, self.ball_radius_mm) / 2.0;
+            let (y, z) = (GAUGE_Y_MM, GAUGE_Z_MM);
+            p.push(("gauge_minus".to_string(), StudyPlane { axis: Axis::X, offset: -half, approach: [1.0, 0.0, 0.0], centre: [-half, y, z], half_width: GAUGE_HALF_WIDTH_MM }));
+            p.push(("gauge_plus".to_string(), StudyPlane { axis: Axis::X, offset: half, approach: [-1.0, 0.0, 0.0], centre: [half, y, z], half_width: GAUGE_HALF_WIDTH_MM }));
         }
         p
     }
@@ -132,28 +141,37 @@ fn normal_of(axis: Axis) -> Vector3<f64> {
     super::planes::axis_vector(axis)
 }
 
-/// Moves `q` so that `robot`'s tip satisfies `n·p = target`: minimum-norm
-/// Newton steps with the position rows of the ordinary Jacobian (the thesis's
-/// "iterative inverse Jacobian method").
-fn onto_plane(robot: &Robot, mut q: Joints, n: &Vector3<f64>, target: f64) -> Option<Joints> {
-    for _ in 0..30 {
-        let p = robot.fk(&q).translation.vector;
-        let r = target - n.dot(&p);
-        if r.abs() < 1e-11 {
-            return Some(q);
-        }
-        let j = robot.jacobian(&q);
-        let jn: RowVector6<f64> = n.transpose() * j.fixed_rows::<3>(0);
-        let nn = jn.norm_squared();
-        if nn < 1e-6 {
-            return None;
-        }
-        let dq = jn.transpose() * (r / nn);
-        for k in 0..6 {
-            q[k] += dq[k];
-        }
-    }
-    None
+/// Half-width of the square on each plane the random touch points are drawn
+/// from, mm, and the largest tilt of the stylus from the plane's normal.
+const PLANE_HALF_WIDTH_MM: f64 = 350.0;
+/// Where the gauge block stands (its centre's y and z, mm) and the half-width of
+/// the patch of each face the touches are drawn from.
+const GAUGE_Y_MM: f64 = 550.0;
+const GAUGE_Z_MM: f64 = -300.0;
+const GAUGE_HALF_WIDTH_MM: f64 = 30.0;
+const MAX_TILT_DEG: f64 = 30.0;
+
+/// A random Cartesian pose on the plane: a point in the square around the
+/// plane's point nearest the base, the stylus (tool z) pointing along the
+/// approach direction tilted by up to 30°, spun at random about itself.
+fn random_pose_on(plane: &StudyPlane, rng: &mut impl Rng) -> Pose {
+    let n = normal_of(plane.axis);
+    let approach = Vector3::from(plane.approach);
+    let reference = if plane.axis == Axis::Z { Vector3::x() } else { Vector3::z() };
+    let u = n.cross(&reference).normalize();
+    let v = n.cross(&u);
+    let w = plane.half_width;
+    let p = Vector3::from(plane.centre) + u * rng.random_range(-w..w) + v * rng.random_range(-w..w);
+    let tilt = rng.random_range(0.0..MAX_TILT_DEG).to_radians();
+    let dir = rng.random_range(0.0..std::f64::consts::TAU);
+    let z = (approach * tilt.cos() + (u * dir.cos() + v * dir.sin()) * tilt.sin()).normalize();
+    let helper = if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let x0 = (helper - z * z.dot(&helper)).normalize();
+    let spin = rng.random_range(0.0..std::f64::consts::TAU);
+    let x = x0 * spin.cos() + z.cross(&x0) * spin.sin();
+    let y = z.cross(&x);
+    let r = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Pose::from_parts(nalgebra::Translation3::from(p), nalgebra::UnitQuaternion::from_rotation_matrix(&r))
 }
 
 fn random_joints(rng: &mut impl Rng) -> Joints {
@@ -162,13 +180,6 @@ fn random_joints(rng: &mut impl Rng) -> Joints {
         q[k] = rng.random_range(*lo..*hi).to_radians();
     }
     q
-}
-
-fn within_limits(q: &Joints) -> bool {
-    q.iter().zip(JOINT_RANGES_DEG.iter()).all(|(v, (lo, hi))| {
-        let d = v.to_degrees();
-        d >= *lo && d <= *hi
-    })
 }
 
 /// Generates the study's touches.
@@ -192,7 +203,6 @@ pub fn generate(config: &StudyConfig) -> Result<StudyData, IdentifyError> {
         calibration.planes.push(spec.clone());
         test.planes.push(spec);
         let n = normal_of(plane.axis);
-        let approach = Vector3::from(plane.approach);
         let mut made = 0;
         let mut tries = 0;
         while made < config.per_plane {
@@ -200,19 +210,17 @@ pub fn generate(config: &StudyConfig) -> Result<StudyData, IdentifyError> {
             if tries > 2_000_000 {
                 return Err(IdentifyError::Declaration { what: format!("study: could not find configurations touching plane {name}") });
             }
-            let q0 = random_joints(&mut rng);
-            let pose = nominal.fk(&q0);
-            let p = pose.translation.vector;
-            // A configuration near the plane with the stylus pointing at it.
-            let stylus = pose.rotation * Vector3::z();
-            if (n.dot(&p) - plane.offset).abs() > 120.0 || stylus.dot(&approach) < 0.5 {
-                continue;
-            }
-            // Stay on the robot's side of the gauge block: between the faces
-            // there is steel.
-            let target = plane.offset + probe.sample(&mut rng);
-            let Some(q) = onto_plane(&actual, q0, &n, target) else { continue };
-            if !within_limits(&q) {
+            // The thesis's procedure (§5.5.1): a random Cartesian pose on the plane,
+            // the nominal inverse for its joints (a random one of the eight
+            // branches), then the iterative inverse-Jacobian correction on the
+            // actual robot so that its true tip lies on the plane, off it only by
+            // the probe's trigger noise.
+            let mut target = random_pose_on(plane, &mut rng);
+            let branch = Configuration::ALL[rng.random_range(0..8)];
+            let Ok(q0) = inverse(&nominal, &target, branch, &JointLimits::PUMA560) else { continue };
+            target.translation.vector += n * probe.sample(&mut rng);
+            let Ok((q, _)) = refine_position(&actual, target.translation.vector, &q0, 1e-10, 50) else { continue };
+            if JointLimits::PUMA560.check(&q).is_err() {
                 continue;
             }
             let reported: Joints = std::array::from_fn(|k| (q[k].to_degrees() + joint.sample(&mut rng)).to_radians());
@@ -225,7 +233,7 @@ pub fn generate(config: &StudyConfig) -> Result<StudyData, IdentifyError> {
         }
     }
     if let Some(d) = config.length_reference_mm {
-        let r = LengthReference { planes: ["y".to_string(), "y_far".to_string()], separation_mm: d };
+        let r = LengthReference { planes: ["gauge_minus".to_string(), "gauge_plus".to_string()], separation_mm: d };
         calibration.references.push(r.clone());
         test.references.push(r);
     }
