@@ -425,6 +425,18 @@ impl<S: Transport> Link<S> {
         self.setting(Command::Delay(seconds)).await
     }
 
+    /// Gets the controller back to a fresh prompt, waiting as long as a motion
+    /// may take. Needed after a command's future was dropped before it finished
+    /// (a shutdown signal, an outer timeout): the link cannot know where that
+    /// command got to. The arm's location is unknown after it: ask `WHERE`.
+    pub async fn resync(&mut self) -> Result<(), LinkError> {
+        self.last_where = None;
+        self.rx.clear();
+        self.parser.reset();
+        self.stats.resyncs += 1;
+        self.sync(CommandClass::Motion.timeouts().first_byte).await
+    }
+
     /// Any command, with the recovery its class allows; an error line is an
     /// `Err`. The typed methods above are what the agent should use.
     pub async fn execute(&mut self, command: &Command) -> Result<Reply, LinkError> {

@@ -331,3 +331,23 @@ async fn bad_arguments_are_refused_before_anything_is_sent() {
     assert!(matches!(r.unwrap_err(), LinkError::Encode { .. }));
     assert_eq!(t.host.iter().filter(|b| **b == b'D').count(), 0);
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_motion_dropped_by_the_caller_is_followed_by_resync_and_where() {
+    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let script = concat(vec![
+        lost_reply(line),
+        // The motion takes 10 s; the host's Ctrl-U CR is held until it ends.
+        vec![Step::Wait(Duration::from_secs(10)), send("."), expect([probecal::link::dialect::CTRL_U, CR]), send("\r\n.\r\n.")],
+        exchange("WHERE", &where_reply(&BELOW)),
+    ]);
+    let (r, t) = with_fake(script, async |l| {
+        // The caller gives up on the motion after a second (a shutdown, say).
+        assert!(tokio::time::timeout(Duration::from_secs(1), l.shift(0.0, 0.0, -0.5)).await.is_err());
+        l.resync().await?;
+        l.where_().await
+    })
+    .await;
+    assert_eq!(r.unwrap(), BELOW);
+    assert_eq!(t.executed(line), 1);
+}
