@@ -22,6 +22,25 @@ pub trait TouchSink {
     fn record_failure(&mut self, index: u64, plane: &str, reason: &str) -> std::io::Result<()>;
 }
 
+/// Touches kept in memory (a replay, a test).
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct MemorySink {
+    pub touches: Vec<Touch>,
+    pub failures: Vec<(u64, String, String)>,
+}
+
+impl TouchSink for MemorySink {
+    fn record(&mut self, touch: &Touch) -> std::io::Result<()> {
+        self.touches.push(touch.clone());
+        Ok(())
+    }
+
+    fn record_failure(&mut self, index: u64, plane: &str, reason: &str) -> std::io::Result<()> {
+        self.failures.push((index, plane.to_string(), reason.to_string()));
+        Ok(())
+    }
+}
+
 /// Progress reports for a front end (the CLI's progress bar); the library
 /// itself prints nothing.
 pub trait Progress {
@@ -142,6 +161,9 @@ pub async fn collect<C: Controller>(
         for attempt in 0..attempts {
             let outcome = match touch(plan, plane_index, offset_mm, index, attempt, controller, reach, stop).await {
                 Ok(o) => o,
+                // A motion the controller refused did not happen: the touch
+                // fails, the collection goes on.
+                Err(Fault::Refused(reason)) => TouchOutcome::Failed { reason },
                 Err(fault) => {
                     tracing::error!(index, %plane, %fault, "collection stopped by a controller fault");
                     report.ended = Ended::Fault(fault);
@@ -163,7 +185,7 @@ pub async fn collect<C: Controller>(
                     break;
                 }
                 TouchOutcome::Failed { reason } => {
-                    tracing::warn!(index, %plane, attempt, %reason, "touch failed");
+                    tracing::info!(index, %plane, attempt, %reason, "touch attempt failed");
                     last_reason = reason;
                 }
                 TouchOutcome::Stopped => {
@@ -173,6 +195,7 @@ pub async fn collect<C: Controller>(
             }
         }
         if !done {
+            tracing::warn!(index, %plane, reason = %last_reason, "touch given up");
             report.next_index = index + 1;
             report.failures.push((index, plane.clone(), last_reason.clone()));
             if let Err(source) = sink.record_failure(index, &plane, &last_reason) {

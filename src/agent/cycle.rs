@@ -184,6 +184,14 @@ pub async fn touch<C: Controller>(
     let mut motions = 0u32;
     controller.set_speed(m.speed).await?;
     let n = plane.unit_normal();
+    // A failed attempt may have left the probe against the plate: never move
+    // sideways while it is deflected.
+    if controller.trigger().await? {
+        controller.move_straight_by(scaled(&n, m.retract_height_mm)).await?;
+        if controller.trigger().await? {
+            return Err(Fault::Controller(format!("the probe trigger stays on after lifting {:.0} mm off plane {:?}: the signal is stuck on", m.retract_height_mm, plane.name)));
+        }
+    }
     if plan.strategy == Strategy::Thesis {
         // Appendix 5, `main`: MOVE #start before every touch (the start as
         // taught, above the plate as the arm perceives it).
@@ -232,8 +240,26 @@ pub async fn touch<C: Controller>(
                 controller.delay(m.settle_delay_s).await?;
             }
             controller.set_speed(m.speed).await?;
-            controller.move_straight_by(scaled(&n, m.retract_height_mm)).await?;
-            motions += 1;
+            // The readings are in hand: whatever the retract meets, the touch is
+            // returned. A straight retract can cross a joint limit where a
+            // joint-interpolated one to the same place does not; if both are
+            // refused the arm stays just off the plate, from where the next
+            // approach (a straight line above the plate) is still safe.
+            match controller.move_straight_by(scaled(&n, m.retract_height_mm)).await {
+                Ok(()) => motions += 1,
+                Err(Fault::Refused(why)) => {
+                    let mut up = readings.location;
+                    for k in 0..3 {
+                        up[k] += n[k] * m.retract_height_mm;
+                    }
+                    match controller.move_to(up).await {
+                        Ok(()) => motions += 1,
+                        Err(Fault::Refused(again)) => tracing::warn!(index, %why, %again, "the retract was refused; the arm stays just above the plate"),
+                        Err(e) => return Err(e),
+                    }
+                }
+                Err(e) => return Err(e),
+            }
             TouchOutcome::Touched { readings, resolution_mm, motions }
         }
         Probe::NoContact { travel } => {
@@ -518,8 +544,8 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
         let mut fake = Fake::new();
         fake.stuck_on = true;
         let err = run(&plan("edge-search"), &mut fake, 0).unwrap_err();
-        assert!(err.to_string().contains("triggered before probing"), "{err}");
-        assert_eq!(fake.moves, 2, "only the approach and the back-off may have been made");
+        assert!(err.to_string().contains("stuck on"), "{err}");
+        assert_eq!(fake.moves, 1, "only the lift off the plate may have been made");
         assert!(fake.max_step_down == 0.0, "no probing step toward the plate");
     }
 

@@ -26,7 +26,9 @@ impl From<LinkError> for Fault {
 
 impl<S: Transport> Controller for Link<S> {
     async fn readings(&mut self) -> Result<Readings, Fault> {
-        let w = self.where_().await?;
+        // The dialect has no checksum: a garbled digit still parses. Readings
+        // that become a touch are taken until two agree.
+        let w = self.where_confirmed().await?;
         Ok(Readings { location: w.location, joints_deg: w.joints })
     }
 

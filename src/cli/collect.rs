@@ -45,6 +45,23 @@ pub struct LineArgs {
     /// a controller with power off is an error: a person should be there).
     #[arg(long)]
     pub power_on: bool,
+    /// Record every byte on the line, both ways, with its time (protocols/capture.md).
+    #[arg(long, value_name = "FILE")]
+    pub capture: Option<PathBuf>,
+}
+
+impl LineArgs {
+    /// What the log's header says about the controller: enough for a replay to
+    /// bring the controller up the same way.
+    pub fn describe(&self, port: &str) -> serde_json::Value {
+        serde_json::json!({"port": port, "baud": self.baud, "power_on": self.power_on, "capture": self.capture})
+    }
+
+    /// Opens the serial line, capturing it if asked.
+    pub async fn open(&self, port: &str) -> anyhow::Result<Link<crate::link::BoxedTransport>> {
+        let settings = SerialSettings::new(port.to_string()).with_baud(self.baud);
+        crate::link::open(&settings, LinkConfig::default(), self.capture.as_deref()).await.map_err(CliError::controller).with_context(|| format!("opening {port}"))
+    }
 }
 
 /// Progress on a terminal: touches done, the plane, the ETA.
@@ -176,9 +193,8 @@ pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
     let plan = Plan::load(&args.plan).map_err(CliError::bad_input)?;
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(async {
-        let settings = SerialSettings::new(args.port.clone()).with_baud(args.line.baud);
-        let (mut log, first) = open_log(&args.out, &plan, args.resume, serde_json::json!({"port": args.port, "baud": args.line.baud}))?;
-        let mut link = Link::open(&settings, LinkConfig::default()).await.map_err(CliError::controller).with_context(|| format!("opening {}", args.port))?;
+        let (mut log, first) = open_log(&args.out, &plan, args.resume, args.line.describe(&args.port))?;
+        let mut link = args.line.open(&args.port).await?;
         prepare(&mut link, &args.line).await?;
         let stop = stop_on_ctrl_c();
         let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;

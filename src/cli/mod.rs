@@ -19,6 +19,7 @@ pub mod fk;
 pub mod identify;
 pub mod ik;
 pub mod model;
+pub mod replay;
 pub mod run;
 pub mod simulate;
 
@@ -80,6 +81,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Collect a plan's touches from a controller into a touch log.
     Collect(collect::CollectArgs),
+    /// Re-run a captured session and check it reproduces its touches and parameters.
+    Replay(replay::ReplayArgs),
     /// Compare a VAL II location listing (name / #name pairs) with the probe model.
     CheckListing(check_listing::Args),
     /// The TOOL location (X Y Z O A T) for joint readings J1 … J6 (degrees).
@@ -106,6 +109,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
     match cli.command {
         Command::Run(args) => run::run(args),
         Command::Collect(args) => collect::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::CheckListing(args) => check_listing::run(args),
         Command::Fk(args) => fk::run(args),
         Command::Ik(args) => ik::run(args),

@@ -9,8 +9,6 @@ use super::identify::IdentifyArgs;
 use super::{CliError, Exit};
 use crate::agent::plan::Plan;
 use crate::identify::{PlaneModel, Solver};
-use crate::link::client::{Link, LinkConfig};
-use crate::link::transport::SerialSettings;
 use anyhow::Context;
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -92,10 +90,11 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         } else {
             args.port.clone().expect("clap requires --port without --sim")
         };
-        let controller = serde_json::json!({"port": port, "baud": args.line.baud, "sim": args.sim, "scenario": args.scenario});
+        let mut controller = args.line.describe(&port);
+        controller["sim"] = serde_json::json!(args.sim);
+        controller["scenario"] = serde_json::json!(args.scenario);
         let (mut log, first) = open_log(&log_path, &plan, args.resume, controller)?;
-        let settings = SerialSettings::new(port.clone()).with_baud(args.line.baud);
-        let mut link = Link::open(&settings, LinkConfig::default()).await.map_err(CliError::controller).with_context(|| format!("opening {port}"))?;
+        let mut link = args.line.open(&port).await?;
         prepare(&mut link, &args.line).await?;
         let stop = stop_on_ctrl_c();
         let started = std::time::Instant::now();

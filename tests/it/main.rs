@@ -6,3 +6,4 @@ mod ik;
 mod kinematics;
 mod identify;
 mod link;
+mod run;

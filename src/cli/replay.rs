@@ -1,0 +1,87 @@
+//! `probecal replay CAPTURE --log LOG`: re-runs a captured session — the agent
+//! against the capture's controller bytes, then the identifier — and shows that
+//! the touches and the identified parameters are those of the original run.
+
+use super::collect::{LineArgs, prepare};
+use super::{CliError, Exit};
+use crate::agent::collect::{MemorySink, Silent, collect};
+use crate::agent::log::read_log;
+use crate::agent::plan::Plan;
+use crate::agent::reach::NominalReach;
+use crate::identify::{PlaneModel, PlaneOptions, SolveOptions, identify_touches};
+use crate::kinematics::ParamSet;
+use crate::kinematics::presets::puma560_probe;
+use crate::link::capture::CaptureFile;
+use crate::link::client::{Link, LinkConfig};
+use crate::link::replay::{Pace, Replay};
+use crate::touch::TouchSet;
+use clap::Args;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The session's capture (written with --capture).
+    pub capture: PathBuf,
+    /// The touch log the session wrote: its header holds the plan, its touches
+    /// are what the replay must reproduce.
+    #[arg(long)]
+    pub log: PathBuf,
+    /// Serve the controller's bytes at the recorded pace (default: as fast as possible).
+    #[arg(long)]
+    pub realtime: bool,
+    /// The first touch index of the captured session (a resumed session starts later).
+    #[arg(long, default_value_t = 0)]
+    pub first: u64,
+}
+
+pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
+    let capture = CaptureFile::load(&args.capture).map_err(CliError::bad_input)?;
+    let log = read_log(&args.log).map_err(CliError::bad_input)?;
+    let plan: Plan = serde_json::from_value(log.header.plan.clone())
+        .map_err(|e| CliError::bad_input(anyhow::anyhow!("{}: the header's plan cannot be read: {e}", args.log.display())))?;
+    let power_on = log.header.controller.get("power_on").and_then(|v| v.as_bool()).unwrap_or(false);
+    let baud = capture.header.serial.as_ref().map_or(9600, |s| s.baud);
+    let pace = if args.realtime { Pace::Realtime } else { Pace::AsFastAsPossible };
+    let started = std::time::Instant::now();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let (sink, divergence) = rt.block_on(async {
+        let (replay, handle) = Replay::new(&capture, pace);
+        let mut link = Link::connect(replay, format!("replay of {}", args.capture.display()), LinkConfig { baud, ..LinkConfig::default() }).await.map_err(CliError::controller)?;
+        prepare(&mut link, &LineArgs { baud, power_on, capture: None }).await?;
+        let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+        let mut sink = MemorySink::default();
+        let stop = AtomicBool::new(false);
+        let outcome = collect(&plan, args.first, &mut link, &reach, &mut sink, &Silent, &stop).await;
+        if let Err(e) = outcome {
+            anyhow::bail!("{e}");
+        }
+        anyhow::Ok((sink, handle.divergence()))
+    })?;
+    if let Some(d) = divergence {
+        return Err(CliError::bad_input(anyhow::anyhow!("{d}")).with_hint("the agent no longer sends what it sent in the captured session: the plan, the probecal version or the capture differ").into());
+    }
+    let original: Vec<_> = log.touches.iter().filter(|t| t.index >= args.first).cloned().collect();
+    println!("replayed {} touches in {:.2} s of wall time", sink.touches.len(), started.elapsed().as_secs_f64());
+    if let Some(k) = (0..original.len().max(sink.touches.len())).find(|&k| original.get(k) != sink.touches.get(k)) {
+        println!("touch log differs at position {k}: original {:?}, replayed {:?}", original.get(k), sink.touches.get(k));
+        return Ok(Exit::Failure);
+    }
+    println!("touch log identical: {} touches", original.len());
+    // The identifier on both touch sets: the same touches must give the same
+    // parameters, to the last bit.
+    let identify = |touches: Vec<crate::touch::Touch>| {
+        let set = TouchSet { touches, ..log.touch_set() };
+        let planes = PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm, facings: log.facings() };
+        identify_touches(&puma560_probe(), &ParamSet::probe_position(), &set, &planes, &SolveOptions::default())
+    };
+    match (identify(original), identify(sink.touches)) {
+        (Ok(a), Ok(b)) if a.errors == b.errors => println!("identified parameters identical ({} parameters)", a.errors.values.len()),
+        (Ok(_), Ok(_)) => {
+            println!("identified parameters differ");
+            return Ok(Exit::Failure);
+        }
+        (Err(e), _) | (_, Err(e)) => println!("identification not compared: {e}"),
+    }
+    Ok(Exit::Success)
+}

@@ -1,0 +1,61 @@
+//! `probecal run --sim` end to end as a user runs it: the binary starts
+//! `puma-mock` on a pseudo-terminal, collects, identifies and reports; then
+//! `probecal replay` reproduces the captured session.
+
+use std::process::Command;
+
+/// A small plan (the edge-search plan with 6 touches a plane) in a temporary
+/// directory, so the test runs in seconds.
+fn small_plan(dir: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/plans/edge-search-three-planes.toml")).unwrap();
+    let text = text.replace("touches_per_plane = 60", "touches_per_plane = 12");
+    let path = dir.join("plan.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn run_sim_then_replay() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = small_plan(dir.path());
+    let out = dir.path().join("run");
+    let capture = dir.path().join("session.cap");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["run", "--sim", "--json", "--plan"])
+        .arg(&plan)
+        .arg("--out")
+        .arg(&out)
+        .arg("--capture")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "run --sim failed: {stderr}");
+    assert!(stderr.contains("collected 36 touches"), "{stderr}");
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
+    // Held-out accuracy after calibration beats before on every plane
+    // (thesis-small: deviations of millimetres before, Table 5.3).
+    for plane in summary["holdout"].as_array().unwrap() {
+        let before = plane["before"]["max"].as_f64().unwrap();
+        let after = plane["after"]["max"].as_f64().unwrap();
+        assert!(after < before / 10.0, "{plane}");
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("replay").arg(&capture).arg("--log").arg(out.join("touches.jsonl")).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "replay failed: {stdout} {}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("touch log identical: 36 touches"), "{stdout}");
+    assert!(stdout.contains("identified parameters identical"), "{stdout}");
+}
+
+/// A plan with a bad field is refused before anything moves, naming the field
+/// (exit code 2, bad input).
+#[test]
+fn run_rejects_a_bad_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = small_plan(dir.path());
+    let text = std::fs::read_to_string(&plan).unwrap().replace("probe_step_mm = 0.5", "probe_step_mm = 9.0");
+    std::fs::write(&plan, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--plan"]).arg(&plan).arg("--out").arg(dir.path().join("run")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("motion.probe_step_mm"));
+}
