@@ -102,6 +102,8 @@ pub struct Controller {
     pub motions: u64,
     /// The simulated clock: everything the controller and its line have spent.
     pub clock: Duration,
+    /// The part of `clock` spent on bytes on the line.
+    pub line_clock: Duration,
     pub touches: Vec<TimedTouch>,
 }
 
@@ -144,6 +146,7 @@ impl Controller {
             commands: 0,
             motions: 0,
             clock: Duration::ZERO,
+            line_clock: Duration::ZERO,
             touches: Vec::new(),
         })
     }
@@ -207,7 +210,7 @@ impl Controller {
         let here = self.world.reading();
         match cmd {
             Command::Blank => Step::Reply(Reply::Ok),
-            Command::Where => Step::Reply(Reply::Where { location: self.location_values(&here), joints: here.map(f64::to_degrees) }),
+            Command::Where => Step::Reply(Reply::Where { location: printed(self.location_values(&here), 2), joints: printed(here.map(f64::to_degrees), 3) }),
             Command::Here(LocationName::Transformation(n)) => {
                 let v = self.location_values(&here);
                 self.locations.insert(n, v);
@@ -259,6 +262,14 @@ impl Controller {
                 } else {
                     names.into_iter().map(|n| self.lookup(&n).map(|values| ListedLocation { name: n, values })).collect()
                 };
+                let items = items.map(|v| {
+                    v.into_iter()
+                        .map(|mut l| {
+                            l.values = printed(l.values, if l.name.is_precision_point() { 3 } else { 2 });
+                            l
+                        })
+                        .collect()
+                });
                 match items {
                     Some(items) => Step::Reply(Reply::Listing(items)),
                     None => self.fail(ControllerError::UndefinedLocation),
@@ -439,6 +450,18 @@ impl Controller {
         }
         (reply, elapsed)
     }
+}
+
+/// Values rounded as the controller prints them (X Y Z to 2 decimals, angles to
+/// 3), with no negative zero: VAL prints 0.000, not -0.000, for a value that
+/// rounds to zero.
+fn printed(mut v: [f64; 6], first_decimals: i32) -> [f64; 6] {
+    for (i, x) in v.iter_mut().enumerate() {
+        let d = if i < 3 { first_decimals } else { 3 };
+        let s = 10f64.powi(d);
+        *x = (*x * s).round() / s + 0.0;
+    }
+    v
 }
 
 fn location(v: &[f64; 6]) -> Location {

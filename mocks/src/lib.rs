@@ -80,6 +80,12 @@ impl Mock {
         self.lock().clock
     }
 
+    /// The part of [`Mock::clock`] spent transmitting bytes; the rest is the
+    /// controller's own (motions, delays, calibration).
+    pub fn line_clock(&self) -> Duration {
+        self.lock().line_clock
+    }
+
     /// Every probe trigger so far: the TRUE ball centre and surface point, the
     /// joint readings, and the simulated time.
     pub fn true_touches(&self) -> Vec<TimedTouch> {
@@ -108,12 +114,15 @@ impl Mock {
         let dead_after = self.scenario.faults.dead_after_bytes;
         let mut line: Vec<u8> = Vec::new();
         let mut echo: Vec<u8> = Vec::new();
+        // Echo bytes beyond the received ones (CR → CR LF, Ctrl-U → CR LF .).
+        let mut extra = 0usize;
         let mut received: u64 = 0;
         loop {
             if input.is_empty() {
                 // Everything received so far is echoed before waiting for more.
-                out.send(&echo).await?;
+                out.send_charging(&echo, extra).await?;
                 echo.clear();
+                extra = 0;
                 if !input.fill().await? {
                     return Ok(());
                 }
@@ -121,7 +130,7 @@ impl Mock {
             // The bytes took their time to arrive.
             let n = input.take_uncharged();
             if n > 0 {
-                out.spend(timing::bytes_time(n, baud)).await;
+                out.spend_line(timing::bytes_time(n, baud)).await;
             }
             let Some(b) = input.pop() else { continue };
             received += 1;
@@ -133,11 +142,13 @@ impl Mock {
                 CTRL_U => {
                     line.clear();
                     echo.extend_from_slice(b"\r\n.");
+                    extra += 2;
                 }
                 CR => {
                     echo.extend_from_slice(b"\r\n");
-                    out.send(&echo).await?;
+                    out.send_charging(&echo, extra + 1).await?;
                     echo.clear();
+                    extra = 0;
                     let text = String::from_utf8_lossy(&line).into_owned();
                     line.clear();
                     self.run_line(&text, &mut input, &mut out).await?;

@@ -104,6 +104,12 @@ impl<W: AsyncWrite + Unpin> FaultyLine<W> {
         }
     }
 
+    /// Spends `d` on transmission: on the clock and on its line share.
+    pub async fn spend_line(&mut self, d: Duration) {
+        self.shared.lock().unwrap_or_else(|e| e.into_inner()).line_clock += d;
+        self.spend(d).await;
+    }
+
     /// The line goes dead: nothing is sent any more.
     pub fn kill(&mut self) {
         self.dead = true;
@@ -112,10 +118,17 @@ impl<W: AsyncWrite + Unpin> FaultyLine<W> {
     /// Sends bytes to the host: they arrive after their transmission time, minus
     /// what the faults take away or hold back.
     pub async fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.send_charging(bytes, bytes.len()).await
+    }
+
+    /// Sends bytes, charging the clock for only `charged` of them: an echo goes
+    /// out while its line comes in (the line is full duplex), so only the bytes
+    /// it adds (the LF after a CR) cost time of their own.
+    pub async fn send_charging(&mut self, bytes: &[u8], charged: usize) -> std::io::Result<()> {
         if self.dead || bytes.is_empty() {
             return Ok(());
         }
-        self.spend(bytes_time(bytes.len(), self.baud)).await;
+        self.spend_line(bytes_time(charged, self.baud)).await;
         if !self.faults.on_the_line() {
             return self.write(bytes).await;
         }

@@ -40,13 +40,13 @@ pub struct MotionLimits {
 impl Default for MotionLimits {
     fn default() -> Self {
         MotionLimits {
-            joint_speed_deg_s: [100.0, 100.0, 100.0, 200.0, 200.0, 200.0],
-            joint_accel_deg_s2: [250.0, 250.0, 250.0, 500.0, 500.0, 500.0],
+            joint_speed_deg_s: [150.0, 150.0, 150.0, 300.0, 300.0, 300.0],
+            joint_accel_deg_s2: [400.0, 400.0, 400.0, 800.0, 800.0, 800.0],
             cartesian_speed_mm_s: 500.0,
             cartesian_accel_mm_s2: 1000.0,
             rotation_speed_deg_s: 100.0,
             rotation_accel_deg_s2: 250.0,
-            settle_fine_s: 0.1,
+            settle_fine_s: 0.06,
             settle_coarse_s: 0.02,
             planning_s: 0.028,
             calibrate_s: 12.0,
