@@ -297,11 +297,17 @@ async fn approach<S: AsyncRead + AsyncWrite + Unpin>(host: &mut Host<S>, dir: [f
 /// reading carries the touch.
 #[tokio::test(start_paused = true)]
 async fn touches_lie_on_the_true_plane() {
-    for (name, plane, dir) in [("thesis-large", "z", [0.0, 0.0, -1.0]), ("thesis-large", "x", [-1.0, 0.0, 0.0]), ("realistic", "y", [0.0, 1.0, 0.0])] {
+    for (name, start, plane, dir) in [
+        ("thesis-large", "z", "z", [0.0, 0.0, -1.0]),
+        ("thesis-large", "x", "x", [-1.0, 0.0, 0.0]),
+        ("realistic", "y", "y", [0.0, 1.0, 0.0]),
+        // The step plate's lower face: the length reference of the realistic case.
+        ("realistic", "step", "step.low", [0.0, 0.0, -1.0]),
+    ] {
         // Parked at the plate's start: a joint-interpolated move there from the
         // z start sweeps the ball through the other plates.
         let mut sc = ready(name);
-        sc.controller.joints_deg = sc.controller.precision_points[&format!("start.{plane}")];
+        sc.controller.joints_deg = sc.controller.precision_points[&format!("start.{start}")];
         let (mock, mut host) = connect(&sc, 3);
         let before = mock.true_touches().len();
         approach(&mut host, dir, 0.5, 80).await;
