@@ -42,7 +42,7 @@ fn per_touch_fit_model(bencher: divan::Bencher, solver: Solver) {
 /// The parts of one outer iteration, to see where the time goes.
 mod parts {
     use super::*;
-    use probecal::identify::{gauge, rnn, ErrorModel};
+    use probecal::identify::{gauge, rnn};
 
     #[divan::bench]
     fn linearise_180_touches(bencher: divan::Bencher) {

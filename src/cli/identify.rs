@@ -46,6 +46,8 @@ pub struct IdentifyArgs {
     pub json: bool,
 }
 
+// `!(v > 0.0)` also refuses NaN.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     let log = read_log(&args.log).map_err(CliError::bad_input)?;
     for w in &log.warnings {

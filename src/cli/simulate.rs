@@ -113,6 +113,32 @@ pub fn render(r: &StudyResult) -> String {
         s += &table::deviation_table(&format!("Deviation of the {title} touches from the true planes (Table 5.3/5.5 layout)"), &t);
         let _ = writeln!(s, "{:<8}{}", "", rows.iter().map(|p| format!("d{}: max {:.4} → {:.4} with the parallel offset removed, {:.4} → {:.4} from the fitted plane", p.plane, p.before.max_offset_removed, p.after.max_offset_removed, p.before.max_from_fitted_plane, p.after.max_from_fitted_plane)).collect::<Vec<_>>().join("\n        "));
     }
+    if let Some(run) = &r.report.rnn {
+        // Figure 5.6: the first iteration's trajectory, the five parameters that
+        // move most, lengths in cm and angles in rad as the figure plots them.
+        let set = &r.report.errors.set;
+        if let Some(last) = run.trace.last() {
+            let mut order: Vec<usize> = (0..set.len()).collect();
+            let size = |i: usize| last.states[i].abs() * if set.ids()[i].is_length() { 0.1 } else { 1.0 };
+            order.sort_by(|&a, &b| size(b).total_cmp(&size(a)));
+            order.truncate(5);
+            let _ = writeln!(s, "\nRNN trajectory of the first iteration (Figure 5.6: lengths in cm, angles in rad):");
+            let _ = write!(s, "{:>12}{:>14}", "t (s)", "energy");
+            for &i in &order {
+                let _ = write!(s, "{:>12}", set.ids()[i].to_string());
+            }
+            s.push('\n');
+            let step = (run.trace.len() / 10).max(1);
+            for sample in run.trace.iter().step_by(step).chain(std::iter::once(last)) {
+                let _ = write!(s, "{:>12.3e}{:>14.6e}", sample.time, sample.energy);
+                for &i in &order {
+                    let v = sample.states[i] * if set.ids()[i].is_length() { 0.1 } else { 1.0 };
+                    let _ = write!(s, "{v:>12.6}");
+                }
+                s.push('\n');
+            }
+        }
+    }
     let (fit, floor) = r.test_residual();
     let _ = writeln!(s, "\ntest residual RMS {fit:.5} mm; the actual robot on the same data (the noise alone): {floor:.5} mm");
     let _ = writeln!(s, "\nTrue volumetric accuracy over {} configurations in the calibration volume (distance from the actual tip, mm):", c.volume_points);

@@ -14,6 +14,9 @@
 //! The identifier takes touches, not a transport: [`identify_touches`] gives the
 //! same answer on a live run's [`TouchSet`], a log file or a replayed session.
 
+// `!(x > 0.0)` is meant: it is also true for NaN, which must be refused too.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod fullpose;
 pub mod gauge;
 pub mod planes;

@@ -47,7 +47,8 @@ impl Default for RnnOptions {
 pub struct RnnSample {
     pub time: f64,
     pub energy: f64,
-    /// Neuron states in scaled units.
+    /// Neuron states (scaled units from [`run`]; the identification report
+    /// converts them to parameter errors).
     pub states: Vec<f64>,
 }
 

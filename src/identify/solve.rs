@@ -200,7 +200,8 @@ pub struct IdentifyReport {
     /// rows of difference models are correlated, so read it as an estimate.
     pub std_dev: Vec<(ParamId, f64)>,
     pub correlated: Vec<Correlation>,
-    /// The network of the first iteration (Figure 5.6), for the RNN solver.
+    /// The network of the first iteration (Figure 5.6), for the RNN solver; its
+    /// trace holds the states as parameter errors (mm, rad).
     pub rnn: Option<RnnRun>,
     /// Residual and Jacobian evaluations, for LM.
     pub evaluations: usize,
@@ -394,9 +395,15 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
                     _ => {
                         let mut ro = opts.rnn;
                         ro.trace_samples = if it == 0 { opts.trace_samples } else { 0 };
-                        let run = rnn::run(&sc.hp, &sys.dx, &ro);
+                        let mut run = rnn::run(&sc.hp, &sys.dx, &ro);
                         let x = run.states.clone();
                         if it == 0 {
+                            // Figures 4.8 and 5.6 plot the states as parameter errors.
+                            for sample in &mut run.trace {
+                                for (v, s) in sample.states.iter_mut().zip(sc.s.iter()) {
+                                    *v /= s;
+                                }
+                            }
                             first_rnn = Some(run);
                         }
                         x
