@@ -53,10 +53,6 @@ impl ErrorModel for FullPoseProblem {
         LinearSystem { h, dx, tips }
     }
 
-    fn joints(&self) -> Vec<Joints> {
-        self.measurements.iter().map(|(q, _)| *q).collect()
-    }
-
     fn name(&self) -> String {
         "full-pose".into()
     }

@@ -24,7 +24,7 @@ use super::planes::LinearSystem;
 use super::rnn::{self, RnnOptions, RnnRun};
 use super::IdentifyError;
 use crate::kinematics::identifiability::{DEFAULT_RANK_TOLERANCE, UnseenDirection};
-use crate::kinematics::{Identifiability, Joints, ParamId, ParamSet, ParamVector, Robot};
+use crate::kinematics::{Identifiability, ParamId, ParamSet, ParamVector, Robot};
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::storage::Owned;
 use nalgebra::{DMatrix, DVector, Dyn};
@@ -34,9 +34,9 @@ use serde::{Deserialize, Serialize};
 /// `H` is the exact derivative of `ΔX`.
 pub trait ErrorModel {
     fn parameters(&self) -> &ParamSet;
+    /// `H` and `ΔX` at `robot`, with the tips and their position Jacobians
+    /// ([`LinearSystem::tips`]) for the unseen-motion analysis.
     fn linearise(&self, robot: &Robot) -> LinearSystem;
-    /// The joint readings of every observation (for the unseen-motion analysis).
-    fn joints(&self) -> Vec<Joints>;
     fn name(&self) -> String;
 }
 
@@ -46,9 +46,6 @@ impl ErrorModel for super::planes::PlaneProblem {
     }
     fn linearise(&self, robot: &Robot) -> LinearSystem {
         super::planes::PlaneProblem::linearise(self, robot)
-    }
-    fn joints(&self) -> Vec<Joints> {
-        self.all_joints()
     }
     fn name(&self) -> String {
         self.model.name().to_string()

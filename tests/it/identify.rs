@@ -189,9 +189,10 @@ fn no_solver_returns_a_collapsed_arm() {
             Ok(r) => {
                 let m = data.nominal.perturbed(&r.errors).unwrap();
                 let v = study::volumetric(&m, &data.nominal, &data.volume);
+                eprintln!("{solver:?} without fixing unseen motions: {:?}, scale − 1 = {:.3e}", r.termination, v.similarity_scale_minus_one);
                 assert!(v.similarity_scale_minus_one.abs() < 0.05, "{solver:?} {v:?}");
             }
-            Err(IdentifyError::Diverged { .. }) => {}
+            Err(e @ IdentifyError::Diverged { .. }) => eprintln!("{solver:?} without fixing unseen motions: refused: {e}"),
             Err(e) => panic!("{solver:?}: {e}"),
         }
     }
