@@ -79,3 +79,11 @@ mod parts {
         });
     }
 }
+
+/// One outer iteration with the report around it: the fixed cost of a solve.
+#[divan::bench]
+fn rnn_single_iteration(bencher: divan::Bencher) {
+    let (data, p) = problem(PlaneModel::Difference);
+    let opts = SolveOptions::default().with_max_iterations(1);
+    bencher.bench(|| solve(divan::black_box(&p), &data.nominal, &opts).expect("solve"));
+}

@@ -254,7 +254,13 @@ struct Decomposition {
 
 fn decompose(sc: &Scaled, tol: f64, with_u: bool) -> Decomposition {
     let n = sc.hp.ncols();
-    let svd = sc.hp.clone().svd(with_u, true);
+    // The SVD of the triangular factor R of H = Q R has H's singular values and
+    // right singular vectors (U_H = Q U_R), at a fraction of the tall SVD's cost.
+    let (r, q) = triangular(&sc.hp, with_u);
+    let mut svd = r.svd(with_u, true);
+    if let (Some(q), Some(u)) = (q, svd.u.as_ref()) {
+        svd.u = Some(q * u);
+    }
     let vt = svd.v_t.expect("asked for V");
     let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
     order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
@@ -524,6 +530,17 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     })
 }
 
+/// The triangular factor of `h = Q R` (and Q if asked); a matrix with fewer rows
+/// than columns is returned as it is.
+fn triangular(h: &DMatrix<f64>, with_q: bool) -> (DMatrix<f64>, Option<DMatrix<f64>>) {
+    if h.nrows() <= h.ncols() {
+        return (h.clone(), with_q.then(|| DMatrix::identity(h.nrows(), h.nrows())));
+    }
+    let qr = h.clone().qr();
+    let q = with_q.then(|| qr.q());
+    (qr.r(), q)
+}
+
 /// [`Identifiability`] of a constraint matrix, with columns that are zero up to
 /// rounding (below 1e-9 of the largest: a parameter the constraints cannot see,
 /// like θ1 for general planes, whose column cancels only to rounding) set to
@@ -538,7 +555,9 @@ pub fn identifiability(h: &DMatrix<f64>, set: &ParamSet, tolerance: f64) -> Iden
             h.column_mut(k).fill(0.0);
         }
     }
-    Identifiability::analyse(&h, set, tolerance)
+    // R of H = Q R has H's singular values, right singular vectors and column
+    // norms: analyse the small square factor instead of the tall matrix.
+    Identifiability::analyse(&triangular(&h, false).0, set, tolerance)
 }
 
 /// The nonlinear problem for Levenberg–Marquardt, over `Δρ = W z`.
