@@ -373,3 +373,21 @@ fn undeterminable_parameters_are_named() {
     let text = err.to_string();
     assert!(text.contains("d2") && text.contains("d3") && text.contains("fix"), "{text}");
 }
+
+/// Eq. 5.13's own remedy: without fixing the unseen motions, a regulariser α
+/// (here 1e-3 of the largest eigenvalue) only slows the slide along the scale:
+/// each outer iteration moves a little further, it never converges, and 20
+/// iterations leave the arm 0.15 % smaller (seed 15) — not collapsed, but not
+/// the answer either; fixing the unseen motions converges in four or five.
+#[test]
+fn thesis_regularisation_alone_avoids_the_collapse() {
+    let data = study::generate(&StudyConfig::table_5_4(15)).unwrap();
+    let mut opts = SolveOptions { fix_unseen_motions: false, ..SolveOptions::default() };
+    opts.rnn.alpha_relative = 1e-3;
+    let r = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &opts).unwrap();
+    let m = data.nominal.perturbed(&r.errors).unwrap();
+    let v = study::volumetric(&m, &data.actual, &data.volume);
+    eprintln!("α = 1e-3 λmax, unseen motions not fixed: {:?} after {} iterations, volumetric after similarity {:?}, scale − 1 = {:.3e}", r.termination, r.iterations, v.similarity, v.similarity_scale_minus_one);
+    assert!(v.similarity_scale_minus_one.abs() < 0.05, "{v:?}");
+    assert!(!r.was_successful(), "the slide along the unseen scale does not stop: {:?}", r.history.last());
+}
