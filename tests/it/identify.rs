@@ -391,3 +391,29 @@ fn thesis_regularisation_alone_avoids_the_collapse() {
     assert!(v.similarity_scale_minus_one.abs() < 0.05, "{v:?}");
     assert!(!r.was_successful(), "the slide along the unseen scale does not stop: {:?}", r.history.last());
 }
+
+/// Planes declared of unknown orientation (`PlaneKind::General`, with only an
+/// approximate normal) get the general treatment under the declared-kind
+/// models: rotation about z0 unseen too, touches back on flat planes.
+#[test]
+fn declared_general_planes_use_the_general_models() {
+    use probecal::touch::PlaneKind;
+    let data = study::generate(&StudyConfig::table_5_2(20)).unwrap();
+    let mut ts = data.calibration.clone();
+    for p in &mut ts.planes {
+        let PlaneKind::Aligned { axis } = p.kind else { unreachable!() };
+        let mut n = [0.05, -0.03, 0.02];
+        n[axis.index()] = 1.0;
+        p.kind = PlaneKind::General { normal: n };
+    }
+    for model in [PlaneModel::Difference, PlaneModel::Fit] {
+        let r = identify_touches(&data.nominal, &data.set, &ts, &PlaneOptions { model, ..PlaneOptions::default() }, &SolveOptions::default()).unwrap();
+        assert!(r.was_successful(), "{model:?}: {:?}", r.termination);
+        assert!(names(&r.unseen_motions).contains(&Motion::RotationZ), "{model:?}");
+        let m = data.nominal.perturbed(&r.errors).unwrap();
+        for (name, plane) in &data.planes {
+            let d = study::deviation(&m, &data.test, name, plane);
+            assert!(d.max_from_fitted_plane < 0.02, "{model:?} {name}: {d:?}");
+        }
+    }
+}
