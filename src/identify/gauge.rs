@@ -125,7 +125,7 @@ pub fn unseen_motions(set: &ParamSet, sys: &LinearSystem) -> Vec<UnseenMotion> {
     // fields (F, 3m × 7), then two products give the normal equations. An exact
     // representation holds at every touch, so a sample of the touches decides it
     // as well as all of them, provided it has rows to spare over the unknowns.
-    let stride = (sys.tips.len() / (2 * n).div_ceil(3).max(1)).clamp(1, 4);
+    let stride = (sys.tips.len() / (2 * n).div_ceil(3).max(1)).clamp(1, 8);
     let sample: Vec<&(Vector3<f64>, nalgebra::Matrix3xX<f64>)> = sys.tips.iter().step_by(stride).collect();
     let rows = 3 * sample.len();
     let mut a = DMatrix::<f64>::zeros(rows, n);

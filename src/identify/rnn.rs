@@ -80,8 +80,8 @@ fn energy(h: &DMatrix<f64>, dx: &DVector<f64>, alpha: f64, x: &DVector<f64>) -> 
 /// Runs the network for `H x + ΔX = 0` (`h` already column-scaled).
 pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
     let n = h.ncols();
-    let a = h.transpose() * h;
-    let input = -(h.transpose() * dx); // Eq. 5.16
+    let a = h.tr_mul(h);
+    let input = -h.tr_mul(dx); // Eq. 5.16
     let eig = SymmetricEigen::new(a.clone());
     let lmax = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
     let alpha = opts.alpha_relative * lmax;

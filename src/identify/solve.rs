@@ -382,7 +382,8 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let mut first_rnn = None;
     let mut iterations = 0;
     let mut evaluations = 0;
-    let mut last_sys: Option<LinearSystem> = None;
+    // The last linearisation with its unseen motions and scaled matrix.
+    let mut last: Option<(LinearSystem, Vec<UnseenMotion>, Scaled)> = None;
     let tol_l = opts.step_tolerance_mm;
     let tol_a = opts.step_tolerance_mm / 1000.0;
 
@@ -423,7 +424,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
                 }
                 if ml <= tol_l && ma <= tol_a {
                     termination = Termination::Converged;
-                    last_sys = Some(sys);
+                    last = Some((sys, motions, sc));
                     break;
                 }
             }
@@ -453,9 +454,14 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     }
     // The last linearisation is at the model before the last step; a converged
     // step is below the tolerance, so it serves unless the step was large.
-    let sys = match last_sys {
-        Some(s) if matches!(termination, Termination::Converged) => s,
-        _ => model.linearise(&robot),
+    let (sys, motions, sc) = match last {
+        Some(l) if matches!(termination, Termination::Converged) => l,
+        _ => {
+            let sys = model.linearise(&robot);
+            let motions = unseen(model, &sys, opts);
+            let sc = scale_and_project(&sys, &motions);
+            (sys, motions, sc)
+        }
     };
     let size0 = arm_size(&sys0);
     let size1 = arm_size(&sys);
@@ -466,8 +472,6 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     }
 
     // Diagnostics at the final model.
-    let motions = unseen(model, &sys, opts);
-    let sc = scale_and_project(&sys, &motions);
     let dec = decompose(&sc, opts.rank_tolerance, false);
     let dof = sys.dx.len().saturating_sub(dec.rank);
     let var = if dof > 0 { sys.dx.norm_squared() / dof as f64 } else { 0.0 };
