@@ -204,8 +204,8 @@ fn sigmoid(h: &DMatrix<f64>, dx: &DVector<f64>, a: &DMatrix<f64>, input: &DVecto
             break;
         }
     }
-    if samples > 0 {
-        let stride = (history.len() / samples).max(1);
+    if let Some(stride) = history.len().checked_div(samples) {
+        let stride = stride.max(1);
         for (ti, x) in history.iter().step_by(stride) {
             trace.push(RnnSample { time: *ti, energy: energy(h, dx, alpha, x), states: x.iter().copied().collect() });
         }
