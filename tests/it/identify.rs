@@ -172,6 +172,9 @@ fn solvers_agree_on_what_the_data_determine() {
             data.nominal.perturbed(&r.errors).unwrap()
         })
         .collect();
+    // All three converge to the 1 nm step tolerance; 0.1 µm leaves room for
+    // what that tolerance and the RNN's α bias on the weakest directions allow,
+    // and is a hundredth of the 0.01 mm accuracy bound.
     for m in &models[1..] {
         let v = study::volumetric(m, &models[0], &data.volume);
         assert!(v.similarity.max < 1e-4, "{v:?}");
