@@ -42,7 +42,7 @@ fn per_touch_fit_model(bencher: divan::Bencher, solver: Solver) {
 /// The parts of one outer iteration, to see where the time goes.
 mod parts {
     use super::*;
-    use probecal::identify::{gauge, rnn, ErrorModel};
+    use probecal::identify::{gauge, rnn};
 
     #[divan::bench]
     fn linearise_180_touches(bencher: divan::Bencher) {
@@ -78,4 +78,12 @@ mod parts {
             (r.fk(divan::black_box(&q)), r.special_jacobian(&q, &data.set))
         });
     }
+}
+
+/// One outer iteration with the report around it: the fixed cost of a solve.
+#[divan::bench]
+fn rnn_single_iteration(bencher: divan::Bencher) {
+    let (data, p) = problem(PlaneModel::Difference);
+    let opts = SolveOptions::default().with_max_iterations(1);
+    bencher.bench(|| solve(divan::black_box(&p), &data.nominal, &opts).expect("solve"));
 }

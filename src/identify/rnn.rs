@@ -47,7 +47,8 @@ impl Default for RnnOptions {
 pub struct RnnSample {
     pub time: f64,
     pub energy: f64,
-    /// Neuron states in scaled units.
+    /// Neuron states (scaled units from [`run`]; the identification report
+    /// converts them to parameter errors).
     pub states: Vec<f64>,
 }
 
@@ -79,8 +80,8 @@ fn energy(h: &DMatrix<f64>, dx: &DVector<f64>, alpha: f64, x: &DVector<f64>) -> 
 /// Runs the network for `H x + ΔX = 0` (`h` already column-scaled).
 pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
     let n = h.ncols();
-    let a = h.transpose() * h;
-    let input = -(h.transpose() * dx); // Eq. 5.16
+    let a = h.tr_mul(h);
+    let input = -h.tr_mul(dx); // Eq. 5.16
     let eig = SymmetricEigen::new(a.clone());
     let lmax = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
     let alpha = opts.alpha_relative * lmax;
@@ -203,8 +204,8 @@ fn sigmoid(h: &DMatrix<f64>, dx: &DVector<f64>, a: &DMatrix<f64>, input: &DVecto
             break;
         }
     }
-    if samples > 0 {
-        let stride = (history.len() / samples).max(1);
+    if let Some(stride) = history.len().checked_div(samples) {
+        let stride = stride.max(1);
         for (ti, x) in history.iter().step_by(stride) {
             trace.push(RnnSample { time: *ti, energy: energy(h, dx, alpha, x), states: x.iter().copied().collect() });
         }

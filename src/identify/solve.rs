@@ -24,7 +24,7 @@ use super::planes::LinearSystem;
 use super::rnn::{self, RnnOptions, RnnRun};
 use super::IdentifyError;
 use crate::kinematics::identifiability::{DEFAULT_RANK_TOLERANCE, UnseenDirection};
-use crate::kinematics::{Identifiability, Joints, ParamId, ParamSet, ParamVector, Robot};
+use crate::kinematics::{Identifiability, ParamId, ParamSet, ParamVector, Robot};
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::storage::Owned;
 use nalgebra::{DMatrix, DVector, Dyn};
@@ -34,9 +34,9 @@ use serde::{Deserialize, Serialize};
 /// `H` is the exact derivative of `ΔX`.
 pub trait ErrorModel {
     fn parameters(&self) -> &ParamSet;
+    /// `H` and `ΔX` at `robot`, with the tips and their position Jacobians
+    /// ([`LinearSystem::tips`]) for the unseen-motion analysis.
     fn linearise(&self, robot: &Robot) -> LinearSystem;
-    /// The joint readings of every observation (for the unseen-motion analysis).
-    fn joints(&self) -> Vec<Joints>;
     fn name(&self) -> String;
 }
 
@@ -46,9 +46,6 @@ impl ErrorModel for super::planes::PlaneProblem {
     }
     fn linearise(&self, robot: &Robot) -> LinearSystem {
         super::planes::PlaneProblem::linearise(self, robot)
-    }
-    fn joints(&self) -> Vec<Joints> {
-        self.all_joints()
     }
     fn name(&self) -> String {
         self.model.name().to_string()
@@ -200,7 +197,8 @@ pub struct IdentifyReport {
     /// rows of difference models are correlated, so read it as an estimate.
     pub std_dev: Vec<(ParamId, f64)>,
     pub correlated: Vec<Correlation>,
-    /// The network of the first iteration (Figure 5.6), for the RNN solver.
+    /// The network of the first iteration (Figure 5.6), for the RNN solver; its
+    /// trace holds the states as parameter errors (mm, rad).
     pub rnn: Option<RnnRun>,
     /// Residual and Jacobian evaluations, for LM.
     pub evaluations: usize,
@@ -256,7 +254,13 @@ struct Decomposition {
 
 fn decompose(sc: &Scaled, tol: f64, with_u: bool) -> Decomposition {
     let n = sc.hp.ncols();
-    let svd = sc.hp.clone().svd(with_u, true);
+    // The SVD of the triangular factor R of H = Q R has H's singular values and
+    // right singular vectors (U_H = Q U_R), at a fraction of the tall SVD's cost.
+    let (r, q) = triangular(&sc.hp, with_u);
+    let mut svd = r.svd(with_u, true);
+    if let (Some(q), Some(u)) = (q, svd.u.as_ref()) {
+        svd.u = Some(q * u);
+    }
     let vt = svd.v_t.expect("asked for V");
     let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
     order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
@@ -378,7 +382,8 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let mut first_rnn = None;
     let mut iterations = 0;
     let mut evaluations = 0;
-    let mut last_sys: Option<LinearSystem> = None;
+    // The last linearisation with its unseen motions and scaled matrix.
+    let mut last: Option<(LinearSystem, Vec<UnseenMotion>, Scaled)> = None;
     let tol_l = opts.step_tolerance_mm;
     let tol_a = opts.step_tolerance_mm / 1000.0;
 
@@ -394,9 +399,15 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
                     _ => {
                         let mut ro = opts.rnn;
                         ro.trace_samples = if it == 0 { opts.trace_samples } else { 0 };
-                        let run = rnn::run(&sc.hp, &sys.dx, &ro);
+                        let mut run = rnn::run(&sc.hp, &sys.dx, &ro);
                         let x = run.states.clone();
                         if it == 0 {
+                            // Figures 4.8 and 5.6 plot the states as parameter errors.
+                            for sample in &mut run.trace {
+                                for (v, s) in sample.states.iter_mut().zip(sc.s.iter()) {
+                                    *v /= s;
+                                }
+                            }
                             first_rnn = Some(run);
                         }
                         x
@@ -413,7 +424,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
                 }
                 if ml <= tol_l && ma <= tol_a {
                     termination = Termination::Converged;
-                    last_sys = Some(sys);
+                    last = Some((sys, motions, sc));
                     break;
                 }
             }
@@ -443,9 +454,14 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     }
     // The last linearisation is at the model before the last step; a converged
     // step is below the tolerance, so it serves unless the step was large.
-    let sys = match last_sys {
-        Some(s) if matches!(termination, Termination::Converged) => s,
-        _ => model.linearise(&robot),
+    let (sys, motions, sc) = match last {
+        Some(l) if matches!(termination, Termination::Converged) => l,
+        _ => {
+            let sys = model.linearise(&robot);
+            let motions = unseen(model, &sys, opts);
+            let sc = scale_and_project(&sys, &motions);
+            (sys, motions, sc)
+        }
     };
     let size0 = arm_size(&sys0);
     let size1 = arm_size(&sys);
@@ -456,8 +472,6 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     }
 
     // Diagnostics at the final model.
-    let motions = unseen(model, &sys, opts);
-    let sc = scale_and_project(&sys, &motions);
     let dec = decompose(&sc, opts.rank_tolerance, false);
     let dof = sys.dx.len().saturating_sub(dec.rank);
     let var = if dof > 0 { sys.dx.norm_squared() / dof as f64 } else { 0.0 };
@@ -520,6 +534,17 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     })
 }
 
+/// The triangular factor of `h = Q R` (and Q if asked); a matrix with fewer rows
+/// than columns is returned as it is.
+fn triangular(h: &DMatrix<f64>, with_q: bool) -> (DMatrix<f64>, Option<DMatrix<f64>>) {
+    if h.nrows() <= h.ncols() {
+        return (h.clone(), with_q.then(|| DMatrix::identity(h.nrows(), h.nrows())));
+    }
+    let qr = h.clone().qr();
+    let q = with_q.then(|| qr.q());
+    (qr.r(), q)
+}
+
 /// [`Identifiability`] of a constraint matrix, with columns that are zero up to
 /// rounding (below 1e-9 of the largest: a parameter the constraints cannot see,
 /// like θ1 for general planes, whose column cancels only to rounding) set to
@@ -534,7 +559,9 @@ pub fn identifiability(h: &DMatrix<f64>, set: &ParamSet, tolerance: f64) -> Iden
             h.column_mut(k).fill(0.0);
         }
     }
-    Identifiability::analyse(&h, set, tolerance)
+    // R of H = Q R has H's singular values, right singular vectors and column
+    // norms: analyse the small square factor instead of the tall matrix.
+    Identifiability::analyse(&triangular(&h, false).0, set, tolerance)
 }
 
 /// The nonlinear problem for Levenberg–Marquardt, over `Δρ = W z`.

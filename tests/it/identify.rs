@@ -172,6 +172,9 @@ fn solvers_agree_on_what_the_data_determine() {
             data.nominal.perturbed(&r.errors).unwrap()
         })
         .collect();
+    // All three converge to the 1 nm step tolerance; 0.1 µm leaves room for
+    // what that tolerance and the RNN's α bias on the weakest directions allow,
+    // and is a hundredth of the 0.01 mm accuracy bound.
     for m in &models[1..] {
         let v = study::volumetric(m, &models[0], &data.volume);
         assert!(v.similarity.max < 1e-4, "{v:?}");
@@ -189,9 +192,10 @@ fn no_solver_returns_a_collapsed_arm() {
             Ok(r) => {
                 let m = data.nominal.perturbed(&r.errors).unwrap();
                 let v = study::volumetric(&m, &data.nominal, &data.volume);
+                eprintln!("{solver:?} without fixing unseen motions: {:?}, scale − 1 = {:.3e}", r.termination, v.similarity_scale_minus_one);
                 assert!(v.similarity_scale_minus_one.abs() < 0.05, "{solver:?} {v:?}");
             }
-            Err(IdentifyError::Diverged { .. }) => {}
+            Err(e @ IdentifyError::Diverged { .. }) => eprintln!("{solver:?} without fixing unseen motions: refused: {e}"),
             Err(e) => panic!("{solver:?}: {e}"),
         }
     }
@@ -371,4 +375,48 @@ fn undeterminable_parameters_are_named() {
     let err = identify_touches(&data.nominal, &set, &data.calibration, &PlaneOptions::default(), &opts).unwrap_err();
     let text = err.to_string();
     assert!(text.contains("d2") && text.contains("d3") && text.contains("fix"), "{text}");
+}
+
+/// Eq. 5.13's own remedy: without fixing the unseen motions, a regulariser α
+/// (here 1e-3 of the largest eigenvalue) only slows the slide along the scale:
+/// each outer iteration moves a little further, it never converges, and 20
+/// iterations leave the arm 0.15 % smaller (seed 15) — not collapsed, but not
+/// the answer either; fixing the unseen motions converges in four or five.
+#[test]
+fn thesis_regularisation_alone_avoids_the_collapse() {
+    let data = study::generate(&StudyConfig::table_5_4(15)).unwrap();
+    let mut opts = SolveOptions { fix_unseen_motions: false, ..SolveOptions::default() };
+    opts.rnn.alpha_relative = 1e-3;
+    let r = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &opts).unwrap();
+    let m = data.nominal.perturbed(&r.errors).unwrap();
+    let v = study::volumetric(&m, &data.actual, &data.volume);
+    eprintln!("α = 1e-3 λmax, unseen motions not fixed: {:?} after {} iterations, volumetric after similarity {:?}, scale − 1 = {:.3e}", r.termination, r.iterations, v.similarity, v.similarity_scale_minus_one);
+    assert!(v.similarity_scale_minus_one.abs() < 0.05, "{v:?}");
+    assert!(!r.was_successful(), "the slide along the unseen scale does not stop: {:?}", r.history.last());
+}
+
+/// Planes declared of unknown orientation (`PlaneKind::General`, with only an
+/// approximate normal) get the general treatment under the declared-kind
+/// models: rotation about z0 unseen too, touches back on flat planes.
+#[test]
+fn declared_general_planes_use_the_general_models() {
+    use probecal::touch::PlaneKind;
+    let data = study::generate(&StudyConfig::table_5_2(20)).unwrap();
+    let mut ts = data.calibration.clone();
+    for p in &mut ts.planes {
+        let PlaneKind::Aligned { axis } = p.kind else { unreachable!() };
+        let mut n = [0.05, -0.03, 0.02];
+        n[axis.index()] = 1.0;
+        p.kind = PlaneKind::General { normal: n };
+    }
+    for model in [PlaneModel::Difference, PlaneModel::Fit] {
+        let r = identify_touches(&data.nominal, &data.set, &ts, &PlaneOptions { model, ..PlaneOptions::default() }, &SolveOptions::default()).unwrap();
+        assert!(r.was_successful(), "{model:?}: {:?}", r.termination);
+        assert!(names(&r.unseen_motions).contains(&Motion::RotationZ), "{model:?}");
+        let m = data.nominal.perturbed(&r.errors).unwrap();
+        for (name, plane) in &data.planes {
+            let d = study::deviation(&m, &data.test, name, plane);
+            assert!(d.max_from_fitted_plane < 0.02, "{model:?} {name}: {d:?}");
+        }
+    }
 }
