@@ -10,7 +10,7 @@
 
 use super::controller::{Controller, Fault};
 
-use super::cycle::{Located, Reachability, StopFlag, TouchOutcome, locate, touch};
+use super::cycle::{Located, Reachability, StopFlag, TouchOutcome, depart, locate, touch};
 use super::plan::{OnFailedTouch, Plan};
 use crate::touch::Touch;
 
@@ -120,10 +120,23 @@ pub async fn collect<C: Controller>(
     // Where each plate is, as the arm perceives it: found on its first touch of
     // the session (`None`: not yet looked for).
     let mut located: Vec<Option<Located>> = vec![None; plan.planes.len()];
+    // The plate the arm is at.
+    let mut current: Option<usize> = None;
     for index in first_index..total {
         let plane_index = plan.plane_of(index).expect("index below the plan's total");
         let plane = plan.planes[plane_index].name.clone();
         if located[plane_index].is_none() {
+            if let Some(prev) = current.filter(|&p| p != plane_index) {
+                let offset = match located[prev] {
+                    Some(Located::Found { offset_mm }) => offset_mm,
+                    _ => 0.0,
+                };
+                if let Err(fault) = depart(plan, prev, offset, controller).await {
+                    report.ended = Ended::Fault(fault);
+                    return Ok(report);
+                }
+            }
+            current = Some(plane_index);
             match locate(plan, plane_index, controller, stop).await {
                 Ok(l) => {
                     tracing::info!(%plane, ?l, "located the plate");

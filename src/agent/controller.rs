@@ -56,6 +56,9 @@ pub trait Controller {
     async fn trigger(&mut self) -> Result<bool, Fault>;
     /// A joint-interpolated move to a location X Y Z O A T (`MOVE TRANS(…)`).
     async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault>;
+    /// A joint-interpolated move to a precision point taught on the controller
+    /// (`MOVE #name`).
+    async fn move_to_point(&mut self, name: &str) -> Result<(), Fault>;
     /// A straight-line move to a location X Y Z O A T (`MOVES TRANS(…)`).
     async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault>;
     /// A straight-line move by a displacement in base axes
@@ -102,6 +105,9 @@ impl<C: Controller> Controller for Memo<'_, C> {
     }
     async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
         self.inner.move_to(location).await
+    }
+    async fn move_to_point(&mut self, name: &str) -> Result<(), Fault> {
+        self.inner.move_to_point(name).await
     }
     async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
         self.inner.move_straight_to(location).await

@@ -115,8 +115,26 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
     let plane = &plan.planes[plane_index];
     let m = &plan.motion;
     controller.set_speed(m.speed).await?;
+    // Leave wherever the arm is (the last plate's retract point, or where the
+    // session found it) straight up, then go to the new plate's clear path in
+    // straight lines: between locations above the plates a straight line stays
+    // in the open space the plates bound, where a joint-interpolated motion can
+    // swing the probe through one. A straight line the controller refuses (a
+    // joint limit on the way) is tried once more joint-interpolated.
+    controller.move_straight_by([0.0, 0.0, m.via_height_mm]).await.or_else(|f| if matches!(f, Fault::Refused(_)) { Ok(()) } else { Err(f) })?;
+    if let Some(point) = &plane.via_point {
+        match controller.move_to_point(point).await {
+            Err(Fault::Refused(why)) => return Err(Fault::Refused(format!("the clear path to plane {:?} is not reachable at #{point}: {why}", plane.name))),
+            other => other?,
+        }
+    }
     for via in plane.via_path(m.via_height_mm) {
-        match controller.move_to(via).await {
+        let straight = controller.move_straight_to(via).await;
+        let result = match straight {
+            Err(Fault::Refused(_)) => controller.move_to(via).await,
+            other => other,
+        };
+        match result {
             Err(Fault::Refused(why)) => return Err(Fault::Refused(format!("the clear path to plane {:?} is not reachable at {}: {why}", plane.name, fmt_loc(&via)))),
             other => other?,
         }
@@ -150,6 +168,30 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
             Located::Stopped
         }
     })
+}
+
+/// Leaves a plate the way the arm came: a straight line back above the plate's
+/// start (safe: both ends are above the plate), then its taught precision point
+/// if it has one, so that the next plate's clear path starts from a location a
+/// person chose as clear.
+pub async fn depart<C: Controller>(plan: &Plan, plane_index: usize, offset_mm: f64, controller: &mut C) -> Result<(), Fault> {
+    let plane = &plan.planes[plane_index];
+    let m = &plan.motion;
+    let n = plane.unit_normal();
+    let mut above = plane.start;
+    let lift = m.search_height_mm - clearance_of(plan, plane, 0.0, &plane.start) + offset_mm;
+    for k in 0..3 {
+        above[k] += n[k] * lift;
+    }
+    controller.set_speed(m.speed).await?;
+    match controller.move_straight_to(above).await {
+        Ok(()) | Err(Fault::Refused(_)) => {}
+        Err(e) => return Err(e),
+    }
+    if let Some(point) = &plane.via_point {
+        controller.move_to_point(point).await?;
+    }
+    Ok(())
 }
 
 /// One touch of plane `plane_index`, attempt `attempt`, with the plate where
@@ -441,6 +483,10 @@ mod tests {
         }
         async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
             self.move_to(location).await
+        }
+        async fn move_to_point(&mut self, _: &str) -> Result<(), Fault> {
+            self.moves += 1;
+            Ok(())
         }
         async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
             if d[2] < 0.0 {

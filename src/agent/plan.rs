@@ -90,14 +90,21 @@ pub struct PlanePlan {
     /// motion near the plate is a straight line above it.
     #[serde(default)]
     pub via: Option<Vec<[f64; 6]>>,
+    /// A precision point taught on the controller (its name, without `#`) that
+    /// the arm goes to, joint-interpolated, before `via`: the way to reach a
+    /// plate that needs another arm configuration (VAL keeps the current one
+    /// for a motion to a transformation).
+    #[serde(default)]
+    pub via_point: Option<String>,
 }
 
 impl PlanePlan {
-    /// The clear path to this plane: the declared `via` locations, or the start
-    /// lifted `height` along the normal.
+    /// The clear path to this plane: the declared `via` locations, or — unless
+    /// the plane has a `via_point` — the start lifted `height` along the normal.
     pub fn via_path(&self, height: f64) -> Vec<[f64; 6]> {
         match &self.via {
             Some(v) => v.clone(),
+            None if self.via_point.is_some() => Vec::new(),
             None => {
                 let n = self.unit_normal() * height;
                 let mut v = self.start;
@@ -381,6 +388,11 @@ impl Plan {
                     return Err(field(&at(&format!("random.{axis}")), format!("must be [min, max] with min ≤ max, got {r:?}")));
                 }
             }
+            if let Some(name) = &p.via_point
+                && (name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || "._[]".contains(c)))
+            {
+                return Err(field(&at("via_point"), format!("{name:?} is not a location name (letters, digits, '.', '_', '[', ']')")));
+            }
             if p.touches == Some(0) {
                 return Err(field(&at("touches"), "must be at least 1".into()));
             }
@@ -477,8 +489,8 @@ mod tests {
             ("touches_per_plane = 60", "touches_per_plane = 0", "touches_per_plane"),
             ("normal = [0, 0, 1]", "normal = [0, 0, 0]", "planes[2].normal"),
             ("normal = [0, 0, 1]", "normal = [0, 0.6, 0.8]", "planes[2].aligned"),
-            ("start = [-200.0, -50.0, -437.0", "start = [-200.0, -50.0, -460.0", "planes[2].start"),
-            ("random = { x = [-100, 100], y = [-100, 100], z = [0, 2]", "random = { x = [100, -100], y = [-100, 100], z = [0, 2]", "planes[2].random.x"),
+            ("start = [-450.0, -250.0, -437.0", "start = [-450.0, -250.0, -460.0", "planes[2].start"),
+            ("random = { x = [-100, 100], y = [-80, 80], z = [0, 2]", "random = { x = [100, -100], y = [-80, 80], z = [0, 2]", "planes[2].random.x"),
         ];
         for (from, to, field) in cases {
             assert!(good.contains(from), "{from}");

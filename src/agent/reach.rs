@@ -73,6 +73,11 @@ mod tests {
             let path = format!("{}/scripts/plans/{name}.toml", env!("CARGO_MANIFEST_DIR"));
             let plan = Plan::load(std::path::Path::new(&path)).unwrap();
             let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+            for plane in &plan.planes {
+                for via in plane.via_path(plan.motion.via_height_mm) {
+                    reach.check(&via).unwrap_or_else(|e| panic!("{name}, plane {}: the clear path is not reachable: {e}", plane.name));
+                }
+            }
             for (i, plane) in plan.planes.iter().enumerate() {
                 let n = plan.touches_on(i) as u64;
                 let ok = (0..n).filter(|&k| reach.check(&random_location(&plan, plane, 0.0, k, 0)).is_ok()).count() as u64;

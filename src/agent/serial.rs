@@ -3,7 +3,7 @@
 
 use super::controller::{Controller, Fault, Readings};
 use crate::link::client::{Link, LinkError};
-use crate::link::dialect::{ControllerError, Target};
+use crate::link::dialect::{ControllerError, LocationName, Target};
 use crate::link::transport::Transport;
 
 impl From<LinkError> for Fault {
@@ -38,6 +38,10 @@ impl<S: Transport> Controller for Link<S> {
 
     async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
         Ok(Link::move_to(self, Target::Trans(location)).await?)
+    }
+
+    async fn move_to_point(&mut self, name: &str) -> Result<(), Fault> {
+        Ok(Link::move_to(self, Target::Named(LocationName::PrecisionPoint(name.to_string()))).await?)
     }
 
     async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
