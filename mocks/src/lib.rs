@@ -64,6 +64,15 @@ impl Mock {
         Ok(Mock { shared: Arc::new(Mutex::new(Controller::new(scenario, seed)?)), scenario: Arc::new(scenario.clone()), seed, options: ServeOptions::default() })
     }
 
+    /// The same controller and world (shared, not copied) behind a line with
+    /// other byte faults: a host that reconnects after the line went dead finds
+    /// the arm where it left it.
+    pub fn with_line_faults(&self, faults: Faults) -> Mock {
+        let mut scenario = (*self.scenario).clone();
+        scenario.faults = faults;
+        Mock { shared: self.shared.clone(), scenario: Arc::new(scenario), seed: self.seed, options: self.options }
+    }
+
     pub fn with_options(mut self, options: ServeOptions) -> Self {
         self.options = options;
         self

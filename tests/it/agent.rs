@@ -127,3 +127,144 @@ async fn both_strategies_touch_all_three_planes() {
         }
     }
 }
+
+/// Like [`connect`], with the scenario changed before the mock starts.
+pub async fn connect_with(scenario: &str, seed: u64, change: impl FnOnce(&mut Scenario)) -> Result<(Mock, Link<tokio::io::DuplexStream>), String> {
+    let mut scenario = Scenario::load(repo(scenario)).unwrap();
+    change(&mut scenario);
+    let mock = Mock::new(&scenario, seed).unwrap();
+    let (host, controller) = tokio::io::duplex(1 << 16);
+    let served = mock.clone();
+    tokio::spawn(async move { served.serve(controller).await });
+    let mut link = Link::connect(host, "duplex", LinkConfig::default()).await.map_err(|e| e.to_string())?;
+    link.enable_power().await.map_err(|e| e.to_string())?;
+    link.calibrate().await.map_err(|e| e.to_string())?;
+    Ok((mock, link))
+}
+
+/// Every fault the mock injects, against the edge-search plan (seed 5: a world
+/// in which the plan's moves between the taught points clear the plates), with
+/// no hang (paused
+/// time would report a deadlock as a hang of the test), either a clean
+/// recovery with every touch recorded or a clear stop with every touch so far
+/// kept, and never a touch recorded twice.
+#[tokio::test(start_paused = true)]
+async fn every_injected_fault_recovers_or_stops_cleanly() {
+    use probecal::agent::controller::Fault;
+    use puma_mock::{ProbeFault, scenario::InjectedError};
+    let plan = plan("edge-search-three-planes", 3);
+    // Byte faults on the line: the link recovers, the collection completes.
+    for (what, change) in [
+        ("dropped bytes", Box::new(|s: &mut Scenario| s.faults.drop_rate = 0.002) as Box<dyn FnOnce(&mut Scenario)>),
+        ("garbled bytes", Box::new(|s: &mut Scenario| s.faults.garble_rate = 0.002)),
+        ("delayed bytes", Box::new(|s: &mut Scenario| {
+            s.faults.delay_rate = 0.01;
+            s.faults.delay_ms = 200.0;
+        })),
+    ] {
+        let (_mock, mut link) = match connect_with("mocks/scenarios/thesis-small.toml", 5, change).await {
+            Ok(c) => c,
+            Err(e) => panic!("{what}: could not even connect: {e}"),
+        };
+        let mut sink = Memory::default();
+        let report = run(&plan, &mut link, &mut sink).await;
+        // A fault the link cannot confirm is a clean stop too; either way nothing is lost.
+        match &report.ended {
+            Ended::Complete => assert_eq!(sink.touches.len() + sink.failures.len(), 9, "{what}: {report:?}"),
+            Ended::Fault(Fault::Line(why)) => println!("{what}: stopped cleanly after {} touches: {why}", sink.touches.len()),
+            other => panic!("{what}: {other:?}"),
+        }
+        assert_eq!(sink.touches, report.touches, "{what}: the sink has exactly the report's touches");
+        let mut idx: Vec<u64> = sink.touches.iter().map(|t| t.index).collect();
+        idx.dedup();
+        assert_eq!(idx.len(), sink.touches.len(), "{what}: a touch recorded twice");
+    }
+    // A plate that is not there: its touches fail, the others are made.
+    let (_m, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.no_plate = vec!["y".into()]).await.unwrap();
+    let mut sink = Memory::default();
+    let report = run(&plan, &mut link, &mut sink).await;
+    assert_eq!(report.ended, Ended::Complete, "{report:?}");
+    assert_eq!(sink.touches.len(), 6);
+    assert_eq!(sink.failures, vec![3, 4, 5], "the y plate's indices are given up");
+    // Faults after which nothing may move: the collection stops, keeps what it has.
+    let cases: Vec<(&str, Box<dyn FnOnce(&mut Scenario)>, fn(&Fault) -> bool)> = vec![
+        ("probe stuck on", Box::new(|s: &mut Scenario| s.faults.probe = ProbeFault::StuckOn), |f| matches!(f, Fault::Controller(w) if w.contains("stuck on") || w.contains("triggered"))),
+        ("probe never triggers", Box::new(|s: &mut Scenario| s.faults.probe = ProbeFault::NeverTriggers), |f| matches!(f, Fault::ProbeDamaged(_))),
+        ("power lost mid-move", Box::new(|s: &mut Scenario| s.faults.power_loss_at_motion = Some(40)), |f| matches!(f, Fault::PowerOff(_))),
+        ("dead line", Box::new(|s: &mut Scenario| s.faults.dead_after_bytes = Some(6000)), |f| matches!(f, Fault::Line(_))),
+        ("collision reply", Box::new(|s: &mut Scenario| s.faults.error_replies = vec![InjectedError { command: 60, text: "Collision".into() }]), |f| matches!(f, Fault::Controller(_) | Fault::Line(_))),
+    ];
+    for (what, change, expected) in cases {
+        let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, change).await.unwrap();
+        let mut sink = Memory::default();
+        let report = run(&plan, &mut link, &mut sink).await;
+        let Ended::Fault(f) = &report.ended else { panic!("{what}: expected a stop, got {report:?}") };
+        assert!(expected(f), "{what}: {f:?}");
+        assert_eq!(sink.touches, report.touches, "{what}: every touch made is recorded");
+        println!("{what}: stopped after {} touches at simulated {:.1} s: {f}", sink.touches.len(), mock.clock().as_secs_f64());
+    }
+}
+
+/// Kill and resume at random points: a session cut off after a random number
+/// of bytes (the process dying mid-command), with a torn line at the end of its
+/// log, then resumed on the same controller, gives every touch index of the
+/// plan exactly once, at the locations the uninterrupted session touched.
+#[tokio::test(start_paused = true)]
+async fn kill_and_resume_loses_and_repeats_nothing() {
+    use probecal::agent::collect::collect;
+    use probecal::agent::log::{TouchLogWriter, read_log};
+    use rand::{Rng, SeedableRng};
+    use std::io::Write;
+    let plan = plan("edge-search-three-planes", 3);
+    let reach = NominalReach::new(puma_probe(), plan.tool, None);
+    let stop = AtomicBool::new(false);
+    // The uninterrupted session.
+    let (_m, mut link) = connect("mocks/scenarios/thesis-small.toml", 5).await;
+    let mut whole = Memory::default();
+    let full = collect(&plan, 0, &mut link, &reach, &mut whole, &Silent, &stop).await.unwrap();
+    assert_eq!(full.ended, Ended::Complete);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
+    for trial in 0..4 {
+        let cut = rng.random_range(500..9_000u64);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("touches.jsonl");
+        let header = probecal::cli::collect::header(&plan, serde_json::Value::Null);
+        let mut log = TouchLogWriter::create(&path, &header).unwrap();
+        // The same controller for both sessions: the arm is where the first left it.
+        let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.dead_after_bytes = Some(cut)).await.unwrap();
+        let first = collect(&plan, 0, &mut link, &reach, &mut log, &Silent, &stop).await.unwrap();
+        drop(log);
+        // A kill in the middle of writing the next line.
+        std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(br#"{"kind":"touch","index":"#).unwrap();
+        let (host, controller) = tokio::io::duplex(1 << 16);
+        let served = mock.with_line_faults(Default::default());
+        tokio::spawn(async move { served.serve(controller).await });
+        let mut link = Link::connect(host, "duplex", LinkConfig::default()).await.unwrap();
+        let (mut log, before) = TouchLogWriter::append(&path).unwrap();
+        let next = before.next_index();
+        assert_eq!(next, first.next_index.max(before.touches.iter().map(|t| t.index + 1).max().unwrap_or(0)), "trial {trial}");
+        let second = collect(&plan, next, &mut link, &reach, &mut log, &Silent, &stop).await.unwrap();
+        assert_eq!(second.ended, Ended::Complete, "trial {trial} (cut after {cut} bytes, resumed at {next}): {second:?}");
+        let after = read_log(&path).unwrap();
+        let indices: Vec<u64> = after.touches.iter().map(|t| t.index).chain(after.failures.iter().map(|f| f.index)).collect();
+        let mut sorted = indices.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..plan.total_touches()).collect::<Vec<_>>(), "trial {trial}: every index exactly once");
+        for t in &after.touches {
+            let w = whole.touches.iter().find(|w| w.index == t.index).unwrap();
+            let normal = plan.planes.iter().find(|p| p.name == t.plane).unwrap().unit_normal();
+            for k in 0..3 {
+                // Across the plate the locations are the same random draws; along
+                // the normal they differ by what locating the plate again found.
+                if normal[k].abs() < 0.5 {
+                    assert!((t.location[k] - w.location[k]).abs() < 0.05, "trial {trial}, touch {}: {:?} vs {:?}", t.index, t.location, w.location);
+                }
+            }
+        }
+        println!("trial {trial}: cut after {cut} bytes, {} touches before, resumed at {next}", before.touches.len());
+    }
+}
+
+fn puma_probe() -> probecal::kinematics::Robot {
+    puma560_probe()
+}
