@@ -25,7 +25,7 @@ pub struct RunArgs {
     /// pseudo-terminal and the job drives it like a real controller.
     #[arg(long)]
     pub sim: bool,
-    /// The mock's scenario (with --sim).
+    /// The mock's scenario (with --sim; default mocks/scenarios/realistic.toml).
     #[arg(long, requires = "sim")]
     pub scenario: Option<PathBuf>,
     /// Real seconds per simulated second for the mock (with --sim): 1 is real
@@ -35,7 +35,7 @@ pub struct RunArgs {
     /// The controller's serial device (without --sim).
     #[arg(long, required_unless_present = "sim", conflicts_with = "sim")]
     pub port: Option<String>,
-    /// The collection plan (default with --sim: scripts/plans/edge-search-three-planes.toml).
+    /// The collection plan (default with --sim: scripts/plans/realistic-step-plate.toml).
     #[arg(long, required_unless_present = "sim")]
     pub plan: Option<PathBuf>,
     /// Where the touch log and the results go (a directory; default: a new
@@ -62,7 +62,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     let source = Path::new(SOURCE_DIR);
     let plan_path = match &args.plan {
         Some(p) => p.clone(),
-        None => source.join("scripts/plans/edge-search-three-planes.toml"),
+        None => source.join("scripts/plans/realistic-step-plate.toml"),
     };
     let plan = Plan::load(&plan_path).map_err(CliError::bad_input)?;
     let out = match &args.out {
@@ -82,7 +82,9 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     let exit = rt.block_on(async {
         let mut mock = None;
         let port = if args.sim {
-            let scenario = args.scenario.clone().unwrap_or_else(|| source.join("mocks/scenarios/thesis-small.toml"));
+            // The §5.5.2 shop-floor set-up: Table 5.6's errors, three plates and a
+            // step plate, probe and servo noise.
+            let scenario = args.scenario.clone().unwrap_or_else(|| source.join("mocks/scenarios/realistic.toml"));
             let (child, path) = spawn_mock(&scenario, args.time_scale).await?;
             eprintln!("simulated PUMA 560 ({}) on {path}", scenario.display());
             mock = Some(child);

@@ -4,11 +4,11 @@
 
 use std::process::Command;
 
-/// A small plan (the edge-search plan with 6 touches a plane) in a temporary
-/// directory, so the test runs in seconds.
+/// The demo's plan (the realistic set-up with its step plate) with 12 touches
+/// on each plate and face, in a temporary directory, so the test runs in seconds.
 fn small_plan(dir: &std::path::Path) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/plans/edge-search-three-planes.toml")).unwrap();
-    let text = text.replace("touches_per_plane = 60", "touches_per_plane = 12");
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/plans/realistic-step-plate.toml")).unwrap();
+    let text = text.replace("touches_per_plane = 60", "touches_per_plane = 12").replace("touches = 20", "touches = 12");
     let path = dir.join("plan.toml");
     std::fs::write(&path, text).unwrap();
     path
@@ -31,19 +31,25 @@ fn run_sim_then_replay() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "run --sim failed: {stderr}");
-    assert!(stderr.contains("collected 36 touches"), "{stderr}");
+    let collected: usize = stderr.split("collected ").nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{stderr}"));
+    // 5 plates and faces of 12 touches; a few random locations may be given up.
+    assert!(collected >= 55, "{stderr}");
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
-    // Held-out accuracy after calibration beats before on every plane
-    // (thesis-small: deviations of millimetres before, Table 5.3).
+    // Held-out accuracy after calibration beats before on the three plates
+    // (Table 5.6's errors put them a millimetre or so off before, Table 5.7);
+    // the step faces are small and start out near 0.1 mm.
     for plane in summary["holdout"].as_array().unwrap() {
         let before = plane["before"]["max"].as_f64().unwrap();
         let after = plane["after"]["max"].as_f64().unwrap();
-        assert!(after < before / 10.0, "{plane}");
+        assert!(after < before, "{plane}");
+        if !plane["plane"].as_str().unwrap().starts_with("step") {
+            assert!(after < before / 5.0, "{plane}");
+        }
     }
     let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("replay").arg(&capture).arg("--log").arg(out.join("touches.jsonl")).output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "replay failed: {stdout} {}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("touch log identical: 36 touches"), "{stdout}");
+    assert!(stdout.contains(&format!("touch log identical: {collected} touches")), "{stdout}");
     assert!(stdout.contains("identified parameters identical"), "{stdout}");
 }
 
