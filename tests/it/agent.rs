@@ -58,20 +58,7 @@ impl TouchSink for Memory {
 /// Starts the mock on one end of a duplex stream and a link on the other, with
 /// arm power on and the arm calibrated.
 pub async fn connect(scenario: &str, seed: u64) -> (Mock, Link<tokio::io::DuplexStream>) {
-    let scenario = Scenario::load(repo(scenario)).unwrap();
-    let mock = Mock::new(&scenario, seed).unwrap();
-    let (host, controller) = tokio::io::duplex(1 << 16);
-    let served = mock.clone();
-    tokio::spawn(async move { served.serve(controller).await });
-    let mut link = Link::connect(host, "duplex", LinkConfig::default()).await.unwrap();
-    let status = link.status().await.unwrap();
-    if !status.power {
-        link.enable_power().await.unwrap();
-    }
-    if !status.calibrated {
-        link.calibrate().await.unwrap();
-    }
-    (mock, link)
+    connect_with(scenario, seed, |_| {}).await.unwrap()
 }
 
 pub fn plan(name: &str, touches_per_plane: u32) -> Plan {
