@@ -5,12 +5,14 @@
 //! The modules follow the data flow: the [`agent`] drives the controller through
 //! the [`link`] and records [`touch::Touch`]es; the [`identify`] module turns them
 //! into parameter errors of the [`kinematics`] model; [`sim`] is the simulated
-//! world the mock controller and the studies run on; [`cli`] is the command line.
+//! world the mock controller and the studies run on; [`report`] is the calibration
+//! report (HTML and PNG); [`cli`] is the command line.
 
 pub mod agent;
 pub mod cli;
 pub mod identify;
 pub mod kinematics;
 pub mod link;
+pub mod report;
 pub mod sim;
 pub mod touch;

@@ -1,12 +1,15 @@
-//! `probecal identify LOG`: identify the kinematic errors from a touch log.
+//! `probecal identify LOG`: identify the kinematic errors from a touch log,
+//! judge the held-out accuracy against `--pass-mm`, and with `--report DIR`
+//! write the calibration report ([`crate::report`]).
 
 use super::{CliError, Exit};
 use crate::agent::log::read_log;
-use crate::identify::planes::{holdout_deviations, split_holdout};
+use crate::identify::planes::split_holdout;
 use crate::identify::table::{self, Stats};
 use crate::identify::{IdentifyError, PlaneModel, PlaneOptions, SolveOptions, Solver, identify_touches};
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::{ParamId, ParamSet};
+use crate::report::{CalibrationReport, Inputs};
 use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
@@ -41,9 +44,21 @@ pub struct IdentifyArgs {
     /// Identify from the touches before a damaged line instead of refusing.
     #[arg(long)]
     pub keep_partial: bool,
-    /// Print the result as JSON.
+    /// Print the result as JSON (the numbers the report shows).
     #[arg(long)]
     pub json: bool,
+    /// Write the calibration report (report.html and its figures as PNG) into
+    /// this directory.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Pass threshold: the largest held-out deviation after calibration, mm.
+    /// Exit code 4 when it is exceeded (or the solver did not converge).
+    #[arg(long, default_value_t = 0.1, value_name = "MM")]
+    pub pass_mm: f64,
+    /// The robot's repeatability the accuracy is compared with, mm (the PUMA
+    /// 560's specified ±0.1 mm; thesis §2.1: 0.1–1 mm for PUMA robots).
+    #[arg(long, default_value_t = 0.1, value_name = "MM")]
+    pub repeatability_mm: f64,
 }
 
 // `!(v > 0.0)` also refuses NaN.
@@ -68,6 +83,11 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     if let Some(list) = &args.fix {
         let fixed: Vec<ParamId> = ParamSet::parse_list(list).map_err(CliError::bad_input).context("--fix")?.iter().collect();
         set = set.without(&fixed);
+    }
+    for (flag, v) in [("--pass-mm", args.pass_mm), ("--repeatability-mm", args.repeatability_mm)] {
+        if !(v > 0.0) || !v.is_finite() {
+            return Err(CliError::bad_input(anyhow::anyhow!("{flag} must be a positive number of mm, got {v}")).into());
+        }
     }
     if !(0.0..0.9).contains(&args.holdout) {
         return Err(CliError::bad_input(anyhow::anyhow!("--holdout must be in [0, 0.9), got {}", args.holdout)).into());
@@ -96,26 +116,32 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         }
     })?;
     let identified = nominal.perturbed(&report.errors).expect("same set");
-    let before = holdout_deviations(&nominal, &cal, &test, args.model);
-    let after = holdout_deviations(&identified, &cal, &test, args.model);
-    let rows: Vec<(String, Stats, Stats)> = before.iter().zip(&after).map(|((n, b), (_, a))| (n.clone(), Stats::of(b), Stats::of(a))).collect();
+    let inputs = Inputs { log: &log, log_path: &args.log, nominal: &nominal, identified: &identified, calibration: &cal, test: &test, model: args.model, repeatability_mm: args.repeatability_mm, pass_mm: args.pass_mm };
+    let summary = CalibrationReport::build(&inputs, report);
+    let report = &summary.report;
     if args.json {
-        let params: serde_json::Map<String, serde_json::Value> = report.errors.iter().map(|(id, v)| (id.to_string(), serde_json::json!(v))).collect();
-        let holdout: Vec<_> = rows.iter().map(|(n, b, a)| serde_json::json!({"plane": n, "before": b, "after": a})).collect();
-        let out = serde_json::json!({"errors": params, "report": report, "holdout": holdout, "calibration_touches": cal.touches.len(), "test_touches": test.touches.len(), "warnings": log.warnings});
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         println!("Identified kinematic errors (Table 5.6 layout); standard deviations in parentheses\n");
         let std = crate::kinematics::ParamVector::new(set.clone(), report.std_dev.iter().map(|(_, s)| *s).collect());
         print!("{}", table::parameter_table(&report.errors, Some(("σ", &std))));
         println!();
-        print!("{}", table::diagnostics(&report));
+        print!("{}", table::diagnostics(report));
         println!();
+        let rows: Vec<(String, Stats, Stats)> = summary.holdout.iter().map(|p| (p.plane.clone(), p.before, p.after)).collect();
         if rows.is_empty() {
             println!("no touches held out (--holdout 0): no test accuracy");
         } else {
             print!("{}", table::deviation_table(&format!("Deviation of {} held-out touches from the planes the {} calibration touches place (Table 5.7 layout)", test.touches.len(), cal.touches.len()), &rows));
         }
+        println!("\n{}: {}", if summary.verdict.passed { "PASSED" } else { "NOT PASSED" }, summary.verdict.statement);
     }
-    Ok(if report.was_successful() { Exit::Success } else { Exit::NotPassed })
+    if let Some(dir) = &args.report {
+        let path = summary.write(dir).with_context(|| format!("writing the calibration report into {}", dir.display()))?;
+        eprintln!("calibration report: {}", path.display());
+    }
+    if !summary.verdict.passed {
+        eprintln!("not passed: {}", summary.verdict.statement);
+    }
+    Ok(if summary.verdict.passed { Exit::Success } else { Exit::NotPassed })
 }

@@ -54,6 +54,17 @@ pub struct RunArgs {
     /// Print the identification summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Where the calibration report (report.html and its figures as PNG) goes
+    /// (default: the --out directory).
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Pass threshold: the largest held-out deviation after calibration, mm
+    /// (exit code 4 beyond it).
+    #[arg(long, default_value_t = 0.1, value_name = "MM")]
+    pub pass_mm: f64,
+    /// The robot's repeatability the accuracy is compared with, mm.
+    #[arg(long, default_value_t = 0.1, value_name = "MM")]
+    pub repeatability_mm: f64,
     #[command(flatten)]
     pub line: LineArgs,
 }
@@ -81,9 +92,9 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let exit = rt.block_on(async {
         let mut mock = None;
-        let port = if args.sim {
-            let scenario = args.scenario.clone().unwrap_or_else(|| source.join("mocks/scenarios/thesis-small.toml"));
-            let (child, path) = spawn_mock(&scenario, args.time_scale).await?;
+        let scenario = args.sim.then(|| args.scenario.clone().unwrap_or_else(|| source.join("mocks/scenarios/thesis-small.toml")));
+        let port = if let Some(scenario) = &scenario {
+            let (child, path) = spawn_mock(scenario, args.time_scale).await?;
             eprintln!("simulated PUMA 560 ({}) on {path}", scenario.display());
             mock = Some(child);
             path
@@ -92,7 +103,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         };
         let mut controller = args.line.describe(&port);
         controller["sim"] = serde_json::json!(args.sim);
-        controller["scenario"] = serde_json::json!(args.scenario);
+        controller["scenario"] = serde_json::json!(scenario);
         let (mut log, first) = open_log(&log_path, &plan, args.resume, controller)?;
         let mut link = args.line.open(&port).await?;
         prepare(&mut link, &args.line).await?;
@@ -121,6 +132,9 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         sigmoid: None,
         keep_partial: false,
         json: args.json,
+        report: Some(args.report.unwrap_or(out)),
+        pass_mm: args.pass_mm,
+        repeatability_mm: args.repeatability_mm,
     })
 }
 

@@ -1,0 +1,180 @@
+//! The report as one self-contained HTML page: no scripts, no external files,
+//! the figures inline as SVG. Every number in its tables is wrapped in
+//! `<span data-json="/json/pointer">`, naming the field of the `--json` output
+//! it shows, so a test can check the page against the JSON.
+
+use super::CalibrationReport;
+use super::plots::Figure;
+use std::fmt::Write;
+
+/// Escapes text for HTML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// A number from the JSON at `pointer`, shown with `decimals` decimals.
+fn num(pointer: &str, v: f64, decimals: usize) -> String {
+    format!("<span data-json=\"{}\">{v:.decimals$}</span>", esc(pointer))
+}
+
+const STYLE: &str = "body{font-family:'DejaVu Sans',Arial,sans-serif;max-width:1140px;margin:1.5em auto;padding:0 1em;color:#222}
+h1{font-size:1.6em;margin-bottom:.2em}h2{font-size:1.25em;border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
+table{border-collapse:collapse;margin:.6em 0}td,th{border:1px solid #ccc;padding:.25em .6em;text-align:right}th{background:#f2f2f2}
+td.l,th.l{text-align:left}.sigma{color:#666;font-size:.85em}
+.verdict{padding:.8em 1em;border-radius:6px;font-size:1.1em;margin:1em 0}.pass{background:#e3f4e1;border:2px solid #3a8f34}.fail{background:#fbe4e1;border:2px solid #b8342a}
+figure{margin:1.2em 0}figure svg{max-width:100%;height:auto;border:1px solid #ddd}figcaption{color:#444;font-size:.9em;margin-top:.3em}
+.warn{color:#8a5a00}";
+
+/// The whole page.
+pub fn page(r: &CalibrationReport, figures: &[Figure]) -> String {
+    let mut s = String::new();
+    let c = &r.context;
+    let v = &r.verdict;
+    let _ = write!(s, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Calibration report: {}</title><style>{STYLE}</style></head><body>\n", esc(&c.plan));
+    let _ = writeln!(s, "<h1>Calibration report</h1>");
+    let _ = writeln!(s, "<table><tbody>");
+    let seed = c.seed.map(|x| x.to_string()).unwrap_or_else(|| "not recorded".into());
+    for (k, val) in [("robot", c.robot.clone()), ("plan", c.plan.clone()), ("seed", seed), ("scenario or port", c.source.clone()), ("touch log", c.log.clone()), ("date", c.date.clone()), ("solver, error model", format!("{}, {}", c.solver, c.model))] {
+        let _ = writeln!(s, "<tr><th class=\"l\">{k}</th><td class=\"l\">{}</td></tr>", esc(&val));
+    }
+    let _ = writeln!(s, "</tbody></table>");
+
+    // The verdict.
+    let _ = writeln!(s, "<h2>Verdict</h2>");
+    let class = if v.passed { "pass" } else { "fail" };
+    let word = if v.passed { "PASSED" } else { "NOT PASSED" };
+    let _ = writeln!(s, "<div class=\"verdict {class}\" id=\"verdict\"><b>{word}</b>: {}</div>", esc(&v.statement));
+    let _ = writeln!(s, "<table><thead><tr><th class=\"l\">held-out accuracy ({} touches)</th><th>before (mm)</th><th>after (mm)</th></tr></thead><tbody>", v.held_out);
+    let cell = |p: &str, x: Option<f64>| x.map(|x| num(p, x, 4)).unwrap_or_else(|| "—".into());
+    let _ = writeln!(s, "<tr><td class=\"l\">largest |deviation|</td><td>{}</td><td>{}</td></tr>", cell("/verdict/before_max_mm", v.before_max_mm), cell("/verdict/after_max_mm", v.after_max_mm));
+    let _ = writeln!(s, "<tr><td class=\"l\">RMS deviation</td><td>{}</td><td>{}</td></tr>", cell("/verdict/before_rms_mm", v.before_rms_mm), cell("/verdict/after_rms_mm", v.after_rms_mm));
+    let _ = writeln!(s, "<tr><td class=\"l\">robot's repeatability</td><td colspan=\"2\">{}</td></tr>", num("/verdict/repeatability_mm", v.repeatability_mm, 4));
+    let _ = writeln!(s, "<tr><td class=\"l\">pass threshold (largest after)</td><td colspan=\"2\">{}</td></tr>", num("/verdict/pass_mm", v.pass_mm, 4));
+    let _ = writeln!(s, "</tbody></table>");
+    let rep = &r.report;
+    let _ = writeln!(
+        s,
+        "<p>Solver {} on the {} model: {} after {} iteration(s); {} calibration and {} test touches; residual RMS {} → {} mm; determined rank {} of {}; condition number {} (column-scaled).</p>",
+        esc(rep.solver.name()),
+        esc(&rep.model),
+        if v.converged { "converged" } else { "did not converge" },
+        rep.iterations,
+        r.calibration_touches,
+        r.test_touches,
+        num("/report/residual_rms_initial", rep.residual_rms_initial, 6),
+        num("/report/residual_rms_final", rep.residual_rms_final, 6),
+        rep.determined_rank,
+        rep.errors.set.len(),
+        num("/report/condition_number", rep.condition_number, 1)
+    );
+    for w in &r.warnings {
+        let _ = writeln!(s, "<p class=\"warn\">warning: {}</p>", esc(w));
+    }
+
+    // Table 5.6.
+    let _ = writeln!(s, "<h2>Identified kinematic errors (Table 5.6)</h2>");
+    let _ = writeln!(s, "<p>Each cell: the error, and below it its standard deviation σ. — : not identified (held at nominal).</p>");
+    let cols = [("a", "Δa (mm)"), ("d", "Δd (mm)"), ("alpha", "Δα (rad)"), ("theta", "Δθ (rad)"), ("beta", "Δβ (rad)")];
+    let _ = write!(s, "<table id=\"errors\"><thead><tr><th>link</th>");
+    for (_, h) in cols {
+        let _ = write!(s, "<th>{h}</th>");
+    }
+    let _ = writeln!(s, "</tr></thead><tbody>");
+    let links: Vec<u8> = {
+        let mut l: Vec<u8> = r.parameters.iter().filter_map(|p| p.link).collect();
+        l.sort();
+        l.dedup();
+        l
+    };
+    for link in links {
+        let _ = write!(s, "<tr><td>{link}</td>");
+        for (col, _) in cols {
+            match r.parameters.iter().enumerate().find(|(_, p)| p.link == Some(link) && p.column.as_deref() == Some(col)) {
+                Some((i, p)) => {
+                    let d = if p.unit == "mm" { 4 } else { 6 };
+                    let sigma = p.sigma.map(|x| format!("({})", num(&format!("/parameters/{i}/sigma"), x, d))).unwrap_or_else(|| "(—)".into());
+                    let _ = write!(s, "<td>{}<br><span class=\"sigma\">{sigma}</span></td>", num(&format!("/parameters/{i}/value"), p.value, d));
+                }
+                None => s.push_str("<td>—</td>"),
+            }
+        }
+        let _ = writeln!(s, "</tr>");
+    }
+    let _ = writeln!(s, "</tbody></table>");
+    let tool: Vec<(usize, &super::ParameterRow)> = r.parameters.iter().enumerate().filter(|(_, p)| p.link.is_none()).collect();
+    if !tool.is_empty() {
+        let _ = writeln!(s, "<table><thead><tr><th class=\"l\">tool parameter</th><th>error</th><th>σ</th></tr></thead><tbody>");
+        for (i, p) in tool {
+            let d = if p.unit == "mm" { 4 } else { 6 };
+            let sigma = p.sigma.map(|x| num(&format!("/parameters/{i}/sigma"), x, d)).unwrap_or_else(|| "—".into());
+            let _ = writeln!(s, "<tr><td class=\"l\">{} ({})</td><td>{}</td><td>{sigma}</td></tr>", esc(&p.id), esc(&p.unit), num(&format!("/parameters/{i}/value"), p.value, d));
+        }
+        let _ = writeln!(s, "</tbody></table>");
+    }
+    let _ = writeln!(s, "<h3>What the data cannot see</h3>");
+    if rep.unseen_motions.is_empty() && rep.undetermined.is_empty() {
+        let _ = writeln!(s, "<p>The data see every motion of the arm the parameters can express.</p>");
+    } else {
+        let _ = writeln!(s, "<p>These combinations are left at nominal: plane touches cannot detect them.</p><table id=\"unseen\"><thead><tr><th class=\"l\">motion</th><th>largest tip displacement (mm)</th><th class=\"l\">per</th><th class=\"l\">parameter combination</th></tr></thead><tbody>");
+        for (i, m) in rep.unseen_motions.iter().enumerate() {
+            let _ = writeln!(s, "<tr><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>", esc(&m.description), num(&format!("/report/unseen_motions/{i}/max_tip_displacement_mm"), m.max_tip_displacement_mm, 4), esc(&m.report_unit), esc(&m.combination()));
+        }
+        for d in &rep.undetermined {
+            let _ = writeln!(s, "<tr><td class=\"l\" colspan=\"4\">undetermined by the data: {}</td></tr>", esc(&d.describe()));
+        }
+        let _ = writeln!(s, "</tbody></table>");
+    }
+    if !rep.correlated.is_empty() {
+        let list: Vec<String> = rep.correlated.iter().enumerate().map(|(i, c)| format!("{} and {} ({})", c.a, c.b, num(&format!("/report/correlated/{i}/correlation"), c.correlation, 3))).collect();
+        let _ = writeln!(s, "<p>Strongly correlated: {}.</p>", list.join("; "));
+    }
+
+    // Table 5.7.
+    let _ = writeln!(s, "<h2>Accuracy on the held-out touches (Table 5.7)</h2>");
+    if r.holdout.is_empty() {
+        let _ = writeln!(s, "<p>No touches were held out: no test accuracy.</p>");
+    } else {
+        let _ = writeln!(s, "<p>Deviation (mm) of the {} held-out touches from the planes the {} calibration touches place, by the nominal model (before) and the identified one (after).</p>", r.test_touches, r.calibration_touches);
+        let _ = write!(s, "<table id=\"holdout\"><thead><tr><th>(mm)</th>");
+        for p in &r.holdout {
+            let _ = write!(s, "<th>before d{}</th>", esc(&p.plane));
+        }
+        for p in &r.holdout {
+            let _ = write!(s, "<th>after d{}</th>", esc(&p.plane));
+        }
+        let _ = writeln!(s, "</tr></thead><tbody>");
+        for (label, key) in [("avg.", "avg"), ("stdev.", "stdev"), ("max.", "max")] {
+            let _ = write!(s, "<tr><td class=\"l\">{label}</td>");
+            for when in ["before", "after"] {
+                for (i, p) in r.holdout.iter().enumerate() {
+                    let st = if when == "before" { &p.before } else { &p.after };
+                    let x = match key {
+                        "avg" => st.avg,
+                        "stdev" => st.stdev,
+                        _ => st.max,
+                    };
+                    let _ = write!(s, "<td>{}</td>", num(&format!("/holdout/{i}/{when}/{key}"), x, 4));
+                }
+            }
+            let _ = writeln!(s, "</tr>");
+        }
+        let _ = writeln!(s, "</tbody></table>");
+    }
+
+    let _ = writeln!(s, "<h2>Figures</h2>");
+    if figures.is_empty() {
+        let _ = writeln!(s, "<p>No data to plot.</p>");
+    }
+    for f in figures {
+        let _ = writeln!(s, "<figure id=\"fig-{}\">{}<figcaption>{} (also {}.png beside this file)</figcaption></figure>", f.name, strip_xml_decl(&f.svg), esc(&f.caption), f.name);
+    }
+    let _ = writeln!(s, "<p class=\"sigma\">Made by probecal {}.</p></body></html>", env!("CARGO_PKG_VERSION"));
+    s
+}
+
+fn strip_xml_decl(svg: &str) -> &str {
+    match svg.find("<svg") {
+        Some(i) => &svg[i..],
+        None => svg,
+    }
+}
