@@ -86,6 +86,7 @@ fn encode_png(rgb: &[u8], w: u32, h: u32) -> anyhow::Result<Vec<u8>> {
         let mut enc = png::Encoder::new(&mut out, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Best);
         let mut writer = enc.write_header()?;
         writer.write_image_data(rgb)?;
     }
@@ -119,7 +120,7 @@ where
             .x_label_area_size(36)
             .y_label_area_size(72)
             .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), lo..hi)?;
-        chart.configure_mesh().x_desc("touch (grouped by plane, in recorded order)").y_desc("deviation (mm)").y_label_formatter(&|v| format!("{v:.3}")).x_label_formatter(&|v| format!("{v:.0}")).light_line_style(WHITE.mix(0.0)).draw()?;
+        chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("touch (grouped by plane, in recorded order)").y_desc("deviation (mm)").y_label_formatter(&|v| format!("{v:.3}")).x_label_formatter(&|v| format!("{v:.0}")).draw()?;
         // Plane boundaries and names.
         let mut start = 0usize;
         while start < n {
@@ -198,7 +199,7 @@ where
             .x_label_area_size(36)
             .y_label_area_size(60)
             .build_cartesian_2d(xa..xb, ya..yb)?;
-        chart.configure_mesh().x_desc(format!("{} (mm)", names[ia])).y_desc(format!("{} (mm)", names[ib])).x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&|v| format!("{v:.0}")).draw()?;
+        chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc(format!("{} (mm)", names[ia])).y_desc(format!("{} (mm)", names[ib])).x_label_formatter(&|v| format!("{v:.0}")).y_label_formatter(&|v| format!("{v:.0}")).draw()?;
         chart.draw_series(pts.iter().map(|t| Circle::new((t.nominal_mm[ia], t.nominal_mm[ib]), 6, diverging(pick(t), m).filled())))?;
         chart.draw_series(pts.iter().map(|t| Circle::new((t.nominal_mm[ia], t.nominal_mm[ib]), 6, BLACK.mix(0.3))))?;
     }
@@ -229,14 +230,15 @@ where
     let t0 = f.time_s[idx[0]];
     let t1 = f.time_s[*idx.last().unwrap()].max(t0 * 10.0);
     let (lo, hi) = span(f.states.iter().flat_map(|s| s.iter().copied()));
+    // Head room for the legend above the curves.
+    let hi = hi + (hi - lo) * 0.5;
     let mut chart = ChartBuilder::on(root)
         .caption("Network states during identification (first iteration)", ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(72)
-        .right_y_label_area_size(10)
         .build_cartesian_2d((t0..t1).log_scale(), lo..hi)?;
-    chart.configure_mesh().x_desc("time t (s, logarithmic)").y_desc("state: parameter error (cm or rad)").x_label_formatter(&|v| format!("{v:.0e}")).y_label_formatter(&|v| format!("{v:.3}")).draw()?;
+    chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("time t (s, logarithmic)").y_desc("state: parameter error (cm or rad)").x_label_formatter(&|v| format!("{v:.0e}")).y_label_formatter(&|v| format!("{v:.3}")).draw()?;
     for (k, (name, states)) in f.params.iter().zip(&f.states).enumerate() {
         let c = PALETTE[k % PALETTE.len()];
         chart
@@ -276,7 +278,7 @@ where
         .x_label_area_size(40)
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..width * bins as f64, 0.0..ymax)?;
-    chart.configure_mesh().x_desc("|deviation from the plane| (mm)").y_desc("number of touches").x_label_formatter(&|v| format!("{v:.4}")).y_label_formatter(&|v| format!("{v:.0}")).draw()?;
+    chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("|deviation from the plane| (mm)").y_desc("number of touches").x_label_formatter(&|v| format!("{v:.4}")).y_label_formatter(&|v| format!("{v:.0}")).draw()?;
     chart.draw_series(counts.iter().enumerate().map(|(i, &c)| {
         let x0 = i as f64 * width;
         Rectangle::new([(x0 + width * 0.05, 0.0), (x0 + width * 0.95, c as f64)], AFTER.mix(0.8).filled())

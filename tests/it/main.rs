@@ -6,4 +6,5 @@ mod ik;
 mod kinematics;
 mod identify;
 mod link;
+mod report;
 mod run;

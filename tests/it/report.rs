@@ -1,0 +1,189 @@
+//! The calibration report (issue 7): `probecal identify LOG --json --report DIR`
+//! on a simulated touch log. The numbers in the HTML are the numbers in the
+//! JSON; the figures are there as SVG and PNG; a failed threshold exits 4; and
+//! headless Chromium loads the page and draws its plots.
+//!
+//! The browser test needs Debian's `chromium` (`.ci/run` installs it); without
+//! it the test fails, unless `PROBECAL_SKIP_BROWSER=1` asks to skip it (for
+//! developer machines without a browser; CI does not set it).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const FIGURES: [&str; 4] = ["deviations", "plane", "rnn", "residuals"];
+
+/// A simulated touch log (the thesis's Table 5.4 protocol, with probe noise),
+/// 24 touches a plane of which 16 calibrate.
+fn touch_log(dir: &Path) -> PathBuf {
+    let log = dir.join("touches.jsonl");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["simulate", "--per-plane", "24", "--calibration", "16", "--probe-noise-mm", "0.005", "--write-log"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "simulate failed: {}", String::from_utf8_lossy(&o.stderr));
+    log
+}
+
+/// Runs `identify LOG --json --report DIR` plus `extra`; returns the exit code
+/// and the JSON.
+fn identify(log: &Path, report: &Path, extra: &[&str]) -> (Option<i32>, serde_json::Value) {
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("identify").arg(log).arg("--json").arg("--report").arg(report).args(extra).output().unwrap();
+    let json = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {} {}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr)));
+    (o.status.code(), json)
+}
+
+/// Every `<span data-json="POINTER">TEXT</span>` of the page.
+fn tagged_numbers(html: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut rest = html;
+    while let Some(i) = rest.find("<span data-json=\"") {
+        rest = &rest[i + 17..];
+        let q = rest.find('"').unwrap();
+        let pointer = rest[..q].to_string();
+        let start = rest.find('>').unwrap() + 1;
+        let end = rest.find("</span>").unwrap();
+        out.push((pointer, rest[start..end].to_string()));
+        rest = &rest[end..];
+    }
+    out
+}
+
+#[test]
+fn report_numbers_are_the_json_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = touch_log(dir.path());
+    let out = dir.path().join("report");
+    let (code, json) = identify(&log, &out, &[]);
+    assert_eq!(code, Some(0), "{}", json["verdict"]);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let tagged = tagged_numbers(&html);
+    for (pointer, text) in &tagged {
+        let v = json.pointer(pointer).unwrap_or_else(|| panic!("the page shows {pointer}, which is not in the JSON")).as_f64().unwrap_or_else(|| panic!("{pointer} is not a number in the JSON"));
+        let decimals = text.split('.').nth(1).map_or(0, str::len);
+        assert_eq!(text, &format!("{v:.decimals$}"), "{pointer}: page {text}, JSON {v}");
+    }
+    // Everything the tables must show is among them: each plane's six
+    // statistics, each parameter's value and σ, the verdict's accuracies.
+    let shown = |p: &str| tagged.iter().any(|(q, _)| q == p);
+    let planes = json["holdout"].as_array().unwrap();
+    assert_eq!(planes.len(), 3);
+    for i in 0..planes.len() {
+        for when in ["before", "after"] {
+            for k in ["avg", "stdev", "max"] {
+                assert!(shown(&format!("/holdout/{i}/{when}/{k}")), "holdout {i} {when} {k} missing");
+            }
+        }
+    }
+    let params = json["parameters"].as_array().unwrap();
+    assert_eq!(params.len(), json["errors"].as_object().unwrap().len());
+    for (i, p) in params.iter().enumerate() {
+        assert!(shown(&format!("/parameters/{i}/value")), "{p}");
+        if !p["sigma"].is_null() {
+            assert!(shown(&format!("/parameters/{i}/sigma")), "{p}");
+        }
+    }
+    for k in ["before_max_mm", "after_max_mm", "before_rms_mm", "after_rms_mm", "pass_mm", "repeatability_mm"] {
+        assert!(shown(&format!("/verdict/{k}")), "{k}");
+    }
+    assert!(json["verdict"]["passed"].as_bool().unwrap());
+    assert!(html.contains("PASSED"));
+    // The unseen motions of a plane calibration (at least the shift along z0)
+    // are listed.
+    assert!(!json["report"]["unseen_motions"].as_array().unwrap().is_empty());
+    assert!(shown("/report/unseen_motions/0/max_tip_displacement_mm"));
+    // Each figure inline as SVG and beside the page as PNG.
+    for f in FIGURES {
+        assert!(html.contains(&format!("<figure id=\"fig-{f}\"><svg")), "figure {f} not inline");
+        let png = std::fs::read(out.join(format!("{f}.png"))).unwrap_or_else(|e| panic!("{f}.png: {e}"));
+        assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "{f}.png is not a PNG");
+    }
+    // Self-contained: nothing fetched from elsewhere.
+    for bad in ["src=\"http", "href=\"http", "url(http", "<script", "<img", "<link"] {
+        assert!(!html.contains(bad), "the page refers to {bad}");
+    }
+}
+
+#[test]
+fn a_failed_threshold_exits_4_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = touch_log(dir.path());
+    let out = dir.path().join("report");
+    // Probe noise of 5 µm leaves held-out deviations of micrometres: a
+    // threshold of a tenth of a micrometre cannot be met.
+    let (code, json) = identify(&log, &out, &["--pass-mm", "0.0001"]);
+    assert_eq!(code, Some(4));
+    assert!(!json["verdict"]["passed"].as_bool().unwrap());
+    assert!(json["verdict"]["after_max_mm"].as_f64().unwrap() > 0.0001);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("NOT PASSED"));
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("identify").arg(&log).args(["--pass-mm", "0"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--pass-mm"));
+}
+
+fn chromium() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("PROBECAL_CHROMIUM") {
+        return Some(PathBuf::from(p));
+    }
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    std::env::split_paths(&path).chain([PathBuf::from("/usr/bin")]).flat_map(|d| ["chromium", "chromium-browser"].map(|n| d.join(n))).find(|p| p.is_file())
+}
+
+fn headless(browser: &Path, profile: &Path) -> Command {
+    let mut c = Command::new(browser);
+    c.args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars"]).arg(format!("--user-data-dir={}", profile.display()));
+    c
+}
+
+#[test]
+fn report_renders_in_headless_chromium() {
+    let Some(browser) = chromium() else {
+        if std::env::var("PROBECAL_SKIP_BROWSER").as_deref() == Ok("1") {
+            eprintln!("NOTICE: report_renders_in_headless_chromium skipped: no chromium and PROBECAL_SKIP_BROWSER=1");
+            return;
+        }
+        panic!("chromium is not installed (looked for chromium and chromium-browser on PATH and in /usr/bin; PROBECAL_CHROMIUM names another): `apt-get install -y chromium`, or set PROBECAL_SKIP_BROWSER=1 to skip this test on a developer machine");
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let log = touch_log(dir.path());
+    let out = dir.path().join("report");
+    let (code, _) = identify(&log, &out, &[]);
+    assert_eq!(code, Some(0));
+    let url = format!("file://{}", out.join("report.html").display());
+
+    // The DOM as the browser built it: the whole page is there, and each
+    // figure's SVG holds drawn elements.
+    let o = headless(&browser, &dir.path().join("profile-dom")).arg("--dump-dom").arg(&url).output().unwrap();
+    assert!(o.status.success(), "chromium --dump-dom failed: {}", String::from_utf8_lossy(&o.stderr));
+    let dom = String::from_utf8_lossy(&o.stdout);
+    assert!(dom.contains("Made by probecal"), "the page did not load to its end: {}", &dom[..dom.len().min(500)]);
+    for f in FIGURES {
+        let start = dom.find(&format!("id=\"fig-{f}\"")).unwrap_or_else(|| panic!("figure {f} missing from the DOM"));
+        let body = &dom[start..start + dom[start..].find("</figure>").unwrap()];
+        assert!(body.contains("<svg"), "figure {f} has no SVG in the DOM");
+        let marks = ["<circle", "<polyline", "<rect", "<path"].iter().map(|m| body.matches(m).count()).sum::<usize>();
+        let labels = body.matches("<text").count();
+        assert!(marks > 20 && labels > 5, "figure {f}: {marks} drawn elements, {labels} labels");
+    }
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!stderr.contains("CONSOLE") && !stderr.contains("net::ERR"), "the page logged errors: {stderr}");
+
+    // A screenshot: the page is drawn, with the plots' colours in it.
+    let shot = dir.path().join("report.png");
+    let o = headless(&browser, &dir.path().join("profile-shot")).arg(format!("--screenshot={}", shot.display())).arg("--window-size=1200,5200").arg(&url).output().unwrap();
+    assert!(o.status.success(), "chromium --screenshot failed: {}", String::from_utf8_lossy(&o.stderr));
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&shot).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    let px: Vec<&[u8]> = buf[..info.buffer_size()].chunks(channels).collect();
+    let near = |p: &[u8], c: [u8; 3]| p.iter().zip(c).all(|(a, b)| (*a as i32 - b as i32).abs() < 24);
+    let non_white = px.iter().filter(|p| p[..3].iter().any(|v| *v < 230)).count();
+    // The before points (orange) and after points (blue) of Figures 5.4/5.7.
+    let orange = px.iter().filter(|p| near(p, [214, 96, 40])).count();
+    let blue = px.iter().filter(|p| near(p, [31, 102, 170])).count();
+    assert!(non_white > px.len() / 50, "the screenshot is almost blank: {non_white} of {} pixels drawn", px.len());
+    assert!(orange > 500 && blue > 500, "the plots' colours are missing from the screenshot: {orange} orange, {blue} blue pixels");
+}
