@@ -120,7 +120,7 @@ where
             .x_label_area_size(36)
             .y_label_area_size(72)
             .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), lo..hi)?;
-        chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("touch (grouped by plane, in recorded order)").y_desc("deviation (mm)").y_label_formatter(&|v| format!("{v:.3}")).x_label_formatter(&|v| format!("{v:.0}")).draw()?;
+        chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("touch (grouped by plane, in recorded order)").y_desc("deviation (mm)").y_label_formatter(&|v| format!("{:.3}", tidy(*v))).x_label_formatter(&|v| format!("{v:.0}")).draw()?;
         // Plane boundaries and names.
         let mut start = 0usize;
         while start < n {
@@ -166,6 +166,11 @@ fn plane_axes(points: &[[f64; 3]]) -> (usize, usize) {
     (a, b)
 }
 
+/// `v` with a rounding-level negative zero made zero, for axis labels.
+fn tidy(v: f64) -> f64 {
+    if v.abs() < 1e-12 { 0.0 } else { v }
+}
+
 /// Diverging colour for `v` in [−m, m]: blue, white, red.
 fn diverging(v: f64, m: f64) -> RGBColor {
     let t = if m > 0.0 { (v / m).clamp(-1.0, 1.0) } else { 0.0 };
@@ -204,8 +209,8 @@ where
         chart.draw_series(pts.iter().map(|t| Circle::new((t.nominal_mm[ia], t.nominal_mm[ib]), 6, BLACK.mix(0.3))))?;
     }
     // Colour bar.
-    let mut cb = ChartBuilder::on(&bar).caption("deviation (mm)", ("sans-serif", 14)).margin(12).margin_top(30).y_label_area_size(64).build_cartesian_2d(0.0f64..1.0, -m.max(1e-9)..m.max(1e-9))?;
-    cb.configure_mesh().disable_x_mesh().disable_x_axis().y_label_formatter(&|v| format!("{v:+.3}")).draw()?;
+    let mut cb = ChartBuilder::on(&bar).caption("deviation (mm)", ("sans-serif", 14)).margin(12).margin_top(30).y_label_area_size(70).build_cartesian_2d(0.0f64..1.0, -m.max(1e-9)..m.max(1e-9))?;
+    cb.configure_mesh().disable_x_mesh().disable_y_mesh().disable_x_axis().y_label_style(("sans-serif", 13)).y_label_formatter(&|v| format!("{:+.3}", tidy(*v))).draw()?;
     let steps = 60;
     cb.draw_series((0..steps).map(|i| {
         let a = -m + 2.0 * m * i as f64 / steps as f64;
@@ -238,7 +243,7 @@ where
         .x_label_area_size(40)
         .y_label_area_size(72)
         .build_cartesian_2d((t0..t1).log_scale(), lo..hi)?;
-    chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("time t (s, logarithmic)").y_desc("state: parameter error (cm or rad)").x_label_formatter(&|v| format!("{v:.0e}")).y_label_formatter(&|v| format!("{v:.3}")).draw()?;
+    chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("time t (s, logarithmic)").y_desc("state: parameter error (cm or rad)").x_label_formatter(&|v| format!("{v:.0e}")).y_label_formatter(&|v| format!("{:.3}", tidy(*v))).draw()?;
     for (k, (name, states)) in f.params.iter().zip(&f.states).enumerate() {
         let c = PALETTE[k % PALETTE.len()];
         chart
