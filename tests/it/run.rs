@@ -32,6 +32,8 @@ fn run_sim_then_replay() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "run --sim failed: {stderr}");
     assert!(stderr.contains("collected 36 touches"), "{stderr}");
+    // The calibration report goes into --out by default.
+    assert!(out.join("report.html").is_file() && out.join("deviations.png").is_file(), "no report in {}: {stderr}", out.display());
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
     // Held-out accuracy after calibration beats before on every plane
     // (thesis-small: deviations of millimetres before, Table 5.3).
