@@ -122,12 +122,19 @@ fn a_failed_threshold_exits_4_and_says_so() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--pass-mm"));
 }
 
-fn chromium() -> Option<PathBuf> {
+/// The browser: `$PROBECAL_CHROMIUM`, or `chromium` / `chromium-browser` on
+/// PATH or in /usr/bin.
+fn chromium() -> Result<PathBuf, String> {
     if let Some(p) = std::env::var_os("PROBECAL_CHROMIUM") {
-        return Some(PathBuf::from(p));
+        let p = PathBuf::from(p);
+        return if p.is_file() { Ok(p) } else { Err(format!("PROBECAL_CHROMIUM={} is not a file", p.display())) };
     }
     let path = std::env::var_os("PATH").unwrap_or_default();
-    std::env::split_paths(&path).chain([PathBuf::from("/usr/bin")]).flat_map(|d| ["chromium", "chromium-browser"].map(|n| d.join(n))).find(|p| p.is_file())
+    std::env::split_paths(&path)
+        .chain([PathBuf::from("/usr/bin")])
+        .flat_map(|d| ["chromium", "chromium-browser"].map(|n| d.join(n)))
+        .find(|p| p.is_file())
+        .ok_or_else(|| "chromium is not installed (looked for chromium and chromium-browser on PATH and in /usr/bin)".to_string())
 }
 
 fn headless(browser: &Path, profile: &Path) -> Command {
@@ -138,12 +145,13 @@ fn headless(browser: &Path, profile: &Path) -> Command {
 
 #[test]
 fn report_renders_in_headless_chromium() {
-    let Some(browser) = chromium() else {
-        if std::env::var("PROBECAL_SKIP_BROWSER").as_deref() == Ok("1") {
-            eprintln!("NOTICE: report_renders_in_headless_chromium skipped: no chromium and PROBECAL_SKIP_BROWSER=1");
+    let browser = match chromium() {
+        Ok(b) => b,
+        Err(why) if std::env::var("PROBECAL_SKIP_BROWSER").as_deref() == Ok("1") => {
+            eprintln!("NOTICE: report_renders_in_headless_chromium skipped (PROBECAL_SKIP_BROWSER=1): {why}");
             return;
         }
-        panic!("chromium is not installed (looked for chromium and chromium-browser on PATH and in /usr/bin; PROBECAL_CHROMIUM names another): `apt-get install -y chromium`, or set PROBECAL_SKIP_BROWSER=1 to skip this test on a developer machine");
+        Err(why) => panic!("{why}: `apt-get install -y chromium` (Debian), name another browser with PROBECAL_CHROMIUM, or set PROBECAL_SKIP_BROWSER=1 to skip this test on a developer machine"),
     };
     let dir = tempfile::tempdir().unwrap();
     let log = touch_log(dir.path());
