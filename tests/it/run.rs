@@ -34,6 +34,8 @@ fn run_sim_then_replay() {
     let collected: usize = stderr.split("collected ").nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{stderr}"));
     // 5 plates and faces of 12 touches; a few random locations may be given up.
     assert!(collected >= 55, "{stderr}");
+    // The calibration report goes into --out by default.
+    assert!(out.join("report.html").is_file() && out.join("deviations.png").is_file(), "no report in {}: {stderr}", out.display());
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
     // Held-out accuracy after calibration beats before on the three plates
     // (Table 5.6's errors put them a millimetre or so off before, Table 5.7);
