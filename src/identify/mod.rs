@@ -3,6 +3,8 @@
 //! * [`planes`]: the plane-constraint error models of thesis §5.2 (Eq. 5.1–5.12),
 //!   a per-touch plane fit beside them, and the length reference.
 //! * [`fullpose`]: the full-pose model of §4.3 (Eq. 4.3, 4.10).
+//! * [`cmm`]: CMM sessions of §4.4 (touch points and joints, Eq. 4.26–4.32);
+//!   [`cmm_study`]: the full-pose study of §4.4–4.5 (Tables 4.3–4.7).
 //! * [`gauge`]: the motions plane data cannot see (shift along z0, uniform scale,
 //!   rotation about z0), found from the data.
 //! * [`rnn`]: the Hopfield network of §4.2–4.3 and §5.3 (Eq. 4.7–4.18,
@@ -17,6 +19,8 @@
 // `!(x > 0.0)` is meant: it is also true for NaN, which must be refused too.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod cmm;
+pub mod cmm_study;
 pub mod fullpose;
 pub mod gauge;
 pub mod planes;

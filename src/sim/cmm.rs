@@ -11,7 +11,9 @@
 //! are not exactly orthogonal; the rotation of `T_a` is their nearest rotation
 //! (polar decomposition), which is what the orthogonality condition below
 //! Eq. 4.28 asks for. The pose error against a nominal pose is
-//! [`crate::kinematics::pose_error`] (Eq. 4.33–4.42).
+//! [`crate::kinematics::pose_error`] (Eq. 4.33–4.42). [`cube_pose_from_faces`]
+//! takes three or more points per face (a CMM session may hold more), the
+//! normals then fitted by least squares.
 
 use super::SimError;
 use crate::kinematics::Pose;
@@ -87,14 +89,48 @@ fn face_normal(r: &[Vector3<f64>; 3]) -> Result<Vector3<f64>, SimError> {
 
 /// Eq. 4.26–4.32: the cube's pose from its touch points.
 pub fn cube_pose(t: &CubeTouches, side_mm: f64) -> Result<Pose, SimError> {
-    let normals = [face_normal(&t.n)?, face_normal(&t.s)?, face_normal(&t.o)?];
-    // Eq. 4.29–4.31: normal · p_c = normal · r − L/2, nine rows for three unknowns.
-    let mut a = OMatrix::<f64, Dyn, U3>::zeros(9);
-    let mut b = nalgebra::DVector::zeros(9);
-    for (k, (normal, pts)) in normals.iter().zip([&t.n, &t.s, &t.o]).enumerate() {
-        for (i, r) in pts.iter().enumerate() {
-            a.set_row(3 * k + i, &normal.transpose());
-            b[3 * k + i] = normal.dot(r) - 0.5 * side_mm;
+    cube_pose_from_faces([&t.n, &t.s, &t.o], side_mm)
+}
+
+/// The unit normal of a face from three or more touch points: Eq. 4.26–4.28 for
+/// three; for more, the normal of the least-squares plane through them (the
+/// singular vector of the centred points with the smallest singular value),
+/// turned to agree with Eq. 4.26 on the first three, so that the order of the
+/// touches still says which way is out.
+fn face_normal_ls(r: &[Vector3<f64>]) -> Result<Vector3<f64>, SimError> {
+    if r.len() < 3 {
+        return Err(SimError::Cmm { why: format!("a face needs at least three touch points, got {}", r.len()) });
+    }
+    let first = face_normal(&[r[0], r[1], r[2]])?;
+    if r.len() == 3 {
+        return Ok(first);
+    }
+    let c = r.iter().sum::<Vector3<f64>>() / r.len() as f64;
+    let mut scatter = Matrix3::zeros();
+    for p in r {
+        scatter += (p - c) * (p - c).transpose();
+    }
+    let eig = scatter.symmetric_eigen();
+    let n: Vector3<f64> = eig.eigenvectors.column(eig.eigenvalues.imin()).into_owned();
+    Ok(if n.dot(&first) < 0.0 { -n } else { n })
+}
+
+/// Eq. 4.26–4.32 with any number (three or more) of touch points on each of the
+/// n, s and o faces: normals by [`face_normal_ls`], the centre from all the
+/// scalar equations of Eq. 4.29–4.31 in the least-squares sense, the rotation
+/// the nearest to `[n s o]`.
+pub fn cube_pose_from_faces(faces: [&[Vector3<f64>]; 3], side_mm: f64) -> Result<Pose, SimError> {
+    let normals = [face_normal_ls(faces[0])?, face_normal_ls(faces[1])?, face_normal_ls(faces[2])?];
+    // Eq. 4.29–4.31: normal · p_c = normal · r − L/2, one row per touch point.
+    let rows: usize = faces.iter().map(|f| f.len()).sum();
+    let mut a = OMatrix::<f64, Dyn, U3>::zeros(rows);
+    let mut b = nalgebra::DVector::zeros(rows);
+    let mut row = 0;
+    for (normal, pts) in normals.iter().zip(faces) {
+        for r in pts {
+            a.set_row(row, &normal.transpose());
+            b[row] = normal.dot(r) - 0.5 * side_mm;
+            row += 1;
         }
     }
     let p = a

@@ -14,7 +14,7 @@ pub mod plane;
 pub mod probe;
 pub mod world;
 
-pub use cmm::{Cmm, CubeTouches, MeasuringCube, cube_pose};
+pub use cmm::{Cmm, CubeTouches, MeasuringCube, cube_pose, cube_pose_from_faces};
 pub use motion::{ContactState, JointPath, ProbeState, Scene, Sweep, SweepEvent, sweep};
 pub use plane::{ConstraintPlane, Flatness, LengthReference};
 pub use probe::{Deflection, Probe};
