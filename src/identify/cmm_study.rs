@@ -14,7 +14,8 @@
 //! * 100 poses drawn at random are the test set, 120 others calibrate (§4.5).
 //! * Identification (Eq. 4.10 with Q of Eq. 4.3) with the standard D-H model of
 //!   Table 4.1 (24 parameters, the CMM readings moved into D-H frame 0 by the
-//!   nominal BOFF, the base taken as error-free as §4.5 first does: Table 4.3),
+//!   nominal BOFF, the base taken as error-free as §4.5 first does, three outer
+//!   iterations as the thesis stops after: Table 4.3),
 //!   and with the modified model with the base (28 parameters of Table 4.5):
 //!   Q = I (Table 4.6) and Q = diag(1, 1, 1, 20, 20, 20) (Table 4.7).
 //! * Residuals "in length": position `dr = ‖dp‖` (Eq. 4.44, mm) and orientation
@@ -126,6 +127,12 @@ pub struct CmmStudyConfig {
     pub test: usize,
     pub solver: Solver,
     pub solve: SolveOptions,
+    /// Outer iterations for the standard model (§4.5: "stopped after three
+    /// iterations"). Iterated further, it slides along its D-H singularity: β2 is
+    /// expressible in the standard model only as α2 ≈ β2 with the common normal
+    /// tens of metres away (d2 ≈ −d3 ≈ ±40 m), and the solver refuses the grown
+    /// arm or returns that absurd model.
+    pub standard_max_iterations: usize,
     /// Numbers of observations for the study of Figure 4.10.
     pub observation_counts: Vec<usize>,
     /// Random calibration subsets per number of observations (their RMS averaged).
@@ -149,6 +156,7 @@ impl CmmStudyConfig {
             test: 100,
             solver: Solver::Rnn,
             solve: SolveOptions::default(),
+            standard_max_iterations: 3,
             observation_counts: vec![6, 8, 10, 15, 20, 30, 40, 60, 80, 100, 120, 150, 188],
             observation_subsets: 5,
         }
@@ -328,7 +336,10 @@ pub fn run_case(config: &CmmStudyConfig, data: &CmmData, table: &str, model: Cmm
     let test = model.frame_of(data, &data.measurements(&data.test));
     let truth = model.frame_of(data, &data.truth(&data.test));
     let problem = FullPoseProblem::new(model.set(), cal.clone(), weights);
-    let opts = SolveOptions { solver: config.solver, ..config.solve.clone() };
+    let mut opts = SolveOptions { solver: config.solver, ..config.solve.clone() };
+    if model == CmmModel::Standard {
+        opts.max_iterations = config.standard_max_iterations.max(1);
+    }
     let report = solve(&problem, &nominal, &opts)?;
     let identified = nominal.perturbed(&report.errors).expect("the model's own set");
     Ok(CmmCase {

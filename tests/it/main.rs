@@ -2,6 +2,7 @@
 
 mod agent;
 mod cli;
+mod cmm;
 mod ik;
 mod kinematics;
 mod identify;
