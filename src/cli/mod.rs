@@ -22,6 +22,7 @@ pub mod model;
 pub mod replay;
 pub mod run;
 pub mod simulate;
+pub mod simulate_cmm;
 
 /// Exit codes, as documented above.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -17,6 +17,9 @@ pub enum Protocol {
     /// Tables 5.4–5.5: errors ±2 mm / ±0.02 rad, aligned (difference) model.
     #[value(name = "table-5-4")]
     Table54,
+    /// Chapter 4: full poses from a CMM measuring cube, Tables 4.3, 4.6, 4.7,
+    /// Figures 4.9 and 4.10 (true errors of Table 4.5).
+    Cmm,
 }
 
 #[derive(Debug, Args)]
@@ -53,12 +56,25 @@ pub struct SimulateArgs {
     pub write_log: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+    /// `--protocol cmm`: largest error of each touch-point coordinate, mm (§4.4).
+    #[arg(long, default_value_t = 0.004)]
+    pub cmm_accuracy_mm: f64,
+    /// `--protocol cmm`: numbers of calibration poses for Figure 4.10, e.g. `10,20,120`.
+    #[arg(long)]
+    pub observations: Option<String>,
+    /// `--protocol cmm`: random calibration subsets per number of poses in Figure 4.10.
+    #[arg(long, default_value_t = 5)]
+    pub subsets: usize,
+    /// `--protocol cmm`: also write the 288 simulated poses as a CMM session file.
+    #[arg(long)]
+    pub write_session: Option<PathBuf>,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
     let mut cfg = match args.protocol {
         Protocol::Table52 => StudyConfig::table_5_2(args.seed),
         Protocol::Table54 => StudyConfig::table_5_4(args.seed),
+        Protocol::Cmm => return super::simulate_cmm::run(&args),
     };
     if let Some(m) = args.model {
         cfg.model = m;

@@ -254,3 +254,36 @@ fn cmm_observation_study_falls_and_flattens() {
     assert!(rms[2] - rms[3] < 0.1 * (rms[0] - rms[2]), "{rms:?}");
     assert!(rms[3] < 1.2 * floor && rms[3] >= floor * 0.9, "{rms:?} floor {floor}");
 }
+
+/// The example of `protocols/cmm.md` parses and gives the identity pose.
+#[test]
+fn cmm_protocol_example_parses() {
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/protocols/cmm.md")).unwrap();
+    let example: String = doc.split("## Example").nth(1).unwrap().lines().filter_map(|l| l.strip_prefix("    ")).map(|l| format!("{l}\n")).collect();
+    let s = CmmSession::parse(&example).unwrap();
+    assert_eq!(s.poses.len(), 1);
+    assert!(pose_error(&s.poses[0].measured_pose(s.cube_side_mm).unwrap(), &probecal::kinematics::Pose::identity()).norm() < 1e-12);
+}
+
+/// `probecal simulate --protocol cmm --json` on a short Figure 4.10, with the
+/// session written and read back.
+#[test]
+fn cmm_simulate_cli() {
+    let dir = tempfile::tempdir().unwrap();
+    let session = dir.path().join("session.csv");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["simulate", "--protocol", "cmm", "--json", "--observations", "10,120", "--subsets", "1", "--write-session"])
+        .arg(&session)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for t in ["table_4_3", "table_4_6", "table_4_7"] {
+        assert!(v[t]["test_before"]["position_mm"]["avg"].as_f64().unwrap() > 1.0, "{t}");
+    }
+    // With the CMM's 4 µm, the modified model lands at the micrometre level.
+    assert!(v["table_4_6"]["test_after"]["position_mm"]["max"].as_f64().unwrap() < 0.01);
+    assert_eq!(v["figure_4_10"].as_array().unwrap().len(), 2);
+    assert_eq!(v["figure_4_9"].as_array().unwrap().iter().map(|b| b["count"].as_u64().unwrap()).sum::<u64>(), 100);
+    assert_eq!(CmmSession::read(&session).unwrap().poses.len(), 288);
+}
