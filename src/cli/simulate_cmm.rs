@@ -93,9 +93,12 @@ pub fn render(r: &CmmStudyResult) -> String {
     case_table(&mut s, "Table 4.7: modified D-H model, Q = diag(1, 1, 1, 20, 20, 20) (thesis: 3.30 → 0.82 mm, 2.63 → 0.79°)", &r.table_4_7);
     let _ = writeln!(s, "\nFigure 4.9: residual position errors of the 100 test poses after calibration (Table 4.6's model)");
     let most = r.figure_4_9.iter().map(|b| b.count).max().unwrap_or(1).max(1);
+    // Enough decimals to tell the bin edges apart (the thesis's bins are 0.1 mm).
+    let width = r.figure_4_9.first().map_or(1.0, |b| b.to_mm - b.from_mm);
+    let decimals = if width > 0.0 { (-width.log10()).ceil().max(1.0) as usize } else { 3 };
     for b in &r.figure_4_9 {
         let bar = "#".repeat((b.count * 50).div_ceil(most));
-        let _ = writeln!(s, "{:>10.3e} – {:<10.3e} mm {:>4} {bar}", b.from_mm, b.to_mm, b.count);
+        let _ = writeln!(s, "{:>12.decimals$} – {:<12.decimals$} mm {:>4} {bar}", b.from_mm, b.to_mm, b.count);
     }
     let _ = writeln!(s, "\nFigure 4.10: RMS position error of the 100 test poses against the number of calibration poses (modified model, Q = I; mean of {} random subsets)", c.observation_subsets);
     let _ = writeln!(s, "{:>6}{:>14}{:>24}{:>20}", "poses", "RMS (mm)", "subsets min … max (mm)", "vs true poses (mm)");
