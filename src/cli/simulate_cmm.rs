@@ -21,7 +21,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
             .map(|s| s.trim().parse::<usize>().map_err(|_| CliError::bad_input(anyhow::anyhow!("--observations: {s:?} is not a number of poses"))))
             .collect::<Result<_, _>>()?;
     }
-    if !(cfg.cmm_accuracy_mm >= 0.0) {
+    if cfg.cmm_accuracy_mm.is_nan() || cfg.cmm_accuracy_mm < 0.0 {
         return Err(CliError::bad_input(anyhow::anyhow!("--cmm-accuracy-mm must be ≥ 0")).into());
     }
     let data = cmm_study::generate(&cfg).map_err(CliError::bad_input)?;
