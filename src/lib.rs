@@ -9,6 +9,7 @@
 
 pub mod agent;
 pub mod cli;
+pub mod compensate;
 pub mod identify;
 pub mod kinematics;
 pub mod link;
