@@ -160,7 +160,7 @@ mod tests {
 
     /// Figures 7.8–7.10: one iteration over θ5 ∈ [−45°, 45°]. Newton–Raphson's
     /// corrections blow up near θ5 = 0 (or it cannot invert J at 0), while away
-    /// from it they stay within a few degrees; the RNN with the path settings
+    /// from it they stay below 10° (3.3° at ±45°), growing as 1 / sin θ5; the RNN with the path settings
     /// (μ = 10, λ = 0) stays small everywhere.
     #[test]
     fn newton_raphson_blows_up_near_the_wrist_singularity() {
@@ -170,7 +170,7 @@ mod tests {
             let nr = p.newton.max_correction().to_degrees();
             assert!(p.rnn.max_correction().to_degrees() < 0.5, "θ5 {}: {:?}", p.theta5_deg, deg(&p.rnn.correction));
             if p.theta5_deg.abs() >= 20.0 {
-                assert!(nr < 5.0, "θ5 {}: N-R {nr}", p.theta5_deg);
+                assert!(nr < 10.0, "θ5 {}: N-R {nr}", p.theta5_deg);
             }
             if p.theta5_deg.abs() <= 1.0 {
                 assert!(nr > 30.0 || p.newton.termination == Termination::SingularJacobian, "θ5 {}: N-R {nr}", p.theta5_deg);
