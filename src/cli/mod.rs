@@ -15,6 +15,7 @@ use std::process::ExitCode;
 
 pub mod check_listing;
 pub mod collect;
+pub mod compensate;
 pub mod fk;
 pub mod identify;
 pub mod ik;
@@ -89,6 +90,8 @@ pub enum Command {
     Fk(fk::Args),
     /// The joint readings for a location X Y Z O A T (closed-form PUMA inverse).
     Ik(ik::Args),
+    /// Compensate a listing's targets with identified errors (thesis §7.3).
+    Compensate(compensate::Args),
     /// Identify the kinematic errors from a touch log (thesis §5.2–5.3).
     Identify(identify::IdentifyArgs),
     /// Run the simulation study of thesis §5.5.1.
@@ -113,6 +116,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::CheckListing(args) => check_listing::run(args),
         Command::Fk(args) => fk::run(args),
         Command::Ik(args) => ik::run(args),
+        Command::Compensate(args) => compensate::run(args),
         Command::Identify(args) => identify::run(args),
         Command::Simulate(args) => simulate::run(args),
     }

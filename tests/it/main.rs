@@ -2,6 +2,7 @@
 
 mod agent;
 mod cli;
+mod compensate;
 mod ik;
 mod kinematics;
 mod identify;

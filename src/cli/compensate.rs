@@ -1,0 +1,201 @@
+//! `probecal compensate --params FILE LISTING`: the identified errors reach the
+//! shop floor (thesis §7.3). Each target of a VAL II listing — a transformation
+//! `name X Y Z O A T`, or a precision point `#name J1 … J6` standing for the pose
+//! the nominal model gives it — gets its nominal joints (the closed form of
+//! Appendix 2: nearest the listed `#name` when there is one, else in `--config`),
+//! then the RNN compensator (Eq. 7.13–7.21) finds the joints that put the
+//! *calibrated* robot (nominal + the identified errors) on the target. The
+//! result is a listing of precision points `#name J1 … J6` the controller can
+//! load, with a table of the expected error per point before and after.
+//!
+//! Targets that cannot be reached, whose correction exceeds
+//! `--max-correction-deg` (a singularity), or whose compensated joints leave the
+//! PUMA 560's limits are reported by name and left out of the listing; the exit
+//! code is then 4.
+
+use super::model::{ModelArgs, bad_input};
+use super::{CliError, Exit};
+use crate::compensate::{CompensationReport, RnnCompOptions, Stop, THESIS_WINDOW_S, Task, rnn};
+use crate::kinematics::listing::{Entry, Value};
+use crate::kinematics::val2::normalize_rad;
+use crate::kinematics::{Configuration, JointLimits, JointsDeg, Listing, ParamId, ParamSet, ParamVector, inverse, inverse_nearest};
+use anyhow::Context;
+use std::collections::HashMap;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The identified errors: the JSON `probecal identify --json` prints (an
+    /// object whose "errors" maps parameter names to values, mm and rad).
+    #[arg(long, value_name = "FILE")]
+    pub params: PathBuf,
+    /// The targets: a VAL II location listing.
+    pub listing: PathBuf,
+    /// Write the compensated listing here (default: standard output, with the
+    /// table on standard error).
+    #[arg(short, long, value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Refuse a target whose largest joint correction exceeds this (degrees).
+    #[arg(long, default_value_t = 5.0, value_name = "DEG")]
+    pub max_correction_deg: f64,
+    /// Configuration for transformations without a precision point of the same name.
+    #[arg(long, value_name = "ARM,ELBOW,WRIST", default_value = "RIGHT,ABOVE,DOWN")]
+    pub config: Configuration,
+    /// RNN regulation λ (Eq. 7.13, cm and rad).
+    #[arg(long, default_value_t = 0.0)]
+    pub lambda: f64,
+    /// RNN learning rate μ (Eq. 7.17), over the thesis window of 10⁻⁴ s.
+    #[arg(long, default_value_t = 1e6)]
+    pub mu: f64,
+    /// RNN iterations at most.
+    #[arg(long, default_value_t = 3)]
+    pub iterations: usize,
+    #[command(flatten)]
+    pub model: ModelArgs,
+}
+
+/// Reads `{"errors": {name: value}}`.
+pub fn read_errors(path: &Path) -> anyhow::Result<ParamVector> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("cannot read parameter file {shown}"), e))?;
+    let json: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("line {}, column {}: {e}", e.line(), e.column())))?;
+    let Some(errors) = json.get("errors").and_then(|v| v.as_object()) else {
+        return Err(bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("no \"errors\" object (expected the output of `probecal identify --json`)")));
+    };
+    let mut ids = Vec::new();
+    let mut values = Vec::new();
+    for (name, v) in errors {
+        let id: ParamId = name.parse().map_err(|e| bad_input(format!("bad parameter file {shown}"), e))?;
+        let value = v
+            .as_f64()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("errors.{name} is {v}, not a number")))?;
+        ids.push(id);
+        values.push(value);
+    }
+    Ok(ParamVector::new(ParamSet::new(ids), values))
+}
+
+/// One row of the table.
+struct Row {
+    name: String,
+    outcome: Result<CompensationReport, String>,
+}
+
+// `!(v > 0.0)` also refuses NaN.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+pub fn run(args: Args) -> anyhow::Result<Exit> {
+    if !(args.max_correction_deg > 0.0) {
+        return Err(CliError::bad_input(anyhow::anyhow!("--max-correction-deg must be positive, got {}", args.max_correction_deg)).into());
+    }
+    if !(args.mu > 0.0) || !(args.lambda >= 0.0) {
+        return Err(CliError::bad_input(anyhow::anyhow!("--mu must be positive and --lambda non-negative")).into());
+    }
+    let errors = read_errors(&args.params)?;
+    let nominal = args.model.robot();
+    let calibrated = nominal
+        .perturbed(&errors)
+        .ok_or_else(|| bad_input(format!("bad parameter file {}", args.params.display()), anyhow::anyhow!("it names link-0 parameters, which this model has not")))?;
+    let shown = args.listing.display().to_string();
+    let text = std::fs::read_to_string(&args.listing).map_err(|e| bad_input(format!("cannot read listing {shown}"), e))?;
+    let listing = Listing::parse(&text).map_err(|e| bad_input(format!("bad listing {shown}"), e))?;
+    if listing.entries.is_empty() {
+        return Err(bad_input(format!("bad listing {shown}"), anyhow::anyhow!("no locations")));
+    }
+    let joints_of: HashMap<&str, &Entry> = listing.entries.iter().filter(|e| matches!(e.value, Value::PrecisionPoint(_))).map(|e| (e.name.as_str(), e)).collect();
+    let has_location: std::collections::HashSet<&str> = listing.entries.iter().filter(|e| matches!(e.value, Value::Transformation(_))).map(|e| e.name.as_str()).collect();
+    let opts = RnnCompOptions { lambda: [args.lambda; 6], mu: [args.mu; 6], network_time: Some(THESIS_WINDOW_S), q: [1.0; 6] };
+    let stop = Stop { max_iterations: args.iterations, ..Stop::default() };
+    let limits = JointLimits::PUMA560;
+    let mut rows = Vec::new();
+    for e in &listing.entries {
+        let (target, q_nominal) = match e.value {
+            Value::Transformation(loc) => {
+                let target = loc.to_pose();
+                let q = match joints_of.get(e.name.as_str()).map(|j| j.value) {
+                    Some(Value::PrecisionPoint(jd)) => inverse_nearest(&nominal, &target, &jd.to_rad(), &limits),
+                    _ => inverse(&nominal, &target, args.config, &limits),
+                };
+                match q {
+                    Ok(q) => (target, q),
+                    Err(err) => {
+                        rows.push(Row { name: e.name.clone(), outcome: Err(format!("unreachable (line {}): {err}", e.line)) });
+                        continue;
+                    }
+                }
+            }
+            Value::PrecisionPoint(jd) => {
+                if has_location.contains(e.name.as_str()) {
+                    continue; // the transformation is the target; these joints only chose its branch
+                }
+                let q = jd.to_rad();
+                (nominal.fk(&q), q)
+            }
+        };
+        let report = rnn(&Task { nominal: &nominal, calibrated: &calibrated, target: &target, q_nominal: &q_nominal }, &opts, &stop);
+        let outcome = check(&report, args.max_correction_deg, &limits, e.line);
+        rows.push(Row { name: e.name.clone(), outcome });
+    }
+    let out_listing = Listing {
+        entries: rows
+            .iter()
+            .filter_map(|r| r.outcome.as_ref().ok().map(|rep| Entry { name: r.name.clone(), line: 0, value: Value::PrecisionPoint(JointsDeg::from_rad(&rep.joints.map(normalize_rad))) }))
+            .collect(),
+    };
+    let comments = vec![
+        format!("compensated by probecal from {shown} with the errors of {}", args.params.display()),
+        format!("RNN compensator (thesis Eq. 7.13-7.21): lambda {}, mu {:e}, {} iterations at most", args.lambda, args.mu, args.iterations),
+    ];
+    let listing_text = out_listing.to_text(&comments);
+    let table = table(&rows);
+    match &args.output {
+        Some(path) => {
+            std::fs::write(path, &listing_text).with_context(|| format!("cannot write {}", path.display()))?;
+            print!("{table}");
+        }
+        None => {
+            print!("{listing_text}");
+            eprint!("{table}");
+        }
+    }
+    std::io::stdout().flush()?;
+    let refused = rows.iter().filter(|r| r.outcome.is_err()).count();
+    Ok(if refused == 0 { Exit::Success } else { Exit::NotPassed })
+}
+
+fn check(report: &CompensationReport, max_deg: f64, limits: &JointLimits, line: usize) -> Result<CompensationReport, String> {
+    let worst = report.max_correction().to_degrees();
+    if worst > max_deg {
+        return Err(format!("singular (line {line}): a correction of {worst:.2}° exceeds --max-correction-deg {max_deg}"));
+    }
+    limits.check(&report.joints.map(normalize_rad)).map_err(|e| format!("compensated joints out of limits (line {line}): {e}"))?;
+    Ok(report.clone())
+}
+
+fn table(rows: &[Row]) -> String {
+    let width = rows.iter().map(|r| r.name.len()).max().unwrap_or(4).max(4);
+    let mut s = format!("{:width$} {:>12} {:>12} {:>12} {:>12} {:>10}  status\n", "name", "before mm", "before deg", "after mm", "after deg", "max dq deg");
+    for r in rows {
+        match &r.outcome {
+            Ok(rep) => {
+                let (b, a) = (rep.initial(), rep.residual());
+                s += &format!(
+                    "{:width$} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>10.4}  ok\n",
+                    r.name,
+                    b.position_mm,
+                    b.orientation_rad.to_degrees(),
+                    a.position_mm,
+                    a.orientation_rad.to_degrees(),
+                    rep.max_correction().to_degrees()
+                );
+            }
+            Err(why) => s += &format!("{:width$} {:>12} {:>12} {:>12} {:>12} {:>10}  REFUSED: {why}\n", r.name, "-", "-", "-", "-", "-"),
+        }
+    }
+    let refused: Vec<&str> = rows.iter().filter(|r| r.outcome.is_err()).map(|r| r.name.as_str()).collect();
+    if !refused.is_empty() {
+        s += &format!("not compensated ({}): {}\n", refused.len(), refused.join(", "));
+    }
+    s
+}
