@@ -1,0 +1,53 @@
+//! RNN compensation per task point (thesis §7.3.3): the issue asks it to fit the
+//! 25 ms cycle with a factor of 1,000 to spare, i.e. under 25 µs. One point is
+//! two iterations of the RNN compensator (Eq. 7.13–7.21) at a spiral point
+//! (Eq. 7.22–7.27) with Table 4.2 as the calibrated model; the nominal inverse
+//! (Appendix 2) is benched beside it.
+
+use probecal::compensate::path::{PATH_CONFIGURATION, spiral_pose};
+use probecal::compensate::study::thesis_models;
+use probecal::compensate::{RnnCompOptions, Stop, Task, newton_raphson, rnn};
+use probecal::kinematics::{JointLimits, inverse};
+
+fn main() {
+    divan::main();
+}
+
+const TWO: Stop = Stop { max_iterations: 2, tol_mm: 0.0, tol_rad: 0.0, resolution_rad: 0.0 };
+
+#[divan::bench]
+fn rnn_two_iterations_per_task_point(bencher: divan::Bencher) {
+    let (nominal, calibrated) = thesis_models();
+    let target = spiral_pose(1.3);
+    let q = inverse(&nominal, &target, PATH_CONFIGURATION, &JointLimits::NONE).expect("reachable");
+    let opts = RnnCompOptions::scalar(0.0, 1e6);
+    bencher.bench(|| {
+        let task = Task { nominal: &nominal, calibrated: &calibrated, target: divan::black_box(&target), q_nominal: &q };
+        let r = rnn(&task, &opts, &TWO);
+        assert!(r.residual().position_mm < 0.01);
+        r
+    });
+}
+
+#[divan::bench]
+fn newton_raphson_two_iterations_per_task_point(bencher: divan::Bencher) {
+    let (nominal, calibrated) = thesis_models();
+    let target = spiral_pose(1.3);
+    let q = inverse(&nominal, &target, PATH_CONFIGURATION, &JointLimits::NONE).expect("reachable");
+    bencher.bench(|| {
+        let task = Task { nominal: &nominal, calibrated: &calibrated, target: divan::black_box(&target), q_nominal: &q };
+        newton_raphson(&task, &TWO)
+    });
+}
+
+#[divan::bench]
+fn nominal_inverse_plus_rnn_per_task_point(bencher: divan::Bencher) {
+    let (nominal, calibrated) = thesis_models();
+    let opts = RnnCompOptions::scalar(0.0, 1e6);
+    bencher.bench(|| {
+        let target = spiral_pose(divan::black_box(1.3));
+        let q = inverse(&nominal, &target, PATH_CONFIGURATION, &JointLimits::NONE).expect("reachable");
+        let task = Task { nominal: &nominal, calibrated: &calibrated, target: &target, q_nominal: &q };
+        rnn(&task, &opts, &TWO)
+    });
+}
