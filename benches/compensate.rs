@@ -51,3 +51,17 @@ fn nominal_inverse_plus_rnn_per_task_point(bencher: divan::Bencher) {
         rnn(&task, &opts, &TWO)
     });
 }
+
+/// Pi-sigma inference per point (Eq. 6.4–6.5): the trained second-order network
+/// of §6.4 on one encoded joint value.
+#[divan::bench]
+fn pisigma_inference_per_point(bencher: divan::Bencher) {
+    use probecal::compensate::pisigma::{PiSigma, Training, encode, eq_6_14};
+    let thetas: Vec<f64> = (0..25).map(|k| -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * k as f64 / 24.0).collect();
+    let xs: Vec<Vec<f64>> = thetas.iter().map(|&t| encode(t)).collect();
+    let ts: Vec<f64> = thetas.iter().map(|&t| eq_6_14(t)).collect();
+    let mut net = PiSigma::new(2, 2);
+    assert!(net.train(&xs, &ts, &Training::default()).rms < 1e-5);
+    let x = encode(0.4);
+    bencher.bench(|| net.output(divan::black_box(&x)));
+}

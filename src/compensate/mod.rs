@@ -3,6 +3,8 @@
 //! with `F_c(q_n + dq) = T_d` (Eq. 7.7), `F_c` the calibrated model.
 //!
 //! * [`newton_raphson`]: Eq. 7.8–7.12, `δq = J⁻¹ dx` repeated.
+//! * [`pisigma`]: the Pi-sigma network of Chapter 6 (Eq. 6.4–6.11) and the
+//!   1-DoF example of §6.4.
 //! * [`rnn`]: the Hopfield compensator of Eq. 7.13–7.21: energy
 //!   `E = ½ eᵀQe + ½ δqᵀΛδq` with `e = Δx − J δq` (Eq. 7.13), weights
 //!   `T = −(JᵀQJ + Λ)` (Eq. 7.15), currents `I = JᵀQΔx` (Eq. 7.16), dynamics
@@ -34,6 +36,7 @@
 //! `None` takes the equilibrium.
 
 pub mod path;
+pub mod pisigma;
 pub mod study;
 
 use crate::kinematics::transform::pose_error;

@@ -1,0 +1,152 @@
+//! The Pi-sigma network of thesis Chapter 6 (Ghosh and Shin 1992), the generic
+//! accuracy model: an augmented input `x = (1, x1 … xN)` (here trigonometric
+//! encodings of joint variables), `K` linear summing units `h_j = w_jᵀx`
+//! (Eq. 6.4), a product output without activation `y = Π h_j` (Eq. 6.5 with
+//! S the identity, as §6.3.1 uses it), trained on the sum squared error
+//! (Eq. 6.8) by the asynchronous batch LMS rule of Eq. 6.9–6.11 — one summing
+//! unit's weights updated at a time, `Δw_l = η Σ_p (t − y) Π_{j≠l} h_j x` —
+//! with an adaptive learning rate (grown after an epoch that lowers the SSE,
+//! cut and the epoch undone after one that raises it, as the MATLAB toolbox the
+//! thesis used does).
+
+/// A Pi-sigma network with one output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PiSigma {
+    /// `K` augmented weight vectors `(b_j, w_1j … w_Nj)`.
+    pub weights: Vec<Vec<f64>>,
+}
+
+/// Training settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Training {
+    pub epochs: usize,
+    pub initial_rate: f64,
+    pub increase: f64,
+    pub decrease: f64,
+    /// Stop when the RMS error is below this.
+    pub goal_rms: f64,
+}
+
+impl Default for Training {
+    fn default() -> Self {
+        Training { epochs: 100_000, initial_rate: 0.01, increase: 1.05, decrease: 0.7, goal_rms: 1e-7 }
+    }
+}
+
+/// What training reached.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainReport {
+    pub epochs: usize,
+    pub rms: f64,
+}
+
+impl PiSigma {
+    /// `order` summing units over `inputs` inputs (plus the bias), started from
+    /// small deterministic weights (unit j's bias 1, the rest 0.1·(j+1)/(k+1)).
+    pub fn new(inputs: usize, order: usize) -> Self {
+        let weights = (0..order).map(|j| (0..=inputs).map(|k| if k == 0 { 1.0 } else { 0.1 * (j + 1) as f64 / (k + 1) as f64 }).collect()).collect();
+        PiSigma { weights }
+    }
+
+    /// The summing units' outputs for an input (without the leading 1), Eq. 6.4.
+    pub fn hidden(&self, x: &[f64]) -> Vec<f64> {
+        self.weights.iter().map(|w| w[0] + w[1..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>()).collect()
+    }
+
+    /// Eq. 6.5 without activation.
+    pub fn output(&self, x: &[f64]) -> f64 {
+        self.hidden(x).iter().product()
+    }
+
+    fn sse(&self, xs: &[Vec<f64>], ts: &[f64]) -> f64 {
+        xs.iter().zip(ts).map(|(x, t)| (t - self.output(x)).powi(2)).sum()
+    }
+
+    /// Trains on patterns `xs` → `ts` (Eq. 6.8–6.11).
+    pub fn train(&mut self, xs: &[Vec<f64>], ts: &[f64], opts: &Training) -> TrainReport {
+        let q = xs.len() as f64;
+        let mut rate = opts.initial_rate;
+        let mut sse = self.sse(xs, ts);
+        let mut epochs = 0;
+        while epochs < opts.epochs && (sse / q).sqrt() > opts.goal_rms {
+            epochs += 1;
+            let before = self.weights.clone();
+            // Asynchronous: each unit in turn, with the others' current weights.
+            for l in 0..self.weights.len() {
+                let mut dw = vec![0.0; self.weights[l].len()];
+                for (x, t) in xs.iter().zip(ts) {
+                    let h = self.hidden(x);
+                    let y: f64 = h.iter().product();
+                    let others: f64 = h.iter().enumerate().filter(|(j, _)| *j != l).map(|(_, v)| v).product();
+                    let g = (t - y) * others;
+                    dw[0] += g; // Eq. 6.11
+                    for (d, xi) in dw[1..].iter_mut().zip(x) {
+                        *d += g * xi; // Eq. 6.10
+                    }
+                }
+                for (w, d) in self.weights[l].iter_mut().zip(&dw) {
+                    *w += rate * d;
+                }
+            }
+            let new = self.sse(xs, ts);
+            if new < sse {
+                sse = new;
+                rate *= opts.increase;
+            } else {
+                self.weights = before;
+                rate *= opts.decrease;
+            }
+        }
+        TrainReport { epochs, rms: (sse / q).sqrt() }
+    }
+}
+
+/// §6.4's 1-DoF inaccuracy model, Eq. 6.14: `dx = 0.30 cos θ − 0.2 sin θ +
+/// 0.05 sin θ cos θ` (l = 10, dl = 0.3, dθ = 0.02, p = 0.025).
+pub fn eq_6_14(theta: f64) -> f64 {
+    0.30 * theta.cos() - 0.2 * theta.sin() + 0.05 * theta.sin() * theta.cos()
+}
+
+/// The trigonometric encoding of §6.4: `(cos θ, sin θ)`.
+pub fn encode(theta: f64) -> Vec<f64> {
+    vec![theta.cos(), theta.sin()]
+}
+
+/// The expansion of a second-order network over `(cos θ, sin θ)` as Eq. 6.15
+/// writes it: coefficients of 1, cos, sin, sin·cos, cos², sin².
+pub fn expand_second_order(net: &PiSigma) -> [f64; 6] {
+    let (u, v) = (&net.weights[0], &net.weights[1]);
+    [u[0] * v[0], u[0] * v[1] + u[1] * v[0], u[0] * v[2] + u[2] * v[0], u[1] * v[2] + u[2] * v[1], u[1] * v[1], u[2] * v[2]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    /// §6.4: 25 patterns uniform in [−π/2, π/2], a second-order network; the
+    /// thesis reaches an RMS error of order 1e-6 after about 1000 epochs. The
+    /// issue asks below 1e-5, on the training patterns and on 101 others in the
+    /// range, and the expansion must be Eq. 6.14 as Eq. 6.15 shows it, with
+    /// cos² and sin² folded by cos² + sin² = 1 (they are one function on the
+    /// range). Here: RMS 9.9e-8 after 2282 epochs; 0.3 cos − 0.2 sin +
+    /// 0.05 sin cos with equal cos² and sin² coefficients (−0.0231) that cancel
+    /// the constant 0.0231.
+    #[test]
+    fn one_dof_example_reproduces_eq_6_14() {
+        let thetas: Vec<f64> = (0..25).map(|k| -FRAC_PI_2 + std::f64::consts::PI * k as f64 / 24.0).collect();
+        let xs: Vec<Vec<f64>> = thetas.iter().map(|&t| encode(t)).collect();
+        let ts: Vec<f64> = thetas.iter().map(|&t| eq_6_14(t)).collect();
+        let mut net = PiSigma::new(2, 2);
+        let r = net.train(&xs, &ts, &Training::default());
+        assert!(r.rms < 1e-5, "{r:?}");
+        let test_rms = ((0..101).map(|k| -FRAC_PI_2 + std::f64::consts::PI * (k as f64 + 0.5) / 101.0).map(|t| (net.output(&encode(t)) - eq_6_14(t)).powi(2)).sum::<f64>() / 101.0).sqrt();
+        assert!(test_rms < 1e-5, "{test_rms}");
+        let [c0, cc, cs, csc, ccc, css] = expand_second_order(&net);
+        // Fold sin² = 1 − cos²: constant c0 + css, cos² coefficient ccc − css.
+        let want = [(c0 + css, 0.0), (cc, 0.30), (cs, -0.2), (csc, 0.05), (ccc - css, 0.0)];
+        for (got, w) in want {
+            assert!((got - w).abs() < 1e-4, "{:?}", expand_second_order(&net));
+        }
+    }
+}
