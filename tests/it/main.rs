@@ -3,6 +3,7 @@
 mod agent;
 mod cli;
 mod cmm;
+mod compensate;
 mod ik;
 mod kinematics;
 mod identify;
