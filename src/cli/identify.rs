@@ -18,13 +18,8 @@ use std::path::PathBuf;
 pub struct IdentifyArgs {
     /// The touch log (JSON Lines, written by the agent or `probecal simulate --write-log`).
     pub log: PathBuf,
-    /// Solver: rnn (Hopfield network), svd (least squares) or lm (Levenberg–Marquardt).
-    #[arg(long, default_value = "rnn")]
-    pub solver: Solver,
-    /// Error model: difference (thesis Eq. 5.2–5.12 per declared plane kind), general
-    /// (Eq. 5.2–5.9 for every plane), fit (per-touch plane fit), fit-general.
-    #[arg(long, default_value = "fit")]
-    pub model: PlaneModel,
+    #[command(flatten)]
+    pub solve: SolveArgs,
     /// Parameters to identify, comma-separated (default: the thesis's 23, §5.5).
     #[arg(long)]
     pub params: Option<String>,
@@ -44,13 +39,25 @@ pub struct IdentifyArgs {
     /// Identify from the touches before a damaged line instead of refusing.
     #[arg(long)]
     pub keep_partial: bool,
-    /// Print the result as JSON (the numbers the report shows).
-    #[arg(long)]
-    pub json: bool,
     /// Write the calibration report (report.html and its figures as PNG) into
     /// this directory.
     #[arg(long, value_name = "DIR")]
     pub report: Option<PathBuf>,
+}
+
+/// The identification flags `identify` and `run` share.
+#[derive(Debug, Clone, Args)]
+pub struct SolveArgs {
+    /// Solver: rnn (Hopfield network), svd (least squares) or lm (Levenberg–Marquardt).
+    #[arg(long, default_value = "rnn")]
+    pub solver: Solver,
+    /// Error model: difference (thesis Eq. 5.2–5.12 per declared plane kind), general
+    /// (Eq. 5.2–5.9 for every plane), fit (per-touch plane fit), fit-general.
+    #[arg(long, default_value = "fit")]
+    pub model: PlaneModel,
+    /// Print the result as JSON (the numbers the report shows).
+    #[arg(long)]
+    pub json: bool,
     /// Pass threshold: the largest held-out deviation after calibration, mm.
     /// Exit code 4 when it is exceeded (or the solver did not converge).
     #[arg(long, default_value_t = 0.1, value_name = "MM")]
@@ -84,7 +91,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         let fixed: Vec<ParamId> = ParamSet::parse_list(list).map_err(CliError::bad_input).context("--fix")?.iter().collect();
         set = set.without(&fixed);
     }
-    for (flag, v) in [("--pass-mm", args.pass_mm), ("--repeatability-mm", args.repeatability_mm)] {
+    for (flag, v) in [("--pass-mm", args.solve.pass_mm), ("--repeatability-mm", args.solve.repeatability_mm)] {
         if !(v > 0.0) || !v.is_finite() {
             return Err(CliError::bad_input(anyhow::anyhow!("{flag} must be a positive number of mm, got {v}")).into());
         }
@@ -95,8 +102,8 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     let nominal = puma560_probe();
     let all = log.touch_set();
     let (cal, test) = split_holdout(&all, args.holdout);
-    let planes = PlaneOptions { model: args.model, ball_radius_mm: log.header.ball_radius_mm, facings: log.facings() };
-    let mut opts = SolveOptions { reject_undetermined: true, trace_samples: 40, ..SolveOptions::default().with_solver(args.solver).with_max_iterations(args.iterations) };
+    let planes = PlaneOptions { model: args.solve.model, ball_radius_mm: log.header.ball_radius_mm, facings: log.facings() };
+    let mut opts = SolveOptions { reject_undetermined: true, trace_samples: 40, ..SolveOptions::default().with_solver(args.solve.solver).with_max_iterations(args.iterations) };
     if let Some(v) = args.sigmoid {
         if !(v > 0.0) {
             return Err(CliError::bad_input(anyhow::anyhow!("--sigmoid must be positive, got {v}")).into());
@@ -116,10 +123,10 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         }
     })?;
     let identified = nominal.perturbed(&report.errors).expect("same set");
-    let inputs = Inputs { log: &log, log_path: &args.log, nominal: &nominal, identified: &identified, calibration: &cal, test: &test, model: args.model, repeatability_mm: args.repeatability_mm, pass_mm: args.pass_mm };
+    let inputs = Inputs { log: &log, log_path: &args.log, nominal: &nominal, identified: &identified, calibration: &cal, test: &test, model: args.solve.model, repeatability_mm: args.solve.repeatability_mm, pass_mm: args.solve.pass_mm };
     let summary = CalibrationReport::build(&inputs, report);
     let report = &summary.report;
-    if args.json {
+    if args.solve.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         println!("Identified kinematic errors (Table 5.6 layout); standard deviations in parentheses\n");

@@ -5,10 +5,9 @@
 //! a real robot uses.
 
 use super::collect::{LineArgs, collect_on, open_log, prepare, stop_on_ctrl_c, summarise};
-use super::identify::IdentifyArgs;
+use super::identify::{IdentifyArgs, SolveArgs};
 use super::{CliError, Exit};
 use crate::agent::plan::Plan;
-use crate::identify::{PlaneModel, Solver};
 use anyhow::Context;
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -45,26 +44,12 @@ pub struct RunArgs {
     /// Continue the touch log in --out after its last complete touch.
     #[arg(long, requires = "out")]
     pub resume: bool,
-    /// Solver: rnn (the thesis's Hopfield network), svd or lm.
-    #[arg(long, default_value = "rnn")]
-    pub solver: Solver,
-    /// Plane-constraint model (see `probecal identify --help`).
-    #[arg(long, default_value = "fit")]
-    pub model: PlaneModel,
-    /// Print the identification summary as JSON.
-    #[arg(long)]
-    pub json: bool,
+    #[command(flatten)]
+    pub solve: SolveArgs,
     /// Where the calibration report (report.html and its figures as PNG) goes
     /// (default: the --out directory).
     #[arg(long, value_name = "DIR")]
     pub report: Option<PathBuf>,
-    /// Pass threshold: the largest held-out deviation after calibration, mm
-    /// (exit code 4 beyond it).
-    #[arg(long, default_value_t = 0.1, value_name = "MM")]
-    pub pass_mm: f64,
-    /// The robot's repeatability the accuracy is compared with, mm.
-    #[arg(long, default_value_t = 0.1, value_name = "MM")]
-    pub repeatability_mm: f64,
     #[command(flatten)]
     pub line: LineArgs,
 }
@@ -125,18 +110,14 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     eprintln!();
     super::identify::run(IdentifyArgs {
         log: log_path,
-        solver: args.solver,
-        model: args.model,
+        solve: args.solve,
         params: None,
         fix: None,
         holdout: plan.holdout_fraction,
         iterations: 20,
         sigmoid: None,
         keep_partial: false,
-        json: args.json,
         report: Some(args.report.unwrap_or(out)),
-        pass_mm: args.pass_mm,
-        repeatability_mm: args.repeatability_mm,
     })
 }
 
