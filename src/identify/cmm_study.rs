@@ -215,6 +215,16 @@ pub fn generate(config: &CmmStudyConfig) -> Result<CmmData, IdentifyError> {
 /// As [`generate`] with other true errors (of [`ParamSet::full_pose_with_base`]
 /// or a subset of it).
 pub fn generate_with(config: &CmmStudyConfig, induced: &ParamVector) -> Result<CmmData, IdentifyError> {
+    generate_with_joint_errors(config, induced, &|_| [0.0; 6])
+}
+
+/// As [`generate_with`], the true robot also carrying configuration-dependent
+/// joint errors the kinematic model cannot represent (§6.2: transmission error,
+/// compliance): `joint_errors(q)` (rad) is added to the joints the true robot
+/// goes to, `q` being the nominal joints plus joint noise. It draws nothing from
+/// the random stream, so the CMM noise and the split are those of
+/// [`generate_with`] with the same seed.
+pub fn generate_with_joint_errors(config: &CmmStudyConfig, induced: &ParamVector, joint_errors: &dyn Fn(&Joints) -> Joints) -> Result<CmmData, IdentifyError> {
     let nominal = puma560_modified_with_base();
     let actual = nominal.perturbed(induced).ok_or_else(|| IdentifyError::ParameterSet { reason: "true errors name a parameter the robot lacks".into() })?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
@@ -230,7 +240,8 @@ pub fn generate_with(config: &CmmStudyConfig, induced: &ParamVector) -> Result<C
             .find_map(|c| inverse(&nominal, &world, c, &JointLimits::PUMA560).ok())
             .ok_or_else(|| IdentifyError::Declaration { what: format!("CMM grid pose {k} is out of the nominal robot's reach") })?;
         let moved: Joints = std::array::from_fn(|i| q[i] + joint.sample(&mut rng).to_radians());
-        let true_pose = actual.fk(&moved);
+        let offsets = joint_errors(&moved);
+        let true_pose = actual.fk(&std::array::from_fn(|i| moved[i] + offsets[i]));
         let touches = cmm.touch(&cube, &true_pose, &mut rng);
         let record = CmmPose::from_touches((k + 1).to_string(), q.map(f64::to_degrees), &touches);
         let measured = record.measured_pose(cube.side_mm).map_err(|e| IdentifyError::Declaration { what: format!("pose {}: {e}", k + 1) })?;
