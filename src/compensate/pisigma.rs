@@ -17,7 +17,7 @@ pub struct PiSigma {
 }
 
 /// Training settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Training {
     pub epochs: usize,
     pub initial_rate: f64,
@@ -34,7 +34,7 @@ impl Default for Training {
 }
 
 /// What training reached.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrainReport {
     pub epochs: usize,
     pub rms: f64,
@@ -58,15 +58,29 @@ impl PiSigma {
         self.hidden(x).iter().product()
     }
 
-    fn sse(&self, xs: &[Vec<f64>], ts: &[f64]) -> f64 {
-        xs.iter().zip(ts).map(|(x, t)| (t - self.output(x)).powi(2)).sum()
+    /// Summing unit `l`'s output, Eq. 6.4 (the same sum as [`PiSigma::hidden`]).
+    fn unit(&self, l: usize, x: &[f64]) -> f64 {
+        let w = &self.weights[l];
+        w[0] + w[1..].iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
+    }
+
+    /// Number of adjustable weights, `K (N + 1)`.
+    pub fn weight_count(&self) -> usize {
+        self.weights.iter().map(Vec::len).sum()
     }
 
     /// Trains on patterns `xs` → `ts` (Eq. 6.8–6.11).
+    ///
+    /// The summing units' outputs of every pattern are kept between updates:
+    /// updating unit `l` changes only `h_l`, so only it is recomputed (the
+    /// arithmetic, and so the result, is that of recomputing all of them; it is
+    /// K times less work).
     pub fn train(&mut self, xs: &[Vec<f64>], ts: &[f64], opts: &Training) -> TrainReport {
         let q = xs.len() as f64;
         let mut rate = opts.initial_rate;
-        let mut sse = self.sse(xs, ts);
+        let mut hs: Vec<Vec<f64>> = xs.iter().map(|x| self.hidden(x)).collect();
+        let sse_of = |hs: &[Vec<f64>]| hs.iter().zip(ts).map(|(h, t)| (t - h.iter().product::<f64>()).powi(2)).sum::<f64>();
+        let mut sse = sse_of(&hs);
         let mut epochs = 0;
         while epochs < opts.epochs && (sse / q).sqrt() > opts.goal_rms {
             epochs += 1;
@@ -74,8 +88,7 @@ impl PiSigma {
             // Asynchronous: each unit in turn, with the others' current weights.
             for l in 0..self.weights.len() {
                 let mut dw = vec![0.0; self.weights[l].len()];
-                for (x, t) in xs.iter().zip(ts) {
-                    let h = self.hidden(x);
+                for ((x, t), h) in xs.iter().zip(ts).zip(&hs) {
                     let y: f64 = h.iter().product();
                     let others: f64 = h.iter().enumerate().filter(|(j, _)| *j != l).map(|(_, v)| v).product();
                     let g = (t - y) * others;
@@ -87,13 +100,19 @@ impl PiSigma {
                 for (w, d) in self.weights[l].iter_mut().zip(&dw) {
                     *w += rate * d;
                 }
+                for (x, h) in xs.iter().zip(hs.iter_mut()) {
+                    h[l] = self.unit(l, x);
+                }
             }
-            let new = self.sse(xs, ts);
+            let new = sse_of(&hs);
             if new < sse {
                 sse = new;
                 rate *= opts.increase;
             } else {
                 self.weights = before;
+                for (x, h) in xs.iter().zip(hs.iter_mut()) {
+                    *h = self.hidden(x);
+                }
                 rate *= opts.decrease;
             }
         }
