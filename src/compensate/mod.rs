@@ -5,6 +5,8 @@
 //! * [`newton_raphson`]: Eq. 7.8–7.12, `δq = J⁻¹ dx` repeated.
 //! * [`pisigma`]: the Pi-sigma network of Chapter 6 (Eq. 6.4–6.11) and the
 //!   1-DoF example of §6.4.
+//! * [`accuracy_model`]: the generic accuracy model of §6.5 (Tables 6.1, 6.2)
+//!   with the back-propagation comparator [`backprop`].
 //! * [`rnn`]: the Hopfield compensator of Eq. 7.13–7.21: energy
 //!   `E = ½ eᵀQe + ½ δqᵀΛδq` with `e = Δx − J δq` (Eq. 7.13), weights
 //!   `T = −(JᵀQJ + Λ)` (Eq. 7.15), currents `I = JᵀQΔx` (Eq. 7.16), dynamics
@@ -35,6 +37,8 @@
 //! large, opposite J4/J6 swing. The window is [`RnnCompOptions::network_time`];
 //! `None` takes the equilibrium.
 
+pub mod accuracy_model;
+pub mod backprop;
 pub mod path;
 pub mod pisigma;
 pub mod study;
