@@ -20,6 +20,10 @@ pub enum Protocol {
     /// Chapter 4: full poses from a CMM measuring cube, Tables 4.3, 4.6, 4.7,
     /// Figures 4.9 and 4.10 (true errors of Table 4.5).
     Cmm,
+    /// Chapter 6: the generic accuracy model (Pi-sigma, Table 6.1; back-propagation,
+    /// Table 6.2; kinematic calibration) on CMM data with non-geometric errors.
+    #[value(name = "accuracy-model")]
+    AccuracyModel,
 }
 
 #[derive(Debug, Args)]
@@ -68,6 +72,12 @@ pub struct SimulateArgs {
     /// `--protocol cmm`: also write the 288 simulated poses as a CMM session file.
     #[arg(long)]
     pub write_session: Option<PathBuf>,
+    /// `--protocol accuracy-model`: Pi-sigma training epochs (default 3000).
+    #[arg(long)]
+    pub pisigma_epochs: Option<usize>,
+    /// `--protocol accuracy-model`: back-propagation training epochs (default 1500, §6.5).
+    #[arg(long)]
+    pub backprop_epochs: Option<usize>,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
@@ -75,6 +85,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
         Protocol::Table52 => StudyConfig::table_5_2(args.seed),
         Protocol::Table54 => StudyConfig::table_5_4(args.seed),
         Protocol::Cmm => return super::simulate_cmm::run(&args),
+        Protocol::AccuracyModel => return super::simulate_accuracy::run(&args),
     };
     if let Some(m) = args.model {
         cfg.model = m;
