@@ -1,5 +1,6 @@
 //! probecal's integration tests, one binary with a module per area.
 
+mod accuracy_model;
 mod agent;
 mod cli;
 mod cmm;
