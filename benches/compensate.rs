@@ -65,3 +65,19 @@ fn pisigma_inference_per_point(bencher: divan::Bencher) {
     let x = encode(0.4);
     bencher.bench(|| net.output(divan::black_box(&x)));
 }
+
+/// Pi-sigma accuracy model inference per point (§6.5, Figure 6.5 b): the six
+/// networks of 6 summing units over the sines of the six joints (252 weights)
+/// predict one pose's inaccuracy. Trained briefly: the figure is the cost of
+/// a prediction, which does not depend on how well the weights fit.
+#[divan::bench]
+fn pisigma_accuracy_model_per_pose(bencher: divan::Bencher) {
+    use probecal::compensate::accuracy_model::{AccuracyModelConfig, PiSigmaAccuracyModel, generate, samples};
+    use probecal::compensate::pisigma::Training;
+    let cfg = AccuracyModelConfig::thesis(1);
+    let data = generate(&cfg).expect("the grid is in reach");
+    let (model, _) = PiSigmaAccuracyModel::train(&samples(&data, &data.calibration), 6, false, &Training { epochs: 50, ..cfg.pisigma });
+    assert_eq!(model.weight_count(), 252);
+    let q = data.poses[data.test[0]].joints;
+    bencher.bench(|| model.predict(divan::black_box(&q)));
+}
