@@ -78,6 +78,9 @@ pub struct SimulateArgs {
     /// `--protocol accuracy-model`: back-propagation training epochs (default 1500, §6.5).
     #[arg(long)]
     pub backprop_epochs: Option<usize>,
+    /// `--protocol accuracy-model`: multiply the non-geometric joint errors (0: none).
+    #[arg(long, default_value_t = 1.0)]
+    pub nongeometric_scale: f64,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {

@@ -14,6 +14,10 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     if cfg.cmm_accuracy_mm.is_nan() || cfg.cmm_accuracy_mm < 0.0 {
         return Err(CliError::bad_input(anyhow::anyhow!("--cmm-accuracy-mm must be ≥ 0")).into());
     }
+    if !(args.nongeometric_scale.is_finite() && args.nongeometric_scale >= 0.0) {
+        return Err(CliError::bad_input(anyhow::anyhow!("--nongeometric-scale must be a finite number ≥ 0")).into());
+    }
+    cfg.nongeometric = cfg.nongeometric.scaled(args.nongeometric_scale);
     if let Some(e) = args.pisigma_epochs {
         cfg.pisigma.epochs = e;
     }

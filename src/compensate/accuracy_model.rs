@@ -79,6 +79,17 @@ impl NonGeometricErrors {
         NonGeometricErrors { seed: 0, transmission_deg: 0.0, shoulder_upper_arm_deg: 0.0, shoulder_forearm_deg: 0.0, elbow_forearm_deg: 0.0 }
     }
 
+    /// Every magnitude times `factor` (the same draw of coefficients).
+    pub fn scaled(&self, factor: f64) -> Self {
+        NonGeometricErrors {
+            seed: self.seed,
+            transmission_deg: self.transmission_deg * factor,
+            shoulder_upper_arm_deg: self.shoulder_upper_arm_deg * factor,
+            shoulder_forearm_deg: self.shoulder_forearm_deg * factor,
+            elbow_forearm_deg: self.elbow_forearm_deg * factor,
+        }
+    }
+
     /// The transmission coefficients `(a_i, b_i)` in rad.
     pub fn transmission(&self) -> [(f64, f64); 6] {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
