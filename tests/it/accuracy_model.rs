@@ -204,3 +204,19 @@ fn cli_prints_the_comparison_as_json() {
     assert_eq!(v["pisigma"]["epochs"][0], 100);
     assert!(v["uncompensated"]["position_mm"]["avg"].as_f64().unwrap() > 1.0);
 }
+
+/// Moving the nominal pose by a predicted inaccuracy (`corrected`) inverts
+/// `pose_error`: "predicting" with the calibrated kinematic model's own
+/// difference from the nominal one gives back run_case's Table 4.6 figures
+/// (an independent path: run_case evaluates the calibrated forward kinematics).
+#[test]
+fn compensating_with_the_kinematic_difference_is_the_calibrated_model() {
+    use probecal::kinematics::pose_error;
+    let d = data();
+    let cfg = config();
+    let case = cmm_study::run_case(&cfg.cmm(), d, "4.6", CmmModel::ModifiedWithBase, [1.0; 6], &d.calibration).unwrap();
+    let identified = d.nominal.perturbed(&case.report.errors).unwrap();
+    let via = accuracy_model::compensated_stats(d, &d.test, &|q| pose_error(&identified.fk(q), &d.nominal.fk(q)));
+    assert!((via.position_mm.avg - case.test_after.position_mm.avg).abs() < 1e-9, "{via:?} vs {:?}", case.test_after);
+    assert!((via.orientation_deg.max - case.test_after.orientation_deg.max).abs() < 1e-9, "{via:?} vs {:?}", case.test_after);
+}
