@@ -24,6 +24,7 @@ pub mod replay;
 pub mod run;
 pub mod simulate;
 pub mod simulate_cmm;
+pub mod simulate_inverse;
 
 /// Exit codes, as documented above.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -20,6 +20,9 @@ pub enum Protocol {
     /// Chapter 4: full poses from a CMM measuring cube, Tables 4.3, 4.6, 4.7,
     /// Figures 4.9 and 4.10 (true errors of Table 4.5).
     Cmm,
+    /// §7.2.2: inverse compensation with Pi-sigma networks on the CMM grid,
+    /// Table 7.1.
+    InverseCompensation,
 }
 
 #[derive(Debug, Args)]
@@ -68,6 +71,12 @@ pub struct SimulateArgs {
     /// `--protocol cmm`: also write the 288 simulated poses as a CMM session file.
     #[arg(long)]
     pub write_session: Option<PathBuf>,
+    /// `--protocol inverse-compensation`: training epochs at most per network.
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// `--protocol inverse-compensation`: the networks' inputs (§7.2.2: sin).
+    #[arg(long, value_enum, default_value = "sin")]
+    pub encoding: crate::compensate::inverse_nn::Encoding,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
@@ -75,6 +84,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
         Protocol::Table52 => StudyConfig::table_5_2(args.seed),
         Protocol::Table54 => StudyConfig::table_5_4(args.seed),
         Protocol::Cmm => return super::simulate_cmm::run(&args),
+        Protocol::InverseCompensation => return super::simulate_inverse::run(&args),
     };
     if let Some(m) = args.model {
         cfg.model = m;

@@ -35,6 +35,7 @@
 //! large, opposite J4/J6 swing. The window is [`RnnCompOptions::network_time`];
 //! `None` takes the equilibrium.
 
+pub mod inverse_nn;
 pub mod path;
 pub mod pisigma;
 pub mod study;
