@@ -12,13 +12,21 @@
 //! `--max-correction-deg` (a singularity), or whose compensated joints leave the
 //! PUMA 560's limits are reported by name and left out of the listing; the exit
 //! code is then 4.
+//!
+//! With `--json` the table is replaced by one JSON document ([`Document`]): per
+//! target its nominal and compensated joints and the expected error before and
+//! after, or why it was refused, and a summary. The table and the document are
+//! printed from the same [`TargetReport`]s, so they say the same numbers. The
+//! document goes to standard output; the listing to `--output`, or, without it,
+//! into the document's `compensated_listing`.
 
 use super::model::{ModelArgs, bad_input};
 use super::{CliError, Exit};
-use crate::compensate::{CompensationReport, RnnCompOptions, Stop, THESIS_WINDOW_S, Task, rnn};
+use crate::compensate::{CompensationReport, Residual, RnnCompOptions, Stop, THESIS_WINDOW_S, Task, Termination, rnn};
+use serde::Serialize;
 use crate::kinematics::listing::{Entry, Value};
 use crate::kinematics::val2::normalize_rad;
-use crate::kinematics::{Configuration, JointLimits, JointsDeg, Listing, ParamId, ParamSet, ParamVector, inverse, inverse_nearest};
+use crate::kinematics::{Configuration, JointLimits, Joints, JointsDeg, Listing, ParamId, ParamSet, ParamVector, inverse, inverse_nearest};
 use anyhow::Context;
 use std::collections::HashMap;
 use std::io::Write as _;
@@ -51,6 +59,9 @@ pub struct Args {
     /// RNN iterations at most.
     #[arg(long, default_value_t = 3)]
     pub iterations: usize,
+    /// Print one JSON document (targets, errors, refusals, summary) instead of the table.
+    #[arg(long)]
+    pub json: bool,
     #[command(flatten)]
     pub model: ModelArgs,
 }
@@ -77,10 +88,103 @@ pub fn read_errors(path: &Path) -> anyhow::Result<ParamVector> {
     Ok(ParamVector::new(ParamSet::new(ids), values))
 }
 
-/// One row of the table.
-struct Row {
-    name: String,
-    outcome: Result<CompensationReport, String>,
+/// A pose error in the units the table prints: mm and degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PoseErrorDeg {
+    pub position_mm: f64,
+    pub orientation_deg: f64,
+}
+
+impl From<Residual> for PoseErrorDeg {
+    fn from(r: Residual) -> Self {
+        PoseErrorDeg { position_mm: r.position_mm, orientation_deg: r.orientation_rad.to_degrees() }
+    }
+}
+
+/// What became of one target: a row of the table and an entry of the JSON.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetReport {
+    pub name: String,
+    /// The listing line of the target.
+    pub line: usize,
+    /// The nominal inverse solution (degrees), when there is one.
+    pub nominal_joints_deg: Option<[f64; 6]>,
+    #[serde(flatten)]
+    pub outcome: Outcome,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum Outcome {
+    Compensated {
+        /// The joints written to the listing (degrees, wrapped to ±180°).
+        compensated_joints_deg: [f64; 6],
+        /// Expected error of the calibrated model at the nominal joints.
+        before: PoseErrorDeg,
+        /// And at the compensated joints.
+        after: PoseErrorDeg,
+        max_correction_deg: f64,
+        iterations: usize,
+        termination: Termination,
+    },
+    Refused {
+        reason: String,
+    },
+}
+
+/// The totals of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub targets: usize,
+    pub compensated: usize,
+    /// Names of the refused targets, in listing order.
+    pub refused: Vec<String>,
+    /// The largest expected errors after compensation over the compensated targets.
+    pub max_after_position_mm: f64,
+    pub max_after_orientation_deg: f64,
+}
+
+/// `--json`'s document.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Document {
+    pub listing: String,
+    pub params: String,
+    pub targets: Vec<TargetReport>,
+    pub summary: Summary,
+    /// The compensated listing, when it is not written to `--output`.
+    pub compensated_listing: Option<String>,
+}
+
+impl TargetReport {
+    fn new(name: &str, line: usize, q_nominal: Option<&Joints>, outcome: Result<CompensationReport, String>) -> Self {
+        let outcome = match outcome {
+            Ok(rep) => Outcome::Compensated {
+                compensated_joints_deg: JointsDeg::from_rad(&rep.joints.map(normalize_rad)).0,
+                before: rep.initial().into(),
+                after: rep.residual().into(),
+                max_correction_deg: rep.max_correction().to_degrees(),
+                iterations: rep.iterations,
+                termination: rep.termination,
+            },
+            Err(reason) => Outcome::Refused { reason },
+        };
+        TargetReport { name: name.to_string(), line, nominal_joints_deg: q_nominal.map(|q| JointsDeg::from_rad(q).0), outcome }
+    }
+}
+
+pub fn summary(rows: &[TargetReport]) -> Summary {
+    let mut s = Summary { targets: rows.len(), compensated: 0, refused: Vec::new(), max_after_position_mm: 0.0, max_after_orientation_deg: 0.0 };
+    for r in rows {
+        match &r.outcome {
+            Outcome::Compensated { after, .. } => {
+                s.compensated += 1;
+                s.max_after_position_mm = s.max_after_position_mm.max(after.position_mm);
+                s.max_after_orientation_deg = s.max_after_orientation_deg.max(after.orientation_deg);
+            }
+            Outcome::Refused { .. } => s.refused.push(r.name.clone()),
+        }
+    }
+    s
 }
 
 // `!(v > 0.0)` also refuses NaN.
@@ -120,7 +224,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
                 match q {
                     Ok(q) => (target, q),
                     Err(err) => {
-                        rows.push(Row { name: e.name.clone(), outcome: Err(format!("unreachable (line {}): {err}", e.line)) });
+                        rows.push(TargetReport::new(&e.name, e.line, None, Err(format!("unreachable (line {}): {err}", e.line))));
                         continue;
                     }
                 }
@@ -135,12 +239,15 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         };
         let report = rnn(&Task { nominal: &nominal, calibrated: &calibrated, target: &target, q_nominal: &q_nominal }, &opts, &stop);
         let outcome = check(&report, args.max_correction_deg, &limits, e.line);
-        rows.push(Row { name: e.name.clone(), outcome });
+        rows.push(TargetReport::new(&e.name, e.line, Some(&q_nominal), outcome));
     }
     let out_listing = Listing {
         entries: rows
             .iter()
-            .filter_map(|r| r.outcome.as_ref().ok().map(|rep| Entry { name: r.name.clone(), line: 0, value: Value::PrecisionPoint(JointsDeg::from_rad(&rep.joints.map(normalize_rad))) }))
+            .filter_map(|r| match r.outcome {
+                Outcome::Compensated { compensated_joints_deg, .. } => Some(Entry { name: r.name.clone(), line: 0, value: Value::PrecisionPoint(JointsDeg(compensated_joints_deg)) }),
+                Outcome::Refused { .. } => None,
+            })
             .collect(),
     };
     let comments = vec![
@@ -148,19 +255,25 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         format!("RNN compensator (thesis Eq. 7.13-7.21): lambda {}, mu {:e}, {} iterations at most", args.lambda, args.mu, args.iterations),
     ];
     let listing_text = out_listing.to_text(&comments);
-    let table = table(&rows);
-    match &args.output {
-        Some(path) => {
-            std::fs::write(path, &listing_text).with_context(|| format!("cannot write {}", path.display()))?;
-            print!("{table}");
-        }
-        None => {
-            print!("{listing_text}");
-            eprint!("{table}");
+    if let Some(path) = &args.output {
+        std::fs::write(path, &listing_text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    let summary = summary(&rows);
+    let refused = summary.refused.len();
+    if args.json {
+        let doc = Document { listing: shown, params: args.params.display().to_string(), compensated_listing: args.output.is_none().then_some(listing_text), targets: rows, summary };
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        let table = table(&rows, &summary);
+        match &args.output {
+            Some(_) => print!("{table}"),
+            None => {
+                print!("{listing_text}");
+                eprint!("{table}");
+            }
         }
     }
     std::io::stdout().flush()?;
-    let refused = rows.iter().filter(|r| r.outcome.is_err()).count();
     Ok(if refused == 0 { Exit::Success } else { Exit::NotPassed })
 }
 
@@ -173,29 +286,20 @@ fn check(report: &CompensationReport, max_deg: f64, limits: &JointLimits, line: 
     Ok(report.clone())
 }
 
-fn table(rows: &[Row]) -> String {
+/// The table of `rows`, every number from the [`TargetReport`]s.
+pub fn table(rows: &[TargetReport], summary: &Summary) -> String {
     let width = rows.iter().map(|r| r.name.len()).max().unwrap_or(4).max(4);
     let mut s = format!("{:width$} {:>12} {:>12} {:>12} {:>12} {:>10}  status\n", "name", "before mm", "before deg", "after mm", "after deg", "max dq deg");
     for r in rows {
         match &r.outcome {
-            Ok(rep) => {
-                let (b, a) = (rep.initial(), rep.residual());
-                s += &format!(
-                    "{:width$} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>10.4}  ok\n",
-                    r.name,
-                    b.position_mm,
-                    b.orientation_rad.to_degrees(),
-                    a.position_mm,
-                    a.orientation_rad.to_degrees(),
-                    rep.max_correction().to_degrees()
-                );
+            Outcome::Compensated { before: b, after: a, max_correction_deg, .. } => {
+                s += &format!("{:width$} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>10.4}  ok\n", r.name, b.position_mm, b.orientation_deg, a.position_mm, a.orientation_deg, max_correction_deg);
             }
-            Err(why) => s += &format!("{:width$} {:>12} {:>12} {:>12} {:>12} {:>10}  REFUSED: {why}\n", r.name, "-", "-", "-", "-", "-"),
+            Outcome::Refused { reason } => s += &format!("{:width$} {:>12} {:>12} {:>12} {:>12} {:>10}  REFUSED: {reason}\n", r.name, "-", "-", "-", "-", "-"),
         }
     }
-    let refused: Vec<&str> = rows.iter().filter(|r| r.outcome.is_err()).map(|r| r.name.as_str()).collect();
-    if !refused.is_empty() {
-        s += &format!("not compensated ({}): {}\n", refused.len(), refused.join(", "));
+    if !summary.refused.is_empty() {
+        s += &format!("not compensated ({}): {}\n", summary.refused.len(), summary.refused.join(", "));
     }
     s
 }

@@ -158,9 +158,11 @@ impl InverseCompensator {
 /// A network of `order` units that starts as the least-squares first-order fit
 /// of the targets: unit 1 is that fit, the others the constant 1 (bias 1,
 /// weights 0), so the product is the linear fit and the LMS rule (Eq. 6.10–6.11)
-/// grows the higher-order terms from there. From [`PiSigma::new`]'s generic
-/// start the asynchronous LMS spends its epochs finding the first-order part
-/// (and in the measurements of the module's tests ends several times worse).
+/// grows the higher-order terms from there instead of first spending epochs on
+/// the first-order part from [`PiSigma::new`]'s arbitrary start. (Measured on
+/// seed 1 with the sine inputs and 20 000 epochs, the two starts end alike:
+/// 2.42 and 2.41 mm after NN compensation; the fit is a reproducible start, not
+/// a cure for what limits the wrist joints, see the CLI's report.)
 pub fn linear_start(xs: &[Vec<f64>], ts: &[f64], order: usize) -> PiSigma {
     let n = xs.first().map_or(0, Vec::len);
     let a = nalgebra::DMatrix::from_fn(xs.len(), n + 1, |r, c| if c == 0 { 1.0 } else { xs[r][c - 1] });

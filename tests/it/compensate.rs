@@ -115,3 +115,67 @@ fn compensate_bad_input_names_file_and_line() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("l.lst") && err.contains("line 2"), "{err}");
 }
+
+/// `compensate --json` prints one document built from the same reports as the
+/// table: per target the same before/after errors (the table rounds to 4
+/// decimals, hence the 5e-5 tolerance), the compensated joints of the listing
+/// (written to `-o`, printed at 3 decimals), the refusal with its reason, and a
+/// summary that names it.
+#[test]
+fn compensate_json_matches_the_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let errors = errors();
+    let params: serde_json::Map<String, serde_json::Value> = errors.iter().map(|(id, v)| (id.to_string(), serde_json::json!(v))).collect();
+    let params_path = dir.path().join("params.json");
+    std::fs::write(&params_path, serde_json::to_string(&serde_json::json!({"errors": params})).unwrap()).unwrap();
+    let nominal = puma560_probe();
+    let postures = [[10.0, -120.0, 150.0, 20.0, 40.0, 30.0], [-20.0, -70.0, 130.0, -15.0, -50.0, 60.0]];
+    let mut text = String::new();
+    for (k, p) in postures.iter().enumerate() {
+        text += &format!("t{k} {}\n#t{k} {}\n", Location::from_pose(&nominal.fk(&p.map(f64::to_radians))), p.map(|v| v.to_string()).join(" "));
+    }
+    text += "far 2000 0 0 0 0 0\n";
+    let listing_path = dir.path().join("targets.lst");
+    std::fs::write(&listing_path, &text).unwrap();
+    let (table_out, json_out) = (dir.path().join("a.lst"), dir.path().join("b.lst"));
+    let args = |out: &std::path::Path| vec!["compensate".to_string(), "--params".into(), params_path.display().to_string(), listing_path.display().to_string(), "-o".into(), out.display().to_string()];
+    let table = probecal(&args(&table_out).iter().map(String::as_str).collect::<Vec<_>>());
+    let mut json_args = args(&json_out);
+    json_args.push("--json".into());
+    let json = probecal(&json_args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(json.status.code(), Some(4), "a refusal exits 4 with --json too");
+    let doc: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&json.stdout)));
+    let table = String::from_utf8_lossy(&table.stdout);
+    assert_eq!(std::fs::read_to_string(&table_out).unwrap(), std::fs::read_to_string(&json_out).unwrap(), "same listing either way");
+    let out = Listing::parse(&std::fs::read_to_string(&json_out).unwrap()).unwrap();
+    let targets = doc["targets"].as_array().unwrap();
+    assert_eq!(targets.len(), 3);
+    for t in targets {
+        let name = t["name"].as_str().unwrap();
+        let row = table.lines().find(|l| l.split_whitespace().next() == Some(name)).unwrap_or_else(|| panic!("{name} in {table}"));
+        match t["status"].as_str().unwrap() {
+            "compensated" => {
+                let cols: Vec<f64> = row.split_whitespace().skip(1).take(5).map(|v| v.parse().unwrap()).collect();
+                let want = [&t["before"]["position_mm"], &t["before"]["orientation_deg"], &t["after"]["position_mm"], &t["after"]["orientation_deg"], &t["max_correction_deg"]];
+                for (c, w) in cols.iter().zip(want) {
+                    assert!((c - w.as_f64().unwrap()).abs() <= 5e-5, "{name}: table {row} vs JSON {t}");
+                }
+                let Some(Value::PrecisionPoint(j)) = out.entries.iter().find(|e| e.name == name).map(|e| e.value) else { panic!("{name} in the listing") };
+                for (a, b) in j.0.iter().zip(t["compensated_joints_deg"].as_array().unwrap()) {
+                    assert!((a - b.as_f64().unwrap()).abs() <= 5e-4, "{name}: {j:?} vs {t}");
+                }
+                assert_eq!(t["nominal_joints_deg"].as_array().unwrap().len(), 6);
+            }
+            "refused" => {
+                assert_eq!(name, "far");
+                assert!(t["reason"].as_str().unwrap().contains("unreachable") && row.contains("REFUSED"), "{t}");
+                assert!(t["nominal_joints_deg"].is_null());
+            }
+            s => panic!("status {s}"),
+        }
+    }
+    assert_eq!(doc["summary"]["targets"], 3);
+    assert_eq!(doc["summary"]["compensated"], 2);
+    assert_eq!(doc["summary"]["refused"], serde_json::json!(["far"]));
+    assert!(doc["compensated_listing"].is_null(), "written to -o instead");
+}

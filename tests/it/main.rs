@@ -7,6 +7,7 @@ mod compensate;
 mod ik;
 mod kinematics;
 mod identify;
+mod inverse_nn;
 mod link;
 mod report;
 mod run;
