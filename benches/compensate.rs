@@ -65,3 +65,26 @@ fn pisigma_inference_per_point(bencher: divan::Bencher) {
     let x = encode(0.4);
     bencher.bench(|| net.output(divan::black_box(&x)));
 }
+
+/// §7.2.2's comparison: Eq. 7.3 solved per point (Newton–Raphson with the
+/// calibrated model's Jacobian, to 1e-6 mm / 1e-9 rad) against the six Pi-sigma
+/// networks' constant-time inference (K = 6 over sin and cos of the joints;
+/// the weights do not change the work, so an untrained compensator times it).
+#[divan::bench]
+fn eq_7_3_optimisation_per_point(bencher: divan::Bencher) {
+    let (nominal, calibrated) = thesis_models();
+    let target = spiral_pose(1.3);
+    let q = inverse(&nominal, &target, PATH_CONFIGURATION, &JointLimits::NONE).expect("reachable");
+    let stop = Stop { max_iterations: 20, tol_mm: 1e-6, tol_rad: 1e-9, resolution_rad: 0.0 };
+    bencher.bench(|| probecal::compensate::inverse_nn::optimise(&calibrated, divan::black_box(&target), &q, &stop));
+}
+
+#[divan::bench]
+fn pi_sigma_inverse_compensation_per_point(bencher: divan::Bencher) {
+    use probecal::compensate::inverse_nn::{Encoding, InverseCompensator};
+    use probecal::compensate::pisigma::PiSigma;
+    let encoding = Encoding::SinCos;
+    let nn = InverseCompensator { networks: (0..6).map(|_| PiSigma::new(encoding.inputs(), 6)).collect(), encoding, scale_rad: [0.01; 6] };
+    let q = [0.3, -0.8, 1.1, 0.4, 0.9, -0.2];
+    bencher.bench(|| nn.compensate(divan::black_box(&q)));
+}

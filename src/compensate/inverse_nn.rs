@@ -393,3 +393,45 @@ pub fn run(config: &InverseCompConfig) -> Result<InverseCompResult, IdentifyErro
         points,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A first-order target is represented exactly by the start: the product
+    /// of the fitted unit and five constant units is the least-squares fit, here
+    /// an exact one (`t = 0.3 + 0.5 sin q1 − 0.2 sin q6`, a derivation, no data).
+    #[test]
+    fn linear_start_is_the_least_squares_fit() {
+        let qs: Vec<Joints> = (0..40).map(|k| std::array::from_fn(|i| 0.05 * (k * (i + 1)) as f64 - 0.9)).collect();
+        let xs: Vec<Vec<f64>> = qs.iter().map(|q| Encoding::Sin.encode(q)).collect();
+        let ts: Vec<f64> = xs.iter().map(|x| 0.3 + 0.5 * x[0] - 0.2 * x[5]).collect();
+        let net = linear_start(&xs, &ts, 6);
+        assert_eq!(net.weights.len(), 6);
+        for (x, t) in xs.iter().zip(&ts) {
+            assert!((net.output(x) - t).abs() < 1e-12, "{} vs {t}", net.output(x));
+        }
+    }
+
+    /// The sine folds q onto π − q; sine and cosine together tell them apart.
+    #[test]
+    fn sin_cos_encoding_separates_what_the_sine_folds() {
+        let a = [-20f64.to_radians(), 0.1, 0.2, 0.3, 0.4, 0.5];
+        let mut b = a;
+        b[0] = -160f64.to_radians();
+        assert!(Encoding::Sin.encode(&a).iter().zip(Encoding::Sin.encode(&b)).all(|(x, y)| (x - y).abs() < 1e-15));
+        assert!((Encoding::SinCos.encode(&a)[6] - Encoding::SinCos.encode(&b)[6]).abs() > 1.8);
+        assert_eq!(Encoding::SinCos.encode(&a).len(), Encoding::SinCos.inputs());
+    }
+
+    /// The split is seeded, disjoint, and refuses sizes the grid cannot give.
+    #[test]
+    fn split_is_seeded_and_disjoint() {
+        let (tr, te) = split(3, 288, 144, 100).unwrap();
+        assert_eq!((tr.len(), te.len()), (144, 100));
+        assert!(te.iter().all(|k| !tr.contains(k)));
+        assert_eq!(split(3, 288, 144, 100).unwrap(), (tr.clone(), te));
+        assert_ne!(split(4, 288, 144, 100).unwrap().0, tr);
+        assert!(split(3, 288, 200, 100).is_err());
+    }
+}
