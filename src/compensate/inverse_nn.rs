@@ -142,10 +142,23 @@ pub struct InverseCompensator {
 }
 
 impl InverseCompensator {
-    /// `Δq = s ⊙ NN(sin q_l)` (rad).
+    /// `Δq = s ⊙ NN(sin q_l)` (rad): Eq. 6.4–6.5 evaluated in place, without
+    /// the allocations of [`PiSigma::output`], since this is the on-line path
+    /// whose cost §7.2.2 counts (one sine per joint, then multiply-adds).
     pub fn correction(&self, q_nominal: &Joints) -> [f64; 6] {
-        let x = self.encoding.encode(q_nominal);
-        std::array::from_fn(|j| self.scale_rad[j] * self.networks[j].output(&x))
+        let mut x = [0.0; 12];
+        let n = self.encoding.inputs();
+        for (i, q) in q_nominal.iter().enumerate() {
+            let (sin, cos) = q.sin_cos();
+            x[i] = sin;
+            if n == 12 {
+                x[6 + i] = cos;
+            }
+        }
+        std::array::from_fn(|j| {
+            let y: f64 = self.networks[j].weights.iter().map(|w| w[0] + w[1..].iter().zip(&x[..n]).map(|(a, b)| a * b).sum::<f64>()).product();
+            self.scale_rad[j] * y
+        })
     }
 
     /// `q = q_l + Δq`.
@@ -161,7 +174,8 @@ impl InverseCompensator {
 /// grows the higher-order terms from there instead of first spending epochs on
 /// the first-order part from [`PiSigma::new`]'s arbitrary start. (Measured on
 /// seed 1 with the sine inputs and 20 000 epochs, the two starts end alike:
-/// 2.42 and 2.41 mm after NN compensation; the fit is a reproducible start, not
+/// 2.41 mm from `PiSigma::new`, 2.42 mm from this one, after NN compensation;
+/// the fit is a principled start, not
 /// a cure for what limits the wrist joints, see the CLI's report.)
 pub fn linear_start(xs: &[Vec<f64>], ts: &[f64], order: usize) -> PiSigma {
     let n = xs.first().map_or(0, Vec::len);
@@ -422,6 +436,23 @@ mod tests {
         assert!(Encoding::Sin.encode(&a).iter().zip(Encoding::Sin.encode(&b)).all(|(x, y)| (x - y).abs() < 1e-15));
         assert!((Encoding::SinCos.encode(&a)[6] - Encoding::SinCos.encode(&b)[6]).abs() > 1.8);
         assert_eq!(Encoding::SinCos.encode(&a).len(), Encoding::SinCos.inputs());
+    }
+
+    /// The in-place inference is the network's Eq. 6.4–6.5 output, scaled.
+    #[test]
+    fn compensator_correction_is_the_scaled_network_output() {
+        let q = [0.3, -0.8, 1.1, 0.4, 0.9, -0.2];
+        for encoding in [Encoding::Sin, Encoding::SinCos] {
+            let networks: Vec<PiSigma> = (0..6).map(|j| PiSigma { weights: (0..6).map(|u| (0..=encoding.inputs()).map(|k| 1.0 + 0.01 * (j + 2 * u + 3 * k) as f64).collect()).collect() }).collect();
+            let nn = InverseCompensator { networks, encoding, scale_rad: [0.01, 0.02, 0.03, 0.04, 0.05, 0.06] };
+            let x = encoding.encode(&q);
+            let dq = nn.correction(&q);
+            for j in 0..6 {
+                let want = nn.scale_rad[j] * nn.networks[j].output(&x);
+                assert!((dq[j] - want).abs() < 1e-15 * want.abs().max(1.0), "{encoding:?} joint {j}: {} vs {want}", dq[j]);
+            }
+            assert_eq!(nn.compensate(&q)[2], q[2] + dq[2]);
+        }
     }
 
     /// The split is seeded, disjoint, and refuses sizes the grid cannot give.
