@@ -23,11 +23,11 @@
 use super::model::{ModelArgs, bad_input};
 use super::{CliError, Exit};
 use crate::compensate::{CompensationReport, Residual, RnnCompOptions, Stop, THESIS_WINDOW_S, Task, Termination, rnn};
-use serde::Serialize;
 use crate::kinematics::listing::{Entry, Value};
 use crate::kinematics::val2::normalize_rad;
 use crate::kinematics::{Configuration, JointLimits, Joints, JointsDeg, Listing, ParamId, ParamSet, ParamVector, inverse, inverse_nearest};
 use anyhow::Context;
+use serde::Serialize;
 use std::collections::HashMap;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
