@@ -25,6 +25,7 @@ pub mod run;
 pub mod simulate;
 pub mod simulate_cmm;
 pub mod simulate_accuracy;
+pub mod simulate_inverse;
 
 /// Exit codes, as documented above.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

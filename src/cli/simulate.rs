@@ -24,6 +24,9 @@ pub enum Protocol {
     /// Table 6.2; kinematic calibration) on CMM data with non-geometric errors.
     #[value(name = "accuracy-model")]
     AccuracyModel,
+    /// §7.2.2: inverse compensation with Pi-sigma networks on the CMM grid,
+    /// Table 7.1.
+    InverseCompensation,
 }
 
 #[derive(Debug, Args)]
@@ -81,6 +84,12 @@ pub struct SimulateArgs {
     /// `--protocol accuracy-model`: multiply the non-geometric joint errors (0: none).
     #[arg(long, default_value_t = 1.0)]
     pub nongeometric_scale: f64,
+    /// `--protocol inverse-compensation`: training epochs at most per network.
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// `--protocol inverse-compensation`: the networks' inputs (§7.2.2: sin).
+    #[arg(long, value_enum, default_value = "sin")]
+    pub encoding: crate::compensate::inverse_nn::Encoding,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
@@ -89,6 +98,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
         Protocol::Table54 => StudyConfig::table_5_4(args.seed),
         Protocol::Cmm => return super::simulate_cmm::run(&args),
         Protocol::AccuracyModel => return super::simulate_accuracy::run(&args),
+        Protocol::InverseCompensation => return super::simulate_inverse::run(&args),
     };
     if let Some(m) = args.model {
         cfg.model = m;

@@ -39,6 +39,7 @@
 
 pub mod accuracy_model;
 pub mod backprop;
+pub mod inverse_nn;
 pub mod path;
 pub mod pisigma;
 pub mod study;

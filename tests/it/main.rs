@@ -8,6 +8,7 @@ mod compensate;
 mod ik;
 mod kinematics;
 mod identify;
+mod inverse_nn;
 mod link;
 mod report;
 mod run;
