@@ -9,7 +9,7 @@ use crate::identify::table::{self, Stats};
 use crate::identify::{IdentifyError, PlaneModel, PlaneOptions, SolveOptions, Solver, identify_touches};
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::{ParamId, ParamSet};
-use crate::report::{CalibrationReport, Inputs};
+use crate::report::{CalibrationReport, Inputs, SessionRecord, Truth};
 use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
@@ -123,12 +123,38 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         }
     })?;
     let identified = nominal.perturbed(&report.errors).expect("same set");
-    let inputs = Inputs { log: &log, log_path: &args.log, nominal: &nominal, identified: &identified, calibration: &cal, test: &test, model: args.solve.model, repeatability_mm: args.solve.repeatability_mm, pass_mm: args.solve.pass_mm };
+    let mut notes = Vec::new();
+    let truth = Truth::of_log(&log, &nominal).unwrap_or_else(|why| {
+        notes.push(why);
+        None
+    });
+    let session = SessionRecord::read_beside(&args.log, log.touches.len()).unwrap_or_else(|why| {
+        notes.push(why);
+        None
+    });
+    for n in &notes {
+        eprintln!("warning: {n}");
+    }
+    let inputs = Inputs {
+        log: &log,
+        log_path: &args.log,
+        nominal: &nominal,
+        identified: &identified,
+        calibration: &cal,
+        test: &test,
+        model: args.solve.model,
+        repeatability_mm: args.solve.repeatability_mm,
+        pass_mm: args.solve.pass_mm,
+        truth: truth.as_ref(),
+        session: session.as_ref(),
+        notes,
+    };
     let summary = CalibrationReport::build(&inputs, report);
     let report = &summary.report;
     if args.solve.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
+        println!("{}", summary.collection.text());
         println!("Identified kinematic errors (Table 5.6 layout); standard deviations in parentheses\n");
         let std = crate::kinematics::ParamVector::new(set.clone(), report.std_dev.iter().map(|(_, s)| *s).collect());
         print!("{}", table::parameter_table(&report.errors, Some(("σ", &std))));
@@ -140,6 +166,10 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
             println!("no touches held out (--holdout 0): no test accuracy");
         } else {
             print!("{}", table::deviation_table(&format!("Deviation of {} held-out touches from the planes the {} calibration touches place (Table 5.7 layout)", test.touches.len(), cal.touches.len()), &rows));
+        }
+        if let Some(v) = &summary.volumetric {
+            println!();
+            print!("{}", v.table());
         }
         println!("\n{}: {}", if summary.verdict.passed { "PASSED" } else { "NOT PASSED" }, summary.verdict.statement);
     }

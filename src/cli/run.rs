@@ -8,6 +8,8 @@ use super::collect::{LineArgs, collect_on, open_log, prepare, stop_on_ctrl_c, su
 use super::identify::{IdentifyArgs, SolveArgs};
 use super::{CliError, Exit};
 use crate::agent::plan::Plan;
+use crate::report::SessionRecord;
+use crate::sim::ScenarioWorld;
 use anyhow::Context;
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -80,8 +82,15 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         // The §5.5.2 shop-floor set-up: Table 5.6's errors, three plates and a
         // step plate, probe and servo noise.
         let scenario = args.sim.then(|| args.scenario.clone().unwrap_or_else(|| source.join("mocks/scenarios/realistic.toml")));
-        let port = if let Some(scenario) = &scenario {
-            let (child, path) = spawn_mock(scenario, args.time_scale).await?;
+        // The seed the mock draws its true robot with, passed to it explicitly
+        // and recorded, so the report can rebuild that robot (its volumetric
+        // accuracy) from the scenario.
+        let scenario_seed = match &scenario {
+            Some(s) => Some(ScenarioWorld::load(s).map_err(CliError::bad_input)?.seed),
+            None => None,
+        };
+        let port = if let (Some(scenario), Some(seed)) = (&scenario, scenario_seed) {
+            let (child, path) = spawn_mock(scenario, seed, args.time_scale).await?;
             eprintln!("simulated PUMA 560 ({}) on {path}", scenario.display());
             mock = Some(child);
             path
@@ -91,13 +100,19 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         let mut controller = args.line.describe(&port);
         controller["sim"] = serde_json::json!(args.sim);
         controller["scenario"] = serde_json::json!(scenario);
+        controller["scenario_seed"] = serde_json::json!(scenario_seed);
         let (mut log, first) = open_log(&log_path, &plan, args.resume, controller)?;
         let mut link = args.line.open(&port).await?;
         prepare(&mut link, &args.line).await?;
         let stop = stop_on_ctrl_c();
         let started = std::time::Instant::now();
         let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
-        eprintln!("collection took {:.1} s of wall time", started.elapsed().as_secs_f64());
+        let wall = started.elapsed().as_secs_f64();
+        eprintln!("collection took {wall:.1} s of wall time");
+        // What the report shows of this session besides the log (time per
+        // touch, probing resolution); the log's own lines stay as they are.
+        let in_log = crate::agent::log::read_log(&log_path).map(|l| l.touches.len()).unwrap_or(report.touches.len());
+        SessionRecord::new(&report, in_log, wall, args.sim.then_some(args.time_scale)).write_beside(&log_path)?;
         drop(link);
         if let Some(mut child) = mock {
             let _ = child.kill().await;
@@ -123,11 +138,13 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
 
 /// Starts `puma-mock` on a pseudo-terminal and returns it with the device path
 /// it printed.
-async fn spawn_mock(scenario: &Path, time_scale: f64) -> anyhow::Result<(tokio::process::Child, String)> {
+async fn spawn_mock(scenario: &Path, seed: u64, time_scale: f64) -> anyhow::Result<(tokio::process::Child, String)> {
     let binary = mock_binary()?;
     let mut child = tokio::process::Command::new(&binary)
         .arg("--scenario")
         .arg(scenario)
+        .arg("--seed")
+        .arg(seed.to_string())
         .arg("--time-scale")
         .arg(time_scale.to_string())
         .stdout(Stdio::piped())

@@ -182,6 +182,42 @@ fn random_joints(rng: &mut impl Rng) -> Joints {
     q
 }
 
+/// Configurations in the calibration volume, for the volumetric accuracy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationVolume {
+    /// The box (base coordinates, mm) around the true tips of the touches.
+    pub min_mm: [f64; 3],
+    pub max_mm: [f64; 3],
+    /// Configurations uniform in the PUMA 560's joint ranges whose true tip
+    /// falls in the box.
+    pub configurations: Vec<Joints>,
+}
+
+/// The calibration volume of a set of touches: the box around their true tips
+/// `tips`, and `n` configurations drawn uniformly in the joint ranges (the PUMA
+/// 560's limits, J6 one turn) whose `actual` tip falls inside it — any pose of
+/// the hand, so the volumetric accuracy also covers wrist orientations the
+/// touches did not use. Fewer than `n` if five million draws do not find them.
+pub fn calibration_volume(actual: &Robot, tips: &[Vector3<f64>], n: usize, rng: &mut impl Rng) -> CalibrationVolume {
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for p in tips {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let mut configurations = Vec::with_capacity(n);
+    let mut tries = 0;
+    while configurations.len() < n && tries < 5_000_000 && !tips.is_empty() {
+        tries += 1;
+        let q = random_joints(rng);
+        let p = actual.fk(&q).translation.vector;
+        if (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]) {
+            configurations.push(q);
+        }
+    }
+    CalibrationVolume { min_mm: lo.into(), max_mm: hi.into(), configurations }
+}
+
 /// Generates the study's touches.
 pub fn generate(config: &StudyConfig) -> Result<StudyData, IdentifyError> {
     if config.calibration_per_plane >= config.per_plane || config.calibration_per_plane < 4 {
@@ -237,24 +273,8 @@ pub fn generate(config: &StudyConfig) -> Result<StudyData, IdentifyError> {
         calibration.references.push(r.clone());
         test.references.push(r);
     }
-    // The calibration volume: the box around every touch's true tip.
-    let mut lo = Vector3::repeat(f64::INFINITY);
-    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-    for t in calibration.touches.iter().chain(&test.touches) {
-        let p = actual.fk(&t.joints_rad()).translation.vector;
-        lo = lo.inf(&p);
-        hi = hi.sup(&p);
-    }
-    let mut volume = Vec::with_capacity(config.volume_points);
-    let mut tries = 0;
-    while volume.len() < config.volume_points && tries < 5_000_000 {
-        tries += 1;
-        let q = random_joints(&mut rng);
-        let p = actual.fk(&q).translation.vector;
-        if (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]) {
-            volume.push(q);
-        }
-    }
+    let tips: Vec<Vector3<f64>> = calibration.touches.iter().chain(&test.touches).map(|t| actual.fk(&t.joints_rad()).translation.vector).collect();
+    let volume = calibration_volume(&actual, &tips, config.volume_points, &mut rng).configurations;
     Ok(StudyData { nominal, actual, set, induced, planes, calibration, test, volume })
 }
 

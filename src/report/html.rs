@@ -71,6 +71,8 @@ pub fn page(r: &CalibrationReport, figures: &[Figure]) -> String {
         let _ = writeln!(s, "<p class=\"warn\">warning: {}</p>", esc(w));
     }
 
+    collection(&mut s, r);
+
     // Table 5.6.
     let _ = writeln!(s, "<h2>Identified kinematic errors (Table 5.6)</h2>");
     let _ = writeln!(s, "<p>Each cell: the error, and below it its standard deviation σ. — : not identified (held at nominal).</p>");
@@ -161,6 +163,8 @@ pub fn page(r: &CalibrationReport, figures: &[Figure]) -> String {
         let _ = writeln!(s, "</tbody></table>");
     }
 
+    volumetric(&mut s, r);
+
     let _ = writeln!(s, "<h2>Figures</h2>");
     if figures.is_empty() {
         let _ = writeln!(s, "<p>No data to plot.</p>");
@@ -177,4 +181,92 @@ fn strip_xml_decl(svg: &str) -> &str {
         Some(i) => &svg[i..],
         None => svg,
     }
+}
+
+/// The agent's results: touches and failures per plate, strategy, timing,
+/// probing resolution.
+fn collection(s: &mut String, r: &CalibrationReport) {
+    let c = &r.collection;
+    let _ = writeln!(s, "<h2>Collection</h2>");
+    let strategy = c.strategy.as_deref().map(|x| format!("strategy {}", esc(x))).unwrap_or_else(|| "strategy not recorded in the log".into());
+    let target = c.edge_resolution_mm.map(|x| format!(", trigger edge sought to {} mm", num("/collection/edge_resolution_mm", x, 4))).unwrap_or_default();
+    let _ = writeln!(s, "<p>{strategy}{target}; {} touches recorded, {} touch indices given up.</p>", c.recorded, c.given_up);
+    let _ = writeln!(s, "<table id=\"collection\"><thead><tr><th class=\"l\">plate</th><th>planned</th><th>recorded</th><th>given up</th><th>edge bracket, median (mm)</th><th>edge bracket, largest (mm)</th></tr></thead><tbody>");
+    for (i, p) in c.plates.iter().enumerate() {
+        let planned = p.planned.map(|x| x.to_string()).unwrap_or_else(|| "—".into());
+        let res = |k: &str, x: Option<f64>| x.map(|x| num(&format!("/collection/plates/{i}/{k}"), x, 4)).unwrap_or_else(|| "—".into());
+        let _ = writeln!(
+            s,
+            "<tr><td class=\"l\">{}</td><td>{planned}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(&p.plane),
+            p.recorded,
+            p.given_up,
+            res("resolution_median_mm", p.resolution_median_mm),
+            res("resolution_max_mm", p.resolution_max_mm)
+        );
+    }
+    let _ = writeln!(s, "</tbody></table>");
+    match &c.session {
+        Some(t) => {
+            let clock = match t.sim_time_scale {
+                Some(x) if x == 0.0 => " (simulated controller at time scale 0: its motions take no real time, so this is the host's and the serial line's time only)".to_string(),
+                Some(x) => format!(" (simulated controller at time scale {x}: real seconds per simulated second)"),
+                None => String::new(),
+            };
+            let _ = writeln!(
+                s,
+                "<p>The last collecting session: {} touches in {} s of wall time, {} s per touch{clock}; {} motions commanded.</p>",
+                t.touches,
+                num("/collection/session/wall_time_s", t.wall_time_s, 1),
+                num("/collection/session/wall_s_per_touch", t.wall_s_per_touch, 2),
+                t.motions
+            );
+        }
+        None => {
+            let _ = writeln!(s, "<p>No session record (collection.json) beside the log: time per touch and edge brackets are not known.</p>");
+        }
+    }
+    if !c.failures.is_empty() {
+        let _ = writeln!(s, "<table id=\"failures\"><thead><tr><th>touch</th><th class=\"l\">plate</th><th class=\"l\">why it was given up</th></tr></thead><tbody>");
+        for f in &c.failures {
+            let _ = writeln!(s, "<tr><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>", f.index, esc(&f.plane), esc(&f.reason));
+        }
+        let _ = writeln!(s, "</tbody></table>");
+    }
+}
+
+/// The true volumetric accuracy, in simulation.
+fn volumetric(s: &mut String, r: &CalibrationReport) {
+    let Some(v) = &r.volumetric else { return };
+    let _ = writeln!(s, "<h2>Volumetric accuracy (simulation: the true robot is known)</h2>");
+    let b = |k: usize| format!("{:.0}…{:.0}", v.box_min_mm[k], v.box_max_mm[k]);
+    let _ = writeln!(
+        s,
+        "<p>Distance (mm) between the probe-ball centre the model predicts and the true one, over {} configurations (seed {}) uniform in the joint ranges whose true tip lies in the box around the touches (x {}, y {}, z {} mm); the true robot is scenario {}'s with seed {}.</p>",
+        v.configurations,
+        v.volume_seed,
+        b(0),
+        b(1),
+        b(2),
+        esc(&v.scenario),
+        v.scenario_seed
+    );
+    let _ = writeln!(s, "<table id=\"volumetric\"><thead><tr><th class=\"l\">(mm)</th><th>before RMS</th><th>before max.</th><th>after RMS</th><th>after max.</th></tr></thead><tbody>");
+    for (label, key) in [("raw", "raw"), ("after the best rigid alignment", "rigid"), ("after the best similarity alignment", "similarity")] {
+        let _ = write!(s, "<tr><td class=\"l\">{label}</td>");
+        for (when, acc) in [("before", &v.before), ("after", &v.after)] {
+            let a = match key {
+                "raw" => acc.raw,
+                "rigid" => acc.rigid,
+                _ => acc.similarity,
+            };
+            let _ = write!(s, "<td>{}</td><td>{}</td>", num(&format!("/volumetric/{when}/{key}/rms"), a.rms, 4), num(&format!("/volumetric/{when}/{key}/max"), a.max, 4));
+        }
+        let _ = writeln!(s, "</tr>");
+    }
+    let _ = writeln!(s, "</tbody></table>");
+    let _ = writeln!(
+        s,
+        "<p>Raw: as the robot would move with the model. Rigid: after moving the model's base to fit best, which plate touches cannot fix (a shift along the base z axis is among what the data cannot see, above), so this is the fair measure of the calibration. Similarity: also after the best scale, which the step plate's length reference fixes.</p>"
+    );
 }

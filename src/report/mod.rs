@@ -8,14 +8,22 @@
 //! (a plane as the robot perceives it before and after), Figure 5.6 (the
 //! network's states over time) and Figure 4.9 (the distribution of the residual
 //! errors), under a verdict: the held-out accuracy before and after against the
-//! robot's repeatability and a pass threshold the user sets.
+//! robot's repeatability and a pass threshold the user sets. For a collected
+//! log it shows the collection ([`collection`]: touches and failures per plate,
+//! strategy, time per touch, probing resolution), and in simulation the true
+//! volumetric accuracy before and after ([`volumetric`]).
 //!
 //! [`CalibrationReport`] is the one struct both the HTML and `probecal identify
 //! --json` are made from, so the numbers in the page are the numbers in the JSON.
 //! [`html`] writes the page, [`plots`] draws the figures.
 
+pub mod collection;
 pub mod html;
 pub mod plots;
+pub mod volumetric;
+
+pub use collection::{CollectionSummary, SessionRecord};
+pub use volumetric::{Truth, VolumetricAccuracy};
 
 use crate::agent::log::TouchLog;
 use crate::identify::planes::holdout_deviations;
@@ -130,6 +138,10 @@ pub struct CalibrationReport {
     pub warnings: Vec<String>,
     pub touches: Vec<TouchPoint>,
     pub rnn_figure: Option<RnnFigure>,
+    /// How the touches were collected.
+    pub collection: CollectionSummary,
+    /// The true volumetric accuracy, when the true robot is known (simulation).
+    pub volumetric: Option<VolumetricAccuracy>,
 }
 
 /// What [`CalibrationReport::build`] needs besides the identification.
@@ -143,6 +155,13 @@ pub struct Inputs<'a> {
     pub model: PlaneModel,
     pub repeatability_mm: f64,
     pub pass_mm: f64,
+    /// The true robot, in simulation.
+    pub truth: Option<&'a Truth>,
+    /// The collecting session's record beside the log, if it describes it.
+    pub session: Option<&'a SessionRecord>,
+    /// Notes for the report's warnings besides the log's own (e.g. why the
+    /// volumetric accuracy could not be measured).
+    pub notes: Vec<String>,
 }
 
 impl CalibrationReport {
@@ -188,9 +207,11 @@ impl CalibrationReport {
             holdout,
             calibration_touches: inp.calibration.touches.len(),
             test_touches: inp.test.touches.len(),
-            warnings: inp.log.warnings.clone(),
+            warnings: inp.log.warnings.iter().chain(&inp.notes).cloned().collect(),
             touches,
             rnn_figure,
+            collection: CollectionSummary::of(inp.log, inp.session),
+            volumetric: inp.truth.and_then(|t| VolumetricAccuracy::measure(t, inp.nominal, inp.identified, inp.log, h.seed.unwrap_or(0))),
         }
     }
 

@@ -111,26 +111,36 @@ where
     root.fill(&WHITE)?;
     let panels = root.split_evenly((2, 1));
     let n = r.touches.len();
+    let groups = plane_groups(r);
+    let font = ("sans-serif", LABEL_PX).into_font().color(&BLACK);
+    let width_px = |text: &str| root.estimate_text_size(text, &font).map(|(w, _)| w as f64).unwrap_or(text.len() as f64 * LABEL_PX * 0.6);
     for (k, area) in panels.iter().enumerate() {
         let (label, color, pick): (&str, RGBColor, fn(&super::TouchPoint) -> f64) = if k == 0 { ("before calibration (nominal model)", BEFORE, |t| t.before_mm) } else { ("after calibration (identified model)", AFTER, |t| t.after_mm) };
         let (lo, hi) = span(r.touches.iter().map(pick));
+        // Head room above the points for the plane names, in as many rows as
+        // the small groups (the step plate's faces) need so that no two names
+        // overlap; the pixel layout is estimated here and redone exactly below.
+        let (w, h) = area.dim_in_pixel();
+        let (plot_x0, plot_w) = ((MARGIN + Y_LABELS) as f64, w as f64 - (2 * MARGIN + Y_LABELS) as f64);
+        let rows = label_rows(&groups, n, plot_x0, plot_w, &width_px).iter().map(|l| l.row + 1).max().unwrap_or(0);
+        let plot_h = (h as f64 - (2 * MARGIN + X_LABELS) as f64 - 30.0).max(50.0);
+        let room = (rows as f64 * ROW_PX + 6.0) / plot_h;
+        let hi_room = hi + (hi - lo) * room / (1.0 - room).max(0.2);
         let mut chart = ChartBuilder::on(area)
             .caption(format!("Deviation from the plane, {label}"), ("sans-serif", 18))
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(72)
-            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), lo..hi)?;
-        chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("touch (grouped by plane, in recorded order)").y_desc("deviation (mm)").y_label_formatter(&|v| format!("{:.3}", tidy(*v))).x_label_formatter(&|v| format!("{v:.0}")).draw()?;
+            .margin(MARGIN)
+            .x_label_area_size(X_LABELS)
+            .y_label_area_size(Y_LABELS)
+            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), lo..hi_room)?;
+        chart.configure_mesh().light_line_style(WHITE.mix(0.0)).x_desc("touch number (touches grouped by plane, in recorded order)").y_desc("deviation from the plane (mm)").y_label_formatter(&|v| format!("{:.3}", tidy(*v))).x_label_formatter(&|v| format!("{v:.0}")).draw()?;
         // Plane boundaries and names.
-        let mut start = 0usize;
-        while start < n {
-            let plane = &r.touches[start].plane;
-            let end = start + r.touches[start..].iter().take_while(|t| &t.plane == plane).count();
-            if start > 0 {
-                chart.draw_series(std::iter::once(PathElement::new(vec![(start as f64 - 0.5, lo), (start as f64 - 0.5, hi)], BLACK.mix(0.4))))?;
-            }
-            chart.draw_series(std::iter::once(Text::new(format!("plane {plane}"), (start as f64, hi - (hi - lo) * 0.02), ("sans-serif", 14).into_font().color(&BLACK))))?;
-            start = end;
+        for g in groups.iter().skip(1) {
+            chart.draw_series(std::iter::once(PathElement::new(vec![(g.start as f64 - 0.5, lo), (g.start as f64 - 0.5, hi_room)], BLACK.mix(0.4))))?;
+        }
+        let (x0, y0) = chart.backend_coord(&(-0.5, hi_room));
+        let (x1, _) = chart.backend_coord(&(n as f64 - 0.5, hi_room));
+        for l in label_rows(&groups, n, x0 as f64, (x1 - x0) as f64, &width_px) {
+            root.draw_text(&l.text, &font, (l.x.round() as i32, y0 + 3 + (l.row as f64 * ROW_PX) as i32))?;
         }
         chart.draw_series(std::iter::once(PathElement::new(vec![(-0.5, 0.0), (n as f64 - 0.5, 0.0)], BLACK.mix(0.3))))?;
         chart.draw_series(LineSeries::new(r.touches.iter().enumerate().map(|(i, t)| (i as f64, pick(t))), color.mix(0.35)))?;
@@ -140,6 +150,68 @@ where
         }))?;
     }
     Ok(())
+}
+
+const MARGIN: u32 = 8;
+const X_LABELS: u32 = 36;
+const Y_LABELS: u32 = 72;
+/// The plane names' font size and row pitch, px.
+const LABEL_PX: f64 = 14.0;
+const ROW_PX: f64 = 16.0;
+
+/// A run of consecutive touches on one plane: touches `start..end`.
+#[derive(Debug, Clone, PartialEq)]
+struct PlaneGroup {
+    plane: String,
+    start: usize,
+    end: usize,
+}
+
+fn plane_groups(r: &CalibrationReport) -> Vec<PlaneGroup> {
+    let mut out: Vec<PlaneGroup> = Vec::new();
+    for (i, t) in r.touches.iter().enumerate() {
+        match out.last_mut() {
+            Some(g) if g.plane == t.plane => g.end = i + 1,
+            _ => out.push(PlaneGroup { plane: t.plane.clone(), start: i, end: i + 1 }),
+        }
+    }
+    out
+}
+
+/// A plane name placed above its group: left edge `x` (px) and text row (0 at top).
+#[derive(Debug, Clone, PartialEq)]
+struct PlacedLabel {
+    text: String,
+    x: f64,
+    width: f64,
+    row: usize,
+}
+
+/// The gap kept between two names on one row, px.
+const LABEL_GAP_PX: f64 = 6.0;
+
+/// Places each group's name at the left of its group (the plot spans `plot_w`
+/// px from `x0` for `n` touches), on the first row where it clears the names
+/// already there: the step plate's faces, a few touches wide each, would
+/// otherwise print their names over each other. A name that would run past the
+/// plot's right edge is moved left to end there.
+fn label_rows(groups: &[PlaneGroup], n: usize, x0: f64, plot_w: f64, width_px: &dyn Fn(&str) -> f64) -> Vec<PlacedLabel> {
+    let per_touch = plot_w / n.max(1) as f64;
+    let mut row_ends: Vec<f64> = Vec::new();
+    let mut out = Vec::new();
+    for g in groups {
+        let text = format!("plane {}", g.plane);
+        let width = width_px(&text);
+        let x = (x0 + g.start as f64 * per_touch + 3.0).min(x0 + plot_w - width - 2.0).max(x0);
+        let row = row_ends.iter().position(|&end| end + LABEL_GAP_PX <= x).unwrap_or(row_ends.len());
+        if row == row_ends.len() {
+            row_ends.push(x + width);
+        } else {
+            row_ends[row] = x + width;
+        }
+        out.push(PlacedLabel { text, x, width, row });
+    }
+    out
 }
 
 /// The plane Figure 5.8 shows: the one perpendicular to z if there is one
@@ -289,4 +361,50 @@ where
         Rectangle::new([(x0 + width * 0.05, 0.0), (x0 + width * 0.95, c as f64)], AFTER.mix(0.8).filled())
     }))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn overlapping(labels: &[PlacedLabel]) -> Option<(String, String)> {
+        for (i, a) in labels.iter().enumerate() {
+            for b in &labels[i + 1..] {
+                if a.row == b.row && a.x < b.x + b.width && b.x < a.x + a.width {
+                    return Some((a.text.clone(), b.text.clone()));
+                }
+            }
+        }
+        None
+    }
+
+    /// The default realistic run's groups (`probecal run --sim`: 58 touches on
+    /// x after two were given up, 60 on z, 20 on each step face, 60 on y),
+    /// measured in the embedded font at the figure's size: no two names
+    /// overlap, and the step faces' names do need a second row.
+    #[test]
+    fn plane_names_do_not_overlap_in_the_realistic_run() {
+        register_font().unwrap();
+        let mut svg = String::new();
+        let root = SVGBackend::with_string(&mut svg, (1100, 620)).into_drawing_area();
+        let font = ("sans-serif", LABEL_PX).into_font().color(&BLACK);
+        let width = |t: &str| root.estimate_text_size(t, &font).unwrap().0 as f64;
+        let mut groups = Vec::new();
+        let mut start = 0;
+        for (plane, count) in [("x", 58), ("z", 60), ("step.low", 20), ("step.high", 20), ("y", 60)] {
+            groups.push(PlaneGroup { plane: plane.into(), start, end: start + count });
+            start += count;
+        }
+        let plot_w = 1100.0 - (2 * MARGIN + Y_LABELS) as f64;
+        let labels = label_rows(&groups, start, 80.0, plot_w, &width);
+        assert_eq!(overlapping(&labels), None, "{labels:?}");
+        // "plane step.low" is wider than its 20 touches (about 92 px).
+        assert!(labels.iter().any(|l| l.row > 0), "{labels:?}");
+        // Every name stays inside the plot.
+        assert!(labels.iter().all(|l| l.x >= 80.0 && l.x + l.width <= 80.0 + plot_w), "{labels:?}");
+        // Many one-touch groups: still no overlap, in as many rows as needed.
+        let tiny: Vec<PlaneGroup> = (0..8).map(|i| PlaneGroup { plane: format!("p{i}"), start: i, end: i + 1 }).collect();
+        let labels = label_rows(&tiny, 8, 80.0, 200.0, &width);
+        assert_eq!(overlapping(&labels), None, "{labels:?}");
+    }
 }

@@ -12,12 +12,14 @@ pub mod ik;
 pub mod motion;
 pub mod plane;
 pub mod probe;
+pub mod scenario;
 pub mod world;
 
 pub use cmm::{Cmm, CubeTouches, MeasuringCube, cube_pose, cube_pose_from_faces};
 pub use motion::{ContactState, JointPath, ProbeState, Scene, Sweep, SweepEvent, sweep};
 pub use plane::{ConstraintPlane, Flatness, LengthReference};
 pub use probe::{Deflection, Probe};
+pub use scenario::{ScenarioWorld, ScenarioWorldError};
 pub use world::{
     ANGLE_RESOLUTION_DEG, CARTESIAN_RESOLUTION_MM, InducedErrors, JOINT_RESOLUTION_DEG, MotionReport, PlaneConfig, Repeatability,
     StepPlateConfig, TrueTouch, World, WorldConfig, quantize,

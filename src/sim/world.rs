@@ -162,6 +162,20 @@ pub struct WorldConfig {
     pub repeatability: Repeatability,
 }
 
+impl WorldConfig {
+    /// The true robot of this world drawn from `seed` around `nominal`, with its
+    /// induced errors. [`World::with_nominal`] makes its truth with this, so a
+    /// host that knows a scenario's world and seed (`probecal run --sim`, to
+    /// measure the volumetric accuracy) gets the very robot the mock simulates.
+    pub fn true_robot(&self, nominal: &Robot, seed: u64) -> Result<(Robot, ParamVector), SimError> {
+        // The errors have a stream of their own, seeded by `seed` alone.
+        let mut err_rng = ChaCha8Rng::seed_from_u64(seed);
+        let errors = self.errors.draw(&mut err_rng)?;
+        let truth = nominal.perturbed(&errors).ok_or_else(|| SimError::Field { field: "errors".into(), why: "names a parameter the model lacks".into() })?;
+        Ok((truth, errors))
+    }
+}
+
 fn vec3(v: [f64; 3]) -> Vector3<f64> {
     Vector3::new(v[0], v[1], v[2])
 }
@@ -222,11 +236,9 @@ impl World {
     /// As [`World::new`] with another nominal model.
     pub fn with_nominal(nominal: Robot, config: &WorldConfig, seed: u64, reading: Joints) -> Result<World, SimError> {
         // Separate streams, so that adding a plane does not change the errors drawn.
-        let mut err_rng = ChaCha8Rng::seed_from_u64(seed);
         let mut shape_rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(0x9e37_79b9_7f4a_7c15));
         let rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(0x3c6e_f372_fe94_f82b));
-        let errors = config.errors.draw(&mut err_rng)?;
-        let truth = nominal.perturbed(&errors).ok_or_else(|| SimError::Field { field: "errors".into(), why: "names a parameter the model lacks".into() })?;
+        let (truth, errors) = config.true_robot(&nominal, seed)?;
         let p = &config.probe;
         for (field, v, positive) in [
             ("probe.ball_radius_mm", p.ball_radius_mm, false),
