@@ -51,6 +51,16 @@ pub fn page(r: &CalibrationReport, figures: &[Figure]) -> String {
     let _ = writeln!(s, "<tr><td class=\"l\">robot's repeatability</td><td colspan=\"2\">{}</td></tr>", num("/verdict/repeatability_mm", v.repeatability_mm, 4));
     let _ = writeln!(s, "<tr><td class=\"l\">pass threshold (largest after)</td><td colspan=\"2\">{}</td></tr>", num("/verdict/pass_mm", v.pass_mm, 4));
     let _ = writeln!(s, "</tbody></table>");
+    if let Some(near) = r.volumetric.as_ref().and_then(|v| v.volumes.first()) {
+        let i = 0;
+        let _ = writeln!(
+            s,
+            "<p>The held-out figures measure each touch's error across its plate only. In this simulation the whole 3-D error is known: {} it is {} mm RMS after calibration once the base is aligned (was {} mm); see the volumetric accuracy below.</p>",
+            near.label(),
+            num(&format!("/volumetric/volumes/{i}/after/rigid/rms"), near.after.rigid.rms, 4),
+            num(&format!("/volumetric/volumes/{i}/before/rigid/rms"), near.before.rigid.rms, 4)
+        );
+    }
     let rep = &r.report;
     let _ = writeln!(
         s,
@@ -117,7 +127,7 @@ pub fn page(r: &CalibrationReport, figures: &[Figure]) -> String {
     if rep.unseen_motions.is_empty() && rep.undetermined.is_empty() {
         let _ = writeln!(s, "<p>The data see every motion of the arm the parameters can express.</p>");
     } else {
-        let _ = writeln!(s, "<p>These combinations are left at nominal: plane touches cannot detect them.</p><table id=\"unseen\"><thead><tr><th class=\"l\">motion</th><th>largest tip displacement (mm)</th><th class=\"l\">per</th><th class=\"l\">parameter combination</th></tr></thead><tbody>");
+        let _ = writeln!(s, "<p>Plane touches cannot detect these motions of the arm: the identified values above may be off by any amount along them (the solver changes nothing along them, so they stay as the nominal model had them).</p><table id=\"unseen\"><thead><tr><th class=\"l\">motion</th><th>largest tip displacement (mm)</th><th class=\"l\">per</th><th class=\"l\">parameter combination</th></tr></thead><tbody>");
         for (i, m) in rep.unseen_motions.iter().enumerate() {
             let _ = writeln!(s, "<tr><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>", esc(&m.description), num(&format!("/report/unseen_motions/{i}/max_tip_displacement_mm"), m.max_tip_displacement_mm, 4), esc(&m.report_unit), esc(&m.combination()));
         }
@@ -190,8 +200,8 @@ fn collection(s: &mut String, r: &CalibrationReport) {
     let _ = writeln!(s, "<h2>Collection</h2>");
     let strategy = c.strategy.as_deref().map(|x| format!("strategy {}", esc(x))).unwrap_or_else(|| "strategy not recorded in the log".into());
     let target = c.edge_resolution_mm.map(|x| format!(", trigger edge sought to {} mm", num("/collection/edge_resolution_mm", x, 4))).unwrap_or_default();
-    let _ = writeln!(s, "<p>{strategy}{target}; {} touches recorded, {} touch indices given up.</p>", c.recorded, c.given_up);
-    let _ = writeln!(s, "<table id=\"collection\"><thead><tr><th class=\"l\">plate</th><th>planned</th><th>recorded</th><th>given up</th><th>edge bracket, median (mm)</th><th>edge bracket, largest (mm)</th></tr></thead><tbody>");
+    let _ = writeln!(s, "<p>Probing {strategy}{target}; {} touches recorded, {} touch indices given up. Probing resolution: the width of the last bracket around the trigger edge along the plate's normal.</p>", c.recorded, c.given_up);
+    let _ = writeln!(s, "<table id=\"collection\"><thead><tr><th class=\"l\">plate</th><th>planned</th><th>recorded</th><th>given up</th><th>probing resolution, median (mm)</th><th>probing resolution, worst (mm)</th></tr></thead><tbody>");
     for (i, p) in c.plates.iter().enumerate() {
         let planned = p.planned.map(|x| x.to_string()).unwrap_or_else(|| "—".into());
         let res = |k: &str, x: Option<f64>| x.map(|x| num(&format!("/collection/plates/{i}/{k}"), x, 4)).unwrap_or_else(|| "—".into());
@@ -223,7 +233,7 @@ fn collection(s: &mut String, r: &CalibrationReport) {
             );
         }
         None => {
-            let _ = writeln!(s, "<p>No session record (collection.json) beside the log: time per touch and edge brackets are not known.</p>");
+            let _ = writeln!(s, "<p>No session record (collection.json) beside the log: time per touch and probing resolution are not known.</p>");
         }
     }
     if !c.failures.is_empty() {
@@ -239,34 +249,41 @@ fn collection(s: &mut String, r: &CalibrationReport) {
 fn volumetric(s: &mut String, r: &CalibrationReport) {
     let Some(v) = &r.volumetric else { return };
     let _ = writeln!(s, "<h2>Volumetric accuracy (simulation: the true robot is known)</h2>");
-    let b = |k: usize| format!("{:.0}…{:.0}", v.box_min_mm[k], v.box_max_mm[k]);
     let _ = writeln!(
         s,
-        "<p>Distance (mm) between the probe-ball centre the model predicts and the true one, over {} configurations (seed {}) uniform in the joint ranges whose true tip lies in the box around the touches (x {}, y {}, z {} mm); the true robot is scenario {}'s with seed {}.</p>",
-        v.configurations,
+        "<p>Distance (mm) between the probe-ball centre the model predicts and the true one, over configurations drawn with seed {}; the true robot is scenario {}'s with seed {}.</p>",
         v.volume_seed,
-        b(0),
-        b(1),
-        b(2),
         esc(&v.scenario),
         v.scenario_seed
     );
-    let _ = writeln!(s, "<table id=\"volumetric\"><thead><tr><th class=\"l\">(mm)</th><th>before RMS</th><th>before max.</th><th>after RMS</th><th>after max.</th></tr></thead><tbody>");
-    for (label, key) in [("raw", "raw"), ("after the best rigid alignment", "rigid"), ("after the best similarity alignment", "similarity")] {
-        let _ = write!(s, "<tr><td class=\"l\">{label}</td>");
-        for (when, acc) in [("before", &v.before), ("after", &v.after)] {
-            let a = match key {
-                "raw" => acc.raw,
-                "rigid" => acc.rigid,
-                _ => acc.similarity,
-            };
-            let _ = write!(s, "<td>{}</td><td>{}</td>", num(&format!("/volumetric/{when}/{key}/rms"), a.rms, 4), num(&format!("/volumetric/{when}/{key}/max"), a.max, 4));
+    let _ = writeln!(s, "<table id=\"volumetric\"><thead><tr><th class=\"l\">volume</th><th class=\"l\">(mm)</th><th>before RMS</th><th>before max.</th><th>after RMS</th><th>after max.</th></tr></thead><tbody>");
+    for (i, vol) in v.volumes.iter().enumerate() {
+        for (k, (label, key)) in [("raw", "raw"), ("best rigid alignment", "rigid"), ("best similarity alignment", "similarity")].into_iter().enumerate() {
+            let _ = write!(s, "<tr>");
+            if k == 0 {
+                let _ = write!(s, "<td class=\"l\" rowspan=\"3\">{}<br><span class=\"sigma\">{} configurations</span></td>", esc(vol.label()), vol.configurations);
+            }
+            let _ = write!(s, "<td class=\"l\">{label}</td>");
+            for (when, acc) in [("before", &vol.before), ("after", &vol.after)] {
+                let a = match key {
+                    "raw" => acc.raw,
+                    "rigid" => acc.rigid,
+                    _ => acc.similarity,
+                };
+                let _ = write!(s, "<td>{}</td><td>{}</td>", num(&format!("/volumetric/volumes/{i}/{when}/{key}/rms"), a.rms, 4), num(&format!("/volumetric/volumes/{i}/{when}/{key}/max"), a.max, 4));
+            }
+            let _ = writeln!(s, "</tr>");
         }
-        let _ = writeln!(s, "</tr>");
     }
     let _ = writeln!(s, "</tbody></table>");
+    let _ = writeln!(s, "<ul>");
+    for vol in &v.volumes {
+        let _ = writeln!(s, "<li><b>{}</b>: {}.</li>", esc(vol.label()), esc(&vol.description));
+    }
+    let _ = writeln!(s, "</ul>");
     let _ = writeln!(
         s,
-        "<p>Raw: as the robot would move with the model. Rigid: after moving the model's base to fit best, which plate touches cannot fix (a shift along the base z axis is among what the data cannot see, above), so this is the fair measure of the calibration. Similarity: also after the best scale, which the step plate's length reference fixes.</p>"
+        "<p>Raw: where the arm would put the ball with this model. Best rigid alignment: after moving the model's base to fit best, which plate touches cannot fix (see what the data cannot see, above), so this is the fair measure of the calibration. Best similarity alignment: also after the best scale, which the step plate's length reference fixes. Plate touches check the model in the poses they were made in; with the hand turned to orientations the plan never touched with (the box volume), poorly determined parameters (large σ above) show as larger errors.</p>"
     );
 }
+

@@ -49,6 +49,18 @@ fn tagged_numbers(html: &str) -> Vec<(String, String)> {
     out
 }
 
+/// Checks every tagged number of the page against the JSON at its pointer,
+/// to the decimals the page shows; returns them.
+fn tagged_numbers_match_json(html: &str, json: &serde_json::Value) -> Vec<(String, String)> {
+    let tagged = tagged_numbers(html);
+    for (pointer, text) in &tagged {
+        let v = json.pointer(pointer).unwrap_or_else(|| panic!("the page shows {pointer}, which is not in the JSON")).as_f64().unwrap_or_else(|| panic!("{pointer} is not a number in the JSON"));
+        let decimals = text.split('.').nth(1).map_or(0, str::len);
+        assert_eq!(text, &format!("{v:.decimals$}"), "{pointer}: page {text}, JSON {v}");
+    }
+    tagged
+}
+
 #[test]
 fn report_numbers_are_the_json_numbers() {
     let dir = tempfile::tempdir().unwrap();
@@ -57,12 +69,7 @@ fn report_numbers_are_the_json_numbers() {
     let (code, json) = identify(&log, &out, &[]);
     assert_eq!(code, Some(0), "{}", json["verdict"]);
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
-    let tagged = tagged_numbers(&html);
-    for (pointer, text) in &tagged {
-        let v = json.pointer(pointer).unwrap_or_else(|| panic!("the page shows {pointer}, which is not in the JSON")).as_f64().unwrap_or_else(|| panic!("{pointer} is not a number in the JSON"));
-        let decimals = text.split('.').nth(1).map_or(0, str::len);
-        assert_eq!(text, &format!("{v:.decimals$}"), "{pointer}: page {text}, JSON {v}");
-    }
+    let tagged = tagged_numbers_match_json(&html, &json);
     // Everything the tables must show is among them: each plane's six
     // statistics, each parameter's value and σ, the verdict's accuracies.
     let shown = |p: &str| tagged.iter().any(|(q, _)| q == p);
@@ -194,4 +201,92 @@ fn report_renders_in_headless_chromium() {
     let blue = px.iter().filter(|p| near(p, [31, 102, 170])).count();
     assert!(non_white > px.len() / 50, "the screenshot is almost blank: {non_white} of {} pixels drawn", px.len());
     assert!(orange > 500 && blue > 500, "the plots' colours are missing from the screenshot: {orange} orange, {blue} blue pixels");
+}
+
+/// The default `probecal run --sim` (the realistic scenario and its plan, 60
+/// touches on each plate and 20 on each step face): the report shows the true
+/// volumetric accuracy and the collection, in the page, in `--json` and on the
+/// terminal, and the page's numbers are the JSON's.
+#[test]
+fn run_sim_report_shows_volumetric_accuracy_and_collection() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--json"]).arg("--out").arg(&out).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "run --sim failed: {stderr}");
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let tagged = tagged_numbers_match_json(&html, &json);
+    let shown = |p: &str| tagged.iter().any(|(q, _)| q == p);
+
+    let v = &json["volumetric"];
+    assert!(v.is_object(), "no volumetric accuracy in a --sim run: {stderr}");
+    assert_eq!(v["scenario_seed"], 56, "realistic.toml's seed");
+    let volumes = v["volumes"].as_array().unwrap();
+    assert_eq!(volumes.iter().map(|x| x["name"].as_str().unwrap()).collect::<Vec<_>>(), ["plates", "box"]);
+    for (i, vol) in volumes.iter().enumerate() {
+        assert!(vol["configurations"].as_u64().unwrap() >= 400, "{vol}");
+        for when in ["before", "after"] {
+            for kind in ["raw", "rigid", "similarity"] {
+                for k in ["rms", "max"] {
+                    assert!(shown(&format!("/volumetric/volumes/{i}/{when}/{kind}/{k}")), "{i} {when} {kind} {k} not on the page");
+                }
+            }
+        }
+    }
+    let f = |i: usize, when: &str, kind: &str| volumes[i][when][kind]["rms"].as_f64().unwrap();
+    for i in 0..2 {
+        eprintln!("{} RMS (mm): before raw {:.4} rigid {:.4}; after raw {:.4} rigid {:.4} similarity {:.4}", volumes[i]["name"], f(i, "before", "raw"), f(i, "before", "rigid"), f(i, "after", "raw"), f(i, "after", "rigid"), f(i, "after", "similarity"));
+    }
+    // Measured on this run (seeds 56 and 11, RMS mm): near the plates before
+    // raw 3.51, rigid 2.17; after raw 2.26, rigid 0.40, similarity 0.40. Over
+    // the touches' box with any hand pose: before rigid 5.63, after 1.22.
+    //
+    // The raw figure after keeps a constant offset: a shift of every tip along
+    // z0 (d1) is among what plate touches cannot see (the report lists it), and
+    // here the identified d1 is 1.5 mm off the true −0.010 mm, well within its
+    // σ of 1.6 mm; so raw must only beat raw before. The rigid alignment takes
+    // out such a base offset and is the fair figure: it must drop to well below
+    // before — a third or less (measured: a fifth near the plates, a quarter
+    // over the box) — and near the plates below 0.6 mm (measured 0.40; what
+    // remains is error along the plates, which touches across them do not see).
+    for i in 0..2 {
+        assert!(f(i, "after", "raw") < f(i, "before", "raw"), "{}", volumes[i]);
+        assert!(f(i, "after", "rigid") < f(i, "before", "rigid") / 3.0, "{}", volumes[i]);
+        assert!(f(i, "after", "similarity") <= f(i, "after", "rigid") + 1e-9, "a similarity fits at least as well as a rigid motion: {}", volumes[i]);
+    }
+    assert!(f(0, "after", "rigid") < 0.6, "{}", volumes[0]);
+    // The unseen offset: raw after is well above rigid after near the plates.
+    assert!(f(0, "after", "raw") > 2.0 * f(0, "after", "rigid"), "{}", volumes[0]);
+
+    // The collection: every plate of the plan, its planned and recorded
+    // touches, and the session's timing and edge brackets.
+    let c = &json["collection"];
+    assert_eq!(c["strategy"], "edge-search", "the plan's");
+    let plates = c["plates"].as_array().unwrap();
+    assert_eq!(plates.len(), 5, "{c}");
+    let recorded: u64 = plates.iter().map(|p| p["recorded"].as_u64().unwrap()).sum();
+    assert_eq!(recorded, c["recorded"].as_u64().unwrap());
+    for p in plates {
+        // scripts/plans/realistic-step-plate.toml: 60 a plate, 20 a step face.
+        let planned = if p["plane"].as_str().unwrap().starts_with("step") { 20 } else { 60 };
+        assert_eq!(p["planned"], planned, "{p}");
+        assert_eq!(p["recorded"].as_u64().unwrap() + p["given_up"].as_u64().unwrap(), planned, "{p}");
+        // The edge search brackets the trigger to the plan's 0.004 mm (a
+        // touch whose bisection is cut short by noise may end wider).
+        assert!(p["resolution_median_mm"].as_f64().unwrap() <= 0.004 + 1e-9, "{p}");
+        assert!(p["resolution_max_mm"].as_f64().unwrap() >= p["resolution_median_mm"].as_f64().unwrap(), "{p}");
+    }
+    assert_eq!(c["failures"].as_array().unwrap().len() as u64, c["given_up"].as_u64().unwrap());
+    let session = &c["session"];
+    assert!(session["wall_s_per_touch"].as_f64().unwrap() > 0.0, "{c}");
+    assert!(shown("/collection/session/wall_s_per_touch") && shown("/collection/plates/0/resolution_median_mm"));
+    assert!(html.contains("<table id=\"collection\">") && html.contains("<table id=\"volumetric\">"));
+
+    // The terminal's version of the same, from `identify` on the run's log.
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("identify").arg(out.join("touches.jsonl")).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("True volumetric accuracy") && stdout.contains("Collection: strategy edge-search"), "{stdout}");
+    let rigid_after = format!("{:.4}", f(0, "after", "rigid"));
+    assert!(stdout.lines().any(|l| l.starts_with("rigid") && l.contains(&rigid_after)), "{stdout}");
 }
