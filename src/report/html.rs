@@ -127,7 +127,7 @@ pub fn page(r: &CalibrationReport, figures: &[Figure]) -> String {
     if rep.unseen_motions.is_empty() && rep.undetermined.is_empty() {
         let _ = writeln!(s, "<p>The data see every motion of the arm the parameters can express.</p>");
     } else {
-        let _ = writeln!(s, "<p>Plane touches cannot detect these motions of the arm: the identified values above may be off by any amount along them (the solver changes nothing along them, so they stay as the nominal model had them).</p><table id=\"unseen\"><thead><tr><th class=\"l\">motion</th><th>largest tip displacement (mm)</th><th class=\"l\">per</th><th class=\"l\">parameter combination</th></tr></thead><tbody>");
+        let _ = writeln!(s, "<p>Plane touches cannot detect these motions of the arm: along them the identified values above are not measured and may be off by any amount (in simulation, the volumetric accuracy below shows what that costs).</p><table id=\"unseen\"><thead><tr><th class=\"l\">motion</th><th>largest tip displacement (mm)</th><th class=\"l\">per</th><th class=\"l\">parameter combination</th></tr></thead><tbody>");
         for (i, m) in rep.unseen_motions.iter().enumerate() {
             let _ = writeln!(s, "<tr><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>", esc(&m.description), num(&format!("/report/unseen_motions/{i}/max_tip_displacement_mm"), m.max_tip_displacement_mm, 4), esc(&m.report_unit), esc(&m.combination()));
         }
