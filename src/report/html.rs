@@ -219,7 +219,7 @@ fn collection(s: &mut String, r: &CalibrationReport) {
     match &c.session {
         Some(t) => {
             let clock = match t.sim_time_scale {
-                Some(x) if x == 0.0 => " (simulated controller at time scale 0: its motions take no real time, so this is the host's and the serial line's time only)".to_string(),
+                Some(x) if x <= 0.0 => " (simulated controller at time scale 0: its motions take no real time, so this is the host's and the serial line's time only)".to_string(),
                 Some(x) => format!(" (simulated controller at time scale {x}: real seconds per simulated second)"),
                 None => String::new(),
             };

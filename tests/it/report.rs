@@ -235,8 +235,8 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
         }
     }
     let f = |i: usize, when: &str, kind: &str| volumes[i][when][kind]["rms"].as_f64().unwrap();
-    for i in 0..2 {
-        eprintln!("{} RMS (mm): before raw {:.4} rigid {:.4}; after raw {:.4} rigid {:.4} similarity {:.4}", volumes[i]["name"], f(i, "before", "raw"), f(i, "before", "rigid"), f(i, "after", "raw"), f(i, "after", "rigid"), f(i, "after", "similarity"));
+    for (i, vol) in volumes.iter().enumerate() {
+        eprintln!("{} RMS (mm): before raw {:.4} rigid {:.4}; after raw {:.4} rigid {:.4} similarity {:.4}", vol["name"], f(i, "before", "raw"), f(i, "before", "rigid"), f(i, "after", "raw"), f(i, "after", "rigid"), f(i, "after", "similarity"));
     }
     // Measured on this run (seeds 56 and 11, RMS mm): near the plates before
     // raw 3.51, rigid 2.17; after raw 2.26, rigid 0.40, similarity 0.40. Over
@@ -250,10 +250,10 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     // before — a third or less (measured: a fifth near the plates, a quarter
     // over the box) — and near the plates below 0.6 mm (measured 0.40; what
     // remains is error along the plates, which touches across them do not see).
-    for i in 0..2 {
-        assert!(f(i, "after", "raw") < f(i, "before", "raw"), "{}", volumes[i]);
-        assert!(f(i, "after", "rigid") < f(i, "before", "rigid") / 3.0, "{}", volumes[i]);
-        assert!(f(i, "after", "similarity") <= f(i, "after", "rigid") + 1e-9, "a similarity fits at least as well as a rigid motion: {}", volumes[i]);
+    for (i, vol) in volumes.iter().enumerate() {
+        assert!(f(i, "after", "raw") < f(i, "before", "raw"), "{vol}");
+        assert!(f(i, "after", "rigid") < f(i, "before", "rigid") / 3.0, "{vol}");
+        assert!(f(i, "after", "similarity") <= f(i, "after", "rigid") + 1e-9, "a similarity fits at least as well as a rigid motion: {vol}");
     }
     assert!(f(0, "after", "rigid") < 0.6, "{}", volumes[0]);
     // The unseen offset: raw after is well above rigid after near the plates.
