@@ -197,7 +197,10 @@ pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
         let mut link = args.line.open(&args.port).await?;
         prepare(&mut link, &args.line).await?;
         let stop = stop_on_ctrl_c();
+        let started = std::time::Instant::now();
         let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
+        // The report's time per touch and probing resolution (crate::report::collection).
+        crate::report::SessionRecord::record(&report, &args.out, started.elapsed().as_secs_f64(), None)?;
         Ok(summarise(&report, &args.out, plan.total_touches()))
     })
 }

@@ -111,8 +111,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         eprintln!("collection took {wall:.1} s of wall time");
         // What the report shows of this session besides the log (time per
         // touch, probing resolution); the log's own lines stay as they are.
-        let in_log = crate::agent::log::read_log(&log_path).map(|l| l.touches.len()).unwrap_or(report.touches.len());
-        SessionRecord::new(&report, in_log, wall, args.sim.then_some(args.time_scale)).write_beside(&log_path)?;
+        SessionRecord::record(&report, &log_path, wall, args.sim.then_some(args.time_scale))?;
         drop(link);
         if let Some(mut child) = mock {
             let _ = child.kill().await;

@@ -5,17 +5,17 @@
 //!
 //! Touches and failures come from the touch log itself. The timing and the
 //! resolutions are not in the log (its lines are the identifier's input and stay
-//! as they are); `probecal run` writes them beside it as `collection.json`
-//! ([`SessionRecord`]), and the report reads that file when it describes the
-//! same log.
+//! as they are); `probecal run` and `probecal collect` write them beside it,
+//! `touches.jsonl` → `touches.collection.json` ([`SessionRecord`]), and the
+//! report reads that file when it describes the same log.
 
 use crate::agent::collect::CollectReport;
 use crate::agent::log::{FailedTouch, TouchLog};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// The name of the session record beside a touch log.
-pub const SESSION_FILE: &str = "collection.json";
+/// The ending of the session record's name beside a touch log.
+pub const SESSION_SUFFIX: &str = "collection.json";
 
 /// What one collecting session measured that the touch log does not hold.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -56,9 +56,16 @@ impl SessionRecord {
         }
     }
 
-    /// The record's path beside `log`.
+    /// The record's path beside `log`: its stem and `.collection.json`.
     pub fn path_beside(log: &Path) -> PathBuf {
-        log.with_file_name(SESSION_FILE)
+        log.with_extension(SESSION_SUFFIX)
+    }
+
+    /// Records a finished session of `report` beside `log` (which holds the
+    /// session's touches by now); returns the record's path.
+    pub fn record(report: &CollectReport, log: &Path, wall_time_s: f64, sim_time_scale: Option<f64>) -> anyhow::Result<PathBuf> {
+        let in_log = crate::agent::log::read_log(log).map(|l| l.touches.len()).unwrap_or(report.touches.len());
+        SessionRecord::new(report, in_log, wall_time_s, sim_time_scale).write_beside(log)
     }
 
     pub fn write_beside(&self, log: &Path) -> anyhow::Result<PathBuf> {
@@ -110,7 +117,7 @@ pub struct CollectionSummary {
     pub recorded: usize,
     pub given_up: usize,
     pub failures: Vec<FailedTouch>,
-    /// The last session's timing, when `collection.json` describes this log.
+    /// The last session's timing, when the session record describes this log.
     pub session: Option<SessionTiming>,
 }
 
@@ -225,6 +232,22 @@ impl CollectionSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A record is shown only with the log it describes: none beside the log
+    /// is no record, one written for another number of touches is refused with
+    /// a note naming the file.
+    #[test]
+    fn a_session_record_must_describe_its_log() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("touches.jsonl");
+        assert_eq!(SessionRecord::read_beside(&log, 3), Ok(None));
+        let r = SessionRecord { log_touches: 5, touches: 5, given_up: 0, motions: 40, wall_time_s: 2.5, sim_time_scale: None, resolutions: vec![] };
+        let path = r.write_beside(&log).unwrap();
+        assert_eq!(path, dir.path().join("touches.collection.json"));
+        assert_eq!(SessionRecord::read_beside(&log, 5), Ok(Some(r)));
+        let e = SessionRecord::read_beside(&log, 6).unwrap_err();
+        assert!(e.contains("touches.collection.json") && e.contains("5 touches"), "{e}");
+    }
 
     #[test]
     fn medians() {

@@ -233,7 +233,7 @@ fn collection(s: &mut String, r: &CalibrationReport) {
             );
         }
         None => {
-            let _ = writeln!(s, "<p>No session record (collection.json) beside the log: time per touch and probing resolution are not known.</p>");
+            let _ = writeln!(s, "<p>No session record (LOG.collection.json) beside the log: time per touch and probing resolution are not known.</p>");
         }
     }
     if !c.failures.is_empty() {
