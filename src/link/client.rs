@@ -34,6 +34,17 @@ pub struct LinkConfig {
     pub baud: u32,
     /// How many times a command is tried again after a fault on the line.
     pub retries: u32,
+    /// How many `WHERE` readings [`Link::where_confirmed`] may take (faulty ones
+    /// included) to find two that agree. A reading is about 250 bytes, so on a
+    /// line that drops one byte in 500 four in ten are spoilt: 16 readings leave
+    /// about 1e-5 of a chance that fewer than two are clean.
+    pub confirm_readings: u32,
+    /// The pause before trying again after a fault on the line, doubled after
+    /// each further fault in a row up to `backoff_max`: a burst of noise (a
+    /// welder starting up, a loose connector) is waited out rather than retried
+    /// into.
+    pub backoff: Duration,
+    pub backoff_max: Duration,
     /// How many times synchronisation sends Ctrl-U CR before giving up.
     pub sync_attempts: u32,
     /// The silence that ends what the controller has to say while synchronising.
@@ -57,7 +68,13 @@ impl Default for LinkConfig {
     fn default() -> Self {
         LinkConfig {
             baud: 9600,
-            retries: 3,
+            // An occasional dropped byte (0.2 %) spoils one short query in 20;
+            // seven attempts in a row fail about once in 1e9 queries, while a
+            // line that stays bad is still given up on within seconds.
+            retries: 6,
+            confirm_readings: 16,
+            backoff: Duration::from_millis(50),
+            backoff_max: Duration::from_secs(1),
             sync_attempts: 5,
             settle: Duration::from_millis(300),
             position_tolerance_mm: 0.05,
@@ -134,8 +151,8 @@ pub enum LinkError {
     Controller { command: String, port: String, error: ControllerError },
     #[error("`{command}` on {port}: gave up after {attempts} attempts; last fault: {fault}")]
     Exhausted { command: String, port: String, attempts: u32, fault: Fault },
-    #[error("WHERE on {port}: no two readings in a row agreed in {attempts} readings (garbled line, or the arm is moving)")]
-    Unsteady { port: String, attempts: u32 },
+    #[error("WHERE on {port}: no two of {readings} readings agreed in {attempts} attempts ({faults} faults on the line{}); the line is too noisy to record a touch, or the arm is moving", last_fault.as_ref().map(|f| format!("; last: {f}")).unwrap_or_default())]
+    Unsteady { port: String, attempts: u32, readings: u32, faults: u32, last_fault: Option<Fault> },
     #[error(
         "`{command}` on {port}: {fault}; WHERE shows the arm at {now:?}, which is neither the target nor where it started, so the motion is not sent again"
     )]
@@ -231,6 +248,11 @@ pub struct Link<S> {
     /// The last location `WHERE` reported, while no motion has happened since;
     /// it tells whether a motion with a lost reply moved the arm.
     last_where: Option<Where>,
+    /// Where the tool point should be: the last confirmed `WHERE`, carried
+    /// through the motions completed since (a `MOVES` target, a shift added).
+    /// It lets a shift whose reply was lost be confirmed as done without a
+    /// `WHERE` before every step; it never proves a motion did not happen.
+    reckoned: Option<[f64; 6]>,
     stats: LinkStats,
 }
 
@@ -247,7 +269,7 @@ impl<S: Transport> Link<S> {
     /// pending is discarded, and Ctrl-U CR is sent until the prompt comes.
     /// `port` names the line in every error.
     pub async fn connect(io: S, port: impl Into<String>, cfg: LinkConfig) -> Result<Self, LinkError> {
-        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, stats: LinkStats::default() };
+        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, stats: LinkStats::default() };
         link.sync(CommandClass::Query.timeouts().first_byte).await?;
         info!(port = %link.port, "controller at its prompt");
         Ok(link)
@@ -286,22 +308,65 @@ impl<S: Transport> Link<S> {
         }
     }
 
-    /// `WHERE`, read until two readings in a row agree. The dialect has no
-    /// checksum, so a garbled digit (`604.19` → `604.29`) still parses; with the
-    /// arm standing still, two identical readings rule that out. This is what a
-    /// touch should be recorded with.
+    /// `WHERE`, read until two readings agree. The dialect has no checksum, so
+    /// a dropped or garbled digit (`604.19` → `60.19`, `604.29`) still parses;
+    /// with the arm standing still, two identical readings rule that out, since
+    /// two faults would have to spoil the same digit the same way. Any two of
+    /// the readings may agree, not only two in a row: on a line that spoils
+    /// every other reading, two clean ones rarely come back to back. A reading
+    /// that fails outright (echo, timeout, garbled block) is re-read after a
+    /// resynchronisation, with backoff, within `confirm_readings` attempts.
+    /// This is what a touch is recorded with, and what settles a motion whose
+    /// reply was lost.
     pub async fn where_confirmed(&mut self) -> Result<Where, LinkError> {
-        let mut last = self.where_().await?;
-        for _ in 0..=self.cfg.retries {
-            let next = self.where_().await?;
-            if next == last {
-                return Ok(next);
+        let line = self.encode(&Command::Where)?;
+        let mut seen: Vec<Where> = Vec::new();
+        let (mut faults, mut in_a_row) = (0u32, 0u32);
+        let mut last_fault = None;
+        for _ in 0..self.cfg.confirm_readings {
+            if in_a_row > 0 {
+                self.back_off(in_a_row).await;
             }
-            warn!(port = %self.port, first = ?last, second = ?next, "two WHERE readings of a still arm differ; reading again");
-            self.stats.faults += 1;
-            last = next;
+            match self.attempt_with_sync(&line, CommandClass::Query, Expect::Where).await? {
+                Ok(Reply::Where { location, joints }) => {
+                    in_a_row = 0;
+                    let w = Where { location, joints };
+                    if seen.contains(&w) {
+                        self.last_where = Some(w);
+                        self.reckoned = Some(w.location);
+                        return Ok(w);
+                    }
+                    if let Some(first) = seen.first() {
+                        warn!(port = %self.port, first = ?first, other = ?w, "WHERE readings of a still arm differ; reading again");
+                        self.stats.faults += 1;
+                    }
+                    seen.push(w);
+                }
+                Ok(Reply::Error(ControllerError::Other(text))) => {
+                    // An error text the dialect does not know may be a garbled reading.
+                    faults += 1;
+                    in_a_row += 1;
+                    last_fault = Some(Fault::Garbled(ReplyError::Malformed { line: 1, text, reason: "unknown error text".into() }));
+                }
+                Ok(Reply::Error(error)) => return Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
+                Ok(other) => unreachable!("attempt returns only the expected reply, got {other:?}"),
+                Err(f) => {
+                    warn!(port = %self.port, fault = %f, "WHERE reading lost; reading again");
+                    faults += 1;
+                    in_a_row += 1;
+                    last_fault = Some(f);
+                }
+            }
         }
-        Err(LinkError::Unsteady { port: self.port.clone(), attempts: self.cfg.retries + 2 })
+        Err(LinkError::Unsteady { port: self.port.clone(), attempts: self.cfg.confirm_readings, readings: seen.len() as u32, faults, last_fault })
+    }
+
+    /// Waits before attempt `n + 1` after `n` faults in a row.
+    async fn back_off(&self, n: u32) {
+        let d = self.cfg.backoff.saturating_mul(1u32 << (n - 1).min(16)).min(self.cfg.backoff_max);
+        if !d.is_zero() {
+            tokio::time::sleep(d).await;
+        }
     }
 
     /// `DO TYPE SIG(n)`: whether input n is on (for n < 0: whether −n is off).
@@ -384,6 +449,7 @@ impl<S: Transport> Link<S> {
 
     pub async fn disable_power(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
+        self.reckoned = None;
         self.setting(Command::DisablePower).await
     }
 
@@ -391,6 +457,7 @@ impl<S: Transport> Link<S> {
     /// answered by sending it again: `STATUS` tells whether it was done.
     pub async fn calibrate(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
+        self.reckoned = None;
         let line = self.encode(&Command::Calibrate)?;
         match self.attempt_with_sync(&line, CommandClass::Calibration, Expect::Ok).await? {
             Ok(Reply::Error(error)) => Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
@@ -417,6 +484,7 @@ impl<S: Transport> Link<S> {
     /// `ABORT`.
     pub async fn abort(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
+        self.reckoned = None;
         self.setting(Command::Abort).await
     }
 
@@ -431,6 +499,7 @@ impl<S: Transport> Link<S> {
     /// command got to. The arm's location is unknown after it: ask `WHERE`.
     pub async fn resync(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
+        self.reckoned = None;
         self.rx.clear();
         self.parser.reset();
         self.stats.resyncs += 1;
@@ -474,6 +543,9 @@ impl<S: Transport> Link<S> {
         let class = command.class();
         let mut fault = None;
         for attempt in 0..=self.cfg.retries {
+            if attempt > 0 {
+                self.back_off(attempt).await;
+            }
             match self.attempt_with_sync(&line, class, expect).await? {
                 // An error text the dialect does not know may be a garbled one.
                 Ok(Reply::Error(ControllerError::Other(text))) if attempt < self.cfg.retries => {
@@ -519,16 +591,32 @@ impl<S: Transport> Link<S> {
 
     /// A motion: sent again only when the line was cancelled unexecuted, or when
     /// `WHERE` shows the arm did not move; taken as done when `WHERE` shows it at
-    /// the target; otherwise reported with the location found.
+    /// the target; otherwise reported with the location found. After a lost or
+    /// garbled reply the link re-reads (a resynchronisation that waits as long as
+    /// a motion may take, then a confirmed `WHERE`) rather than re-sends.
     async fn motion(&mut self, command: Command) -> Result<(), LinkError> {
         let line = self.encode(&command)?;
         let before = self.last_where.take();
+        let reckoned = self.reckoned.take();
         let mut resent = false;
         let mut last = None;
-        for _ in 0..=self.cfg.retries {
+        for attempt in 0..=self.cfg.retries {
+            if attempt > 0 {
+                self.back_off(attempt).await;
+            }
             match self.attempt(&line, CommandClass::Motion, Expect::Ok).await {
-                Ok(Reply::Error(error)) => return Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
-                Ok(_) => return Ok(()),
+                Ok(Reply::Error(error)) => {
+                    if matches!(error, ControllerError::LocationOutOfRange | ControllerError::JointLimit) {
+                        // Refused before it started: the arm is where it was.
+                        self.last_where = before;
+                        self.reckoned = reckoned;
+                    }
+                    return Err(LinkError::Controller { command: line, port: self.port.clone(), error });
+                }
+                Ok(_) => {
+                    self.reckoned = reckon(&command, reckoned);
+                    return Ok(());
+                }
                 Err(AttemptError::Fatal(e)) => return Err(e),
                 Err(AttemptError::NotExecuted(f)) => {
                     self.stats.faults += 1;
@@ -541,8 +629,9 @@ impl<S: Transport> Link<S> {
                     self.stats.faults += 1;
                     self.stats.resyncs += 1;
                     self.sync(CommandClass::Motion.timeouts().first_byte).await?;
-                    let now = self.where_().await?;
-                    match self.verdict(&command, before.as_ref(), &now).await? {
+                    // One reading could be a garbled one: confirmed, or no verdict.
+                    let now = self.where_confirmed().await?;
+                    match self.verdict(&command, before.as_ref(), reckoned, &now).await? {
                         Verdict::Reached => {
                             self.stats.motions_confirmed_by_where += 1;
                             info!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm at the target");
@@ -552,6 +641,8 @@ impl<S: Transport> Link<S> {
                             warn!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm did not move; sending it once more");
                             resent = true;
                             self.stats.motions_resent += 1;
+                            // `now` proves where the arm is, for the next verdict.
+                            self.last_where = None;
                             last = Some(f);
                         }
                         _ => return Err(LinkError::MotionUnconfirmed { command: line, port: self.port.clone(), fault: f, now }),
@@ -563,14 +654,16 @@ impl<S: Transport> Link<S> {
         Err(LinkError::Exhausted { command: line, port: self.port.clone(), attempts: self.cfg.retries + 1, fault })
     }
 
-    async fn verdict(&mut self, command: &Command, before: Option<&Where>, now: &Where) -> Result<Verdict, LinkError> {
+    async fn verdict(&mut self, command: &Command, before: Option<&Where>, reckoned: Option<[f64; 6]>, now: &Where) -> Result<Verdict, LinkError> {
         let (Command::Move(target) | Command::Moves(target)) = command else {
             return Ok(Verdict::Unknown);
         };
         let reached = match target {
             Target::Trans(v) => Some(self.pose_close(&now.location, v)),
-            Target::Shift(d) => before.map(|b| {
-                let mut expected = b.location;
+            // Without a WHERE since the last motion, where the arm should have
+            // been tells where the step should have taken it.
+            Target::Shift(d) => before.map(|b| b.location).or(reckoned).map(|from| {
+                let mut expected = from;
                 for k in 0..3 {
                     expected[k] += d[k];
                 }
@@ -589,7 +682,7 @@ impl<S: Transport> Link<S> {
             },
         };
         let unmoved = before.map(|b| max_diff(&b.joints, &now.joints) <= self.cfg.unmoved_tolerance_deg);
-        // where_() above refreshed last_where; it stays, as it is where the arm is.
+        // where_confirmed() refreshed last_where; it stays, as it is where the arm is.
         Ok(match (reached, unmoved) {
             (Some(true), _) => Verdict::Reached,
             (_, Some(true)) => Verdict::NotMoved,
@@ -752,6 +845,22 @@ impl<S: Transport> Link<S> {
             return Ok(None);
         }
         Ok(self.rx.pop_front())
+    }
+}
+
+/// Where a completed motion leaves the tool point, as far as the link can
+/// tell without asking: at a transformation target, or a shift away from where
+/// it was; unknown after a motion to a named location.
+fn reckon(command: &Command, from: Option<[f64; 6]>) -> Option<[f64; 6]> {
+    match command {
+        Command::Move(Target::Trans(v)) | Command::Moves(Target::Trans(v)) => Some(*v),
+        Command::Moves(Target::Shift(d)) | Command::Move(Target::Shift(d)) => from.map(|mut l| {
+            for k in 0..3 {
+                l[k] += d[k];
+            }
+            l
+        }),
+        _ => None,
     }
 }
 

@@ -31,6 +31,12 @@ async fn with_fake<T>(script: Vec<Step>, body: impl AsyncFnOnce(&mut Link<tokio:
     (out, transcript)
 }
 
+/// `WHERE` read twice with the same answer: what settles a motion whose reply
+/// was lost (`Link::where_confirmed`).
+fn confirmed(w: &Where) -> Vec<Step> {
+    concat(vec![exchange("WHERE", &where_reply(w)), exchange("WHERE", &where_reply(w))])
+}
+
 fn concat(parts: Vec<Vec<Step>>) -> Vec<Step> {
     parts.into_iter().flatten().collect()
 }
@@ -151,19 +157,21 @@ async fn delayed_bytes_within_the_idle_timeout_are_not_a_fault() {
 #[tokio::test(start_paused = true)]
 async fn a_reply_that_never_ends_is_given_up_on_after_the_retries() {
     let mut script = Vec::new();
-    for _ in 0..4 {
+    let attempts = LinkConfig::default().retries + 1;
+    for _ in 0..attempts {
         script.extend(exchange_raw("WHERE", b"     X  Y"));
         script.extend(sync());
     }
     let (r, t) = with_fake(script, async |l| l.where_().await).await;
     match r.unwrap_err() {
         LinkError::Exhausted { command, port, attempts, fault: Fault::ReplyTimeout { got, .. } } => {
-            assert_eq!((command.as_str(), port.as_str(), attempts), ("WHERE", PORT, 4));
+            assert_eq!((command.as_str(), port.as_str()), ("WHERE", PORT));
+            assert_eq!(attempts, LinkConfig::default().retries + 1);
             assert!(got.contains("X  Y"), "{got}");
         }
         e => panic!("{e}"),
     }
-    assert_eq!(t.executed("WHERE"), 4);
+    assert_eq!(t.executed("WHERE"), attempts as usize);
 }
 
 #[tokio::test(start_paused = true)]
@@ -208,7 +216,7 @@ async fn a_lost_motion_reply_is_settled_by_where_showing_the_target() {
     let target = BELOW.location;
     let line = "DO MOVES TRANS(400, 150, -300.5, 0, 90, 0)";
     let start = tokio::time::Instant::now();
-    let script = concat(vec![lost_reply(line), sync(), exchange("WHERE", &where_reply(&BELOW))]);
+    let script = concat(vec![lost_reply(line), sync(), confirmed(&BELOW)]);
     let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans(target)).await).await;
     r.unwrap();
     assert_eq!(t.executed(line), 1, "a motion whose reply was lost must not be sent again");
@@ -224,7 +232,7 @@ async fn a_motion_still_running_past_its_timeout_is_waited_for_not_resent() {
     let script = concat(vec![
         lost_reply(line),
         vec![Step::Wait(Duration::from_secs(125)), expect([probecal::link::dialect::CTRL_U, CR]), send(".\r\n.\r\n.")],
-        exchange("WHERE", &where_reply(&BELOW)),
+        confirmed(&BELOW),
     ]);
     let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans(BELOW.location)).await).await;
     r.unwrap();
@@ -238,7 +246,7 @@ async fn a_lost_motion_reply_with_the_arm_unmoved_is_sent_once_more() {
         exchange("WHERE", &where_reply(&HOME)),
         lost_reply(line),
         sync(),
-        exchange("WHERE", &where_reply(&HOME)),
+        confirmed(&HOME),
         exchange(line, &Reply::Ok),
     ]);
     let (r, t) = with_fake(script, async |l| {
@@ -253,7 +261,7 @@ async fn a_lost_motion_reply_with_the_arm_unmoved_is_sent_once_more() {
 #[tokio::test(start_paused = true)]
 async fn a_shift_whose_reply_was_lost_counts_as_done_when_where_shows_the_step() {
     let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
-    let script = concat(vec![exchange("WHERE", &where_reply(&HOME)), lost_reply(line), sync(), exchange("WHERE", &where_reply(&BELOW))]);
+    let script = concat(vec![exchange("WHERE", &where_reply(&HOME)), lost_reply(line), sync(), confirmed(&BELOW)]);
     let (r, t) = with_fake(script, async |l| {
         l.where_().await?;
         l.shift(0.0, 0.0, -0.5).await
@@ -271,7 +279,7 @@ async fn a_garbled_motion_reply_with_the_arm_elsewhere_is_unconfirmed_and_not_re
         exchange("WHERE", &where_reply(&HOME)),
         exchange_raw(line, b"*Pr\xB5be damaged*\r\n."),
         sync(),
-        exchange("WHERE", &where_reply(&halfway)),
+        confirmed(&halfway),
     ]);
     let (r, t) = with_fake(script, async |l| {
         l.where_().await?;
@@ -294,7 +302,7 @@ async fn a_lost_reply_to_a_named_target_is_checked_against_its_listing() {
         name: probecal::link::LocationName::PrecisionPoint("start".into()),
         values: HOME.joints,
     }]);
-    let script = concat(vec![lost_reply(line), sync(), exchange("WHERE", &where_reply(&HOME)), exchange("LISTL #start", &listed)]);
+    let script = concat(vec![lost_reply(line), sync(), confirmed(&HOME), exchange("LISTL #start", &listed)]);
     let (r, t) = with_fake(script, async |l| l.move_to(Target::Named(probecal::link::LocationName::PrecisionPoint("start".into()))).await).await;
     r.unwrap();
     assert_eq!(t.executed(line), 1);
@@ -308,7 +316,7 @@ async fn an_echo_that_ends_the_line_early_is_treated_as_possibly_executed() {
     let script = concat(vec![
         vec![expect(line), send("DO MOVE #start\r\n*Undefined location*\r\n.")],
         sync(),
-        exchange("WHERE", &where_reply(&BELOW)),
+        confirmed(&BELOW),
         exchange("LISTL #start2", &Reply::Listing(vec![probecal::link::dialect::ListedLocation {
             name: probecal::link::LocationName::PrecisionPoint("start2".into()),
             values: HOME.joints,
@@ -349,5 +357,58 @@ async fn a_motion_dropped_by_the_caller_is_followed_by_resync_and_where() {
     })
     .await;
     assert_eq!(r.unwrap(), BELOW);
+    assert_eq!(t.executed(line), 1);
+}
+
+/// A dropped digit still parses (`400.00` → `40.00`): a spoilt reading between
+/// two clean ones must not keep the clean ones from confirming each other.
+#[tokio::test(start_paused = true)]
+async fn where_confirmed_takes_any_two_agreeing_readings_not_only_two_in_a_row() {
+    let mut spoilt = HOME;
+    spoilt.location[0] = 40.0;
+    let script = concat(vec![exchange("WHERE", &where_reply(&HOME)), exchange("WHERE", &where_reply(&spoilt)), exchange("WHERE", &where_reply(&HOME))]);
+    let (r, t) = with_fake(script, async |l| l.where_confirmed().await).await;
+    assert_eq!(r.unwrap(), HOME);
+    assert_eq!(t.executed("WHERE"), 3);
+}
+
+/// A line on which no two readings ever agree is given up on after
+/// `confirm_readings` attempts, with an error naming the port and the count.
+#[tokio::test(start_paused = true)]
+async fn where_readings_that_never_agree_stop_with_a_typed_error_naming_the_port() {
+    let n = LinkConfig::default().confirm_readings;
+    let script = (0..n)
+        .flat_map(|k| {
+            let mut w = HOME;
+            w.location[0] += f64::from(k) * 0.01;
+            exchange("WHERE", &where_reply(&w))
+        })
+        .collect();
+    let (r, t) = with_fake(script, async |l| l.where_confirmed().await).await;
+    match r.unwrap_err() {
+        e @ LinkError::Unsteady { .. } => {
+            let LinkError::Unsteady { ref port, attempts, readings, faults, .. } = e else { unreachable!() };
+            assert_eq!((port.as_str(), attempts, readings, faults), (PORT, n, n, 0));
+            assert!(e.to_string().contains(PORT), "{e}");
+        }
+        e => panic!("{e}"),
+    }
+    assert_eq!(t.executed("WHERE"), n as usize);
+}
+
+/// A shift's reply lost with no WHERE since the last motion: where the last
+/// MOVES left the arm, plus the step, is what WHERE must show for the shift to
+/// count as done, and it is not sent again.
+#[tokio::test(start_paused = true)]
+async fn a_lost_shift_reply_after_a_completed_moves_is_settled_by_the_reckoned_location() {
+    let moves = "DO MOVES TRANS(400, 150, -300, 0, 90, 0)";
+    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let script = concat(vec![exchange(moves, &Reply::Ok), lost_reply(line), sync(), confirmed(&BELOW)]);
+    let (r, t) = with_fake(script, async |l| {
+        l.moves_to(Target::Trans(HOME.location)).await?;
+        l.shift(0.0, 0.0, -0.5).await
+    })
+    .await;
+    r.unwrap();
     assert_eq!(t.executed(line), 1);
 }
