@@ -105,7 +105,10 @@ pub async fn collect<C: Controller>(
 ) -> Result<CollectReport, SinkError> {
     let total = plan.total_touches();
     let mut memo = super::controller::Memo::new(controller);
-    let controller = &mut memo;
+    // Every joint-interpolated move is checked against the plates first, when
+    // the reach check knows the robot to check it with.
+    let mut guarded = super::sweep::Guarded { inner: &mut memo, check: reach.sweep_check(plan) };
+    let controller = &mut guarded;
     let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
     if let Some(tool) = plan.tool
         && let Err(f) = controller.set_tool(tool).await

@@ -34,6 +34,11 @@ pub enum Fault {
     /// The serial line is dead or the controller stopped answering.
     #[error("the serial line failed: {0}")]
     Line(String),
+    /// The agent refused to send a motion: its nominal path comes too close to
+    /// a plate. Nothing was sent; the collection stops, since the way on is not
+    /// safe.
+    #[error("the agent refused an unsafe motion: {0}")]
+    Unsafe(String),
     /// Any other error the controller reported.
     #[error("the controller reported an error: {0}")]
     Controller(String),
@@ -59,6 +64,9 @@ pub trait Controller {
     /// A joint-interpolated move to a precision point taught on the controller
     /// (`MOVE #name`).
     async fn move_to_point(&mut self, name: &str) -> Result<(), Fault>;
+    /// The joints (degrees) of a precision point taught on the controller
+    /// (`LISTL #name`).
+    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault>;
     /// A straight-line move to a location X Y Z O A T (`MOVES TRANS(…)`).
     async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault>;
     /// A straight-line move by a displacement in base axes
@@ -108,6 +116,9 @@ impl<C: Controller> Controller for Memo<'_, C> {
     }
     async fn move_to_point(&mut self, name: &str) -> Result<(), Fault> {
         self.inner.move_to_point(name).await
+    }
+    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
+        self.inner.precision_point(name).await
     }
     async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
         self.inner.move_straight_to(location).await

@@ -24,6 +24,11 @@ use rand_chacha::ChaCha8Rng;
 pub trait Reachability {
     /// `Err` says why the location X Y Z O A T (mm, deg) cannot be reached.
     fn check(&self, location: &[f64; 6]) -> Result<(), String>;
+    /// The check of joint-interpolated moves against the plan's plates, when
+    /// the model to make it with is known.
+    fn sweep_check(&self, _plan: &Plan) -> Option<super::sweep::SweepCheck> {
+        None
+    }
 }
 
 /// How a touch ended, when the collection may go on.
@@ -121,6 +126,34 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
     // in the open space the plates bound, where a joint-interpolated motion can
     // swing the probe through one. A straight line the controller refuses (a
     // joint limit on the way) is tried once more joint-interpolated.
+    //
+    // A session may start (or resume after a cut) with the probe next to a
+    // plate, anywhere over it: it first backs straight away from the nearest
+    // one along its normal, the one direction that is always safe (as far as
+    // the arm reaches: shorter retreats are tried when a longer one is
+    // refused), since a joint-interpolated move from beside a plate can swing
+    // the probe into it.
+    let here = controller.readings().await?;
+    let nearest = (0..plan.planes.len())
+        .map(|i| (i, clearance_of(plan, &plan.planes[i], 0.0, &here.location)))
+        // The arm can perceive a plate tens of millimetres from where it is
+        // declared (Table 5.3): as far behind it as the search would look.
+        .filter(|(_, h)| *h > -m.search_travel_mm && *h < m.via_height_mm)
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    if let Some((near, h)) = nearest {
+        let n = plan.planes[near].unit_normal();
+        tracing::info!(plane = %plan.planes[near].name, clearance_mm = h, "backing away from the nearest plate before the clear path");
+        for back in [m.via_height_mm - h, m.retract_height_mm.max(m.search_height_mm) - h, m.search_height_mm - h] {
+            if back <= 0.0 {
+                break;
+            }
+            match controller.move_straight_by(scaled(&n, back)).await {
+                Ok(()) => break,
+                Err(Fault::Refused(why)) => tracing::info!(back, %why, "retreat refused; trying a shorter one"),
+                Err(e) => return Err(e),
+            }
+        }
+    }
     controller.move_straight_by([0.0, 0.0, m.via_height_mm]).await.or_else(|f| if matches!(f, Fault::Refused(_)) { Ok(()) } else { Err(f) })?;
     if let Some(point) = &plane.via_point {
         match controller.move_to_point(point).await {
@@ -296,7 +329,7 @@ pub async fn touch<C: Controller>(
                     }
                     match controller.move_to(up).await {
                         Ok(()) => motions += 1,
-                        Err(Fault::Refused(again)) => tracing::warn!(index, %why, %again, "the retract was refused; the arm stays just above the plate"),
+                        Err(Fault::Refused(again) | Fault::Unsafe(again)) => tracing::warn!(index, %why, %again, "the retract was refused; the arm stays just above the plate"),
                         Err(e) => return Err(e),
                     }
                 }
@@ -487,6 +520,9 @@ mod tests {
         async fn move_to_point(&mut self, _: &str) -> Result<(), Fault> {
             self.moves += 1;
             Ok(())
+        }
+        async fn precision_point(&mut self, _: &str) -> Result<[f64; 6], Fault> {
+            Ok([0.0; 6])
         }
         async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
             if d[2] < 0.0 {

@@ -12,6 +12,7 @@ pub mod log;
 pub mod plan;
 pub mod reach;
 pub mod serial;
+pub mod sweep;
 
 pub use collect::{CollectReport, Ended, Progress, TouchSink, collect};
 pub use controller::{Controller, Fault, Readings};

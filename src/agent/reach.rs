@@ -43,6 +43,10 @@ impl Reachability for NominalReach {
             }
         }
     }
+
+    fn sweep_check(&self, plan: &crate::agent::plan::Plan) -> Option<crate::agent::sweep::SweepCheck> {
+        Some(crate::agent::sweep::SweepCheck::new(self.robot.clone(), plan))
+    }
 }
 
 #[cfg(test)]

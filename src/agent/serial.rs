@@ -44,6 +44,23 @@ impl<S: Transport> Controller for Link<S> {
         Ok(Link::move_to(self, Target::Named(LocationName::PrecisionPoint(name.to_string()))).await?)
     }
 
+    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
+        // Like WHERE, a listing has no checksum: read it until two agree, so that
+        // a dropped digit cannot make the swept-path check look at another move.
+        let point = LocationName::PrecisionPoint(name.to_string());
+        let mut seen: Vec<[f64; 6]> = Vec::new();
+        for _ in 0..self.config().confirm_readings {
+            let listed = self.listl(std::slice::from_ref(&point)).await?;
+            // A name spoilt on the line: read again.
+            let Some(values) = listed.into_iter().find(|l| l.name == point).map(|l| l.values) else { continue };
+            if seen.contains(&values) {
+                return Ok(values);
+            }
+            seen.push(values);
+        }
+        Err(Fault::Line(format!("LISTL #{name} on {}: no two of {} listings agreed", self.port(), seen.len())))
+    }
+
     async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
         Ok(self.moves_to(Target::Trans(location)).await?)
     }

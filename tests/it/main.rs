@@ -8,5 +8,6 @@ mod ik;
 mod kinematics;
 mod identify;
 mod link;
+mod robust;
 mod report;
 mod run;

@@ -1,0 +1,302 @@
+//! The swept-path check of a joint-interpolated move, made before the robot
+//! moves. A `MOVE` interpolates the joints, not the tool point, so between two
+//! locations each well clear of the plates the probe can swing through one (a
+//! configuration change swings the whole arm); thesis §5.4's probe has a
+//! 358 mm reach from the wrist and over-travels only 6.5 mm.
+//!
+//! The path is sampled in joint space (every `step_deg` of the largest joint
+//! change), the nominal forward kinematics (Eq. 4.1–4.4, the controller's own
+//! model) gives the probe's flange and tip at each sample, and every point of
+//! the shaft between them must stay `margin_mm` (plus the ball's radius at the
+//! tip) away from every plate the plan knows about. A plate is the part of its
+//! plane where the plan touches it — the start plus the random offsets,
+//! projected onto the plane — widened by `border_mm` on every side, since the
+//! real plate is larger than where it is touched.
+
+use super::controller::{Controller, Fault, Readings};
+use super::cycle::fmt_loc;
+use super::plan::Plan;
+use crate::kinematics::Robot;
+use crate::kinematics::inverse::{JointLimits, inverse_nearest};
+use crate::kinematics::val2::Location;
+use nalgebra::Vector3;
+
+/// A plate as a rectangle in its plane.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plate {
+    pub name: String,
+    pub centre: Vector3<f64>,
+    pub normal: Vector3<f64>,
+    /// Unit axes in the plane and the half sizes along them, mm.
+    pub axes: [Vector3<f64>; 2],
+    pub half_mm: [f64; 2],
+}
+
+impl Plate {
+    /// Distance (mm) from `p` to the rectangle.
+    pub fn distance(&self, p: &Vector3<f64>) -> f64 {
+        let d = p - self.centre;
+        let h = d.dot(&self.normal);
+        let out: f64 = (0..2).map(|k| (d.dot(&self.axes[k]).abs() - self.half_mm[k]).max(0.0).powi(2)).sum();
+        (h * h + out).sqrt()
+    }
+
+    /// The plates of a plan: where each plane is touched, widened by `border_mm`.
+    pub fn of_plan(plan: &Plan, border_mm: f64) -> Vec<Plate> {
+        plan.planes
+            .iter()
+            .map(|plane| {
+                let n = plane.unit_normal();
+                // Any in-plane axis pair: the rectangle is grown to cover the
+                // touch region whatever its orientation.
+                let seed = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+                let u = (seed - n * n.dot(&seed)).normalize();
+                let v = n.cross(&u);
+                let r = plane.random.as_array();
+                let start = Vector3::new(plane.start[0], plane.start[1], plane.start[2]);
+                // The corners of the random box, projected onto the plane.
+                let mut lo = [f64::INFINITY; 2];
+                let mut hi = [f64::NEG_INFINITY; 2];
+                for corner in 0..8 {
+                    let c = Vector3::new(r[0][corner & 1], r[1][(corner >> 1) & 1], r[2][(corner >> 2) & 1]) + start;
+                    for (k, axis) in [u, v].iter().enumerate() {
+                        lo[k] = lo[k].min(c.dot(axis));
+                        hi[k] = hi[k].max(c.dot(axis));
+                    }
+                }
+                let on_plane = n.dot(&Vector3::from(plane.point));
+                let centre = u * (0.5 * (lo[0] + hi[0])) + v * (0.5 * (lo[1] + hi[1])) + n * on_plane;
+                Plate { name: plane.name.clone(), centre, normal: n, axes: [u, v], half_mm: [0.5 * (hi[0] - lo[0]) + border_mm, 0.5 * (hi[1] - lo[1]) + border_mm] }
+            })
+            .collect()
+    }
+}
+
+/// How close a swept path came to a plate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Closest {
+    pub plate: String,
+    /// Clearance of the probe's surface (ball or shaft) from the plate, mm.
+    pub clearance_mm: f64,
+    /// Where along the move, 0 (start) to 1 (end).
+    pub at: f64,
+    /// Whether the tip (ball) or the shaft came closest.
+    pub tip: bool,
+}
+
+/// The check of joint-interpolated moves against a plan's plates.
+#[derive(Debug, Clone)]
+pub struct SweepCheck {
+    /// The nominal robot with the probe as its TOOL.
+    pub robot: Robot,
+    pub plates: Vec<Plate>,
+    pub margin_mm: f64,
+    pub ball_radius_mm: f64,
+    /// The largest joint change between samples, degrees.
+    pub step_deg: f64,
+    /// Points along the shaft, flange to tip.
+    pub shaft_points: usize,
+}
+
+impl SweepCheck {
+    /// The margin is 20 mm: the nominal model is off by up to a few mm at the
+    /// probe (Table 5.3's errors over a 358 mm probe), and the ball sits 27 mm
+    /// over the plate at the taught starts.
+    pub fn new(robot: Robot, plan: &Plan) -> Self {
+        SweepCheck { robot, plates: Plate::of_plan(plan, 100.0), margin_mm: 20.0, ball_radius_mm: plan.probe.ball_radius_mm, step_deg: 0.5, shaft_points: 12 }
+    }
+
+    /// The clearance (mm) of the probe's surface from each plate at joints `q_deg`,
+    /// and whether the ball (not the shaft) is what comes closest.
+    fn clearances(&self, q_deg: &[f64; 6]) -> Vec<(f64, bool)> {
+        let q = q_deg.map(f64::to_radians);
+        let flange = self.robot.flange(&q).translation.vector;
+        let tip = self.robot.fk(&q).translation.vector;
+        self.plates
+            .iter()
+            .map(|plate| {
+                (0..=self.shaft_points)
+                    .map(|j| {
+                        let is_tip = j == self.shaft_points;
+                        let p = flange + (tip - flange) * (j as f64 / self.shaft_points as f64);
+                        (plate.distance(&p) - if is_tip { self.ball_radius_mm } else { 0.0 }, is_tip)
+                    })
+                    .fold((f64::INFINITY, false), |a, b| if b.0 < a.0 { b } else { a })
+            })
+            .collect()
+    }
+
+    /// The closest approach of the probe to each plate over the
+    /// joint-interpolated move `from` → `to` (degrees), in plate order.
+    pub fn closest_each(&self, from_deg: &[f64; 6], to_deg: &[f64; 6]) -> Vec<Closest> {
+        let span = from_deg.iter().zip(to_deg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let samples = ((span / self.step_deg).ceil() as usize).max(1);
+        let mut best: Vec<Closest> = self.plates.iter().map(|p| Closest { plate: p.name.clone(), clearance_mm: f64::INFINITY, at: 0.0, tip: false }).collect();
+        for i in 0..=samples {
+            let s = i as f64 / samples as f64;
+            let q: [f64; 6] = std::array::from_fn(|k| from_deg[k] + s * (to_deg[k] - from_deg[k]));
+            for (b, (clearance, tip)) in best.iter_mut().zip(self.clearances(&q)) {
+                if clearance < b.clearance_mm {
+                    *b = Closest { plate: b.plate.clone(), clearance_mm: clearance, at: s, tip };
+                }
+            }
+        }
+        best
+    }
+
+    /// The closest approach to any plate.
+    pub fn closest(&self, from_deg: &[f64; 6], to_deg: &[f64; 6]) -> Option<Closest> {
+        self.closest_each(from_deg, to_deg).into_iter().min_by(|a, b| a.clearance_mm.total_cmp(&b.clearance_mm))
+    }
+
+    /// `Err` says where the move would bring the probe within the margin of a
+    /// plate. A move may start nearer than the margin (leaving a plate the arm
+    /// stands over as it perceives it, which can be millimetres from where the
+    /// plan declares it: Table 5.3); then it must not come nearer on the way
+    /// than where it starts, less 1 mm for the sampling. It may never end
+    /// nearer: a joint-interpolated approach to a plate is what is unsafe.
+    pub fn check(&self, from_deg: &[f64; 6], to_deg: &[f64; 6]) -> Result<(), String> {
+        let starts = self.clearances(from_deg);
+        for (c, (start, _)) in self.closest_each(from_deg, to_deg).into_iter().zip(starts) {
+            let allowed = self.margin_mm.min(start - 1.0);
+            if c.clearance_mm < allowed {
+                return Err(format!(
+                    "its nominal path brings the probe's {} within {:.1} mm of plate {:?} at {:.0} % of the move (the margin is {:.0} mm{})",
+                    if c.tip { "ball" } else { "shaft" },
+                    c.clearance_mm,
+                    c.plate,
+                    100.0 * c.at,
+                    self.margin_mm,
+                    if allowed < self.margin_mm { format!(", and the move starts {start:.1} mm from it") } else { String::new() }
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A controller whose joint-interpolated moves are checked before they are
+/// sent: the start is where `WHERE` shows the arm, the end the precision
+/// point's joints (`LISTL`) or, for a transformation, the nominal inverse in
+/// the arm's configuration (VAL keeps it for a `MOVE`). A move that fails the
+/// check is not sent; the arm stays where it is, which is where the last
+/// checked or straight-line motion left it.
+pub struct Guarded<'a, C> {
+    pub inner: &'a mut C,
+    /// `None`: no model to check with (a test's fake); moves pass unchecked.
+    pub check: Option<SweepCheck>,
+}
+
+impl<C: Controller> Guarded<'_, C> {
+    async fn guard(&mut self, what: &str, to: Result<[f64; 6], String>) -> Result<(), Fault> {
+        let Some(check) = &self.check else { return Ok(()) };
+        let check = check.clone();
+        let from = self.inner.readings().await?.joints_deg;
+        let to = to.map_err(|why| Fault::Unsafe(format!("`{what}` not sent: its end cannot be checked: {why}")))?;
+        check.check(&from, &to).map_err(|why| Fault::Unsafe(format!("`{what}` not sent: {why}")))
+    }
+}
+
+impl<C: Controller> Controller for Guarded<'_, C> {
+    async fn readings(&mut self) -> Result<Readings, Fault> {
+        self.inner.readings().await
+    }
+    async fn trigger(&mut self) -> Result<bool, Fault> {
+        self.inner.trigger().await
+    }
+    async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        if let Some(robot) = self.check.as_ref().map(|c| c.robot.clone()) {
+            let here = self.inner.readings().await?.joints_deg;
+            let pose = Location::from_values(location).to_pose();
+            // Out of reach: the controller refuses it without moving.
+            if let Ok(q) = inverse_nearest(&robot, &pose, &here.map(f64::to_radians), &JointLimits::PUMA560) {
+                self.guard(&format!("MOVE TRANS{}", fmt_loc(&location)), Ok(q.map(f64::to_degrees))).await?;
+            }
+        }
+        self.inner.move_to(location).await
+    }
+    async fn move_to_point(&mut self, name: &str) -> Result<(), Fault> {
+        if self.check.is_none() {
+            return self.inner.move_to_point(name).await;
+        }
+        let to = self.inner.precision_point(name).await;
+        let to = match to {
+            Ok(q) => Ok(q),
+            Err(Fault::Refused(why) | Fault::Controller(why)) => Err(why),
+            Err(e) => return Err(e),
+        };
+        self.guard(&format!("MOVE #{name}"), to).await?;
+        self.inner.move_to_point(name).await
+    }
+    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
+        self.inner.precision_point(name).await
+    }
+    async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        self.inner.move_straight_to(location).await
+    }
+    async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
+        self.inner.move_straight_by(displacement).await
+    }
+    async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
+        self.inner.set_speed(percent).await
+    }
+    async fn set_fine(&mut self, fine: bool) -> Result<(), Fault> {
+        self.inner.set_fine(fine).await
+    }
+    async fn delay(&mut self, seconds: f64) -> Result<(), Fault> {
+        self.inner.delay(seconds).await
+    }
+    async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
+        self.inner.set_tool(offset).await
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::presets::puma560_probe;
+
+    fn plan() -> Plan {
+        Plan::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/plans/thesis-three-planes.toml"))).unwrap()
+    }
+
+    /// The distance to a rectangle: along the normal over it, to the edge beside it.
+    #[test]
+    fn distance_to_a_plate_is_to_the_rectangle_not_the_plane() {
+        let p = Plate { name: "z".into(), centre: Vector3::zeros(), normal: Vector3::z(), axes: [Vector3::x(), Vector3::y()], half_mm: [10.0, 5.0] };
+        assert!((p.distance(&Vector3::new(3.0, 2.0, 7.0)) - 7.0).abs() < 1e-12);
+        // 3-4-5: 3 mm beyond the x edge, 4 mm above.
+        assert!((p.distance(&Vector3::new(13.0, 0.0, 4.0)) - 5.0).abs() < 1e-12);
+        assert!((p.distance(&Vector3::new(0.0, 0.0, -2.0)) - 2.0).abs() < 1e-12);
+    }
+
+    /// A move that stands still at a location 40 mm (ball centre) over the z
+    /// plate's surface clears it by 37 mm; the same location 10 mm over is
+    /// refused, naming the plate and the ball.
+    #[test]
+    fn a_move_near_a_plate_is_refused_naming_it() {
+        let plan = plan();
+        let robot = puma560_probe();
+        let check = SweepCheck::new(robot.clone(), &plan);
+        // Near the scenarios' taught #start.z (mocks/scenarios/thesis-small.toml).
+        let park = [46.292f64, -132.125, -16.873, 0.0, -31.002, 136.292].map(f64::to_radians);
+        let ik = |z: f64| {
+            let pose = Location::from_values([-450.0, -250.0, z, 0.0, 90.0, 0.0]).to_pose();
+            inverse_nearest(&robot, &pose, &park, &JointLimits::PUMA560).unwrap().map(f64::to_degrees)
+        };
+        let high = ik(-410.0);
+        let c = check.closest(&high, &high).unwrap();
+        assert_eq!(c.plate, "z");
+        assert!((c.clearance_mm - 37.0).abs() < 1e-6, "{c:?}");
+        check.check(&high, &high).unwrap();
+        let low = ik(-440.0);
+        let err = check.check(&high, &low).unwrap_err();
+        assert!(err.contains("plate \"z\"") && err.contains("ball"), "{err}");
+        // Leaving the plate from 7 mm (ball surface) is allowed; coming back
+        // to it is not.
+        check.check(&low, &high).unwrap();
+        let err = check.check(&low, &ik(-445.0)).unwrap_err();
+        assert!(err.contains("starts 7.0 mm"), "{err}");
+    }
+}
+

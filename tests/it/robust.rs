@@ -1,0 +1,110 @@
+//! The agent against the mock on a bad day: a serial line that drops bytes
+//! (the link rides through it without losing or repeating a touch), and
+//! joint-interpolated transitions between plates (taught clear points carry
+//! the plans through any world; a move whose nominal swept path meets a plate
+//! is refused before it is sent). Paused tokio time, as in `agent.rs`.
+
+use crate::agent::{Memory, connect_with, plan, run};
+use probecal::agent::collect::Ended;
+use probecal::agent::controller::Fault;
+use probecal::link::dialect::ControllerError;
+
+/// Collects `plan` on thesis-small (seed `seed`) with `drop_rate` of the bytes
+/// to the host lost; returns the sink, the report's end and the link's stats.
+async fn collect_dropping(drop_rate: f64, seed: u64, touches_per_plane: u32) -> (Memory, Ended, probecal::link::LinkStats, usize) {
+    let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", seed, |s| s.faults.drop_rate = drop_rate).await.expect("connect");
+    let plan = plan("edge-search-three-planes", touches_per_plane);
+    let mut sink = Memory::default();
+    let report = run(&plan, &mut link, &mut sink).await;
+    // Whatever happened, every touch made is in the sink, once.
+    assert_eq!(sink.touches, report.touches, "drop {drop_rate}: the sink has exactly the report's touches");
+    let mut idx: Vec<u64> = sink.touches.iter().map(|t| t.index).collect();
+    idx.dedup();
+    assert_eq!(idx.len(), sink.touches.len(), "drop {drop_rate}: a touch recorded twice");
+    (sink, report.ended, link.stats(), plan.total_touches() as usize)
+}
+
+/// A 30-touch plan on a line that drops one byte in 500 (seeded by the
+/// scenario's seed 52) completes, and its touches are where a clean line's
+/// are: within the edge search's bracket (1.5 × 0.004 mm, as in
+/// `agent::both_strategies_touch_all_three_planes`) plus the 0.01 mm print
+/// resolution of WHERE, on every axis.
+#[tokio::test(start_paused = true)]
+async fn a_line_dropping_one_byte_in_500_still_collects_a_30_touch_plan() {
+    let (clean, ended, _, total) = collect_dropping(0.0, 52, 10).await;
+    assert_eq!((ended, clean.touches.len()), (Ended::Complete, total));
+    let (lossy, ended, stats, _) = collect_dropping(0.002, 52, 10).await;
+    println!("drop 0.2 %: {} touches, {} failures, {ended:?}, {stats:?}", lossy.touches.len(), lossy.failures.len());
+    assert_eq!(ended, Ended::Complete, "{stats:?}");
+    assert_eq!(lossy.touches.len() + lossy.failures.len(), total);
+    assert!(lossy.touches.len() >= 27, "only {} of {total} touches", lossy.touches.len());
+    assert!(stats.faults >= 10, "the line was meant to be lossy: {stats:?}");
+    let bound = 1.5 * 0.004 + 0.01 + 1e-9;
+    for t in &lossy.touches {
+        let c = clean.touches.iter().find(|c| c.index == t.index).expect("the clean run made every touch");
+        for k in 0..3 {
+            assert!((t.location[k] - c.location[k]).abs() <= bound, "touch {}: {:?} vs clean {:?}", t.index, t.location, c.location);
+        }
+    }
+}
+
+/// The same plan at 1 % dropped bytes: measured, not required to complete (a
+/// 250-byte WHERE comes through whole 8 % of the time); a stop must be a
+/// clean one on a line fault, with every touch so far kept.
+#[tokio::test(start_paused = true)]
+async fn a_line_dropping_one_byte_in_100_stops_cleanly_if_at_all() {
+    let (sink, ended, stats, total) = collect_dropping(0.01, 52, 10).await;
+    println!("drop 1 %: {} of {total} touches, {} failures, {ended:?}, {stats:?}", sink.touches.len(), sink.failures.len());
+    match ended {
+        Ended::Complete => assert_eq!(sink.touches.len() + sink.failures.len(), total),
+        Ended::Fault(Fault::Line(why)) => assert!(why.contains("duplex"), "the error names the port: {why}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Both three-plane plans pass between plates through the scenarios' taught
+/// clear points, and complete for the scenarios' own seeds (52, 54) and
+/// others; with the starts as via points, seeds 6 and 7 broke the probe on
+/// the first MOVE (see `the_old_via_points_are_refused_before_moving`).
+#[tokio::test(start_paused = true)]
+async fn taught_clear_points_carry_both_plans_through_many_worlds() {
+    for (scenario, seeds) in [("thesis-small", [52u64, 5, 6, 7, 8]), ("thesis-large", [54, 5, 6, 7, 8])] {
+        for name in ["thesis-three-planes", "edge-search-three-planes"] {
+            for seed in seeds {
+                let (mock, mut link) = connect_with(&format!("mocks/scenarios/{scenario}.toml"), seed, |_| {}).await.unwrap();
+                let plan = plan(name, 2);
+                let mut sink = Memory::default();
+                let report = run(&plan, &mut link, &mut sink).await;
+                assert_eq!(report.ended, Ended::Complete, "{scenario} seed {seed}, {name}: {report:?}");
+                assert_eq!(sink.touches.len(), 6, "{scenario} seed {seed}, {name}: failures {:?}", report.failures);
+                let last = mock.with_controller(|c| c.last_error.clone());
+                assert!(!matches!(last, Some(ControllerError::ProbeDamaged)), "{scenario} seed {seed}, {name}: {last:?}");
+            }
+        }
+    }
+}
+
+/// The plans as they were, with the starts as via points: for the scenario's
+/// own seed the MOVE from the park to #start.x (or on to #start.y) swept the
+/// probe through a plate. The agent now refuses that MOVE before it is sent,
+/// with an error naming it, and the probe is never damaged.
+#[tokio::test(start_paused = true)]
+async fn the_old_via_points_are_refused_before_moving() {
+    for seed in [52u64, 6, 7] {
+        let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", seed, |_| {}).await.unwrap();
+        let mut plan = plan("thesis-three-planes", 2);
+        for p in &mut plan.planes {
+            p.via_point = Some(format!("start.{}", p.name));
+        }
+        let mut sink = Memory::default();
+        let report = run(&plan, &mut link, &mut sink).await;
+        println!("seed {seed}: {:?} after {} touches", report.ended, sink.touches.len());
+        match &report.ended {
+            Ended::Fault(Fault::Unsafe(why)) => assert!(why.contains("MOVE #start.") && why.contains("plate"), "{why}"),
+            other => panic!("seed {seed}: expected a refused transition, got {other:?}"),
+        }
+        let last = mock.with_controller(|c| c.last_error.clone());
+        assert!(!matches!(last, Some(ControllerError::ProbeDamaged)), "seed {seed}: {last:?}");
+        assert!(mock.with_world(|w| !w.probe_state().damaged), "seed {seed}: the probe was damaged");
+    }
+}
