@@ -48,17 +48,23 @@ async fn a_line_dropping_one_byte_in_500_still_collects_a_30_touch_plan() {
     }
 }
 
-/// The same plan at 1 % dropped bytes: measured, not required to complete (a
-/// 250-byte WHERE comes through whole 8 % of the time); a stop must be a
-/// clean one on a line fault, with every touch so far kept.
+/// The measurement: the same plan at 0.2 % and 1 % dropped bytes over three
+/// worlds (seeds 52–54, which also seed the faults). 1 % is not required to
+/// complete (a 250-byte WHERE comes through whole 8 % of the time); a stop
+/// must be a clean one on a line fault naming the port, with every touch so
+/// far kept once (checked in `collect_dropping`).
 #[tokio::test(start_paused = true)]
-async fn a_line_dropping_one_byte_in_100_stops_cleanly_if_at_all() {
-    let (sink, ended, stats, total) = collect_dropping(0.01, 52, 10).await;
-    println!("drop 1 %: {} of {total} touches, {} failures, {ended:?}, {stats:?}", sink.touches.len(), sink.failures.len());
-    match ended {
-        Ended::Complete => assert_eq!(sink.touches.len() + sink.failures.len(), total),
-        Ended::Fault(Fault::Line(why)) => assert!(why.contains("duplex"), "the error names the port: {why}"),
-        other => panic!("{other:?}"),
+async fn dropped_bytes_at_0_2_and_1_percent_complete_or_stop_cleanly() {
+    for rate in [0.002, 0.01] {
+        for seed in [52u64, 53, 54] {
+            let (sink, ended, stats, total) = collect_dropping(rate, seed, 10).await;
+            println!("drop {:.1} %, seed {seed}: {} of {total} touches, {} failures, {ended:?}, {stats:?}", rate * 100.0, sink.touches.len(), sink.failures.len());
+            match ended {
+                Ended::Complete => assert_eq!(sink.touches.len() + sink.failures.len(), total),
+                Ended::Fault(Fault::Line(why)) => assert!(rate > 0.005 && why.contains("duplex"), "drop {rate}, seed {seed}: {why}"),
+                other => panic!("drop {rate}, seed {seed}: {other:?}"),
+            }
+        }
     }
 }
 
