@@ -27,6 +27,8 @@ fn script() -> Vec<super::fake::Step> {
         exchange("DO TYPE SIG(1001)", &Reply::Signal(false)),
         lost_reply("DO MOVES SHIFT(HERE BY 0, 0, -0.5)"),
         sync(),
+        // The lost reply is settled by WHERE read until two readings agree.
+        exchange("WHERE", &w(&B)),
         exchange("WHERE", &w(&B)),
         exchange_raw("DO TYPE SIG(1001)", &garbled),
         sync(),
