@@ -45,7 +45,8 @@ impl<S: Transport> Controller for Link<S> {
     }
 
     async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
-        // Like WHERE, a listing has no checksum: read it until two agree, so that
+        // Like WHERE, a listing has no checksum: read it until the readings agree
+        // (`consensus`), so that
         // a dropped digit cannot make the swept-path check look at another move.
         let point = LocationName::PrecisionPoint(name.to_string());
         let mut seen: Vec<[f64; 6]> = Vec::new();
@@ -53,10 +54,10 @@ impl<S: Transport> Controller for Link<S> {
             let listed = self.listl(std::slice::from_ref(&point)).await?;
             // A name spoilt on the line: read again.
             let Some(values) = listed.into_iter().find(|l| l.name == point).map(|l| l.values) else { continue };
-            if seen.contains(&values) {
-                return Ok(values);
-            }
             seen.push(values);
+            if let Some(v) = crate::link::client::consensus(&seen) {
+                return Ok(v);
+            }
         }
         Err(Fault::Line(format!("LISTL #{name} on {}: no two of {} listings agreed", self.port(), seen.len())))
     }

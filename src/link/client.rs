@@ -308,14 +308,17 @@ impl<S: Transport> Link<S> {
         }
     }
 
-    /// `WHERE`, read until two readings agree. The dialect has no checksum, so
-    /// a dropped or garbled digit (`604.19` → `60.19`, `604.29`) still parses;
-    /// with the arm standing still, two identical readings rule that out, since
-    /// two faults would have to spoil the same digit the same way. Any two of
-    /// the readings may agree, not only two in a row: on a line that spoils
-    /// every other reading, two clean ones rarely come back to back. A reading
-    /// that fails outright (echo, timeout, garbled block) is re-read after a
-    /// resynchronisation, with backoff, within `confirm_readings` attempts.
+    /// `WHERE`, read until the readings agree (see [`consensus`]). The dialect
+    /// has no checksum, so a dropped or garbled digit (`604.19` → `60.19`,
+    /// `604.29`) still parses. With the arm standing still every reading shows
+    /// the same values, and a fault spoils one or two of a reading's twelve; on
+    /// a line that drops one byte in a hundred, nine readings in ten are spoilt,
+    /// and the few ways a number can lose a byte and still parse (a sign, a
+    /// leading digit, the point) make two spoilt readings agree often enough
+    /// (5 in 400 confirmations, measured on the mock) that "two agree" is not
+    /// enough. A reading that fails outright (echo, timeout, garbled block) is
+    /// re-read after a resynchronisation, with backoff, within
+    /// `confirm_readings` attempts.
     /// This is what a touch is recorded with, and what settles a motion whose
     /// reply was lost.
     pub async fn where_confirmed(&mut self) -> Result<Where, LinkError> {
@@ -331,16 +334,18 @@ impl<S: Transport> Link<S> {
                 Ok(Reply::Where { location, joints }) => {
                     in_a_row = 0;
                     let w = Where { location, joints };
-                    if seen.contains(&w) {
+                    if seen.first().is_some_and(|first| *first != w) {
+                        warn!(port = %self.port, first = ?seen[0], other = ?w, "WHERE readings of a still arm differ; reading again");
+                        self.stats.faults += 1;
+                    }
+                    seen.push(w);
+                    let fields: Vec<[f64; 12]> = seen.iter().map(|w| std::array::from_fn(|k| if k < 6 { w.location[k] } else { w.joints[k - 6] })).collect();
+                    if let Some(v) = consensus(&fields) {
+                        let w = Where { location: std::array::from_fn(|k| v[k]), joints: std::array::from_fn(|k| v[k + 6]) };
                         self.last_where = Some(w);
                         self.reckoned = Some(w.location);
                         return Ok(w);
                     }
-                    if let Some(first) = seen.first() {
-                        warn!(port = %self.port, first = ?first, other = ?w, "WHERE readings of a still arm differ; reading again");
-                        self.stats.faults += 1;
-                    }
-                    seen.push(w);
                 }
                 Ok(Reply::Error(ControllerError::Other(text))) => {
                     // An error text the dialect does not know may be a garbled reading.
@@ -605,6 +610,16 @@ impl<S: Transport> Link<S> {
                 self.back_off(attempt).await;
             }
             match self.attempt(&line, CommandClass::Motion, Expect::Ok).await {
+                Ok(Reply::Error(ControllerError::Other(text))) => {
+                    // An error text the dialect does not know may be a spoilt one
+                    // (`*Joint limi*`): the motion may or may not have run.
+                    self.stats.faults += 1;
+                    let f = Fault::Garbled(ReplyError::Malformed { line: 1, text, reason: "unknown error text".into() });
+                    match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
+                        None => return Ok(()),
+                        Some(f) => last = Some(f),
+                    }
+                }
                 Ok(Reply::Error(error)) => {
                     if matches!(error, ControllerError::LocationOutOfRange | ControllerError::JointLimit) {
                         // Refused before it started: the arm is where it was.
@@ -629,29 +644,39 @@ impl<S: Transport> Link<S> {
                     self.stats.faults += 1;
                     self.stats.resyncs += 1;
                     self.sync(CommandClass::Motion.timeouts().first_byte).await?;
-                    // One reading could be a garbled one: confirmed, or no verdict.
-                    let now = self.where_confirmed().await?;
-                    match self.verdict(&command, before.as_ref(), reckoned, &now).await? {
-                        Verdict::Reached => {
-                            self.stats.motions_confirmed_by_where += 1;
-                            info!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm at the target");
-                            return Ok(());
-                        }
-                        Verdict::NotMoved if !resent => {
-                            warn!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm did not move; sending it once more");
-                            resent = true;
-                            self.stats.motions_resent += 1;
-                            // `now` proves where the arm is, for the next verdict.
-                            self.last_where = None;
-                            last = Some(f);
-                        }
-                        _ => return Err(LinkError::MotionUnconfirmed { command: line, port: self.port.clone(), fault: f, now }),
+                    match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
+                        None => return Ok(()),
+                        Some(f) => last = Some(f),
                     }
                 }
             }
         }
         let fault = last.expect("the loop records a fault before it goes round again");
         Err(LinkError::Exhausted { command: line, port: self.port.clone(), attempts: self.cfg.retries + 1, fault })
+    }
+
+    /// Settles a motion whose reply was lost or spoilt by a confirmed `WHERE`:
+    /// `None` when it ran, `Some(fault)` when it did not and may be sent once
+    /// more, an error when `WHERE` cannot tell.
+    async fn settle(&mut self, command: &Command, line: &str, before: Option<&Where>, reckoned: Option<[f64; 6]>, f: Fault, resent: &mut bool) -> Result<Option<Fault>, LinkError> {
+        // One reading could be a spoilt one: confirmed, or no verdict.
+        let now = self.where_confirmed().await?;
+        match self.verdict(command, before, reckoned, &now).await? {
+            Verdict::Reached => {
+                self.stats.motions_confirmed_by_where += 1;
+                info!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm at the target");
+                Ok(None)
+            }
+            Verdict::NotMoved if !*resent => {
+                warn!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm did not move; sending it once more");
+                *resent = true;
+                self.stats.motions_resent += 1;
+                // `before` proves where the arm is, for the next verdict.
+                self.last_where = None;
+                Ok(Some(f))
+            }
+            _ => Err(LinkError::MotionUnconfirmed { command: line.to_string(), port: self.port.clone(), fault: f, now }),
+        }
     }
 
     async fn verdict(&mut self, command: &Command, before: Option<&Where>, reckoned: Option<[f64; 6]>, now: &Where) -> Result<Verdict, LinkError> {
@@ -681,7 +706,14 @@ impl<S: Transport> Link<S> {
                 Err(e) => return Err(e),
             },
         };
-        let unmoved = before.map(|b| max_diff(&b.joints, &now.joints) <= self.cfg.unmoved_tolerance_deg);
+        let unmoved = before.map(|b| max_diff(&b.joints, &now.joints) <= self.cfg.unmoved_tolerance_deg).or_else(|| match target {
+            // No WHERE before it, but a shift of many tolerances that would have
+            // left the arm far from where the last motions put it: WHERE showing
+            // it still there proves it did not run (a refusal whose text was
+            // spoilt, say).
+            Target::Shift(d) if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > 4.0 * self.cfg.position_tolerance_mm => reckoned.map(|r| self.pose_close(&now.location, &r)),
+            _ => None,
+        });
         // where_confirmed() refreshed last_where; it stays, as it is where the arm is.
         Ok(match (reached, unmoved) {
             (Some(true), _) => Verdict::Reached,
@@ -846,6 +878,33 @@ impl<S: Transport> Link<S> {
         }
         Ok(self.rx.pop_front())
     }
+}
+
+/// The values a still arm's readings agree on, field by field: each field's
+/// most frequent value, taken when it is in at least two readings and in at
+/// least two more than any other value of that field. Two clean readings in a
+/// row agree at once; a spoilt field is outvoted by the readings that are clean
+/// in it (each fault spoils a different field), and two readings spoilt the
+/// same way are not enough against a clean one.
+pub fn consensus<const N: usize>(readings: &[[f64; N]]) -> Option<[f64; N]> {
+    let mut out = [0.0; N];
+    for k in 0..N {
+        let mut counts: Vec<(f64, usize)> = Vec::new();
+        for r in readings {
+            match counts.iter_mut().find(|(v, _)| *v == r[k]) {
+                Some((_, n)) => *n += 1,
+                None => counts.push((r[k], 1)),
+            }
+        }
+        counts.sort_by(|a, b| b.1.cmp(&a.1));
+        let best = counts.first()?;
+        let second = counts.get(1).map_or(0, |c| c.1);
+        if best.1 < 2 || best.1 < second + 2 {
+            return None;
+        }
+        out[k] = best.0;
+    }
+    Some(out)
 }
 
 /// Where a completed motion leaves the tool point, as far as the link can

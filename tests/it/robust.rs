@@ -114,3 +114,31 @@ async fn the_old_via_points_are_refused_before_moving() {
         assert!(mock.with_world(|w| !w.probe_state().damaged), "seed {seed}: the probe was damaged");
     }
 }
+
+/// 400 confirmed readings of a still arm on a line dropping one byte in 100
+/// (seed 53) are all the clean reading (taken on a clean line of the same
+/// world): a spoilt number that still parses (a lost sign, digit or point) is
+/// outvoted field by field and never confirmed, and at most a few give up.
+#[tokio::test(start_paused = true)]
+async fn confirmed_readings_at_1_percent_drop_are_never_spoilt() {
+    let (_m, mut clean_link) = connect_with("mocks/scenarios/thesis-small.toml", 53, |_| {}).await.unwrap();
+    let truth = clean_link.where_confirmed().await.unwrap();
+    let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 53, |s| s.faults.drop_rate = 0.01).await.unwrap();
+    let (mut ok, mut wrong, mut gave_up) = (0, 0, 0);
+    for _ in 0..400 {
+        match link.where_confirmed().await {
+            Ok(w) if w == truth => ok += 1,
+            Ok(w) => {
+                wrong += 1;
+                println!("spoilt reading confirmed: {w:?}, truth {truth:?}");
+            }
+            Err(e) => {
+                gave_up += 1;
+                assert!(e.to_string().contains("duplex"), "{e}");
+            }
+        }
+    }
+    println!("1 % drop: {ok} confirmed, {wrong} spoilt, {gave_up} given up of 400; {:?}", link.stats());
+    assert_eq!(wrong, 0);
+    assert!(ok >= 390, "{ok}");
+}

@@ -360,16 +360,36 @@ async fn a_motion_dropped_by_the_caller_is_followed_by_resync_and_where() {
     assert_eq!(t.executed(line), 1);
 }
 
-/// A dropped digit still parses (`400.00` → `40.00`): a spoilt reading between
-/// two clean ones must not keep the clean ones from confirming each other.
+/// A dropped digit still parses (`400.00` → `40.00`): a spoilt reading among
+/// clean ones is outvoted (three clean against one: a margin of two), and two
+/// readings spoilt the same way do not outvote the clean ones.
 #[tokio::test(start_paused = true)]
-async fn where_confirmed_takes_any_two_agreeing_readings_not_only_two_in_a_row() {
+async fn where_confirmed_outvotes_spoilt_readings_field_by_field() {
     let mut spoilt = HOME;
     spoilt.location[0] = 40.0;
-    let script = concat(vec![exchange("WHERE", &where_reply(&HOME)), exchange("WHERE", &where_reply(&spoilt)), exchange("WHERE", &where_reply(&HOME))]);
+    let script = concat(vec![exchange("WHERE", &where_reply(&HOME)), exchange("WHERE", &where_reply(&spoilt)), exchange("WHERE", &where_reply(&HOME)), exchange("WHERE", &where_reply(&HOME))]);
     let (r, t) = with_fake(script, async |l| l.where_confirmed().await).await;
     assert_eq!(r.unwrap(), HOME);
-    assert_eq!(t.executed("WHERE"), 3);
+    assert_eq!(t.executed("WHERE"), 4);
+    // Spoilt, clean, spoilt the same way: not yet; then two clean readings.
+    let script = concat(vec![exchange("WHERE", &where_reply(&spoilt)), exchange("WHERE", &where_reply(&HOME)), exchange("WHERE", &where_reply(&spoilt))]);
+    let script = concat(vec![script, exchange("WHERE", &where_reply(&HOME)), exchange("WHERE", &where_reply(&HOME)), exchange("WHERE", &where_reply(&HOME))]);
+    let (r, t) = with_fake(script, async |l| l.where_confirmed().await).await;
+    assert_eq!(r.unwrap(), HOME);
+    assert_eq!(t.executed("WHERE"), 6, "4 clean against 2 spoilt");
+}
+
+/// Each field is voted on by itself: readings spoilt in different fields
+/// confirm the clean values without any two of them being equal.
+#[test]
+fn consensus_is_taken_field_by_field() {
+    use probecal::link::client::consensus;
+    let clean = [1.0, 2.0, 3.0];
+    assert_eq!(consensus(&[clean, clean]), Some(clean));
+    assert_eq!(consensus(&[clean]), None);
+    let readings = [[9.0, 2.0, 3.0], [1.0, 9.0, 3.0], [1.0, 2.0, 9.0], [1.0, 2.0, 3.0], [1.0, 2.0, 3.0]];
+    assert_eq!(consensus(&readings), Some(clean));
+    assert_eq!(consensus(&readings[..3]), None, "each field 2 against 1: no margin of two");
 }
 
 /// A line on which no two readings ever agree is given up on after
