@@ -10,5 +10,6 @@ mod kinematics;
 mod identify;
 mod inverse_nn;
 mod link;
+mod robust;
 mod report;
 mod run;
