@@ -445,20 +445,26 @@ async fn edge_search<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, st
     if at != off {
         c.move_straight_by(scaled(n, -(off - at))).await?;
         *motions += 1;
-        // Within a few micrometres of the edge the probe's repeatability and the
-        // arm's servo noise can put a point that read off a moment ago on the
-        // other side: step back by half the resolution until it reads off, and
-        // widen the bracket by as much. Many steps mean the signal is unreliable.
-        let back = 0.5 * m.edge_resolution_mm;
-        let mut extra = 0;
+        // Near the edge the probe's repeatability and the arm's servo noise
+        // (every motion settles a little differently: ±0.05 mm at the tool for
+        // the PUMA) can put a point that read off a moment ago on the other
+        // side. Step back from half the resolution, doubling, until it reads
+        // off, and widen the bracket by as much: the bracket then says how far
+        // the noise carried the edge. The fast approach read off one fast step
+        // back, so a trigger still on beyond that is a stuck signal, not noise.
+        let mut back = 0.5 * m.edge_resolution_mm;
+        let mut backed = 0.0;
         while c.trigger().await? {
-            if extra == 10 {
-                return Err(Fault::Controller(format!("the probe trigger stays on {:.3} mm back from where it was off: signal unreliable", 10.0 * back)));
+            if backed + back > step + 1e-9 {
+                return Err(Fault::Controller(format!(
+                    "the probe trigger stays on {backed:.3} mm back from where it read off, more than the fast step of {step} mm: the signal is stuck on"
+                )));
             }
             c.move_straight_by(scaled(n, back)).await?;
             *motions += 1;
             off -= back;
-            extra += 1;
+            backed += back;
+            back *= 2.0;
         }
     }
     Ok(Probe::Edge { resolution_mm: on - off })
@@ -490,14 +496,30 @@ mod tests {
         /// about to be, mm.
         max_step_down: f64,
         moves: u32,
+        servo_noise: Option<(rand_chacha::ChaCha8Rng, f64)>,
+        /// Where the last motion settled along z, relative to the command, mm.
+        settled: f64,
     }
 
     impl Fake {
         fn new() -> Self {
-            Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0 }
+            Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0, servo_noise: None, settled: 0.0 }
+        }
+        /// Each motion settles off along z by a normal draw of σ `sigma_mm`,
+        /// drawn afresh: the mock's repeatability model (a normal joint offset
+        /// per motion) as the tool sees it.
+        fn with_servo_noise(seed: u64, sigma_mm: f64) -> Self {
+            use rand::SeedableRng;
+            Fake { servo_noise: Some((rand_chacha::ChaCha8Rng::seed_from_u64(seed), sigma_mm)), ..Fake::new() }
+        }
+        fn settle(&mut self) {
+            use rand_distr::Distribution;
+            if let Some((rng, sigma)) = &mut self.servo_noise {
+                self.settled = rand_distr::Normal::new(0.0, *sigma).expect("σ > 0").sample(rng);
+            }
         }
         fn deflection(&self) -> f64 {
-            if self.plate { PLATE_Z + self.radius - self.at[2] } else { f64::NEG_INFINITY }
+            if self.plate { PLATE_Z + self.radius - (self.at[2] + self.settled) } else { f64::NEG_INFINITY }
         }
     }
 
@@ -510,6 +532,7 @@ mod tests {
         }
         async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
             self.at = location;
+            self.settle();
             self.moves += 1;
             self.max_deflection = self.max_deflection.max(self.deflection());
             Ok(())
@@ -531,6 +554,7 @@ mod tests {
             for k in 0..3 {
                 self.at[k] += d[k];
             }
+            self.settle();
             self.moves += 1;
             self.max_deflection = self.max_deflection.max(self.deflection());
             Ok(())
@@ -619,6 +643,30 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
             }
         }
         assert!(motions[1] < motions[0], "{motions:?}");
+    }
+
+    /// Servo noise of σ 0.025 mm (the PUMA 560's ±0.05 mm repeatability, thesis
+    /// §1, taken as 2σ) is several times the plan's 0.004 mm edge resolution:
+    /// the edge search must ride through a trigger that reads on again after
+    /// reading off, widening its bracket, and never call that a stuck signal.
+    /// Before this was fixed the search gave up after 0.02 mm of back-off and
+    /// stopped the whole run (`run --sim` with 120 touches a plate on the
+    /// realistic scenario stopped at touch 189).
+    #[test]
+    fn edge_search_rides_through_servo_noise_larger_than_its_resolution() {
+        let p = plan("edge-search");
+        let sigma = 0.025;
+        let mut widest = 0.0f64;
+        for index in 0..500 {
+            let mut fake = Fake::with_servo_noise(index, sigma);
+            let outcome = run(&p, &mut fake, index).unwrap_or_else(|e| panic!("touch {index}: {e}"));
+            let TouchOutcome::Touched { resolution_mm, .. } = outcome else { panic!("touch {index}: {outcome:?}") };
+            widest = widest.max(resolution_mm);
+        }
+        // A point that read off lies at most a few σ inside the edge and every
+        // point a few σ outside reads off, so the back-off needs some 2·5σ at
+        // worst over 500 touches; doubling overshoots that by less than 2×.
+        assert!(widest <= 2.0 * 10.0 * sigma + 2.0 * p.motion.edge_resolution_mm, "widest bracket {widest} mm");
     }
 
     #[test]
