@@ -448,12 +448,15 @@ async fn edge_search<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, st
         // Near the edge the probe's repeatability and the arm's servo noise
         // (every motion settles a little differently: ±0.05 mm at the tool for
         // the PUMA) can put a point that read off a moment ago on the other
-        // side. Step back from half the resolution, doubling, until it reads
-        // off, and widen the bracket by as much: the bracket then says how far
-        // the noise carried the edge. The fast approach read off one fast step
-        // back, so a trigger still on beyond that is a stuck signal, not noise.
+        // side. Step back by half the resolution until it reads off: the
+        // reading is then taken within one small step of where the trigger
+        // last read on. Ten such steps cover the usual case; past them the steps
+        // grow by a quarter each, so a noisier arm costs a few more motions and
+        // a little precision rather than the run. The fast approach read off
+        // one fast step back, so a trigger still on beyond that is a stuck
+        // signal, not noise.
         let mut back = 0.5 * m.edge_resolution_mm;
-        let mut backed = 0.0;
+        let (mut backed, mut steps) = (0.0, 0u32);
         while c.trigger().await? {
             if backed + back > step + 1e-9 {
                 return Err(Fault::Controller(format!(
@@ -462,9 +465,14 @@ async fn edge_search<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, st
             }
             c.move_straight_by(scaled(n, back)).await?;
             *motions += 1;
+            // The trigger read on one step nearer: that is the bracket now.
+            on = off;
             off -= back;
             backed += back;
-            back *= 2.0;
+            steps += 1;
+            if steps >= 10 {
+                back *= 1.25;
+            }
         }
     }
     Ok(Probe::Edge { resolution_mm: on - off })
@@ -663,10 +671,12 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
             let TouchOutcome::Touched { resolution_mm, .. } = outcome else { panic!("touch {index}: {outcome:?}") };
             widest = widest.max(resolution_mm);
         }
-        // A point that read off lies at most a few σ inside the edge and every
-        // point a few σ outside reads off, so the back-off needs some 2·5σ at
-        // worst over 500 touches; doubling overshoots that by less than 2×.
-        assert!(widest <= 2.0 * 10.0 * sigma + 2.0 * p.motion.edge_resolution_mm, "widest bracket {widest} mm");
+        // The bracket is the last back-off step. A point that read off lies at
+        // most a few σ inside the edge and every point a few σ outside reads
+        // off, so the back-off needs some 2·5σ = 0.25 mm at worst over 500
+        // touches; ten steps of 0.002 mm and then steps growing by a quarter
+        // reach that with a last step of at most a fifth of it.
+        assert!(widest <= 0.2 * 10.0 * sigma + p.motion.edge_resolution_mm, "widest bracket {widest} mm");
     }
 
     #[test]

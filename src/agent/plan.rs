@@ -466,6 +466,8 @@ mod tests {
         let plan = Plan::parse(&example("realistic-step-plate.toml"), "realistic").unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(plan.total_touches(), 3 * 60 + 2 * 20);
         assert_eq!(plan.references.len(), 1);
+        let thorough = Plan::parse(&example("realistic-thorough.toml"), "thorough").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(thorough.total_touches(), 2 * plan.total_touches(), "twice the touches of realistic-step-plate");
     }
 
     #[test]
