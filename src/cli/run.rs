@@ -29,6 +29,11 @@ pub struct RunArgs {
     /// The mock's scenario (with --sim; default mocks/scenarios/realistic.toml).
     #[arg(long, requires = "sim")]
     pub scenario: Option<PathBuf>,
+    /// Draw the simulated world with this seed instead of the scenario's (with
+    /// --sim): another true robot where the scenario's errors are random, and
+    /// other servo and probe noise. It is recorded in the touch log's header.
+    #[arg(long, value_name = "SEED", requires = "sim")]
+    pub world_seed: Option<u64>,
     /// Real seconds per simulated second for the mock (with --sim): 1 is real
     /// time, 0 waits for nothing.
     #[arg(long, default_value_t = 0.0, requires = "sim")]
@@ -86,7 +91,10 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         // and recorded, so the report can rebuild that robot (its volumetric
         // accuracy) from the scenario.
         let scenario_seed = match &scenario {
-            Some(s) => Some(ScenarioWorld::load(s).map_err(CliError::bad_input)?.seed),
+            Some(s) => {
+                let world = ScenarioWorld::load(s).map_err(CliError::bad_input)?;
+                Some(args.world_seed.unwrap_or(world.seed))
+            }
             None => None,
         };
         let port = if let (Some(scenario), Some(seed)) = (&scenario, scenario_seed) {

@@ -67,3 +67,30 @@ fn run_rejects_a_bad_plan() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("motion.probe_step_mm"));
 }
+
+/// `--world-seed` draws the simulated world afresh: the seed is the one the
+/// header records (so the report rebuilds that true robot), and the servo and
+/// probe noise — hence where the touches read off — differ from the
+/// scenario's own seed (56 in realistic.toml) on the same plan.
+#[test]
+fn run_sim_world_seed_overrides_the_scenarios() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = small_plan(dir.path());
+    let mut logs = Vec::new();
+    for (name, seed) in [("own", None), ("seven", Some("7"))] {
+        let out = dir.path().join(name);
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_probecal"));
+        cmd.args(["run", "--sim", "--plan"]).arg(&plan).arg("--out").arg(&out);
+        if let Some(s) = seed {
+            cmd.args(["--world-seed", s]);
+        }
+        let o = cmd.output().unwrap();
+        assert!(o.status.success(), "run --sim ({name}) failed: {}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(out.join("touches.jsonl")).unwrap();
+        let header: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+        assert_eq!(header["controller"]["scenario_seed"], serde_json::json!(seed.map_or(56, |s| s.parse::<u64>().unwrap())), "{name}");
+        let touches: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()).filter(|r| r["kind"] == "touch").map(|r| r["location"].clone()).collect();
+        logs.push(touches);
+    }
+    assert_ne!(logs[0], logs[1], "another world seed, other noise: the touches' readings differ");
+}
