@@ -317,9 +317,12 @@ pub async fn touch<C: Controller>(
             controller.set_speed(m.speed).await?;
             // The readings are in hand: whatever the retract meets, the touch is
             // returned. A straight retract can cross a joint limit where a
-            // joint-interpolated one to the same place does not; if both are
-            // refused the arm stays just off the plate, from where the next
-            // approach (a straight line above the plate) is still safe.
+            // joint-interpolated one to the same place does not. Where both are
+            // refused (near the edge of the reach: the elbow folded to its limit
+            // beside the y plate) the arm lifts as far as it can, halving the
+            // straight lift down to the approach clearance; failing even that
+            // it stays just off the plate, from where the next approach (a
+            // straight line above the plate) is still safe.
             match controller.move_straight_by(scaled(&n, m.retract_height_mm)).await {
                 Ok(()) => motions += 1,
                 Err(Fault::Refused(why)) => {
@@ -329,7 +332,26 @@ pub async fn touch<C: Controller>(
                     }
                     match controller.move_to(up).await {
                         Ok(()) => motions += 1,
-                        Err(Fault::Refused(again) | Fault::Unsafe(again)) => tracing::warn!(index, %why, %again, "the retract was refused; the arm stays just above the plate"),
+                        Err(Fault::Refused(again) | Fault::Unsafe(again)) => {
+                            let mut lift = 0.5 * m.retract_height_mm;
+                            let lifted = loop {
+                                if lift < m.approach_clearance_mm {
+                                    break None;
+                                }
+                                match controller.move_straight_by(scaled(&n, lift)).await {
+                                    Ok(()) => break Some(lift),
+                                    Err(Fault::Refused(_)) => lift *= 0.5,
+                                    Err(e) => return Err(e),
+                                }
+                            };
+                            match lifted {
+                                Some(lift) => {
+                                    motions += 1;
+                                    tracing::info!(index, %why, %again, lift, "the full retract was refused; lifted {lift:.1} mm off the plate instead");
+                                }
+                                None => tracing::warn!(index, %why, %again, "the retract was refused; the arm stays just above the plate"),
+                            }
+                        }
                         Err(e) => return Err(e),
                     }
                 }
@@ -507,11 +529,16 @@ mod tests {
         servo_noise: Option<(rand_chacha::ChaCha8Rng, f64)>,
         /// Where the last motion settled along z, relative to the command, mm.
         settled: f64,
+        /// The edge of the reach once the probe has touched: a motion ending
+        /// higher is refused with *Joint limit*, as the PUMA's elbow limit
+        /// refuses a retract beside the y plate.
+        ceiling_z: f64,
+        touched: bool,
     }
 
     impl Fake {
         fn new() -> Self {
-            Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0, servo_noise: None, settled: 0.0 }
+            Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0, servo_noise: None, settled: 0.0, ceiling_z: f64::INFINITY, touched: false }
         }
         /// Each motion settles off along z by a normal draw of σ `sigma_mm`,
         /// drawn afresh: the mock's repeatability model (a normal joint offset
@@ -539,6 +566,9 @@ mod tests {
             Ok(self.stuck_on || self.deflection() >= 0.0)
         }
         async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+            if self.touched && location[2] > self.ceiling_z {
+                return Err(Fault::Refused("*Joint limit*".into()));
+            }
             self.at = location;
             self.settle();
             self.moves += 1;
@@ -556,6 +586,9 @@ mod tests {
             Ok([0.0; 6])
         }
         async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
+            if self.touched && self.at[2] + d[2] > self.ceiling_z {
+                return Err(Fault::Refused("*Joint limit*".into()));
+            }
             if d[2] < 0.0 {
                 self.max_step_down = self.max_step_down.max(-d[2]);
             }
@@ -565,6 +598,7 @@ mod tests {
             self.settle();
             self.moves += 1;
             self.max_deflection = self.max_deflection.max(self.deflection());
+            self.touched |= self.deflection() >= 0.0;
             Ok(())
         }
         async fn set_speed(&mut self, _: f64) -> Result<(), Fault> {
@@ -677,6 +711,29 @@ random = {{ x = [-50, 50], y = [-50, 50], z = [0, 10] }}
         // touches; ten steps of 0.002 mm and then steps growing by a quarter
         // reach that with a last step of at most a fifth of it.
         assert!(widest <= 0.2 * 10.0 * sigma + p.motion.edge_resolution_mm, "widest bracket {widest} mm");
+    }
+
+    /// A touch at the edge of the reach: the full 50 mm retract is refused
+    /// both straight and joint-interpolated. The touch is still returned, and
+    /// the arm lifts as far as it can rather than staying at the plate; where
+    /// not even the approach clearance can be lifted it stays put.
+    #[test]
+    fn a_refused_retract_lifts_as_far_as_the_reach_allows() {
+        let p = plan("edge-search");
+        assert_eq!((p.motion.retract_height_mm, p.motion.approach_clearance_mm), (50.0, 5.0), "the numbers below assume the test plan's");
+        let contact = PLATE_Z + 3.0;
+        // Lifts tried: 50, 25, 12.5, 6.25 mm; 3.125 is below the clearance.
+        for (headroom, lifted) in [(30.0, Some(25.0)), (13.0, Some(12.5)), (6.0, None)] {
+            let mut fake = Fake::new();
+            fake.ceiling_z = contact + headroom;
+            let outcome = run(&p, &mut fake, 0).unwrap();
+            let TouchOutcome::Touched { readings, .. } = outcome else { panic!("headroom {headroom}: {outcome:?}") };
+            let rise = fake.at[2] - readings.location[2];
+            match lifted {
+                Some(l) => assert!((rise - l).abs() < 1e-9, "headroom {headroom}: rose {rise} mm, expected {l}"),
+                None => assert!(rise.abs() < 1e-9, "headroom {headroom}: rose {rise} mm"),
+            }
+        }
     }
 
     #[test]

@@ -239,17 +239,18 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
         eprintln!("{} RMS (mm): before raw {:.4} rigid {:.4}; after raw {:.4} rigid {:.4} similarity {:.4}", vol["name"], f(i, "before", "raw"), f(i, "before", "rigid"), f(i, "after", "raw"), f(i, "after", "rigid"), f(i, "after", "similarity"));
     }
     // Measured on this run (seeds 56 and 11, RMS mm): near the plates before
-    // raw 3.51, rigid 2.17; after raw 2.26, rigid 0.40, similarity 0.40. Over
-    // the touches' box with any hand pose: before rigid 5.63, after 1.22.
+    // raw 3.51, rigid 2.17; after raw 0.72, rigid 0.33, similarity 0.33. Over
+    // the touches' box with any hand pose: before rigid 5.63, after 0.98.
     //
-    // The raw figure after keeps a constant offset: a shift of every tip along
-    // z0 (d1) is among what plate touches cannot see (the report lists it), and
-    // here the identified d1 is 1.5 mm off the true −0.010 mm, well within its
-    // σ of 1.6 mm; so raw must only beat raw before. The rigid alignment takes
-    // out such a base offset and is the fair figure: it must drop to well below
-    // before — a third or less (measured: a fifth near the plates, a quarter
-    // over the box) — and near the plates below 0.6 mm (measured 0.40; what
-    // remains is error along the plates, which touches across them do not see).
+    // The raw figure after keeps an offset: a shift of every tip along z0 (d1)
+    // is among what plate touches cannot see (the report lists it), and the
+    // identified d1 lands anywhere within its σ of about 1.5 mm; so raw must
+    // only beat raw before. The rigid alignment takes out such a base offset
+    // and is the fair figure: it must drop to well below before — a third or
+    // less (measured: a sixth near the plates, a sixth over the box) — and
+    // near the plates below 0.6 mm (measured 0.33; what remains is the arm's
+    // 0.002° joint noise, which 220 touches do not average out: 0.05 mm
+    // without it, 0.10 mm with 440 touches, scripts/plans/realistic-thorough.toml).
     for (i, vol) in volumes.iter().enumerate() {
         assert!(f(i, "after", "raw") < f(i, "before", "raw"), "{vol}");
         assert!(f(i, "after", "rigid") < f(i, "before", "rigid") / 3.0, "{vol}");
