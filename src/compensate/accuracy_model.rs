@@ -31,7 +31,7 @@
 //! outputs the same way. These are fixed constants, not adjustable weights.
 
 use super::backprop::{BackpropReport, BackpropTraining, Mlp};
-use super::pisigma::{PiSigma, TrainReport, Training};
+use super::pisigma::{Encoding, PiSigma, TrainReport, Training, target_scale};
 use crate::identify::IdentifyError;
 use crate::identify::cmm_study::{self, CmmData, CmmModel, CmmStudyConfig, PoseStats};
 use crate::identify::table::Stats;
@@ -194,15 +194,15 @@ pub struct SineEncoding {
 
 impl SineEncoding {
     fn raw(cosine: bool, q: &Joints) -> Vec<f64> {
-        let mut v: Vec<f64> = q.iter().map(|t| t.sin()).collect();
-        if cosine {
-            v.extend(q.iter().map(|t| t.cos()));
-        }
-        v
+        Self::layer(cosine).encode(q)
+    }
+
+    fn layer(cosine: bool) -> Encoding {
+        if cosine { Encoding::SinCos } else { Encoding::Sin }
     }
 
     pub fn fit(joints: &[Joints], cosine: bool) -> Self {
-        let n = if cosine { 12 } else { 6 };
+        let n = Self::layer(cosine).inputs();
         let mut lo = vec![f64::INFINITY; n];
         let mut hi = vec![f64::NEG_INFINITY; n];
         for q in joints {
@@ -231,12 +231,9 @@ impl SineEncoding {
     }
 }
 
-/// Largest magnitude of each target component (1 where all are 0).
+/// The scale of each target component ([`target_scale`]).
 fn target_scales(targets: &[Vector6<f64>]) -> [f64; 6] {
-    std::array::from_fn(|c| {
-        let m = targets.iter().map(|t| t[c].abs()).fold(0.0, f64::max);
-        if m > 0.0 { m } else { 1.0 }
-    })
+    std::array::from_fn(|c| target_scale(targets.iter().map(|t| t[c])))
 }
 
 /// The Pi-sigma accuracy model: six networks, one per component.

@@ -40,7 +40,8 @@
 //! the true robot at the same joints is tabulated beside it (`truth`), which
 //! adds the calibration's own residual (Table 4.6: ≈ 0.2 mm).
 
-use super::pisigma::{PiSigma, TrainReport, Training};
+pub use super::pisigma::Encoding;
+use super::pisigma::{PiSigma, TrainReport, Training, target_scale};
 use super::{Residual, Stop, Task, Termination, newton_raphson};
 use crate::identify::IdentifyError;
 use crate::identify::cmm_study::{self, CmmModel, CmmStudyConfig, measurement_grid};
@@ -97,37 +98,6 @@ impl InverseCompConfig {
 
     fn training(&self, scale_rad: f64) -> Training {
         Training { epochs: self.epochs, goal_rms: self.goal_rms_deg.to_radians() / scale_rad, ..Training::default() }
-    }
-}
-
-/// How the nominal joints enter the networks (the bias is the network's own
-/// leading 1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum Encoding {
-    /// §7.2.2: `sin q_1 … sin q_6`.
-    #[default]
-    Sin,
-    /// `sin q_i` and `cos q_i`, twelve inputs: one-to-one over a full turn, where
-    /// the sine alone folds `q` onto `π − q` (the grid's poses span several arm
-    /// and wrist configurations, joint 1 from −160° to −5°, so the fold matters).
-    SinCos,
-}
-
-impl Encoding {
-    pub fn inputs(self) -> usize {
-        match self {
-            Encoding::Sin => 6,
-            Encoding::SinCos => 12,
-        }
-    }
-
-    /// The network inputs for nominal joints `q`.
-    pub fn encode(self, q: &Joints) -> Vec<f64> {
-        match self {
-            Encoding::Sin => q.iter().map(|v| v.sin()).collect(),
-            Encoding::SinCos => q.iter().map(|v| v.sin()).chain(q.iter().map(|v| v.cos())).collect(),
-        }
     }
 }
 
@@ -349,8 +319,7 @@ pub fn run(config: &InverseCompConfig) -> Result<InverseCompResult, IdentifyErro
     for j in 0..6 {
         let dq: Vec<f64> = train_points.iter().map(|p| p.correction()[j]).collect();
         // A joint the optimisation never moves keeps scale 1 (its targets are 0).
-        let s = dq.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let s = if s > 0.0 { s } else { 1.0 };
+        let s = target_scale(dq.iter().copied());
         scale_rad[j] = s;
         let ts: Vec<f64> = dq.iter().map(|v| v / s).collect();
         let mut net = linear_start(&xs, &ts, config.order);

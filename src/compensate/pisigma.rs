@@ -9,6 +9,47 @@
 //! cut and the epoch undone after one that raises it, as the MATLAB toolbox the
 //! thesis used does).
 
+use crate::kinematics::Joints;
+use serde::{Deserialize, Serialize};
+
+/// How joint variables enter a network (the bias is the network's own leading
+/// 1): §6.5 and §7.2.2 use the sines, §6.4 the sines and cosines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Encoding {
+    /// §6.5, §7.2.2: `sin q_1 … sin q_6`.
+    #[default]
+    Sin,
+    /// `sin q_i` and `cos q_i`, twelve inputs: one-to-one over a full turn, where
+    /// the sine alone folds `q` onto `π − q` (the grid's poses span several arm
+    /// and wrist configurations, joint 1 from −160° to −5°, so the fold matters).
+    SinCos,
+}
+
+impl Encoding {
+    pub fn inputs(self) -> usize {
+        match self {
+            Encoding::Sin => 6,
+            Encoding::SinCos => 12,
+        }
+    }
+
+    /// The network inputs for joints `q`.
+    pub fn encode(self, q: &Joints) -> Vec<f64> {
+        match self {
+            Encoding::Sin => q.iter().map(|v| v.sin()).collect(),
+            Encoding::SinCos => q.iter().map(|v| v.sin()).chain(q.iter().map(|v| v.cos())).collect(),
+        }
+    }
+}
+
+/// The scale a network's targets are divided by so that they lie in [−1, 1]:
+/// their largest magnitude, or 1 where all are 0 (nothing to learn).
+pub fn target_scale(targets: impl IntoIterator<Item = f64>) -> f64 {
+    let m = targets.into_iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if m > 0.0 { m } else { 1.0 }
+}
+
 /// A Pi-sigma network with one output.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PiSigma {
