@@ -27,10 +27,11 @@
 use crate::agent::cycle::random_location;
 use crate::agent::log::TouchLog;
 use crate::agent::plan::Plan;
+use crate::agent::reach::NominalReach;
 use crate::identify::study::{Volumetric, calibration_volume, volumetric};
 use crate::kinematics::inverse::{JointLimits, inverse_nearest};
 use crate::kinematics::val2::Location;
-use crate::kinematics::{Joints, Robot, Tool};
+use crate::kinematics::{Joints, Robot};
 use crate::sim::ScenarioWorld;
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -113,10 +114,8 @@ impl VolumeFigures {
 /// the configuration nearest the arm's first touch there, as the controller
 /// would. Unreachable locations are skipped.
 fn near_the_plates(log: &TouchLog, plan: &Plan, n: usize) -> Vec<Joints> {
-    let robot = match plan.tool {
-        Some([x, y, z]) => crate::kinematics::presets::puma560_probe().with_tool(Tool::offset(x, y, z)),
-        None => crate::kinematics::presets::puma560_probe(),
-    };
+    // The controller's own model: what its inverse reaches the locations with.
+    let robot = NominalReach::new(crate::kinematics::presets::puma560_probe(), plan.tool, None).robot;
     let plates: Vec<_> = plan.planes.iter().filter_map(|p| log.touches.iter().find(|t| t.plane == p.name).map(|t| (p, t.joints_rad()))).collect();
     let mut out = Vec::new();
     let per_plate = n.div_ceil(plates.len().max(1));
