@@ -40,19 +40,14 @@ fn errors() -> ParamVector {
     ParamVector::new(set, vec![0.3, -0.0008, 0.0006, -0.4, 0.5, 0.0007, -0.0009, 0.6, 0.0005, 0.2, -0.3, 0.0010])
 }
 
-/// The command writes precision points at which the calibrated robot reaches
-/// the targets (to the listing's print resolution, 0.001° ≈ 0.015 mm at the
-/// tool), reports the error before and after per point, and names the target
-/// it cannot reach (exit 4) instead of passing it through.
-#[test]
-fn compensate_command_writes_a_loadable_listing_and_names_refusals() {
-    let dir = tempfile::tempdir().unwrap();
-    let errors = errors();
-    let params: serde_json::Map<String, serde_json::Value> = errors.iter().map(|(id, v)| (id.to_string(), serde_json::json!(v))).collect();
-    let params_path = dir.path().join("params.json");
+/// The identified errors as `probecal identify --json` writes them, and a
+/// listing of two targets (each a transformation with its nominal precision
+/// point) and one out of reach, in `dir`: `(params, listing, listing text)`.
+fn compensate_inputs(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf, String) {
+    let params: serde_json::Map<String, serde_json::Value> = errors().iter().map(|(id, v)| (id.to_string(), serde_json::json!(v))).collect();
+    let params_path = dir.join("params.json");
     std::fs::write(&params_path, serde_json::to_string(&serde_json::json!({"errors": params})).unwrap()).unwrap();
     let nominal = puma560_probe();
-    let calibrated = nominal.perturbed(&errors).unwrap();
     let postures = [[10.0, -120.0, 150.0, 20.0, 40.0, 30.0], [-20.0, -70.0, 130.0, -15.0, -50.0, 60.0]];
     let mut text = String::from("; targets\n");
     for (k, p) in postures.iter().enumerate() {
@@ -60,8 +55,20 @@ fn compensate_command_writes_a_loadable_listing_and_names_refusals() {
         text += &format!("t{k} {loc}\n#t{k} {}\n", p.map(|v| v.to_string()).join(" "));
     }
     text += "far 2000 0 0 0 0 0\n";
-    let listing_path = dir.path().join("targets.lst");
+    let listing_path = dir.join("targets.lst");
     std::fs::write(&listing_path, &text).unwrap();
+    (params_path, listing_path, text)
+}
+
+/// The command writes precision points at which the calibrated robot reaches
+/// the targets (to the listing's print resolution, 0.001° ≈ 0.015 mm at the
+/// tool), reports the error before and after per point, and names the target
+/// it cannot reach (exit 4) instead of passing it through.
+#[test]
+fn compensate_command_writes_a_loadable_listing_and_names_refusals() {
+    let dir = tempfile::tempdir().unwrap();
+    let (params_path, listing_path, text) = compensate_inputs(dir.path());
+    let calibrated = puma560_probe().perturbed(&errors()).unwrap();
     let out_path = dir.path().join("out.lst");
     let o = probecal(&["compensate", "--params", params_path.to_str().unwrap(), listing_path.to_str().unwrap(), "-o", out_path.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -124,19 +131,7 @@ fn compensate_bad_input_names_file_and_line() {
 #[test]
 fn compensate_json_matches_the_table() {
     let dir = tempfile::tempdir().unwrap();
-    let errors = errors();
-    let params: serde_json::Map<String, serde_json::Value> = errors.iter().map(|(id, v)| (id.to_string(), serde_json::json!(v))).collect();
-    let params_path = dir.path().join("params.json");
-    std::fs::write(&params_path, serde_json::to_string(&serde_json::json!({"errors": params})).unwrap()).unwrap();
-    let nominal = puma560_probe();
-    let postures = [[10.0, -120.0, 150.0, 20.0, 40.0, 30.0], [-20.0, -70.0, 130.0, -15.0, -50.0, 60.0]];
-    let mut text = String::new();
-    for (k, p) in postures.iter().enumerate() {
-        text += &format!("t{k} {}\n#t{k} {}\n", Location::from_pose(&nominal.fk(&p.map(f64::to_radians))), p.map(|v| v.to_string()).join(" "));
-    }
-    text += "far 2000 0 0 0 0 0\n";
-    let listing_path = dir.path().join("targets.lst");
-    std::fs::write(&listing_path, &text).unwrap();
+    let (params_path, listing_path, _) = compensate_inputs(dir.path());
     let (table_out, json_out) = (dir.path().join("a.lst"), dir.path().join("b.lst"));
     let args = |out: &std::path::Path| vec!["compensate".to_string(), "--params".into(), params_path.display().to_string(), listing_path.display().to_string(), "-o".into(), out.display().to_string()];
     let table = probecal(&args(&table_out).iter().map(String::as_str).collect::<Vec<_>>());
