@@ -468,6 +468,16 @@ mod tests {
         assert_eq!(plan.references.len(), 1);
         let thorough = Plan::parse(&example("realistic-thorough.toml"), "thorough").unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(thorough.total_touches(), 2 * plan.total_touches(), "twice the touches of realistic-step-plate");
+        // The thorough plan is a copy that differs only in its name and touch
+        // counts: halve them back and it must be the realistic plan, so a change
+        // to one (a taught point, a range) cannot be forgotten in the other.
+        let mut halved = thorough.clone();
+        halved.name = plan.name.clone();
+        halved.touches_per_plane /= 2;
+        for p in &mut halved.planes {
+            p.touches = p.touches.map(|n| n / 2);
+        }
+        assert_eq!(halved, plan, "realistic-thorough.toml must be realistic-step-plate.toml with twice the touches");
     }
 
     #[test]
