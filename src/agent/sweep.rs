@@ -189,10 +189,12 @@ pub struct Guarded<'a, C> {
 
 impl<C: Controller> Guarded<'_, C> {
     async fn guard(&mut self, what: &str, to: Result<[f64; 6], String>) -> Result<(), Fault> {
-        let Some(check) = &self.check else { return Ok(()) };
-        let check = check.clone();
+        if self.check.is_none() {
+            return Ok(());
+        }
         let from = self.inner.readings().await?.joints_deg;
         let to = to.map_err(|why| Fault::Unsafe(format!("`{what}` not sent: its end cannot be checked: {why}")))?;
+        let check = self.check.as_ref().expect("checked above");
         check.check(&from, &to).map_err(|why| Fault::Unsafe(format!("`{what}` not sent: {why}")))
     }
 }
