@@ -340,10 +340,15 @@ pub fn fit_tool_translation(robot: &Robot, pairs: &[Pair]) -> Result<ToolFit, To
 mod tests {
     use super::*;
 
+    /// loc[7] is the real V+ `WHERE` of `../shared/reference/val2.md`. V+ prints
+    /// yaw, pitch, roll (42.991, 104.348, 51.261), a plain Z-Y-Z `Rz(y)·Ry(p)·Rz(r)`;
+    /// as VAL II's O A T the same rotation is (y + 90°, p − 90°, r), which is what
+    /// the line holds. Read as O A T unconverted, the V+ angles would name a
+    /// rotation 120° away (tested in `tests/it/val2_convention.rs`).
     const SAMPLE: &str = "\
-; recorded at the probe station
+; V+ WHERE, its y p r converted to O A T
         X/#Jt1 Y/#Jt2 Z/#Jt3 O/#Jt4 A/#Jt5 T/#Jt6
-loc[7]   604.19  56.15  570.73  42.991 104.348 51.261   ; trailing comment
+loc[7]   604.19  56.15  570.73  132.991 14.348 51.261   ; trailing comment
 #loc[7]  0.000 -74.145 143.465 53.879 54.867 -0.005
 #loc[8]  1 2 3 4 5 6
 home.1 0 0 0 0 90 0
@@ -355,7 +360,7 @@ home.1 0 0 0 0 90 0
         let l = Listing::parse(SAMPLE).unwrap();
         assert_eq!(l.entries.len(), 4);
         assert_eq!(l.entries[0].line, 3);
-        assert_eq!(l.entries[0].value, Value::Transformation(Location::new(604.19, 56.15, 570.73, 42.991, 104.348, 51.261)));
+        assert_eq!(l.entries[0].value, Value::Transformation(Location::new(604.19, 56.15, 570.73, 132.991, 14.348, 51.261)));
         assert_eq!(l.entries[1].value, Value::PrecisionPoint(JointsDeg([0.0, -74.145, 143.465, 53.879, 54.867, -0.005])));
         let p = l.pairs();
         assert_eq!(p.pairs.len(), 1);

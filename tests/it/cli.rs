@@ -136,6 +136,34 @@ fn check_listing_with_the_wrong_tool_shows_the_difference() {
     assert!(f(&summary["position_max_mm"]) < 0.0087, "{summary}");
 }
 
+/// The thesis's real PUMA listing (Appendix 5, six pairs), through the binary:
+/// `--fit-tool` finds a TOOL near (4.95, −0.03, 302.2) mm and every pair is then
+/// reproduced to ≤ 0.12 mm and ≤ 0.02° (bounds and their sources in
+/// `val2_convention.rs`, which checks the library functions the same way). The
+/// text output says the same as the JSON.
+#[test]
+fn check_listing_reproduces_the_real_puma_listing() {
+    use crate::val2_convention::{APPENDIX5, APPENDIX5_MAX_DEG, APPENDIX5_MAX_MM, APPENDIX5_TOOL_MM, APPENDIX5_TOOL_TOL_MM};
+    let summary = json(&["check-listing", APPENDIX5, "--fit-tool", "--json"]);
+    assert_eq!(summary["pairs"], 6);
+    for i in 0..3 {
+        let t = f(&summary["fitted_tool"]["translation_mm"][i]);
+        assert!((t - APPENDIX5_TOOL_MM[i]).abs() < APPENDIX5_TOOL_TOL_MM, "TOOL component {i}: {t}");
+        assert_eq!(f(&summary["tool_mm"][i]), t, "the check uses the fitted TOOL");
+    }
+    let per_pair = summary["per_pair"].as_array().unwrap();
+    assert_eq!(per_pair.len(), 6);
+    for d in per_pair {
+        assert!(f(&d["position_mm"]) <= APPENDIX5_MAX_MM && f(&d["orientation_deg"]) <= APPENDIX5_MAX_DEG, "{d}");
+    }
+    let o = probecal(&["check-listing", APPENDIX5, "--fit-tool"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let summary_line = text.lines().find(|l| l.starts_with("summary:")).unwrap_or_else(|| panic!("{text}"));
+    let max_mm: f64 = summary_line.split("max ").nth(1).and_then(|s| s.split_whitespace().next()).unwrap().parse().unwrap();
+    assert!(max_mm <= APPENDIX5_MAX_MM, "{summary_line}");
+}
+
 /// A location without its partner is reported, not fatal.
 #[test]
 fn check_listing_reports_unpaired_locations() {

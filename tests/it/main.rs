@@ -13,3 +13,4 @@ mod link;
 mod robust;
 mod report;
 mod run;
+mod val2_convention;
