@@ -193,7 +193,7 @@ fn no_solver_returns_a_collapsed_arm() {
                 let m = data.nominal.perturbed(&r.errors).unwrap();
                 let v = study::volumetric(&m, &data.nominal, &data.volume);
                 eprintln!("{solver:?} without fixing unseen motions: {:?}, scale − 1 = {:.3e}", r.termination, v.similarity_scale_minus_one);
-                assert!(v.similarity_scale_minus_one.abs() < 0.05, "{solver:?} {v:?}");
+                assert!(v.similarity_scale_minus_one.abs() < 2e-3, "{solver:?}: scale off by more than 0.2 %, the 0.15 % the regulariser alone leaves (thesis_regularisation_alone_avoids_the_collapse) plus a third: {v:?}");
             }
             Err(e @ IdentifyError::Diverged { .. }) => eprintln!("{solver:?} without fixing unseen motions: refused: {e}"),
             Err(e) => panic!("{solver:?}: {e}"),
@@ -391,7 +391,7 @@ fn thesis_regularisation_alone_avoids_the_collapse() {
     let m = data.nominal.perturbed(&r.errors).unwrap();
     let v = study::volumetric(&m, &data.actual, &data.volume);
     eprintln!("α = 1e-3 λmax, unseen motions not fixed: {:?} after {} iterations, volumetric after similarity {:?}, scale − 1 = {:.3e}", r.termination, r.iterations, v.similarity, v.similarity_scale_minus_one);
-    assert!(v.similarity_scale_minus_one.abs() < 0.05, "{v:?}");
+    assert!((v.similarity_scale_minus_one - 1.5e-3).abs() < 0.375e-3, "the arm 0.15 % smaller (s − 1 = +1.5e-3, ±25 %): {v:?}");
     assert!(!r.was_successful(), "the slide along the unseen scale does not stop: {:?}", r.history.last());
 }
 
