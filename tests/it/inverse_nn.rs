@@ -5,7 +5,10 @@
 //! The library tests share one run: seed 1, the sine-and-cosine inputs, and
 //! 3 000 epochs per network instead of the CLI's 20 000 so that a debug build
 //! stays within seconds (release: 1.1 s against 7 s). The figures quoted are
-//! those of that run.
+//! those of that run. The README's figures are those of the CLI's defaults (the
+//! sine inputs, 20 000 epochs) and of `--encoding sin-cos`, run through the binary
+//! below: about 1.5 s each at the tests' opt-level 1 (0.3 s for the 3 000-epoch
+//! study).
 
 use probecal::compensate::inverse_nn::{self, Encoding, InverseCompConfig, InverseCompResult, TRANSDUCER_RESOLUTION_DEG};
 use std::process::Command;
@@ -98,4 +101,69 @@ fn simulate_inverse_compensation_prints_table_7_1() {
     assert!((first - before).abs() < 5e-5, "{row} vs {before}");
     assert_eq!(doc["config"]["seed"], 2);
     assert_eq!(doc["joints"].as_array().unwrap().len(), 6);
+}
+
+/// `probecal simulate --protocol inverse-compensation --seed S --json` with the
+/// given extra arguments, parsed.
+fn simulate_json(seed: u64, extra: &[&str]) -> serde_json::Value {
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["simulate", "--protocol", "inverse-compensation", "--seed", &seed.to_string(), "--json"])
+        .args(extra)
+        .output()
+        .expect("run probecal");
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("JSON")
+}
+
+/// Asserts `got` within `margin` (relative) of the README's `quoted` figure.
+fn near_quoted(what: &str, got: f64, quoted: f64, margin: f64) {
+    assert!((got - quoted).abs() <= margin * quoted, "{what}: {got}, the README quotes {quoted} (±{}%)", 100.0 * margin);
+}
+
+/// The run is seeded and single-threaded, and Rust does not reorder or fuse
+/// floating-point operations, so the figures repeat exactly in debug and release
+/// builds; 5 % leaves room for a platform's libm `sin`/`cos` rounding otherwise
+/// and is still well inside the gap between the README's default and the
+/// 3 000-epoch study above (NN 1.32 mm against 0.96 mm with the cosines).
+const README_MARGIN: f64 = 0.05;
+
+/// The README's figures for the CLI's defaults on seed 1 (its "Inverse
+/// compensation with Pi-sigma networks" section): the sine inputs and 20 000
+/// epochs; before 4.47 mm / 1.91°, the optimisation to 1e-6 mm, NN 2.42 mm /
+/// 1.23°, factor 1.8; the wrist joints' training RMS near 1°.
+#[test]
+fn readme_figures_of_the_default_run() {
+    let doc = simulate_json(1, &[]);
+    assert_eq!(doc["config"]["encoding"], "sin", "the README's default inputs are sin q_i");
+    assert_eq!(doc["config"]["epochs"], 20_000, "the README's default epochs");
+    let c = &doc["calibrated"];
+    let v = |path: [&str; 3]| c[path[0]][path[1]][path[2]].as_f64().unwrap();
+    near_quoted("before, position", v(["before", "position_mm", "avg"]), 4.47, README_MARGIN);
+    near_quoted("before, orientation", v(["before", "orientation_deg", "avg"]), 1.91, README_MARGIN);
+    assert!(v(["optimisation", "position_mm", "max"]) <= 1e-6, "{}", c["optimisation"]);
+    near_quoted("NN, position", v(["network", "position_mm", "avg"]), 2.42, README_MARGIN);
+    near_quoted("NN, orientation", v(["network", "orientation_deg", "avg"]), 1.23, README_MARGIN);
+    near_quoted("improvement factor", v(["before", "position_mm", "avg"]) / v(["network", "position_mm", "avg"]), 1.8, README_MARGIN);
+    for j in doc["joints"].as_array().unwrap() {
+        if [4, 6].contains(&j["joint"].as_u64().unwrap()) {
+            // "stays near 1°, not below 0.1°": 1.04 and 0.88° on this run.
+            let rms = j["rms_deg"].as_f64().unwrap();
+            assert!((0.75..=1.25).contains(&rms), "{j}");
+        }
+    }
+}
+
+/// The README's `--encoding sin-cos` figures on seed 1: NN 0.96 mm, factor 4.7,
+/// orientation 1.29° on average and 10.6° at worst.
+#[test]
+fn readme_figures_of_the_sin_cos_run() {
+    let doc = simulate_json(1, &["--encoding", "sin-cos"]);
+    assert_eq!(doc["config"]["encoding"], "sin-cos");
+    assert_eq!(doc["config"]["epochs"], 20_000);
+    let c = &doc["calibrated"];
+    let v = |path: [&str; 3]| c[path[0]][path[1]][path[2]].as_f64().unwrap();
+    near_quoted("NN, position", v(["network", "position_mm", "avg"]), 0.96, README_MARGIN);
+    near_quoted("improvement factor", v(["before", "position_mm", "avg"]) / v(["network", "position_mm", "avg"]), 4.7, README_MARGIN);
+    near_quoted("NN, orientation average", v(["network", "orientation_deg", "avg"]), 1.29, README_MARGIN);
+    near_quoted("NN, orientation worst", v(["network", "orientation_deg", "max"]), 10.6, README_MARGIN);
 }
