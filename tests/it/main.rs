@@ -4,6 +4,7 @@ mod accuracy_model;
 mod agent;
 mod cli;
 mod cmm;
+mod fuzz_bodies;
 mod compensate;
 mod ik;
 mod kinematics;
