@@ -125,11 +125,19 @@ fn connect(scenario: &Scenario, seed: u64) -> (Mock, Host<tokio::io::DuplexStrea
 // ---------------------------------------------------------------------------
 // Golden transcripts
 
-/// A transcript: `# comment` lines, a `scenario: NAME seed: N [ready]` line, then
+/// A transcript: `# comment` lines, a `scenario: NAME seed: N [ready] [joints: J1
+/// … J6]` line (`joints:` puts the arm there at power-up, degrees), then
 /// exchanges: `> line` (sent with CR; `\xNN` escapes allowed) followed by `< `
 /// lines, the expected reply lines, the prompt excluded. Echo is checked as the
 /// spec says (the line, CR LF). `GOLDEN_UPDATE=1` rewrites the `<` lines from the
 /// mock — only after checking the new output by hand.
+///
+/// A transcript with the line `source: hand-written` was written from the VAL II
+/// facts of `../shared/reference/val2.md`, not from the mock's output: it is the
+/// check of the mock against the reference, so `GOLDEN_UPDATE` never rewrites it
+/// (it is checked as usual, and a mismatch fails), and its reply lines are
+/// compared word by word, since column widths are not part of the dialect (spec
+/// §2).
 fn transcript_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../protocols/val2/transcripts")
 }
@@ -152,7 +160,16 @@ fn unescape(s: &str) -> Vec<u8> {
     out
 }
 
-async fn run_transcript(path: &Path) {
+/// The marker of a transcript written by hand from the reference page.
+const HAND_WRITTEN: &str = "source: hand-written";
+
+fn is_hand_written(text: &str) -> bool {
+    text.lines().any(|l| l.trim() == HAND_WRITTEN)
+}
+
+/// Runs one transcript against a fresh mock; with `update` (and unless it is
+/// hand-written) rewrites its reply lines from the mock instead of checking them.
+async fn run_transcript(path: &Path, update: bool) {
     let text = std::fs::read_to_string(path).unwrap();
     let header = text.lines().find(|l| l.starts_with("scenario:")).unwrap_or_else(|| panic!("{}: no scenario line", path.display()));
     let words: Vec<&str> = header.split_whitespace().collect();
@@ -162,8 +179,15 @@ async fn run_transcript(path: &Path) {
         sc.controller.power = true;
         sc.controller.calibrated = true;
     }
+    if let Some(i) = words.iter().position(|w| *w == "joints:") {
+        let j: Vec<f64> = words[i + 1..].iter().take(6).map(|v| v.parse().unwrap_or_else(|_| panic!("{}: joints: {v:?} is not a number", path.display()))).collect();
+        sc.controller.joints_deg = j.try_into().unwrap_or_else(|_| panic!("{}: joints: needs six values", path.display()));
+    }
+    let hand_written = is_hand_written(&text);
+    let update = update && !hand_written;
+    // Hand-written replies are compared word by word (widths are the mock's).
+    let words_of = |lines: &[String]| -> Vec<String> { lines.iter().map(|l| if hand_written { l.split_whitespace().collect::<Vec<_>>().join(" ") } else { l.clone() }).collect() };
     let (_mock, mut host) = connect(&sc, seed);
-    let update = std::env::var_os("GOLDEN_UPDATE").is_some();
     let mut rewritten = String::new();
     let mut lines = text.lines().peekable();
     while let Some(l) = lines.next() {
@@ -201,7 +225,7 @@ async fn run_transcript(path: &Path) {
                 rewritten.push_str(&format!("< {g}\n"));
             }
             if !update {
-                assert_eq!(got, expected, "{}: reply to {cmd:?}", path.display());
+                assert_eq!(words_of(&got), words_of(&expected), "{}: reply to {cmd:?}", path.display());
             }
         } else if !l.starts_with('<') {
             rewritten.push_str(l);
@@ -213,16 +237,42 @@ async fn run_transcript(path: &Path) {
     }
 }
 
-#[tokio::test(start_paused = true)]
-async fn golden_transcripts() {
-    let mut n = 0;
+fn transcripts() -> Vec<PathBuf> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(transcript_dir()).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "txt")).collect();
     paths.sort();
-    for p in paths {
-        run_transcript(&p).await;
-        n += 1;
+    paths
+}
+
+#[tokio::test(start_paused = true)]
+async fn golden_transcripts() {
+    let update = std::env::var_os("GOLDEN_UPDATE").is_some();
+    let paths = transcripts();
+    for p in &paths {
+        run_transcript(p, update).await;
     }
-    assert!(n >= 4, "{n} transcripts");
+    assert!(paths.len() >= 6, "{} transcripts", paths.len());
+    let hand = paths.iter().filter(|p| is_hand_written(&std::fs::read_to_string(p).unwrap())).count();
+    assert!(hand >= 2, "{hand} hand-written transcripts: the mock is checked against the reference page by them");
+}
+
+/// `GOLDEN_UPDATE` cannot rewrite a hand-written transcript: run in update mode
+/// on a copy whose expected reply was spoilt, it still fails on the mismatch and
+/// leaves the file as it was; the same copy without the marker is rewritten.
+#[tokio::test(start_paused = true)]
+async fn golden_update_never_rewrites_a_hand_written_transcript() {
+    let text = "# spoilt: the TOOL line is not what the controller prints\nscenario: thesis-small seed: 1\nsource: hand-written\n> TOOL\n< Tool X Y Z O A T\n< 1.00 2.00 3.00 4.000 5.000 6.000\n";
+    let path = std::env::temp_dir().join(format!("probecal-golden-spoilt-{}.txt", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    let p = path.clone();
+    let outcome = tokio::spawn(async move { run_transcript(&p, true).await }).await;
+    assert!(outcome.is_err_and(|e| e.is_panic()), "a spoilt hand-written transcript passed in update mode");
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), text, "update mode rewrote a hand-written transcript");
+    // Without the marker, update mode rewrites the reply from the mock.
+    std::fs::write(&path, text.replace("source: hand-written\n", "")).unwrap();
+    run_transcript(&path, true).await;
+    let rewritten = std::fs::read_to_string(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert!(rewritten.contains("302.34"), "an ordinary transcript is rewritten in update mode: {rewritten}");
 }
 
 // ---------------------------------------------------------------------------
