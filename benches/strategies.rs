@@ -14,7 +14,7 @@ use probecal::agent::cycle::TouchOutcome;
 use probecal::agent::plan::Plan;
 use probecal::agent::reach::NominalReach;
 use probecal::kinematics::presets::puma560_probe;
-use probecal::link::client::{Link, LinkConfig};
+use probecal::link::val2::{Link, LinkConfig};
 use puma_mock::{Mock, Scenario};
 use std::cell::RefCell;
 use std::path::Path;

@@ -4,7 +4,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use probecal::link::dialect::Command;
+use probecal::link::val2::dialect::Command;
 
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
@@ -14,7 +14,7 @@ fuzz_target!(|data: &[u8]| {
         // builds such a command, and refusing it is the right answer.
         let line = match c.encode() {
             Ok(line) => line,
-            Err(probecal::link::dialect::EncodeError::TooLong { .. }) => return,
+            Err(probecal::link::val2::dialect::EncodeError::TooLong { .. }) => return,
             Err(e) => panic!("{c:?} parsed but does not encode: {e}"),
         };
         let again = Command::parse(&line).expect("an encoded line parses");

@@ -4,7 +4,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use probecal::link::dialect::{Progress, Reply, ReplyError, ReplyParser};
+use probecal::link::val2::dialect::{Progress, Reply, ReplyError, ReplyParser};
 
 fn replies(bytes: &[u8], chunk: usize) -> Vec<Result<Reply, ReplyError>> {
     let mut p = ReplyParser::new();

@@ -1,5 +1,5 @@
 //! The controller's state machine, free of I/O: it takes parsed commands
-//! (`probecal::link::dialect::Command`) and answers with replies, time to wait,
+//! (`probecal::link::val2::dialect::Command`) and answers with replies, time to wait,
 //! or a motion to run, on top of the simulated world (`probecal::sim::World`).
 //!
 //! The controller knows only the nominal model (Table 5.1's links with its
@@ -15,7 +15,7 @@ use crate::timing::{MotionLimits, Profile};
 use probecal::kinematics::presets::PUMA560_LINKS;
 use probecal::kinematics::val2::Location;
 use probecal::kinematics::{IkError, JointLimits, Joints, Pose, Robot, inverse_nearest};
-use probecal::link::dialect::{Accuracy, Command, ControllerError, ListedLocation, LocationName, ProbeState, Reply, Status, Target, ToolSource};
+use probecal::link::val2::dialect::{Accuracy, Command, ControllerError, ListedLocation, LocationName, ProbeState, Reply, Status, Target, ToolSource};
 use probecal::sim::{JointPath, SweepEvent, TrueTouch, World};
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -194,7 +194,7 @@ impl Controller {
 
     /// Executes one line, counted as command number `self.commands + 1`. A parse
     /// error is answered with its error line.
-    pub fn execute_line(&mut self, parsed: Result<Command, probecal::link::dialect::ParseError>) -> Step {
+    pub fn execute_line(&mut self, parsed: Result<Command, probecal::link::val2::dialect::ParseError>) -> Step {
         self.commands += 1;
         if let Some(text) = self.injected.get(&self.commands).cloned() {
             return self.fail(ControllerError::from_text(&text));
@@ -247,7 +247,7 @@ impl Controller {
             }
             Command::TypeSignal(n) => {
                 // Only input 1001 (the probe) is wired; the others read off.
-                let on = if n.abs() == probecal::link::dialect::PROBE_SIGNAL { self.probe_signal() } else { false };
+                let on = if n.abs() == probecal::link::val2::dialect::PROBE_SIGNAL { self.probe_signal() } else { false };
                 Step::Reply(Reply::Signal(if n < 0 { !on } else { on }))
             }
             Command::ListL(names) => {

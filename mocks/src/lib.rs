@@ -1,6 +1,6 @@
 //! `puma-mock`: a simulated PUMA 560 behind a VAL II-style controller, speaking
 //! the dialect of `protocols/val2/spec.md` over any byte stream, on top of the
-//! simulated world `probecal::sim` (issue 3).
+//! simulated world `probecal::sim`.
 //!
 //! * [`Mock`] is one controller with its world; [`Mock::serve`] talks to a host
 //!   over any `AsyncRead + AsyncWrite` stream until it closes; clones share the
@@ -29,7 +29,7 @@ pub use pty::spawn_pty;
 pub use scenario::{Faults, ProbeFault, Scenario, ScenarioError};
 
 use line::{FaultyLine, Input};
-use probecal::link::dialect::{CR, CTRL_U, Command, LF};
+use probecal::link::val2::dialect::{CR, CTRL_U, Command, LF};
 use probecal::sim::World;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;

@@ -6,7 +6,7 @@
 use crate::controller::Controller;
 use crate::scenario::Faults;
 use crate::timing::bytes_time;
-use probecal::link::dialect::{CR, Command, LF};
+use probecal::link::val2::dialect::{CR, Command, LF};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;

@@ -202,7 +202,7 @@ impl Scenario {
         for (kind, map) in [("locations", &c.locations), ("precision_points", &c.precision_points)] {
             for (name, v) in map {
                 let field = format!("controller.{kind}.{name}");
-                if probecal::link::dialect::LocationName::parse(name).is_err() || name.starts_with('#') {
+                if probecal::link::val2::dialect::LocationName::parse(name).is_err() || name.starts_with('#') {
                     return Err((field, "not a valid location name (a letter, then letters, digits, `.` or `_`, optionally `[n]`)".into()));
                 }
                 if !v.iter().all(|x| x.is_finite()) {

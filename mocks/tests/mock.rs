@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use probecal::kinematics::presets::PUMA560_LINKS;
 use probecal::kinematics::val2::Location;
 use probecal::kinematics::{JointLimits, Robot, inverse_nearest};
-use probecal::link::dialect::{Reply, Status};
+use probecal::link::val2::dialect::{Reply, Status};
 use puma_mock::{Mock, ProbeFault, Scenario, ServeOptions};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -383,7 +383,7 @@ async fn overtravel_at_the_documented_limit() {
         let status = host.status().await;
         if damaged {
             assert_eq!(r, "*Probe damaged*\r\n");
-            assert_eq!(status.probe, probecal::link::dialect::ProbeState::Damaged);
+            assert_eq!(status.probe, probecal::link::val2::dialect::ProbeState::Damaged);
             assert_eq!(host.cmd("DO MOVES SHIFT(HERE BY 0, 0, 10)").await, "*Probe damaged*\r\n");
             let pen = mock.with_world(|w| {
                 let p = &w.planes[w.plane_index("z").unwrap()];
@@ -392,7 +392,7 @@ async fn overtravel_at_the_documented_limit() {
             assert!((pen - 6.5).abs() < 0.01, "the arm stopped at {pen} mm of over-travel");
         } else {
             assert_eq!(r, "");
-            assert_eq!(status.probe, probecal::link::dialect::ProbeState::On);
+            assert_eq!(status.probe, probecal::link::val2::dialect::ProbeState::On);
         }
     }
 }
@@ -510,7 +510,7 @@ async fn power_off_refuses_motion_and_power_loss_stops_it() {
     let before = host.where_().await.1;
     assert_eq!(host.cmd("DO MOVE #start.x").await, "*Power failure*\r\n");
     let s = host.status().await;
-    assert!(!s.power && s.last_error == Some(probecal::link::dialect::ControllerError::PowerFailure), "{s:?}");
+    assert!(!s.power && s.last_error == Some(probecal::link::val2::dialect::ControllerError::PowerFailure), "{s:?}");
     let mid = host.where_().await.1;
     assert!(mid != before, "the arm moved part-way before it stopped");
     assert_eq!(host.cmd("DO MOVE #start.x").await, "*Arm power is off*\r\n");

@@ -179,7 +179,7 @@ pub async fn collect<C: Controller>(
                 Ok(o) => o,
                 // A motion the controller refused did not happen: the touch
                 // fails, the collection goes on.
-                Err(Fault::Refused(reason)) => TouchOutcome::Failed { reason },
+                Err(Fault::Refused(reason)) => TouchOutcome::Failed { reason: reason.to_string() },
                 Err(fault) => {
                     tracing::error!(index, %plane, %fault, "collection stopped by a controller fault");
                     report.ended = Ended::Fault(fault);

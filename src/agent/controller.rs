@@ -1,10 +1,15 @@
 //! What the agent needs from a controller, in the agent's own terms: a few
-//! motions, the trigger signal and the readings. The link implements it over
-//! the serial line ([`crate::link`]); the agent never sees a byte.
+//! motions, the trigger signal and the readings. This is the seam a controller
+//! family implements (VAL II's is [`crate::link::val2`]); the agent never sees
+//! a byte.
 //!
 //! Faults are classified by what the agent must do about them: a fault that
 //! makes further motion unsafe stops the collection, keeping every touch so
 //! far; a refused motion fails only the touch.
+
+use std::error::Error;
+use std::fmt;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -17,37 +22,117 @@ pub struct Readings {
     pub joints_deg: [f64; 6],
 }
 
-/// A controller fault, by consequence.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// A controller fault, by consequence. Its message is the whole account (what
+/// the agent was doing, and what the controller's link reported), so that one
+/// line names the command and the port; the link's own error is kept whole as
+/// the fault's [`source`](Error::source), for a caller that must act on it.
+#[derive(Debug, Clone, PartialEq)]
 pub enum Fault {
     /// The controller refused a motion it cannot make (out of reach, joint
     /// limit). The robot has not moved; the touch fails, the collection can
     /// go on.
-    #[error("the controller refused the motion: {0}")]
-    Refused(String),
+    Refused(Why),
     /// Arm power is off (or was lost mid-move): nothing may move.
-    #[error("arm power is off: {0}")]
-    PowerOff(String),
+    PowerOff(Why),
     /// The probe reports damage (over-travel exceeded).
-    #[error("the probe is damaged: {0}")]
-    ProbeDamaged(String),
+    ProbeDamaged(Why),
     /// The serial line is dead or the controller stopped answering.
-    #[error("the serial line failed: {0}")]
-    Line(String),
+    Line(Why),
     /// The agent refused to send a motion: its nominal path comes too close to
     /// a plate. Nothing was sent; the collection stops, since the way on is not
     /// safe.
-    #[error("the agent refused an unsafe motion: {0}")]
     Unsafe(String),
-    /// Any other error the controller reported.
-    #[error("the controller reported an error: {0}")]
-    Controller(String),
+    /// Any other error the controller reported, or a signal the agent cannot
+    /// trust (a trigger stuck on).
+    Controller(Why),
 }
 
 impl Fault {
     /// Whether the collection must stop (everything but a refused motion).
     pub fn is_fatal(&self) -> bool {
         !matches!(self, Fault::Refused(_))
+    }
+
+    fn why(&self) -> Option<&Why> {
+        match self {
+            Fault::Refused(w) | Fault::PowerOff(w) | Fault::ProbeDamaged(w) | Fault::Line(w) | Fault::Controller(w) => Some(w),
+            Fault::Unsafe(_) => None,
+        }
+    }
+}
+
+impl fmt::Display for Fault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Fault::Refused(w) => write!(f, "the controller refused the motion: {w}"),
+            Fault::PowerOff(w) => write!(f, "arm power is off: {w}"),
+            Fault::ProbeDamaged(w) => write!(f, "the probe is damaged: {w}"),
+            Fault::Line(w) => write!(f, "the serial line failed: {w}"),
+            Fault::Unsafe(w) => write!(f, "the agent refused an unsafe motion: {w}"),
+            Fault::Controller(w) => write!(f, "the controller reported an error: {w}"),
+        }
+    }
+}
+
+impl Error for Fault {
+    /// The error the controller's link reported, when the fault came from it.
+    fn source(&self) -> Option<&(dyn Error + 'static)> {
+        self.why().and_then(|w| w.link.as_deref()).map(|e| e as &(dyn Error + 'static))
+    }
+}
+
+/// Why a fault happened: what the agent says about it, the error the
+/// controller's link reported, or both (the agent's context first).
+#[derive(Debug, Clone, Default)]
+pub struct Why {
+    said: String,
+    link: Option<Arc<dyn Error + Send + Sync>>,
+}
+
+impl Why {
+    /// A cause in the agent's own words.
+    pub fn said(text: impl Into<String>) -> Self {
+        Why { said: text.into(), link: None }
+    }
+
+    /// The error a controller's link reported, kept whole.
+    pub fn link(error: impl Error + Send + Sync + 'static) -> Self {
+        Why { said: String::new(), link: Some(Arc::new(error)) }
+    }
+
+    /// The same cause, with what the agent was doing put in front of it.
+    pub fn context(self, doing: impl fmt::Display) -> Self {
+        let said = if self.said.is_empty() { doing.to_string() } else { format!("{doing}: {}", self.said) };
+        Why { said, ..self }
+    }
+}
+
+impl fmt::Display for Why {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match (&self.link, self.said.is_empty()) {
+            (None, _) => f.write_str(&self.said),
+            (Some(e), true) => write!(f, "{e}"),
+            (Some(e), false) => write!(f, "{}: {e}", self.said),
+        }
+    }
+}
+
+/// Two causes are the same when they say the same.
+impl PartialEq for Why {
+    fn eq(&self, other: &Self) -> bool {
+        self.to_string() == other.to_string()
+    }
+}
+
+impl From<String> for Why {
+    fn from(text: String) -> Self {
+        Why::said(text)
+    }
+}
+
+impl From<&str> for Why {
+    fn from(text: &str) -> Self {
+        Why::said(text)
     }
 }
 
@@ -96,12 +181,6 @@ impl<'a, C> Memo<'a, C> {
     pub fn new(inner: &'a mut C) -> Self {
         Memo { inner, speed: None, fine: None }
     }
-
-    /// Forgets the settings (after a fault the controller's state is unknown).
-    pub fn forget(&mut self) {
-        self.speed = None;
-        self.fine = None;
-    }
 }
 
 impl<C: Controller> Controller for Memo<'_, C> {
@@ -147,5 +226,30 @@ impl<C: Controller> Controller for Memo<'_, C> {
     }
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
         self.inner.set_tool(offset).await
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An error standing for the link's, to see it kept whole.
+    #[derive(Debug, thiserror::Error)]
+    #[error("`DO MOVES TRANS(1, 2, 3, 0, 90, 0)` on /dev/ttyS0: the controller answered *Joint limit*")]
+    struct LinkSaid;
+
+    /// The message reads as it did when the link's error was flattened into
+    /// it, and the error itself is the fault's source.
+    #[test]
+    fn a_fault_keeps_the_link_error_as_its_source() {
+        let f = Fault::Refused(Why::link(LinkSaid).context("the clear path to plane \"y\" is not reachable at #clear.y"));
+        assert_eq!(
+            f.to_string(),
+            "the controller refused the motion: the clear path to plane \"y\" is not reachable at #clear.y: `DO MOVES TRANS(1, 2, 3, 0, 90, 0)` on /dev/ttyS0: the controller answered *Joint limit*"
+        );
+        assert!(f.source().and_then(|e| e.downcast_ref::<LinkSaid>()).is_some());
+        let said = Fault::Controller("the probe trigger stays on".into());
+        assert_eq!(said.to_string(), "the controller reported an error: the probe trigger stays on");
+        assert!(said.source().is_none());
     }
 }

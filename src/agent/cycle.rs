@@ -157,7 +157,7 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
     controller.move_straight_by([0.0, 0.0, m.via_height_mm]).await.or_else(|f| if matches!(f, Fault::Refused(_)) { Ok(()) } else { Err(f) })?;
     if let Some(point) = &plane.via_point {
         match controller.move_to_point(point).await {
-            Err(Fault::Refused(why)) => return Err(Fault::Refused(format!("the clear path to plane {:?} is not reachable at #{point}: {why}", plane.name))),
+            Err(Fault::Refused(why)) => return Err(Fault::Refused(why.context(format!("the clear path to plane {:?} is not reachable at #{point}", plane.name)))),
             other => other?,
         }
     }
@@ -168,7 +168,7 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
             other => other,
         };
         match result {
-            Err(Fault::Refused(why)) => return Err(Fault::Refused(format!("the clear path to plane {:?} is not reachable at {}: {why}", plane.name, fmt_loc(&via)))),
+            Err(Fault::Refused(why)) => return Err(Fault::Refused(why.context(format!("the clear path to plane {:?} is not reachable at {}", plane.name, fmt_loc(&via))))),
             other => other?,
         }
     }
@@ -181,7 +181,9 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
     }
     controller.move_straight_to(above).await?;
     if controller.trigger().await? {
-        return Err(Fault::Controller(format!("the probe is triggered {:.0} mm above plane {:?}, before searching for it: the signal is stuck on or something is in the way", m.search_height_mm, plane.name)));
+        return Err(Fault::Controller(
+            format!("the probe is triggered {:.0} mm above plane {:?}, before searching for it: the signal is stuck on or something is in the way", m.search_height_mm, plane.name).into(),
+        ));
     }
     let search = Plan { motion: Motion { max_probe_travel_mm: m.search_travel_mm, edge_resolution_mm: 0.1, ..*m }, ..plan.clone() };
     let mut motions = 0;
@@ -264,7 +266,7 @@ pub async fn touch<C: Controller>(
     if controller.trigger().await? {
         controller.move_straight_by(scaled(&n, m.retract_height_mm)).await?;
         if controller.trigger().await? {
-            return Err(Fault::Controller(format!("the probe trigger stays on after lifting {:.0} mm off plane {:?}: the signal is stuck on", m.retract_height_mm, plane.name)));
+            return Err(Fault::Controller(format!("the probe trigger stays on after lifting {:.0} mm off plane {:?}: the signal is stuck on", m.retract_height_mm, plane.name).into()));
         }
     }
     if plan.strategy == Strategy::Thesis {
@@ -293,7 +295,7 @@ pub async fn touch<C: Controller>(
     if controller.trigger().await? {
         controller.move_straight_by(scaled(&n, m.retract_height_mm)).await?;
         if controller.trigger().await? {
-            return Err(Fault::Controller(format!("the probe is triggered before probing at {} and stays on {:.0} mm higher: the signal is stuck on", fmt_loc(&target), m.retract_height_mm)));
+            return Err(Fault::Controller(format!("the probe is triggered before probing at {} and stays on {:.0} mm higher: the signal is stuck on", fmt_loc(&target), m.retract_height_mm).into()));
         }
         return Ok(TouchOutcome::Failed { reason: format!("the probe touched before probing at {}: the plate is closer than the approach clearance there", fmt_loc(&target)) });
     }
@@ -332,7 +334,11 @@ pub async fn touch<C: Controller>(
                     }
                     match controller.move_to(up).await {
                         Ok(()) => motions += 1,
-                        Err(Fault::Refused(again) | Fault::Unsafe(again)) => {
+                        Err(f @ (Fault::Refused(_) | Fault::Unsafe(_))) => {
+                            let again = match f {
+                                Fault::Unsafe(w) => w,
+                                other => other.to_string(),
+                            };
                             let mut lift = 0.5 * m.retract_height_mm;
                             let lifted = loop {
                                 if lift < m.approach_clearance_mm {
@@ -415,7 +421,7 @@ async fn thesis_probe<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, s
             return Ok(Probe::Edge { resolution_mm: back });
         }
     }
-    Err(Fault::Controller(format!("the probe trigger stayed on after backing off {:.2} mm: signal stuck on?", back * f64::from(max_backoffs))))
+    Err(Fault::Controller(format!("the probe trigger stayed on after backing off {:.2} mm: signal stuck on?", back * f64::from(max_backoffs)).into()))
 }
 
 /// A fast approach in steps the over-travel absorbs, then bisection of the
@@ -481,9 +487,9 @@ async fn edge_search<C: Controller>(plan: &Plan, n: &Vector3<f64>, c: &mut C, st
         let (mut backed, mut steps) = (0.0, 0u32);
         while c.trigger().await? {
             if backed + back > step + 1e-9 {
-                return Err(Fault::Controller(format!(
-                    "the probe trigger stays on {backed:.3} mm back from where it read off, more than the fast step of {step} mm: the signal is stuck on"
-                )));
+                return Err(Fault::Controller(
+                    format!("the probe trigger stays on {backed:.3} mm back from where it read off, more than the fast step of {step} mm: the signal is stuck on").into(),
+                ));
             }
             c.move_straight_by(scaled(n, back)).await?;
             *motions += 1;

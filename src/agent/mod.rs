@@ -11,7 +11,6 @@ pub mod cycle;
 pub mod log;
 pub mod plan;
 pub mod reach;
-pub mod serial;
 pub mod sweep;
 
 pub use collect::{CollectReport, Ended, Progress, TouchSink, collect};

@@ -224,7 +224,7 @@ impl<C: Controller> Controller for Guarded<'_, C> {
         let to = self.inner.precision_point(name).await;
         let to = match to {
             Ok(q) => Ok(q),
-            Err(Fault::Refused(why) | Fault::Controller(why)) => Err(why),
+            Err(Fault::Refused(why) | Fault::Controller(why)) => Err(why.to_string()),
             Err(e) => return Err(e),
         };
         self.guard(&format!("MOVE #{name}"), to).await?;

@@ -9,7 +9,7 @@ use crate::agent::plan::Plan;
 use crate::agent::reach::NominalReach;
 use crate::identify::Facing;
 use crate::kinematics::presets::puma560_probe;
-use crate::link::client::{Link, LinkConfig};
+use crate::link::val2::{Link, LinkConfig};
 use crate::link::transport::SerialSettings;
 use anyhow::Context;
 use clap::Args;
@@ -60,7 +60,7 @@ impl LineArgs {
     /// Opens the serial line, capturing it if asked.
     pub async fn open(&self, port: &str) -> anyhow::Result<Link<crate::link::BoxedTransport>> {
         let settings = SerialSettings::new(port.to_string()).with_baud(self.baud);
-        crate::link::open(&settings, LinkConfig::default(), self.capture.as_deref()).await.map_err(CliError::controller).with_context(|| format!("opening {port}"))
+        crate::link::val2::open(&settings, LinkConfig::default(), self.capture.as_deref()).await.map_err(CliError::controller).with_context(|| format!("opening {port}"))
     }
 }
 

@@ -12,7 +12,7 @@ use crate::identify::{PlaneModel, PlaneOptions, SolveOptions, identify_touches};
 use crate::kinematics::ParamSet;
 use crate::kinematics::presets::puma560_probe;
 use crate::link::capture::CaptureFile;
-use crate::link::client::{Link, LinkConfig};
+use crate::link::val2::{Link, LinkConfig};
 use crate::link::replay::{Pace, Replay};
 use crate::touch::TouchSet;
 use clap::Args;

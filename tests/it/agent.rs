@@ -6,7 +6,8 @@ use probecal::agent::collect::{CollectReport, Ended, Silent, TouchSink, collect}
 use probecal::agent::plan::Plan;
 use probecal::agent::reach::NominalReach;
 use probecal::kinematics::presets::puma560_probe;
-use probecal::link::client::{Link, LinkConfig};
+use probecal::link::val2::dialect::ControllerError;
+use probecal::link::val2::{Link, LinkConfig, LinkError};
 use probecal::touch::Touch;
 use puma_mock::{Mock, Scenario};
 use std::path::Path;
@@ -175,10 +176,13 @@ async fn every_injected_fault_recovers_or_stops_cleanly() {
     assert_eq!(sink.failures, vec![3, 4, 5], "the y plate's indices are given up");
     // Faults after which nothing may move: the collection stops, keeps what it has.
     let cases: Vec<(&str, Box<dyn FnOnce(&mut Scenario)>, fn(&Fault) -> bool)> = vec![
-        ("probe stuck on", Box::new(|s: &mut Scenario| s.faults.probe = ProbeFault::StuckOn), |f| matches!(f, Fault::Controller(w) if w.contains("stuck on") || w.contains("triggered"))),
+        ("probe stuck on", Box::new(|s: &mut Scenario| s.faults.probe = ProbeFault::StuckOn), |f| matches!(f, Fault::Controller(w) if w.to_string().contains("stuck on") || w.to_string().contains("triggered"))),
         ("probe never triggers", Box::new(|s: &mut Scenario| s.faults.probe = ProbeFault::NeverTriggers), |f| matches!(f, Fault::ProbeDamaged(_))),
-        ("power lost mid-move", Box::new(|s: &mut Scenario| s.faults.power_loss_at_motion = Some(40)), |f| matches!(f, Fault::PowerOff(_))),
-        ("dead line", Box::new(|s: &mut Scenario| s.faults.dead_after_bytes = Some(6000)), |f| matches!(f, Fault::Line(_))),
+        // The controller's own error line is kept whole as the fault's source.
+        ("power lost mid-move", Box::new(|s: &mut Scenario| s.faults.power_loss_at_motion = Some(40)), |f| {
+            matches!(f, Fault::PowerOff(_)) && matches!(from_link(f).and_then(LinkError::controller_error), Some(ControllerError::PowerFailure | ControllerError::ArmPowerOff))
+        }),
+        ("dead line", Box::new(|s: &mut Scenario| s.faults.dead_after_bytes = Some(6000)), |f| matches!(f, Fault::Line(_)) && from_link(f).is_some()),
         ("collision reply", Box::new(|s: &mut Scenario| s.faults.error_replies = vec![InjectedError { command: 60, text: "Collision".into() }]), |f| matches!(f, Fault::Controller(_) | Fault::Line(_))),
     ];
     for (what, change, expected) in cases {
@@ -250,6 +254,11 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
         }
         println!("trial {trial}: cut after {cut} bytes, {} touches before, resumed at {next}", before.touches.len());
     }
+}
+
+/// The link's error a fault came from, if it came from the link.
+fn from_link(f: &probecal::agent::controller::Fault) -> Option<&LinkError> {
+    std::error::Error::source(f).and_then(|e| e.downcast_ref::<LinkError>())
 }
 
 fn puma_probe() -> probecal::kinematics::Robot {

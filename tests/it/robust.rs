@@ -7,11 +7,11 @@
 use crate::agent::{Memory, connect_with, plan, run};
 use probecal::agent::collect::Ended;
 use probecal::agent::controller::Fault;
-use probecal::link::dialect::ControllerError;
+use probecal::link::val2::dialect::ControllerError;
 
 /// Collects `plan` on thesis-small (seed `seed`) with `drop_rate` of the bytes
 /// to the host lost; returns the sink, the report's end and the link's stats.
-async fn collect_dropping(drop_rate: f64, seed: u64, touches_per_plane: u32) -> (Memory, Ended, probecal::link::LinkStats, usize) {
+async fn collect_dropping(drop_rate: f64, seed: u64, touches_per_plane: u32) -> (Memory, Ended, probecal::link::val2::LinkStats, usize) {
     let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", seed, |s| s.faults.drop_rate = drop_rate).await.expect("connect");
     let plan = plan("edge-search-three-planes", touches_per_plane);
     let mut sink = Memory::default();
@@ -61,7 +61,7 @@ async fn dropped_bytes_at_0_2_and_1_percent_complete_or_stop_cleanly() {
             println!("drop {:.1} %, seed {seed}: {} of {total} touches, {} failures, {ended:?}, {stats:?}", rate * 100.0, sink.touches.len(), sink.failures.len());
             match ended {
                 Ended::Complete => assert_eq!(sink.touches.len() + sink.failures.len(), total),
-                Ended::Fault(Fault::Line(why)) => assert!(rate > 0.005 && why.contains("duplex"), "drop {rate}, seed {seed}: {why}"),
+                Ended::Fault(Fault::Line(why)) => assert!(rate > 0.005 && why.to_string().contains("duplex"), "drop {rate}, seed {seed}: {why}"),
                 other => panic!("drop {rate}, seed {seed}: {other:?}"),
             }
         }

@@ -3,17 +3,19 @@
 //! says where it breaks and what came before stays usable.
 
 use probecal::link::capture::{CaptureFile, CaptureHeader, Capturing, Direction};
-use probecal::link::dialect::Reply;
+use probecal::link::val2::dialect::Reply;
 use probecal::link::replay::{Pace, Replay};
-use probecal::link::{Link, LinkConfig, LinkError, SerialSettings, Where};
+use probecal::agent::Readings;
+use probecal::link::SerialSettings;
+use probecal::link::val2::{Link, LinkConfig, LinkError};
 
 use super::fake::{exchange, exchange_raw, lost_reply, spawn, sync};
 
-const A: Where = Where { location: [400.0, 150.0, -300.0, 0.0, 90.0, 0.0], joints: [10.0, -40.0, 170.0, 0.0, 40.0, 10.0] };
-const B: Where = Where { location: [400.0, 150.0, -300.5, 0.0, 90.0, 0.0], joints: [10.0, -40.05, 170.09, 0.0, 40.04, 10.0] };
+const A: Readings = Readings { location: [400.0, 150.0, -300.0, 0.0, 90.0, 0.0], joints_deg: [10.0, -40.0, 170.0, 0.0, 40.0, 10.0] };
+const B: Readings = Readings { location: [400.0, 150.0, -300.5, 0.0, 90.0, 0.0], joints_deg: [10.0, -40.05, 170.09, 0.0, 40.04, 10.0] };
 
-fn w(x: &Where) -> Reply {
-    Reply::Where { location: x.location, joints: x.joints }
+fn w(x: &Readings) -> Reply {
+    Reply::Where { location: x.location, joints: x.joints_deg }
 }
 
 /// A short probing conversation with a garbled reply and a lost one in it, so
@@ -183,7 +185,7 @@ async fn realtime_replay_keeps_the_recorded_pace() {
 #[tokio::test(start_paused = true)]
 async fn open_names_the_port_it_cannot_open() {
     let settings = SerialSettings::new("/dev/probecal-no-such-port");
-    let err = probecal::link::open(&settings, LinkConfig::default(), None).await.err().expect("no such port");
+    let err = probecal::link::val2::open(&settings, LinkConfig::default(), None).await.err().expect("no such port");
     assert!(matches!(&err, LinkError::Open(e) if e.port == settings.path), "{err}");
     assert!(err.to_string().contains("/dev/probecal-no-such-port"));
 }

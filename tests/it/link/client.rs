@@ -4,18 +4,19 @@
 
 use std::time::Duration;
 
-use probecal::link::dialect::{CR, ControllerError, Reply, Target};
-use probecal::link::{Fault, Link, LinkConfig, LinkError, Where};
+use probecal::link::val2::dialect::{CR, ControllerError, Reply, Target};
+use probecal::agent::Readings;
+use probecal::link::val2::{LineFault, Link, LinkConfig, LinkError};
 
 use super::fake::{Step, Transcript, exchange, exchange_raw, expect, lost_reply, send, spawn, sync};
 
 const PORT: &str = "/dev/fake0";
 
-const HOME: Where = Where { location: [400.0, 150.0, -300.0, 0.0, 90.0, 0.0], joints: [10.0, -40.0, 170.0, 0.0, 40.0, 10.0] };
-const BELOW: Where = Where { location: [400.0, 150.0, -300.5, 0.0, 90.0, 0.0], joints: [10.0, -40.05, 170.09, 0.0, 40.04, 10.0] };
+const HOME: Readings = Readings { location: [400.0, 150.0, -300.0, 0.0, 90.0, 0.0], joints_deg: [10.0, -40.0, 170.0, 0.0, 40.0, 10.0] };
+const BELOW: Readings = Readings { location: [400.0, 150.0, -300.5, 0.0, 90.0, 0.0], joints_deg: [10.0, -40.05, 170.09, 0.0, 40.04, 10.0] };
 
-fn where_reply(w: &Where) -> Reply {
-    Reply::Where { location: w.location, joints: w.joints }
+fn where_reply(w: &Readings) -> Reply {
+    Reply::Where { location: w.location, joints: w.joints_deg }
 }
 
 /// Runs `body` against a fake playing `script` (sync first), then checks that
@@ -33,7 +34,7 @@ async fn with_fake<T>(script: Vec<Step>, body: impl AsyncFnOnce(&mut Link<tokio:
 
 /// `WHERE` read twice with the same answer: what settles a motion whose reply
 /// was lost (`Link::where_confirmed`).
-fn confirmed(w: &Where) -> Vec<Step> {
+fn confirmed(w: &Readings) -> Vec<Step> {
     concat(vec![exchange("WHERE", &where_reply(w)), exchange("WHERE", &where_reply(w))])
 }
 
@@ -56,13 +57,13 @@ async fn where_parses_and_stale_input_on_connect_is_flushed() {
 
 #[tokio::test(start_paused = true)]
 async fn the_typed_api_speaks_the_spec() {
-    let status = probecal::link::dialect::Status {
+    let status = probecal::link::val2::dialect::Status {
         power: true,
         calibrated: true,
         speed: 50.0,
-        accuracy: probecal::link::dialect::Accuracy::Fine,
+        accuracy: probecal::link::val2::dialect::Accuracy::Fine,
         tool: [0.0, 0.0, 302.34, 0.0, 0.0, 0.0],
-        probe: probecal::link::dialect::ProbeState::Off,
+        probe: probecal::link::val2::dialect::ProbeState::Off,
         last_error: None,
     };
     let script = concat(vec![
@@ -87,11 +88,11 @@ async fn the_typed_api_speaks_the_spec() {
         l.set_tool([0.0, 0.0, 302.34, 0.0, 0.0, 0.0]).await?;
         assert_eq!(l.tool().await?, [0.0, 0.0, 302.34, 0.0, 0.0, 0.0]);
         l.fine().await?;
-        l.move_to(Target::Named(probecal::link::LocationName::PrecisionPoint("start".into()))).await?;
+        l.move_to(Target::Named(probecal::link::val2::LocationName::PrecisionPoint("start".into()))).await?;
         assert!(!l.probe_triggered().await?);
         l.shift(0.0, 0.0, -0.5).await?;
         assert!(l.probe_triggered().await?);
-        l.here(probecal::link::LocationName::PrecisionPoint("touch[0]".into())).await?;
+        l.here(probecal::link::val2::LocationName::PrecisionPoint("touch[0]".into())).await?;
         assert_eq!(l.status().await?, status);
         l.delay(0.5).await?;
         Ok::<_, LinkError>(())
@@ -164,7 +165,7 @@ async fn a_reply_that_never_ends_is_given_up_on_after_the_retries() {
     }
     let (r, t) = with_fake(script, async |l| l.where_().await).await;
     match r.unwrap_err() {
-        LinkError::Exhausted { command, port, attempts, fault: Fault::ReplyTimeout { got, .. } } => {
+        LinkError::Exhausted { command, port, attempts, fault: LineFault::ReplyTimeout { got, .. } } => {
             assert_eq!((command.as_str(), port.as_str()), ("WHERE", PORT));
             assert_eq!(attempts, LinkConfig::default().retries + 1);
             assert!(got.contains("X  Y"), "{got}");
@@ -231,7 +232,7 @@ async fn a_motion_still_running_past_its_timeout_is_waited_for_not_resent() {
     // prints the motion's prompt and answers them.
     let script = concat(vec![
         lost_reply(line),
-        vec![Step::Wait(Duration::from_secs(125)), expect([probecal::link::dialect::CTRL_U, CR]), send(".\r\n.\r\n.")],
+        vec![Step::Wait(Duration::from_secs(125)), expect([probecal::link::val2::dialect::CTRL_U, CR]), send(".\r\n.\r\n.")],
         confirmed(&BELOW),
     ]);
     let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans(BELOW.location)).await).await;
@@ -274,7 +275,7 @@ async fn a_shift_whose_reply_was_lost_counts_as_done_when_where_shows_the_step()
 #[tokio::test(start_paused = true)]
 async fn a_garbled_motion_reply_with_the_arm_elsewhere_is_unconfirmed_and_not_resent() {
     let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
-    let halfway = Where { location: [400.0, 150.0, -300.2, 0.0, 90.0, 0.0], joints: [10.0, -40.01, 170.01, 0.0, 40.0, 10.0] };
+    let halfway = Readings { location: [400.0, 150.0, -300.2, 0.0, 90.0, 0.0], joints_deg: [10.0, -40.01, 170.01, 0.0, 40.0, 10.0] };
     let script = concat(vec![
         exchange("WHERE", &where_reply(&HOME)),
         exchange_raw(line, b"*Pr\xB5be damaged*\r\n."),
@@ -287,7 +288,7 @@ async fn a_garbled_motion_reply_with_the_arm_elsewhere_is_unconfirmed_and_not_re
     })
     .await;
     match r.unwrap_err() {
-        LinkError::MotionUnconfirmed { command, port, now, fault: Fault::Garbled(_) } => {
+        LinkError::MotionUnconfirmed { command, port, now, fault: LineFault::Garbled(_) } => {
             assert_eq!((command.as_str(), port.as_str(), now), (line, PORT, halfway));
         }
         e => panic!("{e}"),
@@ -298,12 +299,12 @@ async fn a_garbled_motion_reply_with_the_arm_elsewhere_is_unconfirmed_and_not_re
 #[tokio::test(start_paused = true)]
 async fn a_lost_reply_to_a_named_target_is_checked_against_its_listing() {
     let line = "DO MOVE #start";
-    let listed = Reply::Listing(vec![probecal::link::dialect::ListedLocation {
-        name: probecal::link::LocationName::PrecisionPoint("start".into()),
-        values: HOME.joints,
+    let listed = Reply::Listing(vec![probecal::link::val2::dialect::ListedLocation {
+        name: probecal::link::val2::LocationName::PrecisionPoint("start".into()),
+        values: HOME.joints_deg,
     }]);
     let script = concat(vec![lost_reply(line), sync(), confirmed(&HOME), exchange("LISTL #start", &listed)]);
-    let (r, t) = with_fake(script, async |l| l.move_to(Target::Named(probecal::link::LocationName::PrecisionPoint("start".into()))).await).await;
+    let (r, t) = with_fake(script, async |l| l.move_to(Target::Named(probecal::link::val2::LocationName::PrecisionPoint("start".into()))).await).await;
     r.unwrap();
     assert_eq!(t.executed(line), 1);
 }
@@ -317,13 +318,13 @@ async fn an_echo_that_ends_the_line_early_is_treated_as_possibly_executed() {
         vec![expect(line), send("DO MOVE #start\r\n*Undefined location*\r\n.")],
         sync(),
         confirmed(&BELOW),
-        exchange("LISTL #start2", &Reply::Listing(vec![probecal::link::dialect::ListedLocation {
-            name: probecal::link::LocationName::PrecisionPoint("start2".into()),
-            values: HOME.joints,
+        exchange("LISTL #start2", &Reply::Listing(vec![probecal::link::val2::dialect::ListedLocation {
+            name: probecal::link::val2::LocationName::PrecisionPoint("start2".into()),
+            values: HOME.joints_deg,
         }])),
     ]);
-    let (r, _) = with_fake(script, async |l| l.move_to(Target::Named(probecal::link::LocationName::PrecisionPoint("start2".into()))).await).await;
-    assert!(matches!(r.unwrap_err(), LinkError::MotionUnconfirmed { fault: Fault::EchoMismatch { .. }, .. }));
+    let (r, _) = with_fake(script, async |l| l.move_to(Target::Named(probecal::link::val2::LocationName::PrecisionPoint("start2".into()))).await).await;
+    assert!(matches!(r.unwrap_err(), LinkError::MotionUnconfirmed { fault: LineFault::EchoMismatch { .. }, .. }));
 }
 
 #[tokio::test(start_paused = true)]
@@ -346,7 +347,7 @@ async fn a_motion_dropped_by_the_caller_is_followed_by_resync_and_where() {
     let script = concat(vec![
         lost_reply(line),
         // The motion takes 10 s; the host's Ctrl-U CR is held until it ends.
-        vec![Step::Wait(Duration::from_secs(10)), send("."), expect([probecal::link::dialect::CTRL_U, CR]), send("\r\n.\r\n.")],
+        vec![Step::Wait(Duration::from_secs(10)), send("."), expect([probecal::link::val2::dialect::CTRL_U, CR]), send("\r\n.\r\n.")],
         exchange("WHERE", &where_reply(&BELOW)),
     ]);
     let (r, t) = with_fake(script, async |l| {
@@ -383,7 +384,7 @@ async fn where_confirmed_outvotes_spoilt_readings_field_by_field() {
 /// confirm the clean values without any two of them being equal.
 #[test]
 fn consensus_is_taken_field_by_field() {
-    use probecal::link::client::consensus;
+    use probecal::link::val2::consensus;
     let clean = [1.0, 2.0, 3.0];
     assert_eq!(consensus(&[clean, clean]), Some(clean));
     assert_eq!(consensus(&[clean]), None);

@@ -3,7 +3,7 @@
 //! the incremental parser; a reply fed one byte at a time parses as the whole;
 //! and neither parser panics on arbitrary input.
 
-use probecal::link::dialect::*;
+use probecal::link::val2::dialect::*;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 

@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use probecal::link::dialect::{CR, CTRL_U, Reply};
+use probecal::link::val2::dialect::{CR, CTRL_U, Reply};
 use tokio::io::{AsyncReadExt, AsyncWriteExt, DuplexStream};
 use tokio::task::JoinHandle;
 

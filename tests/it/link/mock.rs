@@ -5,8 +5,10 @@
 //! faulty scenario injects.
 
 use probecal::link::capture::{CaptureFile, CaptureHeader, Capturing, Direction};
-use probecal::link::dialect::{ControllerError, LocationName, Target};
-use probecal::link::{Link, LinkConfig, LinkError, Transport, Where};
+use probecal::link::val2::dialect::{ControllerError, LocationName, Target};
+use probecal::agent::Readings;
+use probecal::link::Transport;
+use probecal::link::val2::{Link, LinkConfig, LinkError};
 use puma_mock::{Mock, Scenario};
 
 fn scenario(name: &str) -> Scenario {
@@ -38,7 +40,7 @@ impl<S: Transport> Agent<S> {
 
     /// One touch of the plate below, Appendix 5's way, with 1 mm steps down and
     /// 0.1 mm steps back; the touch is read where the probe releases.
-    async fn touch(&mut self) -> Result<Where, LinkError> {
+    async fn touch(&mut self) -> Result<Readings, LinkError> {
         let mut steps = 0;
         while !self.link.probe_triggered().await? {
             self.shift(-1.0).await?;
@@ -56,7 +58,7 @@ impl<S: Transport> Agent<S> {
             // (0.001° resolution), faults on the line or not.
             let printed = mock_reading_deg(mock);
             for i in 0..6 {
-                assert!((w.joints[i] - printed[i]).abs() <= 0.0005 + 1e-9, "J{}: read {} but the controller printed {}", i + 1, w.joints[i], printed[i]);
+                assert!((w.joints_deg[i] - printed[i]).abs() <= 0.0005 + 1e-9, "J{}: read {} but the controller printed {}", i + 1, w.joints_deg[i], printed[i]);
             }
         }
         self.shift(20.0).await?;
@@ -207,7 +209,7 @@ async fn the_link_drives_the_mock_through_a_pseudo_terminal_opened_as_a_serial_p
     let settings = probecal::link::SerialSettings::new(path.to_string_lossy());
     let dir = tempfile::tempdir().unwrap();
     let cap = dir.path().join("pty.capture");
-    let link = probecal::link::open(&settings, LinkConfig::default(), Some(&cap)).await.unwrap();
+    let link = probecal::link::val2::open(&settings, LinkConfig::default(), Some(&cap)).await.unwrap();
     let mut agent = Agent { link, motions: 0, mock: Some(mock.clone()) };
     agent.link.enable_power().await.unwrap();
     agent.link.calibrate().await.unwrap();
@@ -227,7 +229,7 @@ async fn the_link_drives_the_mock_through_a_pseudo_terminal_opened_as_a_serial_p
     assert_eq!(executed_motions(&cap), 1 + c.stream(Direction::Host).windows(5).filter(|w| *w == b"SHIFT").count() as u64);
 }
 
-/// Issue 4's replay bound: a capture of a 100-touch simulated session replays
+/// The replay bound: a capture of a 100-touch simulated session replays
 /// to the same touches in under a second of wall time.
 #[tokio::test(start_paused = true)]
 async fn a_captured_100_touch_session_replays_identically_in_under_a_second() {
@@ -244,7 +246,7 @@ async fn a_captured_100_touch_session_replays_identically_in_under_a_second() {
     };
 
     /// The session: the same calls live and in replay.
-    async fn hundred<S: Transport>(agent: &mut Agent<S>) -> Vec<Where> {
+    async fn hundred<S: Transport>(agent: &mut Agent<S>) -> Vec<Readings> {
         agent.link.enable_power().await.unwrap();
         agent.link.calibrate().await.unwrap();
         agent.link.speed(50.0).await.unwrap();

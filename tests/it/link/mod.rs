@@ -1,4 +1,4 @@
-//! Tests of the controller link (issue 4): the dialect, the client against a
+//! Tests of the controller link: VAL II's dialect, the client against a
 //! scripted fake controller, capture and replay.
 
 mod capture;

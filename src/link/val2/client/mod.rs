@@ -1,0 +1,329 @@
+//! The VAL II client: one command in flight,
+//! the echo checked before the line is executed, a timeout per command class,
+//! replies parsed by the dialect, error lines mapped to typed errors naming the
+//! command and the port, and recovery that never moves the arm unexpectedly
+//! (`protocols/val2/spec.md` §6). The agent never parses bytes; the link never
+//! decides motions.
+//!
+//! This file is the typed API, one method a command; `recovery` is the
+//! policy that decides what is tried again after a fault on the line (spec
+//! §6), `wire` one attempt of a command line on the bytes, and `error` what
+//! can go wrong.
+
+mod error;
+mod recovery;
+mod wire;
+
+pub use error::{LineFault, LinkError};
+pub use recovery::consensus;
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use tracing::info;
+
+use super::dialect::{Command, CommandClass, ListedLocation, LocationName, PROBE_SIGNAL, Reply, ReplyParser, Status, Target, ToolSource};
+use crate::agent::controller::Readings;
+use crate::link::transport::{SerialSettings, Transport};
+use recovery::Expect;
+
+/// How the link behaves; `Default` is right for a VAL II controller at 9600 baud.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkConfig {
+    /// The line's speed, for the time an echo takes.
+    pub baud: u32,
+    /// How many times a command is tried again after a fault on the line.
+    pub retries: u32,
+    /// How many `WHERE` readings [`Link::where_confirmed`] may take (faulty ones
+    /// included) to find two that agree. A reading is about 250 bytes, so on a
+    /// line that drops one byte in 500 four in ten are spoilt: 16 readings leave
+    /// about 1e-5 of a chance that fewer than two are clean.
+    pub confirm_readings: u32,
+    /// The pause before trying again after a fault on the line, doubled after
+    /// each further fault in a row up to `backoff_max`: a burst of noise (a
+    /// welder starting up, a loose connector) is waited out rather than retried
+    /// into.
+    pub backoff: Duration,
+    pub backoff_max: Duration,
+    /// How many times synchronisation sends Ctrl-U CR before giving up.
+    pub sync_attempts: u32,
+    /// The silence that ends what the controller has to say while synchronising.
+    pub settle: Duration,
+    /// How close (mm) `WHERE` must be to a motion's target for the link to take
+    /// a motion whose reply was lost as done.
+    pub position_tolerance_mm: f64,
+    /// The same for orientation (degrees, angle of the rotation between them).
+    pub angle_tolerance_deg: f64,
+    /// The same for a precision point's joints (degrees, each joint).
+    pub joint_tolerance_deg: f64,
+    /// How close (degrees) every joint must be to where it was for the link to
+    /// take a motion whose reply was lost as not done. Print resolution is
+    /// 0.001° and an arm standing still reads the same joints, so this is a
+    /// few print units: a step that moved the arm at all must not look unmoved,
+    /// or it would be sent again.
+    pub unmoved_tolerance_deg: f64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        LinkConfig {
+            baud: 9600,
+            // An occasional dropped byte (0.2 %) spoils one short query in 20;
+            // seven attempts in a row fail about once in 1e9 queries, while a
+            // line that stays bad is still given up on within seconds.
+            retries: 6,
+            confirm_readings: 16,
+            backoff: Duration::from_millis(50),
+            backoff_max: Duration::from_secs(1),
+            sync_attempts: 5,
+            settle: Duration::from_millis(300),
+            position_tolerance_mm: 0.05,
+            angle_tolerance_deg: 0.05,
+            joint_tolerance_deg: 0.01,
+            unmoved_tolerance_deg: 0.003,
+        }
+    }
+}
+
+/// Counts of what the link did, for a run's report on the line's health.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LinkStats {
+    /// Command lines sent (every attempt counts).
+    pub lines_sent: u64,
+    /// Attempts that met a fault on the line (echo, lost or garbled reply).
+    pub faults: u64,
+    /// Motions whose reply was lost and that `WHERE` showed had happened.
+    pub motions_confirmed_by_where: u64,
+    /// Motions sent a second time because `WHERE` showed they had not run.
+    pub motions_resent: u64,
+    /// Synchronisations after connecting.
+    pub resyncs: u64,
+}
+
+
+/// A connection to a controller at its monitor prompt.
+pub struct Link<S> {
+    io: S,
+    port: String,
+    cfg: LinkConfig,
+    rx: VecDeque<u8>,
+    parser: ReplyParser,
+    /// The last location `WHERE` reported, while no motion has happened since;
+    /// it tells whether a motion with a lost reply moved the arm.
+    last_where: Option<Readings>,
+    /// Where the tool point should be: the last confirmed `WHERE`, carried
+    /// through the motions completed since (a `MOVES` target, a shift added).
+    /// It lets a shift whose reply was lost be confirmed as done without a
+    /// `WHERE` before every step; it never proves a motion did not happen.
+    reckoned: Option<[f64; 6]>,
+    stats: LinkStats,
+}
+
+impl Link<tokio_serial::SerialStream> {
+    /// Opens a serial port and synchronises with the controller on it.
+    pub async fn open(settings: &SerialSettings, cfg: LinkConfig) -> Result<Self, LinkError> {
+        let port = settings.open()?;
+        Link::connect(port, settings.path.clone(), LinkConfig { baud: settings.baud, ..cfg }).await
+    }
+}
+
+impl<S: Transport> Link<S> {
+    /// Takes over a stream to the controller and synchronises: whatever is
+    /// pending is discarded, and Ctrl-U CR is sent until the prompt comes.
+    /// `port` names the line in every error.
+    pub async fn connect(io: S, port: impl Into<String>, cfg: LinkConfig) -> Result<Self, LinkError> {
+        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, stats: LinkStats::default() };
+        link.sync(CommandClass::Query.timeouts().first_byte).await?;
+        info!(port = %link.port, "controller at its prompt");
+        Ok(link)
+    }
+
+    /// The name of the line, as errors give it.
+    pub fn port(&self) -> &str {
+        &self.port
+    }
+
+    /// What the link has done so far.
+    pub fn stats(&self) -> LinkStats {
+        self.stats
+    }
+
+    pub fn config(&self) -> &LinkConfig {
+        &self.cfg
+    }
+
+    /// The stream, e.g. to finish a capture.
+    pub fn into_inner(self) -> S {
+        self.io
+    }
+
+    // --- the typed API -----------------------------------------------------
+
+    /// `WHERE`.
+    pub async fn where_(&mut self) -> Result<Readings, LinkError> {
+        match self.run(&Command::Where, Expect::Where).await? {
+            Reply::Where { location, joints } => {
+                let w = Readings { location, joints_deg: joints };
+                self.last_where = Some(w);
+                Ok(w)
+            }
+            other => unreachable!("run returns only the expected reply, got {other:?}"),
+        }
+    }
+
+    /// `DO TYPE SIG(n)`: whether input n is on (for n < 0: whether −n is off).
+    pub async fn signal(&mut self, n: i32) -> Result<bool, LinkError> {
+        match self.run(&Command::TypeSignal(n), Expect::Signal).await? {
+            Reply::Signal(on) => Ok(on),
+            other => unreachable!("run returns only the expected reply, got {other:?}"),
+        }
+    }
+
+    /// Whether the trigger probe (input 1001) is on.
+    pub async fn probe_triggered(&mut self) -> Result<bool, LinkError> {
+        self.signal(PROBE_SIGNAL).await
+    }
+
+    /// `DO MOVE target`: returns when the motion has completed.
+    pub async fn move_to(&mut self, target: Target) -> Result<(), LinkError> {
+        self.motion(Command::Move(target)).await
+    }
+
+    /// `DO MOVES target`: straight line; returns when the motion has completed.
+    pub async fn moves_to(&mut self, target: Target) -> Result<(), LinkError> {
+        self.motion(Command::Moves(target)).await
+    }
+
+    /// `DO MOVES SHIFT(HERE BY dx, dy, dz)`: a straight step in world axes, mm.
+    pub async fn shift(&mut self, dx: f64, dy: f64, dz: f64) -> Result<(), LinkError> {
+        self.motion(Command::Moves(Target::Shift([dx, dy, dz]))).await
+    }
+
+    /// `SPEED n ALWAYS`, n in percent.
+    pub async fn speed(&mut self, percent: f64) -> Result<(), LinkError> {
+        self.setting(Command::Speed { percent, always: true }).await
+    }
+
+    /// Bare `TOOL`: the tool transformation X Y Z O A T.
+    pub async fn tool(&mut self) -> Result<[f64; 6], LinkError> {
+        match self.run(&Command::ShowTool, Expect::Tool).await? {
+            Reply::Tool(v) => Ok(v),
+            other => unreachable!("run returns only the expected reply, got {other:?}"),
+        }
+    }
+
+    /// `TOOL TRANS(x, y, z, o, a, t)`.
+    pub async fn set_tool(&mut self, tool: [f64; 6]) -> Result<(), LinkError> {
+        self.setting(Command::SetTool(ToolSource::Trans(tool))).await
+    }
+
+    /// `FINE ALWAYS`.
+    pub async fn fine(&mut self) -> Result<(), LinkError> {
+        self.setting(Command::Fine { always: true }).await
+    }
+
+    /// `COARSE ALWAYS`.
+    pub async fn coarse(&mut self) -> Result<(), LinkError> {
+        self.setting(Command::Coarse { always: true }).await
+    }
+
+    /// `HERE name` / `HERE #name`.
+    pub async fn here(&mut self, name: LocationName) -> Result<(), LinkError> {
+        self.setting(Command::Here(name)).await
+    }
+
+    /// `POINT to = from`.
+    pub async fn point(&mut self, to: LocationName, from: LocationName) -> Result<(), LinkError> {
+        self.setting(Command::Point { to, from }).await
+    }
+
+    /// `LISTL names` (every location when `names` is empty).
+    pub async fn listl(&mut self, names: &[LocationName]) -> Result<Vec<ListedLocation>, LinkError> {
+        match self.run(&Command::ListL(names.to_vec()), Expect::Listing).await? {
+            Reply::Listing(v) => Ok(v),
+            other => unreachable!("run returns only the expected reply, got {other:?}"),
+        }
+    }
+
+    pub async fn enable_power(&mut self) -> Result<(), LinkError> {
+        self.setting(Command::EnablePower).await
+    }
+
+    pub async fn disable_power(&mut self) -> Result<(), LinkError> {
+        self.last_where = None;
+        self.reckoned = None;
+        self.setting(Command::DisablePower).await
+    }
+
+    /// `CALIBRATE`. It moves the joints a little, so a lost reply is not
+    /// answered by sending it again: `STATUS` tells whether it was done.
+    pub async fn calibrate(&mut self) -> Result<(), LinkError> {
+        self.last_where = None;
+        self.reckoned = None;
+        let line = self.encode(&Command::Calibrate)?;
+        match self.attempt_with_sync(&line, CommandClass::Calibration, Expect::Ok).await? {
+            Ok(Reply::Error(error)) => Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
+            Ok(_) => Ok(()),
+            Err(fault) => {
+                if self.status().await?.calibrated {
+                    info!(port = %self.port, %fault, "CALIBRATE's reply was lost; STATUS says it was done");
+                    Ok(())
+                } else {
+                    Err(LinkError::Exhausted { command: line, port: self.port.clone(), attempts: 1, fault })
+                }
+            }
+        }
+    }
+
+    /// `STATUS`.
+    pub async fn status(&mut self) -> Result<Status, LinkError> {
+        match self.run(&Command::Status, Expect::Status).await? {
+            Reply::Status(s) => Ok(s),
+            other => unreachable!("run returns only the expected reply, got {other:?}"),
+        }
+    }
+
+    /// `ABORT`.
+    pub async fn abort(&mut self) -> Result<(), LinkError> {
+        self.last_where = None;
+        self.reckoned = None;
+        self.setting(Command::Abort).await
+    }
+
+    /// `DELAY s`.
+    pub async fn delay(&mut self, seconds: f64) -> Result<(), LinkError> {
+        self.setting(Command::Delay(seconds)).await
+    }
+
+    /// Gets the controller back to a fresh prompt, waiting as long as a motion
+    /// may take. Needed after a command's future was dropped before it finished
+    /// (a shutdown signal, an outer timeout): the link cannot know where that
+    /// command got to. The arm's location is unknown after it: ask `WHERE`.
+    pub async fn resync(&mut self) -> Result<(), LinkError> {
+        self.last_where = None;
+        self.reckoned = None;
+        self.rx.clear();
+        self.parser.reset();
+        self.stats.resyncs += 1;
+        self.sync(CommandClass::Motion.timeouts().first_byte).await
+    }
+
+    /// Any command, with the recovery its class allows; an error line is an
+    /// `Err`. The typed methods above are what the agent should use.
+    pub async fn execute(&mut self, command: &Command) -> Result<Reply, LinkError> {
+        if command.is_motion() {
+            self.motion(command.clone()).await.map(|_| Reply::Ok)
+        } else {
+            let expect = match command {
+                Command::Where => Expect::Where,
+                Command::ShowTool => Expect::Tool,
+                Command::TypeSignal(_) => Expect::Signal,
+                Command::ListL(_) => Expect::Listing,
+                Command::Status => Expect::Status,
+                Command::Calibrate => return self.calibrate().await.map(|_| Reply::Ok),
+                _ => Expect::Ok,
+            };
+            self.run(command, expect).await
+        }
+    }
+}

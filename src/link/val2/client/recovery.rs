@@ -1,0 +1,426 @@
+//! The recovery policy (`protocols/val2/spec.md` §6): a query or a setting
+//! is tried again after any fault on the line; a motion is sent again only
+//! when its line was cancelled unexecuted or `WHERE` shows the arm did not
+//! move, taken as done when `WHERE` shows it at the target, and otherwise
+//! reported with where the arm is; readings without a checksum are taken
+//! until they agree ([`consensus`]).
+
+use tracing::{info, warn};
+
+use super::super::dialect::{Command, CommandClass, ControllerError, LocationName, Reply, ReplyError, Target};
+use super::{Link, LineFault, LinkError};
+use crate::agent::controller::Readings;
+use crate::kinematics::transform::rotation_angle_between;
+use crate::kinematics::val2::Location;
+use crate::link::transport::Transport;
+
+/// What reply a command expects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Expect {
+    Ok,
+    Where,
+    Tool,
+    Signal,
+    Listing,
+    Status,
+}
+
+impl Expect {
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            Expect::Ok => "no output",
+            Expect::Where => "a WHERE block",
+            Expect::Tool => "a TOOL block",
+            Expect::Signal => "a signal value",
+            Expect::Listing => "a listing",
+            Expect::Status => "a STATUS block",
+        }
+    }
+
+    pub(super) fn accepts(self, r: &Reply) -> bool {
+        matches!(
+            (self, r),
+            (_, Reply::Error(_))
+                | (Expect::Ok, Reply::Ok)
+                | (Expect::Where, Reply::Where { .. })
+                | (Expect::Tool, Reply::Tool(_))
+                | (Expect::Signal, Reply::Signal(_))
+                | (Expect::Listing, Reply::Listing(_))
+                | (Expect::Status, Reply::Status(_))
+        )
+    }
+}
+
+/// How one attempt failed: whether the controller may have executed the line
+/// decides what recovery is safe.
+pub(super) enum AttemptError {
+    /// The line was cancelled before its CR: it was not executed.
+    NotExecuted(LineFault),
+    /// The CR went out (or an echo showed an unexpected line end): the line
+    /// may have been executed.
+    MaybeExecuted(LineFault),
+    Fatal(LinkError),
+}
+
+impl From<LinkError> for AttemptError {
+    fn from(e: LinkError) -> Self {
+        AttemptError::Fatal(e)
+    }
+}
+
+/// What `WHERE` says about a motion whose reply was lost.
+#[derive(Debug, PartialEq)]
+enum Verdict {
+    Reached,
+    NotMoved,
+    Unknown,
+}
+
+impl<S: Transport> Link<S> {
+    /// `WHERE`, read until the readings agree (see [`consensus`]). The dialect
+    /// has no checksum, so a dropped or garbled digit (`604.19` → `60.19`,
+    /// `604.29`) still parses. With the arm standing still every reading shows
+    /// the same values, and a fault spoils one or two of a reading's twelve; on
+    /// a line that drops one byte in a hundred, nine readings in ten are spoilt,
+    /// and the few ways a number can lose a byte and still parse (a sign, a
+    /// leading digit, the point) make two spoilt readings agree often enough
+    /// (5 in 400 confirmations, measured on the mock) that "two agree" is not
+    /// enough. A reading that fails outright (echo, timeout, garbled block) is
+    /// re-read after a resynchronisation, with backoff, within
+    /// `confirm_readings` attempts.
+    /// This is what a touch is recorded with, and what settles a motion whose
+    /// reply was lost.
+    pub async fn where_confirmed(&mut self) -> Result<Readings, LinkError> {
+        let line = self.encode(&Command::Where)?;
+        let mut seen: Vec<Readings> = Vec::new();
+        let (mut faults, mut in_a_row) = (0u32, 0u32);
+        let mut last_fault = None;
+        for _ in 0..self.cfg.confirm_readings {
+            if in_a_row > 0 {
+                self.back_off(in_a_row).await;
+            }
+            match self.attempt_with_sync(&line, CommandClass::Query, Expect::Where).await? {
+                Ok(Reply::Where { location, joints }) => {
+                    in_a_row = 0;
+                    let w = Readings { location, joints_deg: joints };
+                    if seen.first().is_some_and(|first| *first != w) {
+                        warn!(port = %self.port, first = ?seen[0], other = ?w, "WHERE readings of a still arm differ; reading again");
+                        self.stats.faults += 1;
+                    }
+                    seen.push(w);
+                    let fields: Vec<[f64; 12]> = seen.iter().map(|w| std::array::from_fn(|k| if k < 6 { w.location[k] } else { w.joints_deg[k - 6] })).collect();
+                    if let Some(v) = consensus(&fields) {
+                        let w = Readings { location: std::array::from_fn(|k| v[k]), joints_deg: std::array::from_fn(|k| v[k + 6]) };
+                        self.last_where = Some(w);
+                        self.reckoned = Some(w.location);
+                        return Ok(w);
+                    }
+                }
+                Ok(Reply::Error(ControllerError::Other(text))) => {
+                    // An error text the dialect does not know may be a garbled reading.
+                    faults += 1;
+                    in_a_row += 1;
+                    last_fault = Some(LineFault::Garbled(ReplyError::Malformed { line: 1, text, reason: "unknown error text".into() }));
+                }
+                Ok(Reply::Error(error)) => return Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
+                Ok(other) => unreachable!("attempt returns only the expected reply, got {other:?}"),
+                Err(f) => {
+                    warn!(port = %self.port, fault = %f, "WHERE reading lost; reading again");
+                    faults += 1;
+                    in_a_row += 1;
+                    last_fault = Some(f);
+                }
+            }
+        }
+        Err(LinkError::Unsteady { port: self.port.clone(), attempts: self.cfg.confirm_readings, readings: seen.len() as u32, faults, last_fault })
+    }
+
+    /// `LISTL name` of one location, read until the listings agree (see
+    /// [`consensus`]). Like `WHERE`, a listing has no checksum: a dropped digit
+    /// must not make the agent check a move other than the one it sends. A
+    /// listing whose name was spoilt on the line is read again.
+    pub async fn listl_confirmed(&mut self, name: &LocationName) -> Result<[f64; 6], LinkError> {
+        let mut seen: Vec<[f64; 6]> = Vec::new();
+        for _ in 0..self.cfg.confirm_readings {
+            let listed = self.listl(std::slice::from_ref(name)).await?;
+            let Some(values) = listed.into_iter().find(|l| l.name == *name).map(|l| l.values) else { continue };
+            seen.push(values);
+            if let Some(v) = consensus(&seen) {
+                return Ok(v);
+            }
+        }
+        Err(LinkError::ListingUnsteady { port: self.port.clone(), name: name.clone(), listings: seen.len() as u32 })
+    }
+
+    /// Waits before attempt `n + 1` after `n` faults in a row.
+    pub(super) async fn back_off(&self, n: u32) {
+        let d = self.cfg.backoff.saturating_mul(1u32 << (n - 1).min(16)).min(self.cfg.backoff_max);
+        if !d.is_zero() {
+            tokio::time::sleep(d).await;
+        }
+    }
+
+    pub(super) fn encode(&self, command: &Command) -> Result<String, LinkError> {
+        command.encode().map_err(|source| LinkError::Encode { command: format!("{command:?}"), source })
+    }
+
+    pub(super) async fn setting(&mut self, command: Command) -> Result<(), LinkError> {
+        self.run(&command, Expect::Ok).await.map(|_| ())
+    }
+
+    /// A query or a setting: both are safe to repeat, so any fault on the line
+    /// is answered by synchronising and trying again.
+    pub(super) async fn run(&mut self, command: &Command, expect: Expect) -> Result<Reply, LinkError> {
+        debug_assert!(!command.is_motion(), "motions go through Link::motion");
+        let line = self.encode(command)?;
+        let class = command.class();
+        let mut fault = None;
+        for attempt in 0..=self.cfg.retries {
+            if attempt > 0 {
+                self.back_off(attempt).await;
+            }
+            match self.attempt_with_sync(&line, class, expect).await? {
+                // An error text the dialect does not know may be a garbled one.
+                Ok(Reply::Error(ControllerError::Other(text))) if attempt < self.cfg.retries => {
+                    warn!(port = %self.port, command = %line, %text, "unknown error text; trying again");
+                    fault = Some(LineFault::Garbled(ReplyError::Malformed { line: 1, text, reason: "unknown error text".into() }));
+                }
+                Ok(Reply::Error(error)) => return Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
+                Ok(reply) => return Ok(reply),
+                Err(f) => {
+                    warn!(port = %self.port, command = %line, fault = %f, attempt, "fault on the line; trying again");
+                    fault = Some(f);
+                }
+            }
+        }
+        let fault = fault.expect("the loop runs at least once and records a fault before it ends");
+        Err(LinkError::Exhausted { command: line, port: self.port.clone(), attempts: self.cfg.retries + 1, fault })
+    }
+
+    /// One attempt; after a fault the line is resynchronised before this returns,
+    /// so that the next command starts clean. The fault comes back as `Err` of the
+    /// inner result; a fatal error as the outer one.
+    pub(super) async fn attempt_with_sync(&mut self, line: &str, class: CommandClass, expect: Expect) -> Result<Result<Reply, LineFault>, LinkError> {
+        let r = self.attempt(line, class, expect).await;
+        if matches!(r, Err(AttemptError::NotExecuted(_) | AttemptError::MaybeExecuted(_))) {
+            self.stats.faults += 1;
+            self.stats.resyncs += 1;
+        }
+        match r {
+            Ok(r) => Ok(Ok(r)),
+            Err(AttemptError::Fatal(e)) => Err(e),
+            Err(AttemptError::NotExecuted(f)) => {
+                self.sync(CommandClass::Query.timeouts().first_byte).await?;
+                Ok(Err(f))
+            }
+            Err(AttemptError::MaybeExecuted(f)) => {
+                // The controller may still be busy with it (a motion, a
+                // calibration): it answers the synchronisation only when done.
+                self.sync(class.timeouts().first_byte).await?;
+                Ok(Err(f))
+            }
+        }
+    }
+
+    /// A motion: sent again only when the line was cancelled unexecuted, or when
+    /// `WHERE` shows the arm did not move; taken as done when `WHERE` shows it at
+    /// the target; otherwise reported with the location found. After a lost or
+    /// garbled reply the link re-reads (a resynchronisation that waits as long as
+    /// a motion may take, then a confirmed `WHERE`) rather than re-sends.
+    pub(super) async fn motion(&mut self, command: Command) -> Result<(), LinkError> {
+        let line = self.encode(&command)?;
+        let before = self.last_where.take();
+        let reckoned = self.reckoned.take();
+        let mut resent = false;
+        let mut last = None;
+        for attempt in 0..=self.cfg.retries {
+            if attempt > 0 {
+                self.back_off(attempt).await;
+            }
+            match self.attempt(&line, CommandClass::Motion, Expect::Ok).await {
+                Ok(Reply::Error(ControllerError::Other(text))) => {
+                    // An error text the dialect does not know may be a spoilt one
+                    // (`*Joint limi*`): the motion may or may not have run.
+                    self.stats.faults += 1;
+                    let f = LineFault::Garbled(ReplyError::Malformed { line: 1, text, reason: "unknown error text".into() });
+                    match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
+                        None => return Ok(()),
+                        Some(f) => last = Some(f),
+                    }
+                }
+                Ok(Reply::Error(error)) => {
+                    if matches!(error, ControllerError::LocationOutOfRange | ControllerError::JointLimit) {
+                        // Refused before it started: the arm is where it was.
+                        self.last_where = before;
+                        self.reckoned = reckoned;
+                    }
+                    return Err(LinkError::Controller { command: line, port: self.port.clone(), error });
+                }
+                Ok(_) => {
+                    self.reckoned = reckon(&command, reckoned);
+                    return Ok(());
+                }
+                Err(AttemptError::Fatal(e)) => return Err(e),
+                Err(AttemptError::NotExecuted(f)) => {
+                    self.stats.faults += 1;
+                    self.stats.resyncs += 1;
+                    warn!(port = %self.port, command = %line, fault = %f, "motion line cancelled before execution; sending it again");
+                    self.sync(CommandClass::Query.timeouts().first_byte).await?;
+                    last = Some(f);
+                }
+                Err(AttemptError::MaybeExecuted(f)) => {
+                    self.stats.faults += 1;
+                    self.stats.resyncs += 1;
+                    self.sync(CommandClass::Motion.timeouts().first_byte).await?;
+                    match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
+                        None => return Ok(()),
+                        Some(f) => last = Some(f),
+                    }
+                }
+            }
+        }
+        let fault = last.expect("the loop records a fault before it goes round again");
+        Err(LinkError::Exhausted { command: line, port: self.port.clone(), attempts: self.cfg.retries + 1, fault })
+    }
+
+    /// Settles a motion whose reply was lost or spoilt by a confirmed `WHERE`:
+    /// `None` when it ran, `Some(fault)` when it did not and may be sent once
+    /// more, an error when `WHERE` cannot tell.
+    async fn settle(&mut self, command: &Command, line: &str, before: Option<&Readings>, reckoned: Option<[f64; 6]>, f: LineFault, resent: &mut bool) -> Result<Option<LineFault>, LinkError> {
+        // One reading could be a spoilt one: confirmed, or no verdict.
+        let now = self.where_confirmed().await?;
+        match self.verdict(command, before, reckoned, &now).await? {
+            Verdict::Reached => {
+                self.stats.motions_confirmed_by_where += 1;
+                info!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm at the target");
+                Ok(None)
+            }
+            Verdict::NotMoved if !*resent => {
+                warn!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm did not move; sending it once more");
+                *resent = true;
+                self.stats.motions_resent += 1;
+                // `before` proves where the arm is, for the next verdict.
+                self.last_where = None;
+                Ok(Some(f))
+            }
+            _ => Err(LinkError::MotionUnconfirmed { command: line.to_string(), port: self.port.clone(), fault: f, now }),
+        }
+    }
+
+    async fn verdict(&mut self, command: &Command, before: Option<&Readings>, reckoned: Option<[f64; 6]>, now: &Readings) -> Result<Verdict, LinkError> {
+        let (Command::Move(target) | Command::Moves(target)) = command else {
+            return Ok(Verdict::Unknown);
+        };
+        let reached = match target {
+            Target::Trans(v) => Some(self.pose_close(&now.location, v)),
+            // Without a WHERE since the last motion, where the arm should have
+            // been tells where the step should have taken it.
+            Target::Shift(d) => before.map(|b| b.location).or(reckoned).map(|from| {
+                let mut expected = from;
+                for k in 0..3 {
+                    expected[k] += d[k];
+                }
+                self.pose_close(&now.location, &expected)
+            }),
+            Target::Named(name) => match self.listl(std::slice::from_ref(name)).await {
+                Ok(listed) => listed.iter().find(|l| l.name == *name).map(|l| {
+                    if name.is_precision_point() {
+                        max_diff(&now.joints_deg, &l.values) <= self.cfg.joint_tolerance_deg
+                    } else {
+                        self.pose_close(&now.location, &l.values)
+                    }
+                }),
+                Err(LinkError::Controller { .. }) => Some(false),
+                Err(e) => return Err(e),
+            },
+        };
+        let unmoved = before.map(|b| max_diff(&b.joints_deg, &now.joints_deg) <= self.cfg.unmoved_tolerance_deg).or_else(|| match target {
+            // No WHERE before it, but a shift of many tolerances that would have
+            // left the arm far from where the last motions put it: WHERE showing
+            // it still there proves it did not run (a refusal whose text was
+            // spoilt, say).
+            Target::Shift(d) if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > 4.0 * self.cfg.position_tolerance_mm => reckoned.map(|r| self.pose_close(&now.location, &r)),
+            _ => None,
+        });
+        // where_confirmed() refreshed last_where; it stays, as it is where the arm is.
+        Ok(match (reached, unmoved) {
+            (Some(true), _) => Verdict::Reached,
+            (_, Some(true)) => Verdict::NotMoved,
+            _ => Verdict::Unknown,
+        })
+    }
+
+    fn pose_close(&self, a: &[f64; 6], b: &[f64; 6]) -> bool {
+        let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+        d <= self.cfg.position_tolerance_mm && rotation_angle_deg(a, b) <= self.cfg.angle_tolerance_deg
+    }
+}
+
+/// The values a still arm's readings agree on, field by field: each field's
+/// most frequent value, taken when it is in at least two readings and in at
+/// least two more than any other value of that field. Two clean readings in a
+/// row agree at once; a spoilt field is outvoted by the readings that are clean
+/// in it (each fault spoils a different field), and two readings spoilt the
+/// same way are not enough against a clean one.
+pub fn consensus<const N: usize>(readings: &[[f64; N]]) -> Option<[f64; N]> {
+    let mut out = [0.0; N];
+    for k in 0..N {
+        let mut counts: Vec<(f64, usize)> = Vec::new();
+        for r in readings {
+            match counts.iter_mut().find(|(v, _)| *v == r[k]) {
+                Some((_, n)) => *n += 1,
+                None => counts.push((r[k], 1)),
+            }
+        }
+        counts.sort_by_key(|c| std::cmp::Reverse(c.1));
+        let best = counts.first()?;
+        let second = counts.get(1).map_or(0, |c| c.1);
+        if best.1 < 2 || best.1 < second + 2 {
+            return None;
+        }
+        out[k] = best.0;
+    }
+    Some(out)
+}
+
+/// Where a completed motion leaves the tool point, as far as the link can
+/// tell without asking: at a transformation target, or a shift away from where
+/// it was; unknown after a motion to a named location.
+fn reckon(command: &Command, from: Option<[f64; 6]>) -> Option<[f64; 6]> {
+    match command {
+        Command::Move(Target::Trans(v)) | Command::Moves(Target::Trans(v)) => Some(*v),
+        Command::Moves(Target::Shift(d)) | Command::Move(Target::Shift(d)) => from.map(|mut l| {
+            for k in 0..3 {
+                l[k] += d[k];
+            }
+            l
+        }),
+        _ => None,
+    }
+}
+
+fn max_diff(a: &[f64; 6], b: &[f64; 6]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+/// The angle of the rotation between two orientations O A T, degrees, with
+/// VAL II's convention of [`Location::to_pose`]. Comparing rotations, not O A
+/// T numbers, because near A = ±90° only O ∓ T is defined.
+fn rotation_angle_deg(a: &[f64; 6], b: &[f64; 6]) -> f64 {
+    rotation_angle_between(&Location::from_values(*a).to_pose(), &Location::from_values(*b).to_pose()).to_degrees()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn orientation_comparison_sees_through_the_a_90_ambiguity() {
+        // At A = 90 only O − T is defined: (30, 90, 10) and (50, 90, 30) are one
+        // orientation.
+        assert!(rotation_angle_deg(&[0.0, 0.0, 0.0, 30.0, 90.0, 10.0], &[0.0, 0.0, 0.0, 50.0, 90.0, 30.0]) < 1e-6);
+        let d = rotation_angle_deg(&[0.0, 0.0, 0.0, 30.0, 45.0, 10.0], &[0.0, 0.0, 0.0, 30.0, 45.0, 11.0]);
+        assert!((d - 1.0).abs() < 1e-9, "{d}");
+    }
+}
+

@@ -1,0 +1,175 @@
+//! One attempt of a command line on the bytes (`protocols/val2/spec.md` §1,
+//! §6): the echo checked character by character before the CR that executes
+//! the line, the reply read to the prompt, and synchronisation with the
+//! prompt after a fault.
+
+use std::time::Duration;
+
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::time::{Instant, timeout_at};
+use tracing::{debug, warn};
+
+use super::super::dialect::{CR, CTRL_U, CommandClass, LF, MAX_REPLY, Progress, Reply};
+use super::recovery::{AttemptError, Expect};
+use super::{LineFault, Link, LinkError};
+use crate::link::transport::Transport;
+
+const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
+
+fn lossy(bytes: &[u8]) -> String {
+    let s = String::from_utf8_lossy(bytes);
+    if s.chars().count() > 200 { format!("{}…", s.chars().take(200).collect::<String>()) } else { s.into_owned() }
+}
+
+impl<S: Transport> Link<S> {
+    /// Sends the line, checks its echo before sending the CR that executes it,
+    /// and reads the reply up to the prompt.
+    pub(super) async fn attempt(&mut self, line: &str, class: CommandClass, expect: Expect) -> Result<Reply, AttemptError> {
+        if !self.rx.is_empty() {
+            // Nothing should come between a prompt and our next line; what did is
+            // late output of an earlier fault.
+            warn!(port = %self.port, stray = %lossy(&self.rx.iter().copied().collect::<Vec<_>>()), "discarding stray input before a command");
+            self.rx.clear();
+        }
+        let t = class.timeouts();
+        let sent = line.as_bytes();
+        debug!(port = %self.port, command = %line, "send");
+        self.stats.lines_sent += 1;
+        self.write(sent).await?;
+        let waited = t.echo(sent.len(), self.cfg.baud);
+        let deadline = Instant::now() + waited;
+        let mut got = Vec::with_capacity(sent.len());
+        for &want in sent {
+            let Some(b) = self.next_byte(deadline).await? else {
+                return Err(AttemptError::NotExecuted(LineFault::EchoTimeout { expected: line.into(), got: lossy(&got), waited }));
+            };
+            got.push(b);
+            if b != want {
+                let fault = LineFault::EchoMismatch { expected: line.into(), got: lossy(&got) };
+                // A line end in the echo means the controller took a line that
+                // we did not finish: it may be executing something.
+                return Err(if b == CR || b == LF { AttemptError::MaybeExecuted(fault) } else { AttemptError::NotExecuted(fault) });
+            }
+        }
+        self.write(&[CR]).await?;
+        let waited = t.echo(2, self.cfg.baud);
+        let deadline = Instant::now() + waited;
+        for want in [CR, LF] {
+            match self.next_byte(deadline).await? {
+                Some(b) if b == want => got.push(b),
+                Some(b) => {
+                    got.push(b);
+                    return Err(AttemptError::MaybeExecuted(LineFault::EchoMismatch { expected: format!("{line}\r\n"), got: lossy(&got) }));
+                }
+                None => return Err(AttemptError::MaybeExecuted(LineFault::EchoTimeout { expected: format!("{line}\r\n"), got: lossy(&got), waited })),
+            }
+        }
+        let reply = self.read_reply(t.first_byte, t.idle).await?;
+        match reply {
+            Err(f) => Err(AttemptError::MaybeExecuted(f)),
+            Ok(r) if expect.accepts(&r) => Ok(r),
+            Ok(r) => Err(AttemptError::MaybeExecuted(LineFault::UnexpectedReply { expected: expect.name(), got: format!("{r:?}") })),
+        }
+    }
+
+    async fn read_reply(&mut self, first: Duration, idle: Duration) -> Result<Result<Reply, LineFault>, LinkError> {
+        self.parser.reset();
+        let mut waited = first;
+        let mut deadline = Instant::now() + first;
+        loop {
+            if self.rx.is_empty() && !self.fill(deadline).await? {
+                return Ok(Err(LineFault::ReplyTimeout { got: lossy(self.parser.buffered()), waited }));
+            }
+            deadline = Instant::now() + idle;
+            waited = idle;
+            let chunk = self.rx.make_contiguous();
+            match self.parser.feed(chunk) {
+                Progress::Incomplete => self.rx.clear(),
+                Progress::Complete { consumed, reply } => {
+                    self.rx.drain(..consumed);
+                    return Ok(reply.map_err(LineFault::Garbled));
+                }
+            }
+        }
+    }
+
+    /// Gets the controller to a fresh prompt: Ctrl-U cancels any half-typed
+    /// line, CR asks for a prompt, and everything is read until the line is
+    /// quiet. `first` is how long to wait for the first byte (a controller busy
+    /// with a motion answers when it is done).
+    pub(super) async fn sync(&mut self, first: Duration) -> Result<(), LinkError> {
+        let mut heard = Vec::new();
+        let mut anything = false;
+        for attempt in 1..=self.cfg.sync_attempts {
+            self.write(&[CTRL_U, CR]).await?;
+            heard.clear();
+            heard.extend(self.rx.drain(..));
+            let mut deadline = Instant::now() + first;
+            // Bounded so that a line spewing garbage cannot keep us here.
+            while heard.len() < MAX_REPLY {
+                match self.next_byte(deadline).await? {
+                    Some(b) => {
+                        heard.push(b);
+                        deadline = Instant::now() + self.cfg.settle;
+                    }
+                    None => break,
+                }
+            }
+            anything |= !heard.is_empty();
+            if heard.ends_with(b"\r\n.") {
+                debug!(port = %self.port, attempt, discarded = %lossy(&heard), "synchronised");
+                return Ok(());
+            }
+            debug!(port = %self.port, attempt, heard = %lossy(&heard), "no prompt yet");
+        }
+        if anything {
+            Err(LinkError::NoPrompt { port: self.port.clone(), attempts: self.cfg.sync_attempts, got: lossy(&heard) })
+        } else {
+            Err(LinkError::DeadLine { port: self.port.clone(), attempts: self.cfg.sync_attempts, waited: first })
+        }
+    }
+
+    // Bytes.
+
+    async fn write(&mut self, bytes: &[u8]) -> Result<(), LinkError> {
+        let deadline = Instant::now() + WRITE_TIMEOUT;
+        let io = async {
+            self.io.write_all(bytes).await?;
+            self.io.flush().await
+        };
+        match timeout_at(deadline, io).await {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(e)) => Err(self.io_error(e)),
+            Err(_) => Err(LinkError::WriteStalled { port: self.port.clone(), waited: WRITE_TIMEOUT }),
+        }
+    }
+
+    fn io_error(&self, e: std::io::Error) -> LinkError {
+        match e.kind() {
+            std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof | std::io::ErrorKind::ConnectionReset => LinkError::Closed { port: self.port.clone() },
+            _ => LinkError::Io { port: self.port.clone(), source: e },
+        }
+    }
+
+    /// Reads what is there into `rx`; false if nothing came by `deadline`.
+    async fn fill(&mut self, deadline: Instant) -> Result<bool, LinkError> {
+        let mut buf = [0u8; 1024];
+        match timeout_at(deadline, self.io.read(&mut buf)).await {
+            Err(_) => Ok(false),
+            Ok(Ok(0)) => Err(LinkError::Closed { port: self.port.clone() }),
+            Ok(Ok(n)) => {
+                self.rx.extend(&buf[..n]);
+                Ok(true)
+            }
+            Ok(Err(e)) => Err(self.io_error(e)),
+        }
+    }
+
+    async fn next_byte(&mut self, deadline: Instant) -> Result<Option<u8>, LinkError> {
+        if self.rx.is_empty() && !self.fill(deadline).await? {
+            return Ok(None);
+        }
+        Ok(self.rx.pop_front())
+    }
+}
+

@@ -1,0 +1,78 @@
+//! The agent's [`Controller`] over the VAL II link: each operation one typed
+//! link call, each link error classified by what the agent must do about it
+//! and kept whole as the fault's source.
+
+use super::client::{Link, LinkError};
+use super::dialect::{ControllerError, LocationName, Target};
+use crate::agent::controller::{Controller, Fault, Readings, Why};
+use crate::link::transport::Transport;
+
+impl From<LinkError> for Fault {
+    fn from(e: LinkError) -> Self {
+        let kind = match &e {
+            LinkError::Controller { error, .. } => match error {
+                ControllerError::LocationOutOfRange | ControllerError::JointLimit => Fault::Refused,
+                ControllerError::ArmPowerOff | ControllerError::PowerFailure => Fault::PowerOff,
+                ControllerError::ProbeDamaged => Fault::ProbeDamaged,
+                _ => Fault::Controller,
+            },
+            LinkError::Encode { .. } => Fault::Controller,
+            // Dead, closed, stalled, exhausted retries, readings that never
+            // agree, a motion that cannot be confirmed: the line can no longer
+            // be trusted to move the arm.
+            _ => Fault::Line,
+        };
+        kind(Why::link(e))
+    }
+}
+
+impl<S: Transport> Controller for Link<S> {
+    async fn readings(&mut self) -> Result<Readings, Fault> {
+        // The dialect has no checksum: a garbled digit still parses. Readings
+        // that become a touch are taken until they agree.
+        Ok(self.where_confirmed().await?)
+    }
+
+    async fn trigger(&mut self) -> Result<bool, Fault> {
+        Ok(self.probe_triggered().await?)
+    }
+
+    async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        Ok(Link::move_to(self, Target::Trans(location)).await?)
+    }
+
+    async fn move_to_point(&mut self, name: &str) -> Result<(), Fault> {
+        Ok(Link::move_to(self, Target::Named(LocationName::PrecisionPoint(name.to_string()))).await?)
+    }
+
+    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
+        // Read until the listings agree, so that a dropped digit cannot make
+        // the swept-path check look at another move.
+        Ok(self.listl_confirmed(&LocationName::PrecisionPoint(name.to_string())).await?)
+    }
+
+    async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        Ok(self.moves_to(Target::Trans(location)).await?)
+    }
+
+    async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
+        Ok(self.shift(d[0], d[1], d[2]).await?)
+    }
+
+    async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
+        Ok(self.speed(percent).await?)
+    }
+
+    async fn set_fine(&mut self, fine: bool) -> Result<(), Fault> {
+        if fine { self.fine().await? } else { self.coarse().await? }
+        Ok(())
+    }
+
+    async fn delay(&mut self, seconds: f64) -> Result<(), Fault> {
+        Ok(Link::delay(self, seconds).await?)
+    }
+
+    async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
+        Ok(Link::set_tool(self, [offset[0], offset[1], offset[2], 0.0, 0.0, 0.0]).await?)
+    }
+}
