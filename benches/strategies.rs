@@ -1,5 +1,5 @@
 //! Simulated robot seconds per touch and edge resolution of the two probing
-//! strategies on the same scenario (issue 5): the thesis's cycle (Appendix 5)
+//! strategies on the same scenario: the thesis's cycle (Appendix 5)
 //! and the edge search, each driving `puma-mock` through the real link over an
 //! in-memory line, under tokio's paused clock so that the simulated duration
 //! is what is measured. Run with `cargo bench --bench strategies`.
@@ -9,7 +9,7 @@
 //! the resolution is the width of the bracket the trigger edge was known to
 //! lie in when the readings were taken (thesis: one back-off step).
 
-use probecal::agent::collect::{MemorySink, Progress, collect};
+use probecal::agent::collect::{Collection, MemorySink, Progress, collect};
 use probecal::agent::cycle::TouchOutcome;
 use probecal::agent::plan::Plan;
 use probecal::agent::reach::NominalReach;
@@ -51,7 +51,8 @@ async fn measure(plan_name: &str) -> (f64, f64, f64, usize) {
     let reach = NominalReach::new(puma560_probe(), plan.tool, None);
     let clock = Clock { mock: mock.clone(), at: RefCell::new(Vec::new()) };
     let mut sink = MemorySink::default();
-    let report = collect(&plan, 0, &mut link, &reach, &mut sink, &clock, &AtomicBool::new(false)).await.unwrap();
+    let stop = AtomicBool::new(false);
+    let report = collect(&Collection::new(&plan, &reach, &stop).with_progress(&clock), 0, &mut link, &mut sink).await.unwrap();
     let at = clock.at.borrow();
     let mut cycle: Vec<f64> = at.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| w[1].1 - w[0].1).collect();
     cycle.sort_by(f64::total_cmp);

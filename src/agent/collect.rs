@@ -2,16 +2,21 @@
 //! durable log the moment it is complete, failures handled as the plan says,
 //! and a clean stop on a fault or a stop request.
 //!
+//! Each touch's location comes from a [`Locations`] provider (the plan's
+//! random draw by default), which the probe cycle then probes.
+//!
 //! A touch is appended to the log only once its readings are in hand, so a
 //! crash at any moment leaves a log whose last complete line is the last
-//! complete touch; resuming starts at the next index and, because every index
-//! draws its random location from its own stream, touches exactly where the
-//! uninterrupted run would have.
+//! complete touch; resuming starts at the next index and, because a provider
+//! gives every index its location from that index alone (the random draw from
+//! its own stream), touches exactly where the uninterrupted run would have.
 
-use super::controller::{Controller, Fault};
-
-use super::cycle::{Located, Reachability, StopFlag, TouchOutcome, depart, locate, touch};
+use super::controller::{Controller, Fault, Memo};
+use super::cycle::{Located, Reachability, TouchAt, TouchOutcome, depart, locate, touch};
+use super::locations::{Locations, RandomLocations};
 use super::plan::{OnFailedTouch, Plan};
+use super::strategy::StopFlag;
+use super::sweep::Guarded;
 use crate::touch::Touch;
 
 /// Where touches go as they are made. The durable implementation is the JSON
@@ -93,21 +98,42 @@ pub struct SinkError {
     pub report: Box<CollectReport>,
 }
 
+/// What a collection goes by: the plan, where each touch goes, what the arm
+/// can reach, who is told of each touch, and when to stop.
+#[derive(Clone, Copy)]
+pub struct Collection<'a> {
+    pub plan: &'a Plan,
+    pub locations: &'a dyn Locations,
+    pub reach: &'a dyn Reachability,
+    pub progress: &'a dyn Progress,
+    pub stop: &'a dyn StopFlag,
+}
+
+impl<'a> Collection<'a> {
+    /// The plan at its random locations (Appendix 5), with no progress reports.
+    pub fn new(plan: &'a Plan, reach: &'a dyn Reachability, stop: &'a dyn StopFlag) -> Self {
+        Collection { plan, locations: &RandomLocations, reach, progress: &Silent, stop }
+    }
+
+    /// The same, taking each touch's location from `locations`.
+    pub fn with_locations(self, locations: &'a dyn Locations) -> Self {
+        Collection { locations, ..self }
+    }
+
+    /// The same, reporting each touch to `progress`.
+    pub fn with_progress(self, progress: &'a dyn Progress) -> Self {
+        Collection { progress, ..self }
+    }
+}
+
 /// Runs the plan from touch `first_index` on.
-pub async fn collect<C: Controller>(
-    plan: &Plan,
-    first_index: u64,
-    controller: &mut C,
-    reach: &dyn Reachability,
-    sink: &mut dyn TouchSink,
-    progress: &dyn Progress,
-    stop: &dyn StopFlag,
-) -> Result<CollectReport, SinkError> {
+pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, controller: &mut C, sink: &mut dyn TouchSink) -> Result<CollectReport, SinkError> {
+    let Collection { plan, locations, reach, progress, stop } = *run;
     let total = plan.total_touches();
-    let mut memo = super::controller::Memo::new(controller);
+    let mut memo = Memo::new(controller);
     // Every joint-interpolated move is checked against the plates first, when
     // the reach check knows the robot to check it with.
-    let mut guarded = super::sweep::Guarded { inner: &mut memo, check: reach.sweep_check(plan) };
+    let mut guarded = Guarded { inner: &mut memo, check: reach.sweep_check(plan) };
     let controller = &mut guarded;
     let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
     if let Some(tool) = plan.tool
@@ -175,7 +201,14 @@ pub async fn collect<C: Controller>(
         let mut last_reason = String::new();
         let mut done = false;
         for attempt in 0..attempts {
-            let outcome = match touch(plan, plane_index, offset_mm, index, attempt, controller, reach, stop).await {
+            let Some(location) = locations.location(plan, plane_index, index, attempt) else {
+                if attempt == 0 {
+                    last_reason = format!("no location for touch {index} of plane {plane:?}");
+                }
+                break;
+            };
+            let at = TouchAt { plane_index, offset_mm, index, location };
+            let outcome = match touch(plan, &at, controller, reach, stop).await {
                 Ok(o) => o,
                 // A motion the controller refused did not happen: the touch
                 // fails, the collection goes on.

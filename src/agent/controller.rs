@@ -168,6 +168,86 @@ pub trait Controller {
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault>;
 }
 
+/// A controller in front of another that changes a few of its operations:
+/// every operation it does not define goes to the controller behind it, and
+/// the type is a [`Controller`] by that alone. A layer says what it adds, not
+/// eleven forwarding lines.
+#[allow(async_fn_in_trait)]
+pub trait Layer {
+    type Behind: Controller;
+    fn behind(&mut self) -> &mut Self::Behind;
+
+    async fn readings(&mut self) -> Result<Readings, Fault> {
+        self.behind().readings().await
+    }
+    async fn trigger(&mut self) -> Result<bool, Fault> {
+        self.behind().trigger().await
+    }
+    async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        self.behind().move_to(location).await
+    }
+    async fn move_to_point(&mut self, name: &str) -> Result<(), Fault> {
+        self.behind().move_to_point(name).await
+    }
+    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
+        self.behind().precision_point(name).await
+    }
+    async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        self.behind().move_straight_to(location).await
+    }
+    async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
+        self.behind().move_straight_by(displacement).await
+    }
+    async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
+        self.behind().set_speed(percent).await
+    }
+    async fn set_fine(&mut self, fine: bool) -> Result<(), Fault> {
+        self.behind().set_fine(fine).await
+    }
+    async fn delay(&mut self, seconds: f64) -> Result<(), Fault> {
+        self.behind().delay(seconds).await
+    }
+    async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
+        self.behind().set_tool(offset).await
+    }
+}
+
+impl<L: Layer> Controller for L {
+    async fn readings(&mut self) -> Result<Readings, Fault> {
+        Layer::readings(self).await
+    }
+    async fn trigger(&mut self) -> Result<bool, Fault> {
+        Layer::trigger(self).await
+    }
+    async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        Layer::move_to(self, location).await
+    }
+    async fn move_to_point(&mut self, name: &str) -> Result<(), Fault> {
+        Layer::move_to_point(self, name).await
+    }
+    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
+        Layer::precision_point(self, name).await
+    }
+    async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        Layer::move_straight_to(self, location).await
+    }
+    async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
+        Layer::move_straight_by(self, displacement).await
+    }
+    async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
+        Layer::set_speed(self, percent).await
+    }
+    async fn set_fine(&mut self, fine: bool) -> Result<(), Fault> {
+        Layer::set_fine(self, fine).await
+    }
+    async fn delay(&mut self, seconds: f64) -> Result<(), Fault> {
+        Layer::delay(self, seconds).await
+    }
+    async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
+        Layer::set_tool(self, offset).await
+    }
+}
+
 /// A controller that skips settings it already has: `SPEED` and `FINE`/`COARSE`
 /// cost a command and its echo on a 9600-baud line each, and the cycle asks for
 /// them before every phase. The first request of each is always sent.
@@ -183,28 +263,12 @@ impl<'a, C> Memo<'a, C> {
     }
 }
 
-impl<C: Controller> Controller for Memo<'_, C> {
-    async fn readings(&mut self) -> Result<Readings, Fault> {
-        self.inner.readings().await
+impl<C: Controller> Layer for Memo<'_, C> {
+    type Behind = C;
+    fn behind(&mut self) -> &mut C {
+        self.inner
     }
-    async fn trigger(&mut self) -> Result<bool, Fault> {
-        self.inner.trigger().await
-    }
-    async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
-        self.inner.move_to(location).await
-    }
-    async fn move_to_point(&mut self, name: &str) -> Result<(), Fault> {
-        self.inner.move_to_point(name).await
-    }
-    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
-        self.inner.precision_point(name).await
-    }
-    async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
-        self.inner.move_straight_to(location).await
-    }
-    async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
-        self.inner.move_straight_by(displacement).await
-    }
+
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
         if self.speed != Some(percent) {
             self.speed = None;
@@ -220,12 +284,6 @@ impl<C: Controller> Controller for Memo<'_, C> {
             self.fine = Some(fine);
         }
         Ok(())
-    }
-    async fn delay(&mut self, seconds: f64) -> Result<(), Fault> {
-        self.inner.delay(seconds).await
-    }
-    async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
-        self.inner.set_tool(offset).await
     }
 }
 

@@ -433,6 +433,11 @@ impl Plan {
         (0..self.planes.len()).map(|i| u64::from(self.touches_on(i))).sum()
     }
 
+    /// The index of plane `i`'s first touch.
+    pub fn first_index(&self, i: usize) -> u64 {
+        (0..i).map(|k| u64::from(self.touches_on(k))).sum()
+    }
+
     /// The plane a touch index belongs to: touches go plane by plane, as the
     /// thesis ran one program per plane.
     pub fn plane_of(&self, index: u64) -> Option<usize> {
@@ -488,6 +493,7 @@ mod tests {
             assert_eq!(plan.plane_of(59), Some(0));
             assert_eq!(plan.plane_of(60), Some(1));
             assert_eq!(plan.plane_of(180), None);
+            assert_eq!((plan.first_index(0), plan.first_index(1), plan.first_index(2)), (0, 60, 120));
         }
     }
 

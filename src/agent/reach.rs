@@ -71,7 +71,7 @@ mod tests {
     /// reachable: check it over the first attempt of every touch.
     #[test]
     fn example_plans_mostly_reachable() {
-        use crate::agent::cycle::random_location;
+        use crate::agent::locations::random_location;
         use crate::agent::plan::Plan;
         for name in ["thesis-three-planes", "edge-search-three-planes", "realistic-step-plate"] {
             let path = format!("{}/scripts/plans/{name}.toml", env!("CARGO_MANIFEST_DIR"));

@@ -14,7 +14,6 @@
 //! real plate is larger than where it is touched.
 
 use super::controller::{Controller, Fault, Readings};
-use super::cycle::fmt_loc;
 use super::plan::Plan;
 use crate::kinematics::Robot;
 use crate::kinematics::inverse::{JointLimits, inverse_nearest};
@@ -212,7 +211,7 @@ impl<C: Controller> Controller for Guarded<'_, C> {
             let pose = Location::from_values(location).to_pose();
             // Out of reach: the controller refuses it without moving.
             if let Ok(q) = inverse_nearest(&robot, &pose, &here.map(f64::to_radians), &JointLimits::PUMA560) {
-                self.guard(&format!("MOVE TRANS{}", fmt_loc(&location)), Ok(q.map(f64::to_degrees))).await?;
+                self.guard(&format!("MOVE to {}", Location::from_values(location)), Ok(q.map(f64::to_degrees))).await?;
             }
         }
         self.inner.move_to(location).await

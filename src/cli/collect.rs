@@ -2,7 +2,7 @@
 //! touch log, with a progress bar on a terminal; `--resume` continues a log.
 
 use super::{CliError, Exit};
-use crate::agent::collect::{CollectReport, Ended, Progress, collect};
+use crate::agent::collect::{CollectReport, Collection, Ended, Progress, collect};
 use crate::agent::cycle::TouchOutcome;
 use crate::agent::log::{LogHeader, ReferenceDecl, TouchLogWriter};
 use crate::agent::plan::Plan;
@@ -160,7 +160,7 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
 pub async fn collect_on<S: crate::link::transport::Transport>(plan: &Plan, first: u64, link: &mut Link<S>, log: &mut TouchLogWriter, stop: &AtomicBool) -> anyhow::Result<CollectReport> {
     let reach = NominalReach::new(puma560_probe(), plan.tool, None);
     let bar = Bar::new(plan.total_touches(), first);
-    let result = collect(plan, first, link, &reach, log, &bar, stop).await;
+    let result = collect(&Collection::new(plan, &reach, stop).with_progress(&bar), first, link, log).await;
     bar.finish();
     let report = result.map_err(|e| anyhow::anyhow!("{e}; {} touches are in the log", e.report.touches.len()))?;
     Ok(report)

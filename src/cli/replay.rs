@@ -4,7 +4,7 @@
 
 use super::collect::{LineArgs, prepare};
 use super::{CliError, Exit};
-use crate::agent::collect::{MemorySink, Silent, collect};
+use crate::agent::collect::{Collection, MemorySink, collect};
 use crate::agent::log::read_log;
 use crate::agent::plan::Plan;
 use crate::agent::reach::NominalReach;
@@ -52,7 +52,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
         let reach = NominalReach::new(puma560_probe(), plan.tool, None);
         let mut sink = MemorySink::default();
         let stop = AtomicBool::new(false);
-        let outcome = collect(&plan, args.first, &mut link, &reach, &mut sink, &Silent, &stop).await;
+        let outcome = collect(&Collection::new(&plan, &reach, &stop), args.first, &mut link, &mut sink).await;
         if let Err(e) = outcome {
             anyhow::bail!("{e}");
         }

@@ -15,7 +15,7 @@
 //!
 //! Two volumes, each drawn from the plan's seed:
 //! * *near the plates*: the locations the plan's random ranges give around each
-//!   plate's start (`agent::cycle::random_location`, on streams the touches do
+//!   plate's start (`agent::locations::random_location`, on streams the touches do
 //!   not use), in the configuration the arm touched that plate in — where this
 //!   calibration was made and where its held-out figures hold;
 //! * *the touches' box, any hand pose*: configurations uniform in the PUMA 560's
@@ -24,7 +24,7 @@
 //!   simulate` uses for the §5.5.1 study) — how the model carries over to hand
 //!   orientations the plan never touched with.
 
-use crate::agent::cycle::random_location;
+use crate::agent::locations::random_location;
 use crate::agent::log::TouchLog;
 use crate::agent::plan::Plan;
 use crate::agent::reach::NominalReach;

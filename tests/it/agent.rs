@@ -2,7 +2,7 @@
 //! over an in-memory stream, with tokio's paused time so that the simulated
 //! duration of a session is a measurement.
 
-use probecal::agent::collect::{CollectReport, Ended, Silent, TouchSink, collect};
+use probecal::agent::collect::{CollectReport, Collection, Ended, TouchSink, collect};
 use probecal::agent::plan::Plan;
 use probecal::agent::reach::NominalReach;
 use probecal::kinematics::presets::puma560_probe;
@@ -74,7 +74,7 @@ pub fn plan(name: &str, touches_per_plane: u32) -> Plan {
 pub async fn run(plan: &Plan, link: &mut Link<tokio::io::DuplexStream>, sink: &mut Memory) -> CollectReport {
     let reach = NominalReach::new(puma560_probe(), plan.tool, None);
     let stop = AtomicBool::new(false);
-    collect(plan, 0, link, &reach, sink, &Silent, &stop).await.unwrap()
+    collect(&Collection::new(plan, &reach, &stop), 0, link, sink).await.unwrap()
 }
 
 /// Both strategies on the thesis's three planes: every touch recorded, the
@@ -113,6 +113,49 @@ async fn both_strategies_touch_all_three_planes() {
             assert!(nearest.0 < 0.05, "{name}: touch {} is {:.4}° from any trigger", t.index, nearest.0);
             let _ = n;
         }
+    }
+}
+
+/// A designed list of locations (thesis §5.4, footnote 5: "off-line
+/// planning") is touched where it says, not where the plan's random draw
+/// would have. The list is the plan's own draw under another seed, so that
+/// its locations are reachable and tens of millimetres from the default ones.
+/// Probing moves only along the normal, so across the plate the recorded ball
+/// centre is the listed location within the arm's settling (the PUMA's
+/// ±0.05 mm repeatability) and the 0.01 mm print resolution: 0.2 mm.
+#[tokio::test(start_paused = true)]
+async fn a_designed_list_is_touched_where_it_says() {
+    use probecal::agent::locations::{Listed, Locations, RandomLocations};
+    let plan = plan("edge-search-three-planes", 3);
+    let mut other = plan.clone();
+    other.seed += 1;
+    let designed: Vec<Vec<[f64; 6]>> =
+        (0..plan.planes.len()).map(|i| (0..u64::from(plan.touches_on(i))).map(|k| RandomLocations.location(&other, i, plan.first_index(i) + k, 0).unwrap()).collect()).collect();
+    let listed = Listed::new(&plan, designed.clone()).unwrap();
+    let (_mock, mut link) = connect("mocks/scenarios/thesis-small.toml", 5).await;
+    let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+    let stop = AtomicBool::new(false);
+    let mut sink = Memory::default();
+    let report = collect(&Collection::new(&plan, &reach, &stop).with_locations(&listed), 0, &mut link, &mut sink).await.unwrap();
+    assert_eq!(report.ended, Ended::Complete, "{report:?}");
+    // A listed location the controller refuses is given up, not redrawn: a
+    // design has no other location for that touch.
+    assert_eq!(sink.touches.len() + sink.failures.len(), 9, "{report:?}");
+    assert!(sink.touches.len() >= 7, "failures {:?}", report.failures);
+    for (_, _, reason) in &report.failures {
+        assert!(reason.contains("refused"), "{reason}");
+    }
+    for t in &sink.touches {
+        let i = plan.planes.iter().position(|p| p.name == t.plane).unwrap();
+        let want = designed[i][(t.index - plan.first_index(i)) as usize];
+        let drawn = RandomLocations.location(&plan, i, t.index, 0).unwrap();
+        let n = plan.planes[i].unit_normal();
+        let across: Vec<usize> = (0..3).filter(|&k| n[k].abs() < 0.5).collect();
+        for &k in &across {
+            assert!((t.location[k] - want[k]).abs() < 0.2, "touch {}: recorded {:?}, listed {want:?}", t.index, t.location);
+        }
+        let from_drawn = across.iter().map(|&k| (t.location[k] - drawn[k]).abs()).fold(0.0, f64::max);
+        assert!(from_drawn > 1.0, "touch {} is where the random draw would have put it", t.index);
     }
 }
 
@@ -212,7 +255,8 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
     // The uninterrupted session.
     let (_m, mut link) = connect("mocks/scenarios/thesis-small.toml", 5).await;
     let mut whole = Memory::default();
-    let full = collect(&plan, 0, &mut link, &reach, &mut whole, &Silent, &stop).await.unwrap();
+    let run = Collection::new(&plan, &reach, &stop);
+    let full = collect(&run, 0, &mut link, &mut whole).await.unwrap();
     assert_eq!(full.ended, Ended::Complete);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
     for trial in 0..4 {
@@ -223,7 +267,7 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
         let mut log = TouchLogWriter::create(&path, &header).unwrap();
         // The same controller for both sessions: the arm is where the first left it.
         let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.dead_after_bytes = Some(cut)).await.unwrap();
-        let first = collect(&plan, 0, &mut link, &reach, &mut log, &Silent, &stop).await.unwrap();
+        let first = collect(&run, 0, &mut link, &mut log).await.unwrap();
         drop(log);
         // A kill in the middle of writing the next line.
         std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(br#"{"kind":"touch","index":"#).unwrap();
@@ -234,7 +278,7 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
         let (mut log, before) = TouchLogWriter::append(&path).unwrap();
         let next = before.next_index();
         assert_eq!(next, first.next_index.max(before.touches.iter().map(|t| t.index + 1).max().unwrap_or(0)), "trial {trial}");
-        let second = collect(&plan, next, &mut link, &reach, &mut log, &Silent, &stop).await.unwrap();
+        let second = collect(&run, next, &mut link, &mut log).await.unwrap();
         assert_eq!(second.ended, Ended::Complete, "trial {trial} (cut after {cut} bytes, resumed at {next}): {second:?}");
         let after = read_log(&path).unwrap();
         let indices: Vec<u64> = after.touches.iter().map(|t| t.index).chain(after.failures.iter().map(|f| f.index)).collect();
