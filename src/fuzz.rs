@@ -6,7 +6,7 @@
 //!
 //! The parsers are those of the wire protocol, `protocols/val2/spec.md`.
 
-use crate::link::dialect::{Command, EncodeError, Progress, Reply, ReplyError, ReplyParser};
+use crate::link::val2::dialect::{Command, EncodeError, Progress, Reply, ReplyError, ReplyParser};
 
 /// Every reply the incremental parser completes from `bytes` fed in chunks of
 /// `chunk` bytes.

@@ -2,14 +2,14 @@
 //! touch log, with a progress bar on a terminal; `--resume` continues a log.
 
 use super::{CliError, Exit};
-use crate::agent::collect::{CollectReport, Ended, Progress, collect};
+use crate::agent::collect::{CollectReport, Collection, Ended, Progress, collect};
 use crate::agent::cycle::TouchOutcome;
 use crate::agent::log::{LogHeader, ReferenceDecl, TouchLogWriter};
 use crate::agent::plan::Plan;
 use crate::agent::reach::NominalReach;
 use crate::identify::Facing;
 use crate::kinematics::presets::puma560_probe;
-use crate::link::client::{Link, LinkConfig};
+use crate::link::val2::{Link, LinkConfig};
 use crate::link::transport::SerialSettings;
 use anyhow::Context;
 use clap::Args;
@@ -60,7 +60,7 @@ impl LineArgs {
     /// Opens the serial line, capturing it if asked.
     pub async fn open(&self, port: &str) -> anyhow::Result<Link<crate::link::BoxedTransport>> {
         let settings = SerialSettings::new(port.to_string()).with_baud(self.baud);
-        crate::link::open(&settings, LinkConfig::default(), self.capture.as_deref()).await.map_err(CliError::controller).with_context(|| format!("opening {port}"))
+        crate::link::val2::open(&settings, LinkConfig::default(), self.capture.as_deref()).await.map_err(CliError::controller).with_context(|| format!("opening {port}"))
     }
 }
 
@@ -160,7 +160,7 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
 pub async fn collect_on<S: crate::link::transport::Transport>(plan: &Plan, first: u64, link: &mut Link<S>, log: &mut TouchLogWriter, stop: &AtomicBool) -> anyhow::Result<CollectReport> {
     let reach = NominalReach::new(puma560_probe(), plan.tool, None);
     let bar = Bar::new(plan.total_touches(), first);
-    let result = collect(plan, first, link, &reach, log, &bar, stop).await;
+    let result = collect(&Collection::new(plan, &reach, stop).with_progress(&bar), first, link, log).await;
     bar.finish();
     let report = result.map_err(|e| anyhow::anyhow!("{e}; {} touches are in the log", e.report.touches.len()))?;
     Ok(report)
