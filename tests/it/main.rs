@@ -1,6 +1,7 @@
 //! probecal's integration tests, one binary with a module per area.
 
 mod accuracy_model;
+mod answers;
 mod agent;
 mod cli;
 mod cmm;
