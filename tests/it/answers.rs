@@ -15,20 +15,22 @@
 //! What is compared, and how closely. The recorder also solved each case again
 //! with every joint reading moved by one unit in the last place (three ways), to
 //! measure how reproducible the recorded identifier is by itself: any change of
-//! arithmetic (another order of the same products) perturbs `H` and `ΔX` by that
-//! much. Where an answer is stable under that, it must be matched to 1e-9 mm
-//! (angles to 1e-12 rad, 1e-9 mm at a metre); where the recorded identifier
-//! itself moves by more, to ten times what it moved. That is the case along the
-//! motions plane data cannot see (the z shift, the scale and, for planes of
-//! unknown orientation, the rotation about z0: the recorded identifier lets the
-//! parameters drift along them by up to millimetres from one unit in the last
-//! place), so the parameters are compared raw with that bound, and the tips the
-//! identified model predicts at the touches are compared after the alignment the
-//! data cannot tell apart (similarity for planes, rigid with a length reference,
-//! none for full poses), where 1e-9 mm holds except where Levenberg–Marquardt's
-//! stopping test flips.
+//! arithmetic (another order of the same products) perturbs `H` and `ΔX` by as
+//! much. Along the motions plane data cannot see (the z shift, the scale and,
+//! for planes of unknown orientation, the rotation about z0) it is not: one
+//! unit in the last place moves its parameters along them by up to millimetres
+//! (what the recorder measured is in the fixture). So two things are compared,
+//! neither of which those motions change: the parameters once any combination
+//! of the unseen motions is taken out of the difference (angles counted at
+//! 1000 mm), and the tips the identified model predicts at the touches after
+//! the alignment the data cannot tell apart (similarity for planes, rigid with a
+//! length reference, none for full poses). Each must be within 1e-9 mm where the
+//! recorded identifier is stable by itself (moved less than 1e-10 mm), and
+//! within ten times what it moved otherwise (Levenberg–Marquardt where its
+//! stopping test flips); termination and iteration counts must match where they
+//! did not flip.
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{DMatrix, DVector, Isometry3, Quaternion, Translation3, UnitQuaternion};
 use probecal::identify::study::{self, StudyConfig};
 use probecal::identify::{FullPoseProblem, PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, Solver, solve};
 use probecal::kinematics::presets::{puma560_modified_with_base, puma560_probe, puma560_standard};
@@ -141,7 +143,13 @@ struct Case {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(rename_all = "kebab-case")]
 enum Outcome {
-    Solved { termination: String, iterations: usize, errors: Vec<(String, f64)> },
+    Solved {
+        termination: String,
+        iterations: usize,
+        errors: Vec<(String, f64)>,
+        /// The directions of the motions the report says the data cannot see.
+        unseen: Vec<Vec<f64>>,
+    },
     Refused { error: String },
 }
 
@@ -284,6 +292,7 @@ fn run_case(case: &Case, datasets: &[Dataset]) -> Outcome {
             termination: format!("{:?}", r.termination),
             iterations: r.iterations,
             errors: r.errors.iter().map(|(id, v)| (id.to_string(), v)).collect(),
+            unseen: r.unseen_motions.iter().map(|m| m.direction.values.clone()).collect(),
         },
         Err(e) => Outcome::Refused { error: e.to_string() },
     }
@@ -315,12 +324,23 @@ fn perturbed(datasets: &[Dataset], way: usize) -> Vec<Dataset> {
 }
 
 /// How two solved outcomes of one case differ: the largest parameter change
-/// (angles at 1000 mm) and the largest change of a predicted tip at the data's
-/// own configurations after the alignment the data cannot tell apart.
-fn difference(case: &Case, datasets: &[Dataset], a: &[(String, f64)], b: &[(String, f64)]) -> (f64, f64) {
+/// once any combination of the motions the data cannot see (`unseen`, from the
+/// recorded answer) is taken out, angles counted at 1000 mm; and the largest
+/// change of a predicted tip at the data's own configurations after the
+/// alignment the data cannot tell apart.
+fn difference(case: &Case, datasets: &[Dataset], a: &[(String, f64)], b: &[(String, f64)], unseen: &[Vec<f64>]) -> (f64, f64) {
     let d = datasets.iter().find(|d| d.name == case.dataset).unwrap();
     let set = ParamSet::new(a.iter().map(|(n, _)| n.parse().unwrap()));
-    let params = set.iter().zip(a.iter().zip(b)).map(|(id, ((_, x), (_, y)))| (x - y).abs() * if id.is_length() { 1.0 } else { 1000.0 }).fold(0.0, f64::max);
+    let weight = DVector::from_iterator(set.len(), set.iter().map(|id| if id.is_length() { 1.0 } else { 1000.0 }));
+    let diff = DVector::from_iterator(set.len(), a.iter().zip(b).map(|((_, x), (_, y))| y - x)).component_mul(&weight);
+    let params = if unseen.is_empty() {
+        diff.amax()
+    } else {
+        // Least squares over the unseen directions (in the same weighted units).
+        let u = DMatrix::from_fn(set.len(), unseen.len(), |i, k| unseen[k][i] * weight[i]);
+        let c = u.clone().svd(true, true).solve(&diff, 1e-12).unwrap();
+        (diff - u * c).amax()
+    };
     let (nominal, joints, alignment) = match &d.data {
         Data::Planes(p) => (puma560_probe(), p.touches.iter().map(|t| t.1.map(f64::to_radians)).collect::<Vec<_>>(), if p.references.is_empty() { "similarity" } else { "rigid" }),
         Data::Poses(p) => (p.nominal_and_set().0, p.measurements.iter().map(|m| m.0).collect(), "none"),
@@ -344,9 +364,9 @@ fn reproducibility(case: &Case, datasets: &[Dataset], outcome: &Outcome) -> Repr
     for way in 0..3 {
         let other = run_case(case, &perturbed(datasets, way));
         match (outcome, &other) {
-            (Outcome::Solved { termination: t0, iterations: i0, errors: e0 }, Outcome::Solved { termination: t1, iterations: i1, errors: e1 }) => {
+            (Outcome::Solved { termination: t0, iterations: i0, errors: e0, unseen }, Outcome::Solved { termination: t1, iterations: i1, errors: e1, .. }) => {
                 r.iterations_stable &= t0 == t1 && i0 == i1;
-                let (p, t) = difference(case, datasets, e0, e1);
+                let (p, t) = difference(case, datasets, e0, e1, unseen);
                 r.params_mm = r.params_mm.max(p);
                 r.tips_mm = r.tips_mm.max(t);
             }
@@ -412,11 +432,11 @@ fn every_solver_gives_the_recorded_answers() {
         let got = run_case(&a.case, &datasets);
         let r = a.reproducibility;
         match (&a.outcome, &got) {
-            (Outcome::Solved { termination: t0, iterations: i0, errors: e0 }, Outcome::Solved { termination: t1, iterations: i1, errors: e1 }) => {
+            (Outcome::Solved { termination: t0, iterations: i0, errors: e0, unseen }, Outcome::Solved { termination: t1, iterations: i1, errors: e1, .. }) => {
                 if r.iterations_stable && (t0 != t1 || i0 != i1) {
                     failures.push(format!("{:?}: {t0} after {i0} iterations, now {t1} after {i1}", a.case));
                 }
-                let (params, tips) = difference(&a.case, &datasets, e0, e1);
+                let (params, tips) = difference(&a.case, &datasets, e0, e1, unseen);
                 if params <= 1e-9 {
                     exact += 1;
                 }
@@ -436,6 +456,6 @@ fn every_solver_gives_the_recorded_answers() {
             (x, y) => failures.push(format!("{:?}: was {x:?}, now {y:?}", a.case)),
         }
     }
-    eprintln!("{} recorded answers: {exact} with every parameter within 1e-9 mm; largest parameter change {worst_params:e} mm, largest tip change {worst_tips:e} mm", fixture.answers.len());
+    eprintln!("{} recorded answers: {exact} with every parameter within 1e-9 mm of the recorded one (up to the unseen motions); largest parameter change {worst_params:e} mm, largest tip change {worst_tips:e} mm", fixture.answers.len());
     assert!(failures.is_empty(), "{} of {} answers changed:\n{}", failures.len(), fixture.answers.len(), failures.join("\n"));
 }
