@@ -6,6 +6,18 @@ use probecal::identify::study::{self, StudyConfig};
 use probecal::identify::{PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, Solver, solve};
 
 fn main() {
+    // `PROBECAL_PROFILE=rnn|svd|lm` runs one solve of the aligned difference model
+    // instead of the benchmarks, for a profiler (callgrind counts instructions,
+    // repeatable on a shared machine):
+    //   PROBECAL_PROFILE=rnn valgrind --tool=callgrind \
+    //     --toggle-collect='probecal::identify::solve::solve' target/release/deps/identify-…
+    if let Ok(solver) = std::env::var("PROBECAL_PROFILE") {
+        let solver: Solver = solver.parse().expect("PROBECAL_PROFILE names a solver");
+        let (data, p) = problem(PlaneModel::Difference);
+        let r = solve(&p, &data.nominal, &SolveOptions::default().with_solver(solver)).expect("solve");
+        println!("{solver}: {:?} after {} iterations, {} evaluations", r.termination, r.iterations, r.evaluations);
+        return;
+    }
     divan::main();
 }
 

@@ -2,14 +2,77 @@
 //! of the 23-parameter probe set (§5.5), the ordinary Jacobian (Appendix 3), the
 //! closed-form PUMA inverse (Appendix 2) and the Newton refinement on a perturbed
 //! robot. Run with `cargo bench --bench kinematics`.
+//!
+//! The `Robot` methods prepare the chain (the twists' cosines, the base and TOOL
+//! transforms) on every call; `prepared` measures the same quantities on a chain
+//! prepared once, as the identifier evaluates them at every touch.
 
 use divan::{Bencher, black_box};
 use probecal::kinematics::presets::puma560_probe;
 use probecal::kinematics::{JointLimits, Joints, ParamSet, ParamVector, configuration_of, inverse, inverse_all, refine};
+use nalgebra::{Matrix3xX, Matrix6xX};
 use rand::SeedableRng;
 
 fn main() {
+    // `PROBECAL_PROFILE=1` calls each operation 10 000 times in a function of
+    // its own instead of benchmarking, for instruction counts per call:
+    //   PROBECAL_PROFILE=1 valgrind --tool=callgrind target/release/deps/kinematics-…
+    //   callgrind_annotate --inclusive=yes callgrind.out.* | grep profile_
+    if std::env::var_os("PROBECAL_PROFILE").is_some() {
+        profile::all(10_000);
+        return;
+    }
     divan::main();
+}
+
+mod profile {
+    use super::*;
+
+    #[inline(never)]
+    fn profile_robot_fk(n: usize) {
+        let robot = puma560_probe();
+        for _ in 0..n {
+            black_box(black_box(&robot).fk(black_box(&Q)));
+        }
+    }
+
+    #[inline(never)]
+    fn profile_robot_special_jacobian_23(n: usize) {
+        let robot = puma560_probe();
+        let set = ParamSet::probe_position();
+        for _ in 0..n {
+            black_box(black_box(&robot).special_jacobian(black_box(&Q), &set));
+        }
+    }
+
+    #[inline(never)]
+    fn profile_prepared_fk(n: usize) {
+        let chain = puma560_probe().chain();
+        for _ in 0..n {
+            black_box(black_box(&chain).tool_frame(black_box(&Q)));
+        }
+    }
+
+    #[inline(never)]
+    fn profile_prepared_special_jacobian_23(n: usize) {
+        let chain = puma560_probe().chain();
+        let columns = chain.columns(&ParamSet::probe_position()).unwrap();
+        let mut j = Matrix6xX::zeros(columns.len());
+        for _ in 0..n {
+            let f = black_box(&chain).frames(black_box(&Q));
+            for (k, c) in columns.iter().enumerate() {
+                j.set_column(k, &f.column(*c));
+            }
+            black_box(&j);
+        }
+    }
+
+    pub fn all(n: usize) {
+        profile_robot_fk(n);
+        profile_robot_special_jacobian_23(n);
+        profile_prepared_fk(n);
+        profile_prepared_special_jacobian_23(n);
+    }
 }
 
 /// A posture away from the singularities, in the PUMA's joint ranges.
@@ -60,4 +123,69 @@ fn refine_perturbed_from_nominal(b: Bencher) {
     let target = truth.fk(&Q);
     let seed = inverse(&nominal, &target, configuration_of(&nominal, &Q), &JointLimits::NONE).unwrap();
     b.bench(|| refine(black_box(&truth), black_box(&target), &seed, 1e-9, 1e-12, 20).unwrap());
+}
+
+mod prepared {
+    use super::*;
+
+    #[divan::bench]
+    fn forward_kinematics(b: Bencher) {
+        let chain = puma560_probe().chain();
+        b.bench(|| black_box(&chain).tool_frame(black_box(&Q)));
+    }
+
+    /// The tip alone, as the plane models need it.
+    #[divan::bench]
+    fn tip(b: Bencher) {
+        let chain = puma560_probe().chain();
+        b.bench(|| black_box(&chain).tip(black_box(&Q)));
+    }
+
+    /// All six rows of the 23 columns, into a matrix allocated once.
+    #[divan::bench]
+    fn special_jacobian_probe_23(b: Bencher) {
+        let chain = puma560_probe().chain();
+        let columns = chain.columns(&ParamSet::probe_position()).unwrap();
+        let mut j = Matrix6xX::zeros(columns.len());
+        b.bench_local(|| {
+            let f = black_box(&chain).frames(black_box(&Q));
+            for (k, c) in columns.iter().enumerate() {
+                j.set_column(k, &f.column(*c));
+            }
+            black_box(&j);
+        });
+    }
+
+    /// The tip and the position rows of the 23 columns: one touch of the
+    /// plane models' linearisation.
+    #[divan::bench]
+    fn tip_and_position_jacobian_probe_23(b: Bencher) {
+        let chain = puma560_probe().chain();
+        let columns = chain.columns(&ParamSet::probe_position()).unwrap();
+        let mut j = Matrix3xX::zeros(columns.len());
+        b.bench_local(|| {
+            let f = black_box(&chain).frames(black_box(&Q));
+            for (k, c) in columns.iter().enumerate() {
+                j.set_column(k, &f.position_column(*c));
+            }
+            black_box(&j);
+            f.tip()
+        });
+    }
+
+    #[divan::bench]
+    fn ordinary_jacobian(b: Bencher) {
+        let chain = puma560_probe().chain();
+        b.bench(|| {
+            let f = black_box(&chain).frames(black_box(&Q));
+            std::array::from_fn::<_, 6, _>(|i| f.joint_column(i))
+        });
+    }
+
+    /// Preparing the chain: what each `Robot` method pays on top.
+    #[divan::bench]
+    fn prepare(b: Bencher) {
+        let robot = puma560_probe();
+        b.bench(|| black_box(&robot).chain());
+    }
 }

@@ -5,10 +5,8 @@
 //! In the `H Δρ + ΔX = 0` form the solvers share: `ΔX = −Q^{1/2} Δx⁰` with
 //! `Δx⁰ = pose_error(measured, model)` (Eq. 4.33–4.42) and `H = Q^{1/2} J`.
 
-use super::planes::LinearSystem;
-use super::solve::ErrorModel;
+use super::solve::{ErrorModel, LinearSystem};
 use crate::kinematics::{Joints, ParamSet, Pose, Robot, pose_error};
-use nalgebra::{DMatrix, DVector};
 
 /// Measured poses with the joints they were measured at.
 #[derive(Debug, Clone)]
@@ -36,21 +34,27 @@ impl ErrorModel for FullPoseProblem {
     fn linearise(&self, robot: &Robot) -> LinearSystem {
         let n = self.set.len();
         let m = self.measurements.len();
-        let mut h = DMatrix::zeros(6 * m, n);
-        let mut dx = DVector::zeros(6 * m);
+        let chain = robot.chain();
+        let columns = chain.columns(&self.set).expect("set checked against the robot");
+        let mut sys = LinearSystem::default();
+        sys.resize(6 * m, n, m);
         let w = self.weights.map(f64::sqrt);
-        let mut tips = Vec::with_capacity(m);
         for (k, (q, measured)) in self.measurements.iter().enumerate() {
-            let pose = robot.fk(q);
-            let e = pose_error(measured, &pose);
-            let j = robot.special_jacobian(q, &self.set).expect("set checked against the robot");
-            tips.push((pose.translation.vector, j.fixed_rows::<3>(0).into_owned()));
+            let f = chain.frames(q);
+            let e = pose_error(measured, &f.tool.to_pose());
+            sys.tips[k] = f.tip();
             for r in 0..6 {
-                dx[6 * k + r] = -w[r] * e[r];
-                h.row_mut(6 * k + r).copy_from(&(j.row(r) * w[r]));
+                sys.dx[6 * k + r] = -w[r] * e[r];
+            }
+            for (c, col) in columns.iter().enumerate() {
+                let j = f.column(*col);
+                sys.tip_jacobians.fixed_view_mut::<3, 1>(3 * k, c).copy_from(&j.fixed_rows::<3>(0));
+                for r in 0..6 {
+                    sys.h[(6 * k + r, c)] = j[r] * w[r];
+                }
             }
         }
-        LinearSystem { h, dx, tips }
+        sys
     }
 
     fn name(&self) -> String {

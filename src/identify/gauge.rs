@@ -21,7 +21,7 @@
 //!
 //! [`Identifiability`]: crate::kinematics::Identifiability
 
-use super::planes::LinearSystem;
+use super::solve::LinearSystem;
 use crate::kinematics::{ParamSet, ParamVector};
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
@@ -126,14 +126,13 @@ pub fn unseen_motions(set: &ParamSet, sys: &LinearSystem) -> Vec<UnseenMotion> {
     // representation holds at every touch, so a sample of the touches decides it
     // as well as all of them, provided it has rows to spare over the unknowns.
     let stride = (sys.tips.len() / (2 * n).div_ceil(3).max(1)).clamp(1, 8);
-    let sample: Vec<&(Vector3<f64>, nalgebra::Matrix3xX<f64>)> = sys.tips.iter().step_by(stride).collect();
-    let rows = 3 * sample.len();
+    let rows = 3 * sys.tips.len().div_ceil(stride);
     let mut a = DMatrix::<f64>::zeros(rows, n);
     let mut f = DMatrix::<f64>::zeros(rows, Motion::ALL.len());
-    for (l, (p, j)) in sample.into_iter().enumerate() {
-        a.view_mut((3 * l, 0), (3, n)).copy_from(j);
+    for (l, t) in (0..sys.tips.len()).step_by(stride).enumerate() {
+        a.fixed_rows_mut::<3>(3 * l).copy_from(&sys.tip_jacobian(t));
         for (k, m) in Motion::ALL.iter().enumerate() {
-            f.view_mut((3 * l, k), (3, 1)).copy_from(&m.field(p));
+            f.fixed_view_mut::<3, 1>(3 * l, k).copy_from(&m.field(&sys.tips[t]));
         }
     }
     let ata = a.tr_mul(&a);
@@ -171,7 +170,8 @@ pub fn unseen_motions(set: &ParamSet, sys: &LinearSystem) -> Vec<UnseenMotion> {
             continue;
         }
         let (unit, unit_name) = m.report_unit();
-        let max_tip = sys.tips.iter().map(|(_, j)| (j * &v).norm() * unit).fold(0.0, f64::max);
+        let moved = &sys.tip_jacobians * &v;
+        let max_tip = moved.as_slice().chunks_exact(3).map(|d| Vector3::new(d[0], d[1], d[2]).norm() * unit).fold(0.0, f64::max);
         out.push(UnseenMotion {
             motion: *m,
             description: m.describe().to_string(),

@@ -31,9 +31,9 @@ pub mod table;
 
 pub use fullpose::FullPoseProblem;
 pub use gauge::{Motion, UnseenMotion};
-pub use planes::{Facing, LinearSystem, PlaneModel, PlaneOptions, PlaneProblem};
+pub use planes::{Facing, PlaneModel, PlaneOptions, PlaneProblem};
 pub use rnn::RnnOptions;
-pub use solve::{ErrorModel, IdentifyReport, SolveOptions, Solver, Termination, solve};
+pub use solve::{ErrorModel, IdentifyReport, LinearSystem, SolveOptions, Solver, Termination, solve};
 
 use crate::kinematics::{ParamSet, Robot};
 use crate::touch::TouchSet;

@@ -28,10 +28,11 @@
 
 use crate::kinematics::{Joints, ParamSet, Robot};
 use crate::touch::{Axis, PlaneKind, TouchSet};
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, RowDVector, SymmetricEigen, Vector3};
+use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::IdentifyError;
+use super::solve::LinearSystem;
 
 /// Which plane-constraint formulation to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -156,23 +157,6 @@ impl Default for PlaneOptions {
     }
 }
 
-/// The linear identification system `H Δρ + ΔX = 0`.
-#[derive(Debug, Clone)]
-pub struct LinearSystem {
-    pub h: DMatrix<f64>,
-    pub dx: DVector<f64>,
-    /// The tip position at each observation and the position rows of its special
-    /// Jacobian, as the linearisation computed them (reused by the unseen-motion
-    /// analysis).
-    pub tips: Vec<(Vector3<f64>, Matrix3xX<f64>)>,
-}
-
-impl LinearSystem {
-    pub fn rms(&self) -> f64 {
-        if self.dx.is_empty() { 0.0 } else { self.dx.norm() / (self.dx.len() as f64).sqrt() }
-    }
-}
-
 /// Touches grouped by plane, with the chosen model: everything needed to build
 /// `H` and `ΔX` for any kinematic model.
 #[derive(Debug, Clone)]
@@ -188,23 +172,6 @@ pub struct PlaneProblem {
     det_scale: f64,
 }
 
-/// A touch's position and the position rows of its special Jacobian.
-struct Kin {
-    p: Vec<Vector3<f64>>,
-    j: Vec<Matrix3xX<f64>>,
-}
-
-fn kin(robot: &Robot, set: &ParamSet, joints: &[Joints]) -> Kin {
-    let mut p = Vec::with_capacity(joints.len());
-    let mut j = Vec::with_capacity(joints.len());
-    for q in joints {
-        p.push(robot.fk(q).translation.vector);
-        let sj = robot.special_jacobian(q, set).expect("parameter set checked against the robot");
-        j.push(sj.fixed_rows::<3>(0).into_owned());
-    }
-    Kin { p, j }
-}
-
 /// Minimum number of touches per plane a model needs to give any equation.
 fn min_touches(kind: GroupKind, model: PlaneModel) -> usize {
     match (kind, model.is_fit()) {
@@ -217,7 +184,7 @@ fn min_touches(kind: GroupKind, model: PlaneModel) -> usize {
 impl PlaneProblem {
     /// Groups the touches and checks the declarations.
     pub fn new(touches: &TouchSet, nominal: &Robot, set: &ParamSet, options: &PlaneOptions) -> Result<Self, IdentifyError> {
-        if nominal.special_jacobian(&[0.0; 6], set).is_none() {
+        if nominal.chain().columns(set).is_none() {
             return Err(IdentifyError::ParameterSet { reason: "the set names link 0 but the robot has no base link".into() });
         }
         let mut groups: Vec<PlaneGroup> = Vec::new();
@@ -293,10 +260,11 @@ impl PlaneProblem {
         let groups: Vec<PlaneGroup> = groups;
         let mut problem = PlaneProblem { groups, references, model: options.model, set: set.clone(), lengths: Vec::new(), det_scale: 1.0 };
         // Freeze Eq. 5.3's lengths and the references' signs at the nominal model.
-        let kins: Vec<Kin> = problem.groups.iter().map(|g| kin(nominal, set, &g.joints)).collect();
+        let chain = nominal.chain();
+        let tips: Vec<Vec<Vector3<f64>>> = problem.groups.iter().map(|g| g.joints.iter().map(|q| chain.tip(q)).collect()).collect();
         let mut all = Vec::new();
-        for (g, k) in problem.groups.iter().zip(&kins) {
-            let l: Vec<f64> = k.p.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
+        for (g, p) in problem.groups.iter().zip(&tips) {
+            let l: Vec<f64> = p.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
             if let Some(pos) = l.iter().position(|&x| !(x > 1e-6)) {
                 return Err(IdentifyError::Declaration { what: format!("plane {:?}: touches {} and {} are at the same place; the difference model cannot normalise them (Eq. 5.3)", g.name, g.touch_indices[pos], g.touch_indices[pos + 1]) });
             }
@@ -309,18 +277,14 @@ impl PlaneProblem {
         }
         for r in 0..problem.references.len() {
             let (a, b) = (problem.references[r].a, problem.references[r].b);
-            let n = problem.reference_normal(a, &kins[a]);
-            let d = n.dot(&(centroid(&kins[b].p) - centroid(&kins[a].p)));
+            let n = match problem.groups[a].kind {
+                GroupKind::Aligned(axis) => axis_vector(axis),
+                GroupKind::General(n0) => PlaneEigen::of(&tips[a], n0).normal,
+            };
+            let d = n.dot(&(centroid(&tips[b]) - centroid(&tips[a])));
             problem.references[r].sign = if d >= 0.0 { 1.0 } else { -1.0 };
         }
         Ok(problem)
-    }
-
-    fn reference_normal(&self, a: usize, k: &Kin) -> Vector3<f64> {
-        match self.groups[a].kind {
-            GroupKind::Aligned(axis) => axis_vector(axis),
-            GroupKind::General(n0) => fit_plane(&k.p, &k.j, n0).normal,
-        }
     }
 
     /// The number of equations the model gives.
@@ -353,89 +317,147 @@ impl PlaneProblem {
 
     /// `H` and `ΔX` at the model `robot`.
     pub fn linearise(&self, robot: &Robot) -> LinearSystem {
+        let mut sys = LinearSystem::default();
+        self.linearise_into(robot, &mut sys);
+        sys
+    }
+
+    /// `H` and `ΔX` at the model `robot`, written into `sys` (which keeps its
+    /// buffers when the sizes are unchanged, as from one outer iteration to the
+    /// next). The kinematics of each touch are evaluated once, on the chain
+    /// prepared once for `robot`; the rows are then built from them in place.
+    pub fn linearise_into(&self, robot: &Robot, sys: &mut LinearSystem) {
         let n = self.set.len();
-        let kins: Vec<Kin> = self.groups.iter().map(|g| kin(robot, &self.set, &g.joints)).collect();
-        // Rows are written straight into H and ΔX.
+        let chain = robot.chain();
+        let columns = chain.columns(&self.set).expect("parameter set checked against the robot");
+        let touches: usize = self.groups.iter().map(|g| g.joints.len()).sum();
         let m = self.equations();
-        let mut h = DMatrix::zeros(m, n);
-        let mut dx = DVector::zeros(m);
+        sys.resize(m, n, touches);
+        let mut l = 0;
+        for q in self.groups.iter().flat_map(|g| &g.joints) {
+            let f = chain.frames(q);
+            sys.tips[l] = f.tip();
+            for (k, c) in columns.iter().enumerate() {
+                sys.tip_jacobians.fixed_view_mut::<3, 1>(3 * l, k).copy_from(&f.position_column(*c));
+            }
+            l += 1;
+        }
+        let LinearSystem { h, dx, tips, tip_jacobians: j } = sys;
+        let tips: &[Vector3<f64>] = tips;
+        let j: &DMatrix<f64> = j;
+        // The first touch of each group among all touches.
+        let starts: Vec<usize> = self.groups.iter().scan(0, |s, g| { let here = *s; *s += g.joints.len(); Some(here) }).collect();
         let mut i = 0;
-        let mut push = |row: &RowDVector<f64>, v: f64| {
-            h.set_row(i, row);
-            dx[i] = v;
-            i += 1;
-        };
-        for (gi, (g, k)) in self.groups.iter().zip(&kins).enumerate() {
-            if g.joints.is_empty() {
+        for (gi, g) in self.groups.iter().enumerate() {
+            let (s, len) = (starts[gi], g.joints.len());
+            if len == 0 {
                 continue;
             }
+            let p = &tips[s..s + len];
             match (g.kind, self.model.is_fit()) {
                 (GroupKind::Aligned(axis), false) => {
                     // Eq. 5.10–5.12.
                     let a = axis.index();
-                    for l in 1..k.p.len() {
-                        let h = k.j[l].row(a) - k.j[l - 1].row(a);
-                        push(&h, k.p[l][a] - k.p[l - 1][a]);
+                    for c in 0..n {
+                        for t in 1..len {
+                            h[(i + t - 1, c)] = j[(3 * (s + t) + a, c)] - j[(3 * (s + t - 1) + a, c)];
+                        }
                     }
+                    for t in 1..len {
+                        dx[i + t - 1] = p[t][a] - p[t - 1][a];
+                    }
+                    i += len - 1;
                 }
                 (GroupKind::General(_), false) => {
                     // Eq. 5.2–5.8 with the normalisation of Eq. 5.3.
-                    let len = &self.lengths[gi];
-                    let d: Vec<Vector3<f64>> = (1..k.p.len()).map(|l| (k.p[l] - k.p[l - 1]) / len[l - 1]).collect();
-                    let dj: Vec<Matrix3xX<f64>> = (1..k.p.len()).map(|l| (&k.j[l] - &k.j[l - 1]) / len[l - 1]).collect();
-                    for t in 0..d.len().saturating_sub(2) {
-                        let (da, db, dc) = (d[t], d[t + 1], d[t + 2]);
+                    let lengths = &self.lengths[gi];
+                    let d = |t: usize| (p[t + 1] - p[t]) / lengths[t];
+                    let dj = |t: usize, c: usize| (column3(j, s + t + 1, c) - column3(j, s + t, c)) / lengths[t];
+                    for t in 0..(len - 1).saturating_sub(2) {
+                        let (da, db, dc) = (d(t), d(t + 1), d(t + 2));
                         // detm(ΔJ_a, Δp_b, Δp_c) = (Δp_b × Δp_c)ᵀ ΔJ_a, and cyclically.
-                        let h = (db.cross(&dc)).transpose() * &dj[t] + (dc.cross(&da)).transpose() * &dj[t + 1] + (da.cross(&db)).transpose() * &dj[t + 2];
-                        let det = da.dot(&db.cross(&dc));
-                        push(&(h * self.det_scale), det * self.det_scale);
+                        let (wa, wb, wc) = (db.cross(&dc), dc.cross(&da), da.cross(&db));
+                        for c in 0..n {
+                            h[(i, c)] = (wa.dot(&dj(t, c)) + wb.dot(&dj(t + 1, c)) + wc.dot(&dj(t + 2, c))) * self.det_scale;
+                        }
+                        dx[i] = da.dot(&db.cross(&dc)) * self.det_scale;
+                        i += 1;
                     }
                 }
                 (GroupKind::Aligned(axis), true) => {
                     let a = axis.index();
-                    let m = k.p.len() as f64;
-                    let mean_p = k.p.iter().map(|p| p[a]).sum::<f64>() / m;
-                    let mut mean_j = RowDVector::zeros(n);
-                    for j in &k.j {
-                        mean_j += j.row(a);
+                    let mf = len as f64;
+                    let mean_p = p.iter().map(|p| p[a]).sum::<f64>() / mf;
+                    for c in 0..n {
+                        let mean_j = (0..len).fold(0.0, |acc, t| acc + j[(3 * (s + t) + a, c)]) / mf;
+                        for t in 0..len {
+                            h[(i + t, c)] = j[(3 * (s + t) + a, c)] - mean_j;
+                        }
                     }
-                    mean_j /= m;
-                    for l in 0..k.p.len() {
-                        push(&(k.j[l].row(a) - &mean_j), k.p[l][a] - mean_p);
+                    for t in 0..len {
+                        dx[i + t] = p[t][a] - mean_p;
                     }
+                    i += len;
                 }
                 (GroupKind::General(n0), true) => {
-                    let fit = fit_plane(&k.p, &k.j, n0);
-                    for l in 0..k.p.len() {
-                        push(&fit.residual_jacobian.row(l).into_owned(), fit.residuals[l]);
+                    // Each touch's distance to the total-least-squares plane, and
+                    // its derivative through the fitted plane (see `PlaneEigen`).
+                    let e = PlaneEigen::of(p, n0);
+                    for c in 0..n {
+                        let (dn, dc) = e.normal_column(p, j, s, c);
+                        for t in 0..len {
+                            let q = p[t] - e.centroid;
+                            h[(i + t, c)] = q.dot(&dn) + e.normal.dot(&(column3(j, s + t, c) - dc));
+                        }
                     }
+                    for t in 0..len {
+                        dx[i + t] = e.normal.dot(&(p[t] - e.centroid));
+                    }
+                    i += len;
                 }
             }
         }
         for r in &self.references {
-            let (ka, kb) = (&kins[r.a], &kins[r.b]);
-            let (ca, cb) = (centroid(&ka.p), centroid(&kb.p));
-            let (dca, dcb) = (mean_jacobian(&ka.j), mean_jacobian(&kb.j));
-            let gap = cb - ca;
-            let (value, h) = match self.groups[r.a].kind {
-                GroupKind::Aligned(axis) => {
-                    let a = axis.index();
-                    (gap[a], (dcb.row(a) - dca.row(a)).into_owned())
-                }
-                GroupKind::General(n0) => {
-                    let fit = fit_plane(&ka.p, &ka.j, n0);
-                    (fit.normal.dot(&gap), gap.transpose() * &fit.normal_jacobian + fit.normal.transpose() * (&dcb - &dca))
-                }
-            };
+            let (sa, la, sb, lb) = (starts[r.a], self.groups[r.a].joints.len(), starts[r.b], self.groups[r.b].joints.len());
+            let (pa, pb) = (&tips[sa..sa + la], &tips[sb..sb + lb]);
+            let gap = centroid(pb) - centroid(pa);
             // Weighted like the touches it summarises: a centroid difference of n
             // touches a side has √(2/n) times a touch's noise.
-            let w = ((ka.p.len().min(kb.p.len()) as f64) / 2.0).sqrt();
-            push(&(h * (r.sign * w)), (r.sign * value - r.centre_separation) * w);
+            let w = ((la.min(lb) as f64) / 2.0).sqrt();
+            let scale = r.sign * w;
+            match self.groups[r.a].kind {
+                GroupKind::Aligned(axis) => {
+                    let a = axis.index();
+                    for c in 0..n {
+                        h[(i, c)] = (mean_column(j, sb, lb, c)[a] - mean_column(j, sa, la, c)[a]) * scale;
+                    }
+                    dx[i] = (r.sign * gap[a] - r.centre_separation) * w;
+                }
+                GroupKind::General(n0) => {
+                    let e = PlaneEigen::of(pa, n0);
+                    for c in 0..n {
+                        let (dn, dca) = e.normal_column(pa, j, sa, c);
+                        h[(i, c)] = (gap.dot(&dn) + e.normal.dot(&(mean_column(j, sb, lb, c) - dca))) * scale;
+                    }
+                    dx[i] = (r.sign * e.normal.dot(&gap) - r.centre_separation) * w;
+                }
+            }
+            i += 1;
         }
         debug_assert_eq!(i, m, "equations() must count the rows linearise() writes");
-        let tips = kins.into_iter().flat_map(|k| k.p.into_iter().zip(k.j)).collect();
-        LinearSystem { h, dx, tips }
     }
+}
+
+/// Column `c` of touch `t`'s position Jacobian in the stacked matrix.
+#[inline(always)]
+fn column3(j: &DMatrix<f64>, t: usize, c: usize) -> Vector3<f64> {
+    Vector3::new(j[(3 * t, c)], j[(3 * t + 1, c)], j[(3 * t + 2, c)])
+}
+
+/// Column `c` of the mean position Jacobian of touches `start .. start + len`:
+/// the derivative of their centroid.
+fn mean_column(j: &DMatrix<f64>, start: usize, len: usize, c: usize) -> Vector3<f64> {
+    (0..len).fold(Vector3::zeros(), |acc, t| acc + column3(j, start + t, c)) / len as f64
 }
 
 pub fn axis_vector(axis: Axis) -> Vector3<f64> {
@@ -448,62 +470,62 @@ fn centroid(p: &[Vector3<f64>]) -> Vector3<f64> {
     p.iter().sum::<Vector3<f64>>() / p.len() as f64
 }
 
-fn mean_jacobian(j: &[Matrix3xX<f64>]) -> Matrix3xX<f64> {
-    let mut m = Matrix3xX::zeros(j[0].ncols());
-    for x in j {
-        m += x;
-    }
-    m / j.len() as f64
+/// The total-least-squares plane through a group of touches: the eigen-
+/// decomposition of their scatter matrix `S = Σ q qᵀ` (`q` the touches less
+/// their centroid), eigenvalues `λ1 ≥ λ2 ≥ λ3`, the normal `e3` oriented along
+/// the declared approximate normal.
+struct PlaneEigen {
+    centroid: Vector3<f64>,
+    normal: Vector3<f64>,
+    e1: Vector3<f64>,
+    e2: Vector3<f64>,
+    l1: f64,
+    l2: f64,
+    l3: f64,
 }
 
-/// The total-least-squares plane through a group of touches and its derivatives.
-pub struct PlaneFit {
-    pub centroid: Vector3<f64>,
-    pub normal: Vector3<f64>,
-    /// Signed distance of each touch from the plane.
-    pub residuals: Vec<f64>,
-    /// d(normal)/dΔρ, 3 × n.
-    pub normal_jacobian: Matrix3xX<f64>,
-    /// d(residual_l)/dΔρ, one row per touch.
-    pub residual_jacobian: DMatrix<f64>,
-}
+impl PlaneEigen {
+    fn of(p: &[Vector3<f64>], n0: Vector3<f64>) -> Self {
+        let c = centroid(p);
+        let mut s = Matrix3::zeros();
+        for x in p {
+            let q = x - c;
+            s += q * q.transpose();
+        }
+        let eig = SymmetricEigen::new(s);
+        let mut idx = [0usize, 1, 2];
+        idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+        let mut normal: Vector3<f64> = eig.eigenvectors.column(idx[2]).into_owned();
+        if normal.dot(&n0) < 0.0 {
+            normal = -normal;
+        }
+        PlaneEigen {
+            centroid: c,
+            normal,
+            e1: eig.eigenvectors.column(idx[0]).into_owned(),
+            e2: eig.eigenvectors.column(idx[1]).into_owned(),
+            l1: eig.eigenvalues[idx[0]],
+            l2: eig.eigenvalues[idx[1]],
+            l3: eig.eigenvalues[idx[2]],
+        }
+    }
 
-/// Fits a plane to points `p` whose derivatives are `j` (3 × n each), orienting
-/// the normal along `n0`. The derivative of the normal is first-order eigenvector
-/// perturbation of the scatter matrix: `dn = Σ_k e_k (e_kᵀ dS n)/(λ_n − λ_k)`.
-pub fn fit_plane(p: &[Vector3<f64>], j: &[Matrix3xX<f64>], n0: Vector3<f64>) -> PlaneFit {
-    let c = centroid(p);
-    let q: Vec<Vector3<f64>> = p.iter().map(|x| x - c).collect();
-    let mut s = Matrix3::zeros();
-    for x in &q {
-        s += x * x.transpose();
+    /// Column `c` of the normal's derivative, for the touches `p` whose position
+    /// Jacobians are rows `3·start ..` of `j`, and column `c` of the derivative
+    /// of their centroid. First-order eigenvector perturbation of the scatter
+    /// matrix: `dn = Σ_k e_k (e_kᵀ dS n)/(λ3 − λ_k)`, with
+    /// `dS n = Σ_l (dq_l r_l + q_l (n·dq_l))`, `r_l = n·q_l`.
+    fn normal_column(&self, p: &[Vector3<f64>], j: &DMatrix<f64>, start: usize, c: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let dc = mean_column(j, start, p.len(), c);
+        let mut w = Vector3::zeros();
+        for (t, x) in p.iter().enumerate() {
+            let q = x - self.centroid;
+            let dq = column3(j, start + t, c) - dc;
+            w += dq * self.normal.dot(&q) + q * self.normal.dot(&dq);
+        }
+        let dn = self.e1 * self.e1.dot(&w) / (self.l3 - self.l1) + self.e2 * self.e2.dot(&w) / (self.l3 - self.l2);
+        (dn, dc)
     }
-    let eig = SymmetricEigen::new(s);
-    let mut idx = [0usize, 1, 2];
-    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let (l1, l2, l3) = (eig.eigenvalues[idx[0]], eig.eigenvalues[idx[1]], eig.eigenvalues[idx[2]]);
-    let e1: Vector3<f64> = eig.eigenvectors.column(idx[0]).into_owned();
-    let e2: Vector3<f64> = eig.eigenvectors.column(idx[1]).into_owned();
-    let mut nrm: Vector3<f64> = eig.eigenvectors.column(idx[2]).into_owned();
-    if nrm.dot(&n0) < 0.0 {
-        nrm = -nrm;
-    }
-    let residuals: Vec<f64> = q.iter().map(|x| nrm.dot(x)).collect();
-    let ncols = j[0].ncols();
-    let dc = mean_jacobian(j);
-    let dq: Vec<Matrix3xX<f64>> = j.iter().map(|x| x - &dc).collect();
-    // w = dS·n = Σ_l (dq_l r_l + q_l (n·dq_l)).
-    let mut w = Matrix3xX::zeros(ncols);
-    for l in 0..q.len() {
-        w += &dq[l] * residuals[l] + q[l] * (nrm.transpose() * &dq[l]);
-    }
-    let normal_jacobian = e1 * (e1.transpose() * &w) / (l3 - l1) + e2 * (e2.transpose() * &w) / (l3 - l2);
-    let mut residual_jacobian = DMatrix::zeros(q.len(), ncols);
-    for l in 0..q.len() {
-        let row = q[l].transpose() * &normal_jacobian + nrm.transpose() * &dq[l];
-        residual_jacobian.set_row(l, &row);
-    }
-    PlaneFit { centroid: c, normal: nrm, residuals, normal_jacobian, residual_jacobian }
 }
 
 /// Splits each plane's touches: the last `fraction` of them (rounded down) are
@@ -543,8 +565,7 @@ pub fn holdout_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet
                     PlaneKind::Aligned { axis } => axis_vector(axis),
                     PlaneKind::General { normal } => Vector3::from(normal),
                 };
-                let j: Vec<Matrix3xX<f64>> = cal.iter().map(|_| Matrix3xX::zeros(1)).collect();
-                fit_plane(&cal, &j, n0).normal
+                PlaneEigen::of(&cal, n0).normal
             }
         };
         out.push((spec.name.clone(), tst.iter().map(|p| n.dot(&(p - c))).collect()));

@@ -20,15 +20,55 @@
 //! norm) so that millimetres and radians weigh alike.
 
 use super::gauge::{self, UnseenMotion};
-use super::planes::LinearSystem;
 use super::rnn::{self, RnnOptions, RnnRun};
 use super::IdentifyError;
 use crate::kinematics::identifiability::{DEFAULT_RANK_TOLERANCE, UnseenDirection};
 use crate::kinematics::{Identifiability, ParamId, ParamSet, ParamVector, Robot};
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::storage::Owned;
-use nalgebra::{DMatrix, DVector, Dyn};
+use nalgebra::{DMatrix, DVector, Dyn, MatrixView, U1, U3, Vector3};
 use serde::{Deserialize, Serialize};
+
+/// The linear identification system `H Δρ + ΔX = 0` (Eq. 4.10, 5.9) at one
+/// kinematic model, with the kinematics it was built from.
+#[derive(Debug, Clone, Default)]
+pub struct LinearSystem {
+    pub h: DMatrix<f64>,
+    pub dx: DVector<f64>,
+    /// The tip position at each observation, as the linearisation computed it.
+    pub tips: Vec<Vector3<f64>>,
+    /// The position rows of each observation's special Jacobian, stacked: rows
+    /// `3l .. 3l + 3` are observation `l`'s (reused by the unseen-motion
+    /// analysis).
+    pub tip_jacobians: DMatrix<f64>,
+}
+
+impl LinearSystem {
+    pub fn rms(&self) -> f64 {
+        if self.dx.is_empty() { 0.0 } else { self.dx.norm() / (self.dx.len() as f64).sqrt() }
+    }
+
+    /// The position rows of observation `l`'s special Jacobian (3 × n).
+    pub fn tip_jacobian(&self, l: usize) -> MatrixView<'_, f64, U3, Dyn, U1, Dyn> {
+        self.tip_jacobians.fixed_rows::<3>(3 * l)
+    }
+
+    /// Sizes the system for `equations` rows, `parameters` columns and
+    /// `observations` tips, keeping the buffers it has where they fit. The
+    /// contents are left for the caller to overwrite.
+    pub fn resize(&mut self, equations: usize, parameters: usize, observations: usize) {
+        if self.h.shape() != (equations, parameters) {
+            self.h = DMatrix::zeros(equations, parameters);
+        }
+        if self.dx.len() != equations {
+            self.dx = DVector::zeros(equations);
+        }
+        self.tips.resize(observations, Vector3::zeros());
+        if self.tip_jacobians.shape() != (3 * observations, parameters) {
+            self.tip_jacobians = DMatrix::zeros(3 * observations, parameters);
+        }
+    }
+}
 
 /// An error model: anything that gives `H` and `ΔX` for a kinematic model, where
 /// `H` is the exact derivative of `ΔX`.
@@ -341,7 +381,7 @@ fn max_steps(set: &ParamSet, d: &DVector<f64>) -> (f64, f64) {
 /// Typical tip distance from the base over the observations: a collapsed arm is
 /// one whose tips have moved towards the base.
 fn arm_size(sys: &LinearSystem) -> f64 {
-    sys.tips.iter().map(|(p, _)| p.norm()).sum::<f64>() / sys.tips.len().max(1) as f64
+    sys.tips.iter().map(|p| p.norm()).sum::<f64>() / sys.tips.len().max(1) as f64
 }
 
 fn unseen(model: &dyn ErrorModel, sys: &LinearSystem, opts: &SolveOptions) -> Vec<UnseenMotion> {

@@ -2,6 +2,7 @@
 //! forward kinematics, the special and ordinary Jacobians (thesis Chapter 3,
 //! §4.5, Appendices 1, 3 and 4), named parameters and identifiability.
 
+pub mod chain;
 pub mod identifiability;
 pub mod inverse;
 pub mod link;
@@ -12,6 +13,7 @@ pub mod robot;
 pub mod transform;
 pub mod val2;
 
+pub use chain::{Axes, Chain, ChainFrames, Column};
 pub use identifiability::Identifiability;
 pub use inverse::{Arm, Configuration, Elbow, IkError, JointLimits, Wrist, configuration_of, inverse, inverse_all, inverse_nearest, refine, refine_position};
 pub use link::Link;

@@ -19,10 +19,11 @@
 //! Appendix 4 has them right.) The tool columns are translations along the frame-6
 //! axes and rotations about the axes of the TOOL transform's own Euler sequence.
 
+use super::chain::Chain;
 use super::link::Link;
 use super::params::{LinkParam, ParamId, ParamSet, ParamVector, ToolParam};
 use super::transform::{Pose, rot_x, rot_y, rot_z, trans};
-use nalgebra::{Matrix6, Matrix6xX, Vector3, Vector6};
+use nalgebra::{Matrix6, Matrix6xX};
 use serde::{Deserialize, Serialize};
 
 /// Joint readings of the six joints, in rad.
@@ -94,16 +95,9 @@ pub struct Robot {
     pub tool: Tool,
 }
 
-/// The world frames of a chain at one configuration.
+/// The flange and TOOL frames of a chain at one configuration.
 #[derive(Debug, Clone)]
 pub struct Frames {
-    /// The frame each link is attached to: the world frame for link 0 (if any),
-    /// then `A0 · BOFF` for link 1, then the frame after each of links 1–5.
-    before: Vec<Pose>,
-    /// The same frame rotated by the link's `Rot(z, θ)`: its x axis is the a/α axis.
-    after_theta: Vec<Pose>,
-    /// The frame after each link.
-    after: Vec<Pose>,
     /// Frame 6 and the TOOL frame.
     pub flange: Pose,
     pub tool: Pose,
@@ -120,9 +114,15 @@ impl Robot {
         self
     }
 
+    /// The chain prepared for evaluation at many configurations ([`Chain`]): the
+    /// fixed-size, allocation-free path the Jacobians and the identifier use.
+    pub fn chain(&self) -> Chain {
+        Chain::new(self)
+    }
+
     /// Forward kinematics: the TOOL frame in the world frame.
     pub fn fk(&self, q: &Joints) -> Pose {
-        self.flange(q) * self.tool.transform()
+        self.chain().tool_frame(q).to_pose()
     }
 
     /// D-H frame 0 in the world frame: `A0 · BOFF`.
@@ -135,44 +135,13 @@ impl Robot {
 
     /// Frame 6 (the flange, before the TOOL) in the world frame.
     pub fn flange(&self, q: &Joints) -> Pose {
-        let mut t = self.frame0();
-        for (link, &qi) in self.links.iter().zip(q) {
-            t *= link.transform(qi);
-        }
-        t
+        self.chain().flange(q).to_pose()
     }
 
-    /// Every intermediate frame, for the Jacobians.
+    /// The flange and TOOL frames at `q`.
     pub fn frames(&self, q: &Joints) -> Frames {
-        let n = 6 + usize::from(self.link0.is_some());
-        let mut before = Vec::with_capacity(n);
-        let mut after_theta = Vec::with_capacity(n);
-        let mut after = Vec::with_capacity(n);
-        let mut t = Pose::identity();
-        let mut push = |t: &mut Pose, link: &Link, qi: f64| {
-            before.push(*t);
-            after_theta.push(*t * rot_z(qi + link.theta_offset));
-            *t *= link.transform(qi);
-            after.push(*t);
-        };
-        if let Some(l0) = &self.link0 {
-            push(&mut t, l0, 0.0);
-        }
-        t *= self.boff;
-        for (link, &qi) in self.links.iter().zip(q) {
-            push(&mut t, link, qi);
-        }
-        let flange = t;
-        Frames { before, after_theta, after, flange, tool: flange * self.tool.transform() }
-    }
-
-    fn link_slot(&self, link: u8) -> Option<usize> {
-        match (link, self.link0.is_some()) {
-            (0, true) => Some(0),
-            (0, false) => None,
-            (l, true) => Some(l as usize),
-            (l, false) => Some(l as usize - 1),
-        }
+        let f = self.chain().frames(q);
+        Frames { flange: f.flange.to_pose(), tool: f.tool.to_pose() }
     }
 
     /// The special Jacobian (Eq. 3.7, 3.30–3.33, 3.37): one 6-row column per
@@ -180,45 +149,11 @@ impl Robot {
     ///
     /// Returns `None` if the set names link 0 on a robot that has none.
     pub fn special_jacobian(&self, q: &Joints, set: &ParamSet) -> Option<Matrix6xX<f64>> {
-        let f = self.frames(q);
-        let p = f.tool.translation.vector;
+        let chain = self.chain();
+        let f = chain.frames(q);
         let mut j = Matrix6xX::zeros(set.len());
-        for (col, id) in set.iter().enumerate() {
-            let c = match id {
-                ParamId::Link { link, param } => {
-                    let k = self.link_slot(link)?;
-                    let before = &f.before[k];
-                    let o_prev = before.translation.vector;
-                    let z_prev = before.rotation * Vector3::z();
-                    let x_axis = f.after_theta[k].rotation * Vector3::x();
-                    let o_i = f.after[k].translation.vector;
-                    match param {
-                        LinkParam::Theta => column(z_prev.cross(&(p - o_prev)), z_prev),
-                        LinkParam::D => column(z_prev, Vector3::zeros()),
-                        LinkParam::A => column(x_axis, Vector3::zeros()),
-                        LinkParam::Alpha => column(x_axis.cross(&(p - o_i)), x_axis),
-                        LinkParam::Beta => {
-                            let y_axis = f.after[k].rotation * Vector3::y();
-                            column(y_axis.cross(&(p - o_i)), y_axis)
-                        }
-                    }
-                }
-                ParamId::Tool(tp) => {
-                    let r6 = f.flange.rotation;
-                    let tl = &self.tool;
-                    match tp {
-                        ToolParam::X => column(r6 * Vector3::x(), Vector3::zeros()),
-                        ToolParam::Y => column(r6 * Vector3::y(), Vector3::zeros()),
-                        ToolParam::Z => column(r6 * Vector3::z(), Vector3::zeros()),
-                        // Rotations of the Euler sequence act at the tool point itself,
-                        // so they move no position.
-                        ToolParam::Yaw => column(Vector3::zeros(), r6 * Vector3::z()),
-                        ToolParam::Pitch => column(Vector3::zeros(), (r6 * rot_z(tl.yaw).rotation) * Vector3::y()),
-                        ToolParam::Roll => column(Vector3::zeros(), f.tool.rotation * Vector3::x()),
-                    }
-                }
-            };
-            j.set_column(col, &c);
+        for (k, id) in set.iter().enumerate() {
+            j.set_column(k, &f.column(chain.column(id)?));
         }
         Some(j)
     }
@@ -226,15 +161,10 @@ impl Robot {
     /// The ordinary Jacobian `J_θ` (Appendix 3): columns for the six joints,
     /// mapping joint rates to `[v; ω]` of the TOOL frame in world axes.
     pub fn jacobian(&self, q: &Joints) -> Matrix6<f64> {
-        let f = self.frames(q);
-        let p = f.tool.translation.vector;
-        let first = usize::from(self.link0.is_some());
+        let f = self.chain().frames(q);
         let mut j = Matrix6::zeros();
         for i in 0..6 {
-            let before = &f.before[first + i];
-            let z = before.rotation * Vector3::z();
-            let c = column(z.cross(&(p - before.translation.vector)), z);
-            j.set_column(i, &c);
+            j.set_column(i, &f.joint_column(i));
         }
         j
     }
@@ -314,9 +244,4 @@ impl Robot {
         let b = other.params(set)?;
         Some(ParamVector::new(set.clone(), b.values.iter().zip(&a.values).map(|(b, a)| b - a).collect()))
     }
-}
-
-/// A Jacobian column `[dp; δ]` from its translation and rotation parts.
-fn column(translation: Vector3<f64>, rotation: Vector3<f64>) -> Vector6<f64> {
-    Vector6::new(translation.x, translation.y, translation.z, rotation.x, rotation.y, rotation.z)
 }

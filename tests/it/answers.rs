@@ -437,8 +437,10 @@ fn every_solver_gives_the_recorded_answers() {
                     failures.push(format!("{:?}: {t0} after {i0} iterations, now {t1} after {i1}", a.case));
                 }
                 let (params, tips) = difference(&a.case, &datasets, e0, e1, unseen);
-                if params <= 1e-9 {
+                if params <= 1e-9 && tips <= 1e-9 {
                     exact += 1;
+                } else {
+                    eprintln!("{} {} {}: parameters moved {params:.1e} mm (bound {:.1e}), tips {tips:.1e} mm (bound {:.1e})", a.case.dataset, a.case.model, a.case.solver, bound(r.params_mm), bound(r.tips_mm));
                 }
                 worst_params = worst_params.max(params);
                 worst_tips = worst_tips.max(tips);
@@ -456,6 +458,6 @@ fn every_solver_gives_the_recorded_answers() {
             (x, y) => failures.push(format!("{:?}: was {x:?}, now {y:?}", a.case)),
         }
     }
-    eprintln!("{} recorded answers: {exact} with every parameter within 1e-9 mm of the recorded one (up to the unseen motions); largest parameter change {worst_params:e} mm, largest tip change {worst_tips:e} mm", fixture.answers.len());
+    eprintln!("{} recorded answers: {exact} within 1e-9 mm of the recorded one (parameters up to the unseen motions, and tips); largest parameter change {worst_params:e} mm, largest tip change {worst_tips:e} mm", fixture.answers.len());
     assert!(failures.is_empty(), "{} of {} answers changed:\n{}", failures.len(), fixture.answers.len(), failures.join("\n"));
 }
