@@ -37,22 +37,21 @@ impl ErrorModel for FullPoseProblem {
         let chain = robot.chain();
         let columns = chain.columns(&self.set).expect("set checked against the robot");
         let mut sys = LinearSystem::default();
-        sys.resize(6 * m, n, m);
+        sys.reset(6 * m, n, m);
         let w = self.weights.map(f64::sqrt);
         for (k, (q, measured)) in self.measurements.iter().enumerate() {
             let f = chain.frames(q);
             let e = pose_error(measured, &f.tool.to_pose());
-            sys.tips[k] = f.tip();
             for r in 0..6 {
                 sys.dx[6 * k + r] = -w[r] * e[r];
             }
             for (c, col) in columns.iter().enumerate() {
                 let j = f.column(*col);
-                sys.tip_jacobians.fixed_view_mut::<3, 1>(3 * k, c).copy_from(&j.fixed_rows::<3>(0));
                 for r in 0..6 {
                     sys.h[(6 * k + r, c)] = j[r] * w[r];
                 }
             }
+            sys.set_tip(k, f.tip(), columns.iter().map(|c| f.position_column(*c)));
         }
         sys
     }

@@ -135,7 +135,7 @@ pub fn unseen_motions(set: &ParamSet, sys: &LinearSystem) -> Vec<UnseenMotion> {
             f.fixed_view_mut::<3, 1>(3 * l, k).copy_from(&m.field(&sys.tips[t]));
         }
     }
-    let ata = a.tr_mul(&a);
+    let ata = super::rnn::gram(&a);
     let atb = a.tr_mul(&f);
     let bb: Vec<f64> = f.column_iter().map(|c| c.norm_squared()).collect();
     let svd = ata.clone().svd(true, true);
@@ -170,8 +170,7 @@ pub fn unseen_motions(set: &ParamSet, sys: &LinearSystem) -> Vec<UnseenMotion> {
             continue;
         }
         let (unit, unit_name) = m.report_unit();
-        let moved = &sys.tip_jacobians * &v;
-        let max_tip = moved.as_slice().chunks_exact(3).map(|d| Vector3::new(d[0], d[1], d[2]).norm() * unit).fold(0.0, f64::max);
+        let max_tip = (0..sys.tips.len()).map(|t| (sys.tip_jacobian(t) * &v).norm() * unit).fold(0.0, f64::max);
         out.push(UnseenMotion {
             motion: *m,
             description: m.describe().to_string(),

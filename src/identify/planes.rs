@@ -28,7 +28,7 @@
 
 use crate::kinematics::{Joints, ParamSet, Robot};
 use crate::touch::{Axis, PlaneKind, TouchSet};
-use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::IdentifyError;
@@ -330,21 +330,16 @@ impl PlaneProblem {
         let n = self.set.len();
         let chain = robot.chain();
         let columns = chain.columns(&self.set).expect("parameter set checked against the robot");
-        let touches: usize = self.groups.iter().map(|g| g.joints.len()).sum();
         let m = self.equations();
-        sys.resize(m, n, touches);
-        let mut l = 0;
-        for q in self.groups.iter().flat_map(|g| &g.joints) {
+        let touches: usize = self.groups.iter().map(|g| g.joints.len()).sum();
+        sys.reset(m, n, touches);
+        for (l, q) in self.groups.iter().flat_map(|g| &g.joints).enumerate() {
             let f = chain.frames(q);
-            sys.tips[l] = f.tip();
-            for (k, c) in columns.iter().enumerate() {
-                sys.tip_jacobians.fixed_view_mut::<3, 1>(3 * l, k).copy_from(&f.position_column(*c));
-            }
-            l += 1;
+            sys.set_tip(l, f.tip(), columns.iter().map(|c| f.position_column(*c)));
         }
-        let LinearSystem { h, dx, tips, tip_jacobians: j } = sys;
-        let tips: &[Vector3<f64>] = tips;
-        let j: &DMatrix<f64> = j;
+        let mut h = std::mem::take(&mut sys.h);
+        let mut dx = std::mem::take(&mut sys.dx);
+        let (tips, j) = (&sys.tips[..], Jacobians { flat: &sys.tip_jacobians, n });
         // The first touch of each group among all touches.
         let starts: Vec<usize> = self.groups.iter().scan(0, |s, g| { let here = *s; *s += g.joints.len(); Some(here) }).collect();
         let mut i = 0;
@@ -360,7 +355,7 @@ impl PlaneProblem {
                     let a = axis.index();
                     for c in 0..n {
                         for t in 1..len {
-                            h[(i + t - 1, c)] = j[(3 * (s + t) + a, c)] - j[(3 * (s + t - 1) + a, c)];
+                            h[(i + t - 1, c)] = column3(j, s + t, c)[a] - column3(j, s + t - 1, c)[a];
                         }
                     }
                     for t in 1..len {
@@ -389,9 +384,9 @@ impl PlaneProblem {
                     let mf = len as f64;
                     let mean_p = p.iter().map(|p| p[a]).sum::<f64>() / mf;
                     for c in 0..n {
-                        let mean_j = (0..len).fold(0.0, |acc, t| acc + j[(3 * (s + t) + a, c)]) / mf;
+                        let mean_j = (0..len).fold(0.0, |acc, t| acc + column3(j, s + t, c)[a]) / mf;
                         for t in 0..len {
-                            h[(i + t, c)] = j[(3 * (s + t) + a, c)] - mean_j;
+                            h[(i + t, c)] = column3(j, s + t, c)[a] - mean_j;
                         }
                     }
                     for t in 0..len {
@@ -445,18 +440,29 @@ impl PlaneProblem {
             i += 1;
         }
         debug_assert_eq!(i, m, "equations() must count the rows linearise() writes");
+        sys.h = h;
+        sys.dx = dx;
     }
 }
 
-/// Column `c` of touch `t`'s position Jacobian in the stacked matrix.
+/// The touches' position Jacobians as [`LinearSystem::tip_jacobians`] lays
+/// them out.
+#[derive(Clone, Copy)]
+struct Jacobians<'a> {
+    flat: &'a [f64],
+    n: usize,
+}
+
+/// Column `c` of touch `t`'s position Jacobian.
 #[inline(always)]
-fn column3(j: &DMatrix<f64>, t: usize, c: usize) -> Vector3<f64> {
-    Vector3::new(j[(3 * t, c)], j[(3 * t + 1, c)], j[(3 * t + 2, c)])
+fn column3(j: Jacobians<'_>, t: usize, c: usize) -> Vector3<f64> {
+    let k = 3 * (j.n * t + c);
+    Vector3::new(j.flat[k], j.flat[k + 1], j.flat[k + 2])
 }
 
 /// Column `c` of the mean position Jacobian of touches `start .. start + len`:
 /// the derivative of their centroid.
-fn mean_column(j: &DMatrix<f64>, start: usize, len: usize, c: usize) -> Vector3<f64> {
+fn mean_column(j: Jacobians<'_>, start: usize, len: usize, c: usize) -> Vector3<f64> {
     (0..len).fold(Vector3::zeros(), |acc, t| acc + column3(j, start + t, c)) / len as f64
 }
 
@@ -515,7 +521,7 @@ impl PlaneEigen {
     /// of their centroid. First-order eigenvector perturbation of the scatter
     /// matrix: `dn = Σ_k e_k (e_kᵀ dS n)/(λ3 − λ_k)`, with
     /// `dS n = Σ_l (dq_l r_l + q_l (n·dq_l))`, `r_l = n·q_l`.
-    fn normal_column(&self, p: &[Vector3<f64>], j: &DMatrix<f64>, start: usize, c: usize) -> (Vector3<f64>, Vector3<f64>) {
+    fn normal_column(&self, p: &[Vector3<f64>], j: Jacobians<'_>, start: usize, c: usize) -> (Vector3<f64>, Vector3<f64>) {
         let dc = mean_column(j, start, p.len(), c);
         let mut w = Vector3::zeros();
         for (t, x) in p.iter().enumerate() {

@@ -73,6 +73,23 @@ pub struct RnnRun {
     pub trace: Vec<RnnSample>,
 }
 
+/// `HᵀH`: each entry is the dot product of two columns, formed as `tr_mul`
+/// forms it, and the lower triangle is the upper one mirrored — the same
+/// numbers for half the products.
+pub fn gram(h: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = h.ncols();
+    let mut a = DMatrix::zeros(n, n);
+    for j in 0..n {
+        let cj = h.column(j);
+        for i in 0..=j {
+            let v = h.column(i).dot(&cj);
+            a[(i, j)] = v;
+            a[(j, i)] = v;
+        }
+    }
+    a
+}
+
 fn energy(h: &DMatrix<f64>, dx: &DVector<f64>, alpha: f64, x: &DVector<f64>) -> f64 {
     0.5 * ((h * x + dx).norm_squared() + alpha * x.norm_squared())
 }
@@ -80,9 +97,14 @@ fn energy(h: &DMatrix<f64>, dx: &DVector<f64>, alpha: f64, x: &DVector<f64>) -> 
 /// Runs the network for `H x + ΔX = 0` (`h` already column-scaled).
 pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
     let n = h.ncols();
-    let a = h.tr_mul(h);
+    let a = gram(h);
     let input = -h.tr_mul(dx); // Eq. 5.16
-    let eig = SymmetricEigen::new(a.clone());
+    // The sigmoid network needs T = −(HᵀH + αI) itself; the linear one only its
+    // eigen-decomposition.
+    let (eig, a) = match opts.sigmoid_saturation {
+        None => (SymmetricEigen::new(a), None),
+        Some(_) => (SymmetricEigen::new(a.clone()), Some(a)),
+    };
     let lmax = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
     let alpha = opts.alpha_relative * lmax;
     let mu = opts.mu;
@@ -133,7 +155,7 @@ pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
             let final_energy = energy(h, dx, alpha, &states);
             RnnRun { states, alpha, mu, settling_time, final_time, initial_energy: e0, final_energy, steps: 0, trace }
         }
-        Some(v) => sigmoid(h, dx, &a, &input, alpha, mu, v, lmax, e0, opts.trace_samples),
+        Some(v) => sigmoid(h, dx, &a.expect("kept for the sigmoid network"), &input, alpha, mu, v, lmax, e0, opts.trace_samples),
     }
 }
 

@@ -37,10 +37,12 @@ pub struct LinearSystem {
     pub dx: DVector<f64>,
     /// The tip position at each observation, as the linearisation computed it.
     pub tips: Vec<Vector3<f64>>,
-    /// The position rows of each observation's special Jacobian, stacked: rows
-    /// `3l .. 3l + 3` are observation `l`'s (reused by the unseen-motion
-    /// analysis).
-    pub tip_jacobians: DMatrix<f64>,
+    /// The position rows of each observation's special Jacobian (reused by the
+    /// unseen-motion analysis): observation `l`'s 3 × n block, column by
+    /// column, at `3 n l .. 3 n (l + 1)`. Read it with
+    /// [`tip_jacobian`](Self::tip_jacobian), write it with
+    /// [`set_tip`](Self::set_tip).
+    pub tip_jacobians: Vec<f64>,
 }
 
 impl LinearSystem {
@@ -48,15 +50,29 @@ impl LinearSystem {
         if self.dx.is_empty() { 0.0 } else { self.dx.norm() / (self.dx.len() as f64).sqrt() }
     }
 
+    /// The number of parameters (columns of `H`).
+    pub fn parameters(&self) -> usize {
+        self.h.ncols()
+    }
+
     /// The position rows of observation `l`'s special Jacobian (3 × n).
-    pub fn tip_jacobian(&self, l: usize) -> MatrixView<'_, f64, U3, Dyn, U1, Dyn> {
-        self.tip_jacobians.fixed_rows::<3>(3 * l)
+    pub fn tip_jacobian(&self, l: usize) -> MatrixView<'_, f64, U3, Dyn, U1, U3> {
+        let n = self.parameters();
+        MatrixView::from_slice_generic(&self.tip_jacobians[3 * n * l..3 * n * (l + 1)], U3, Dyn(n))
+    }
+
+    /// Column `c` of observation `l`'s position Jacobian.
+    #[inline(always)]
+    pub fn tip_column(&self, l: usize, c: usize) -> Vector3<f64> {
+        let k = 3 * (self.parameters() * l + c);
+        Vector3::new(self.tip_jacobians[k], self.tip_jacobians[k + 1], self.tip_jacobians[k + 2])
     }
 
     /// Sizes the system for `equations` rows, `parameters` columns and
-    /// `observations` tips, keeping the buffers it has where they fit. The
+    /// `observations` tips, keeping the buffers' allocations where they fit
+    /// (nothing is allocated or cleared when the sizes are unchanged). The
     /// contents are left for the caller to overwrite.
-    pub fn resize(&mut self, equations: usize, parameters: usize, observations: usize) {
+    pub fn reset(&mut self, equations: usize, parameters: usize, observations: usize) {
         if self.h.shape() != (equations, parameters) {
             self.h = DMatrix::zeros(equations, parameters);
         }
@@ -64,8 +80,18 @@ impl LinearSystem {
             self.dx = DVector::zeros(equations);
         }
         self.tips.resize(observations, Vector3::zeros());
-        if self.tip_jacobians.shape() != (3 * observations, parameters) {
-            self.tip_jacobians = DMatrix::zeros(3 * observations, parameters);
+        self.tip_jacobians.resize(3 * parameters * observations, 0.0);
+    }
+
+    /// Sets observation `l`'s tip and the position rows of its special
+    /// Jacobian, column by column (as many as `H` has columns).
+    #[inline]
+    pub fn set_tip(&mut self, l: usize, tip: Vector3<f64>, columns: impl IntoIterator<Item = Vector3<f64>>) {
+        self.tips[l] = tip;
+        let n = self.parameters();
+        let block = &mut self.tip_jacobians[3 * n * l..3 * n * (l + 1)];
+        for (chunk, c) in block.chunks_exact_mut(3).zip(columns) {
+            chunk.copy_from_slice(c.as_slice());
         }
     }
 }
