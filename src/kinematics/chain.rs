@@ -23,7 +23,7 @@ use super::params::{LinkParam, ParamId, ParamSet, ToolParam};
 use super::robot::{Joints, Robot};
 use super::transform::Pose;
 use super::link::Link;
-use nalgebra::{IsometryMatrix3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{IsometryMatrix3, Matrix3, Matrix6, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
 
 /// A frame as its three axes and its origin, in world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -221,6 +221,17 @@ impl Chain {
             f = after;
         }
         ChainFrames { slots, flange: f, tool: f.then(&self.tool), pitch_axis: self.pitch_axis }
+    }
+
+    /// The ordinary Jacobian `J_θ` (Appendix 3) at `q`.
+    #[inline]
+    pub fn jacobian(&self, q: &Joints) -> Matrix6<f64> {
+        let f = self.frames(q);
+        let mut j = Matrix6::zeros();
+        for i in 0..6 {
+            j.set_column(i, &f.joint_column(i));
+        }
+        j
     }
 
     /// The column of one parameter, or `None` for link 0 on a robot without it.

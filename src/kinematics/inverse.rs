@@ -501,7 +501,9 @@ const ROTATION_LENGTH_MM: f64 = 1000.0;
 /// the natural seed for a perturbed one. Returns the joints and the number of
 /// Jacobian steps taken.
 pub fn refine(robot: &Robot, target: &Pose, seed: &Joints, tol_mm: f64, tol_rad: f64, max_iter: usize) -> Result<(Joints, usize), IkError> {
-    let residual = |q: &Joints| pose_error(target, &robot.fk(q));
+    // Prepared once: every step evaluates the same chain.
+    let chain = robot.chain();
+    let residual = |q: &Joints| pose_error(target, &chain.tool_frame(q).to_pose());
     let weight = Vector6::new(1.0, 1.0, 1.0, ROTATION_LENGTH_MM, ROTATION_LENGTH_MM, ROTATION_LENGTH_MM);
     let cost = |e: &Vector6<f64>| e.component_mul(&weight).norm_squared();
     let mut q = *seed;
@@ -520,7 +522,7 @@ pub fn refine(robot: &Robot, target: &Pose, seed: &Joints, tol_mm: f64, tol_rad:
         // Weighted rows make the damping treat mm and rad alike; as λ → 0 the step
         // is the plain Newton step J⁻¹ e, which does not depend on the weights.
         let w = Matrix6::from_diagonal(&weight);
-        let j = w * robot.jacobian(&q);
+        let j = w * chain.jacobian(&q);
         let rhs = j.transpose() * (w * e);
         let normal = j.transpose() * j;
         loop {
@@ -552,7 +554,8 @@ pub fn refine(robot: &Robot, target: &Pose, seed: &Joints, tol_mm: f64, tol_rad:
 /// Jacobian; the three redundant directions keep the seed's values as far as the
 /// minimum norm does. Returns the joints and the number of steps taken.
 pub fn refine_position(robot: &Robot, target: Vector3<f64>, seed: &Joints, tol_mm: f64, max_iter: usize) -> Result<(Joints, usize), IkError> {
-    let residual = |q: &Joints| target - robot.fk(q).translation.vector;
+    let chain = robot.chain();
+    let residual = |q: &Joints| target - chain.tip(q);
     let mut q = *seed;
     let mut e = residual(&q);
     let mut lambda = 1e-3;
@@ -565,7 +568,7 @@ pub fn refine_position(robot: &Robot, target: Vector3<f64>, seed: &Joints, tol_m
             return Err(IkError::NotConverged { iterations: steps, position_error_mm: e.norm(), orientation_error_rad: 0.0, tol_mm, tol_rad: f64::INFINITY });
         }
         steps += 1;
-        let jp = robot.jacobian(&q).fixed_rows::<3>(0).into_owned();
+        let jp = chain.jacobian(&q).fixed_rows::<3>(0).into_owned();
         let jjt = jp * jp.transpose();
         loop {
             let damped = jjt + Matrix3::identity() * (lambda * lambda);

@@ -161,12 +161,7 @@ impl Robot {
     /// The ordinary Jacobian `J_θ` (Appendix 3): columns for the six joints,
     /// mapping joint rates to `[v; ω]` of the TOOL frame in world axes.
     pub fn jacobian(&self, q: &Joints) -> Matrix6<f64> {
-        let f = self.chain().frames(q);
-        let mut j = Matrix6::zeros();
-        for i in 0..6 {
-            j.set_column(i, &f.joint_column(i));
-        }
-        j
+        self.chain().jacobian(q)
     }
 
     /// The value of one parameter, or `None` for link 0 on a robot without it.

@@ -141,3 +141,30 @@ fn modified_model_with_base_is_identifiable() {
     assert!(report.is_full_rank(), "{report:#?}");
     assert!(report.condition_number < 1e6, "{}", report.condition_number);
 }
+
+/// The prepared chain's forward kinematics (one link step written out, see
+/// `kinematics::chain`) against the product of the primitives of Eq. 3.3 and
+/// 3.36 it stands for, `A0 · BOFF · A1(q1) ⋯ A6(q6) · TOOL`, on the same random
+/// robots and configurations as the Jacobian tests: the finite differences
+/// above check the Jacobians against this forward kinematics, so it must be
+/// the chain the thesis defines.
+#[test]
+fn forward_kinematics_is_the_product_of_the_link_transforms() {
+    runner(1000)
+        .run(&(robot(), joints()), |(robot, q)| {
+            let mut product = robot.frame0();
+            for (link, qi) in robot.links.iter().zip(q) {
+                product *= link.transform(qi);
+            }
+            product *= robot.tool.transform();
+            let fk = robot.fk(&q);
+            let chain = robot.chain();
+            let tip = chain.tip(&q);
+            // Rounding of a metre-long chain: 1e-9 mm and 1e-12 rad are far above it.
+            let e = pose_error(&fk, &product);
+            assert!(e.fixed_rows::<3>(0).norm() < 1e-9 && e.fixed_rows::<3>(3).norm() < 1e-12, "q = {q:?}: {e:?}");
+            assert!((tip - product.translation.vector).norm() < 1e-9, "q = {q:?}");
+            Ok(())
+        })
+        .unwrap();
+}
