@@ -1,6 +1,5 @@
 //! One full identification per solver: 180 touches (60 on each plane of §5.5.1),
 //! the 23 parameters of §5.5, iterated to convergence (Table 5.4's protocol).
-//! The issue asks the RNN to take under 2 ms.
 
 use probecal::identify::study::{self, StudyConfig};
 use probecal::identify::{PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, Solver, solve};
@@ -21,9 +20,21 @@ fn main() {
     divan::main();
 }
 
+/// The 180 touches: drawn as `probecal simulate --per-plane 61 --calibration 60`
+/// draws them, or, with `PROBECAL_BENCH_LOG=FILE`, the first 60 touches of each
+/// plane of that touch log (what `scripts/bench/scipy_lm.py` times scipy on).
 fn problem(model: PlaneModel) -> (study::StudyData, PlaneProblem) {
     let cfg = StudyConfig { per_plane: 61, calibration_per_plane: 60, volume_points: 1, ..StudyConfig::table_5_4(1) };
-    let data = study::generate(&cfg).expect("study data");
+    let mut data = study::generate(&cfg).expect("study data");
+    if let Some(path) = std::env::var_os("PROBECAL_BENCH_LOG") {
+        let log = probecal::agent::log::read_log(&path).expect("PROBECAL_BENCH_LOG names a touch log");
+        let all = log.touch_set();
+        let mut cal = probecal::touch::TouchSet { planes: all.planes.clone(), references: all.references.clone(), touches: Vec::new() };
+        for spec in &all.planes {
+            cal.touches.extend(all.on_plane(&spec.name).take(cfg.calibration_per_plane).cloned());
+        }
+        data.calibration = cal;
+    }
     assert_eq!(data.calibration.touches.len(), 180);
     let p = PlaneProblem::new(&data.calibration, &data.nominal, &data.set, &PlaneOptions { model, ..PlaneOptions::default() }).expect("problem");
     (data, p)

@@ -1,4 +1,4 @@
-//! What plane data cannot see (issue 6; `val2.md`, "Misprints"): motions of the
+//! What plane data cannot see (`val2.md`, "Misprints"): motions of the
 //! whole arm that map every constraint onto itself, so no residual of Eq. 5.9
 //! changes — a shift along z0 (Δd1) and a uniform scale of the arm for aligned
 //! planes, and for planes of unknown orientation also a rotation about z0 (Δθ1).
