@@ -555,7 +555,8 @@ pub fn split_holdout(touches: &TouchSet, fraction: f64) -> (TouchSet, TouchSet) 
 /// models) are fitted to the calibration touches, then each test touch's signed
 /// distance is taken.
 pub fn holdout_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet, model: PlaneModel) -> Vec<(String, Vec<f64>)> {
-    let pos = |ts: &TouchSet, name: &str| -> Vec<Vector3<f64>> { ts.on_plane(name).map(|t| robot.fk(&t.joints_rad()).translation.vector).collect() };
+    let chain = robot.chain();
+    let pos = |ts: &TouchSet, name: &str| -> Vec<Vector3<f64>> { ts.on_plane(name).map(|t| chain.tip(&t.joints_rad())).collect() };
     let mut out = Vec::new();
     for spec in &calibration.planes {
         let cal = pos(calibration, &spec.name);
