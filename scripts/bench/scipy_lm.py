@@ -137,22 +137,35 @@ def read_log(path, per_plane):
     return out
 
 
-def residual_and_jacobian(groups, delta):
+class Touches:
+    """All groups' joints in one array, so that one pass along the chain
+    evaluates every touch (numpy's cost is per operation, not per touch)."""
+
+    def __init__(self, groups):
+        self.q = np.concatenate([q for _, q, _ in groups])
+        self.pairs = []  # (axis, later touch indices, earlier touch indices)
+        start = 0
+        for axis, q, _ in groups:
+            idx = np.arange(start, start + len(q))
+            self.pairs.append((axis, idx[1:], idx[:-1]))
+            start += len(q)
+
+
+def residual_and_jacobian(touches, delta, jacobian=True):
     """ΔX of Eq. 5.10–5.12 (consecutive differences along each plane's axis)
-    and H, its exact derivative."""
-    rs, hs = [], []
-    for axis, q, _ in groups:
-        tip, j = kinematics(q, delta)
-        rs.append(tip[1:, axis] - tip[:-1, axis])
-        hs.append(j[1:, axis, :] - j[:-1, axis, :])
-    return np.concatenate(rs), np.concatenate(hs)
+    and, if asked, H, its exact derivative."""
+    tip, j = kinematics(touches.q, delta, jacobian)
+    r = np.concatenate([tip[b, axis] - tip[a, axis] for axis, b, a in touches.pairs])
+    if not jacobian:
+        return r, None
+    return r, np.concatenate([j[b, axis, :] - j[a, axis, :] for axis, b, a in touches.pairs])
 
 
-def determined_directions(groups):
+def determined_directions(touches):
     """Δρ = W z over the directions the data determine: the column-scaled
     parameters less the shift along z0 (d1) and the uniform scale of the arm
     (every length in proportion, the TOOL carried by a6 and d6)."""
-    _, h = residual_and_jacobian(groups, np.zeros(len(PARAMS)))
+    _, h = residual_and_jacobian(touches, np.zeros(len(PARAMS)))
     norms = np.linalg.norm(h, axis=0)
     s = np.maximum(norms, 1e-6 * norms.max())
     shift = np.array([1.0 if n == "d1" else 0.0 for n in NAMES])
@@ -168,14 +181,14 @@ def determined_directions(groups):
     return (vt[keep].T) / s[:, None]
 
 
-def scipy_solve(groups):
-    w = determined_directions(groups)
+def scipy_solve(touches):
+    w = determined_directions(touches)
 
     def fun(z):
-        return residual_and_jacobian(groups, w @ z)[0]
+        return residual_and_jacobian(touches, w @ z, jacobian=False)[0]
 
     def jac(z):
-        return residual_and_jacobian(groups, w @ z)[1] @ w
+        return residual_and_jacobian(touches, w @ z)[1] @ w
 
     r = least_squares(fun, np.zeros(w.shape[1]), jac=jac, method="lm", xtol=1e-12, ftol=1e-14, gtol=1e-15)
     return w @ r.x, r, w.shape[1]
@@ -215,27 +228,30 @@ def main():
     args = ap.parse_args()
     os.makedirs(os.path.join(ROOT, "target", "bench"), exist_ok=True)
     log = os.path.join(ROOT, "target", "bench", "simulate-61-60.jsonl")
+    if os.path.exists(log):
+        os.remove(log)  # simulate refuses to overwrite a log
     subprocess.run(["cargo", "run", "--quiet", "--release", "--bin", "probecal", "--", "simulate", "--per-plane", "61", "--calibration", "60", "--write-log", log], cwd=ROOT, check=True, capture_output=True)
     groups = read_log(log, 60)
     assert sum(len(q) for _, q, _ in groups) == 180
+    touches = Touches(groups)
 
     # The numpy model is probecal's: nominal tips are the logged locations.
     fk_err = max(np.max(np.abs(kinematics(q, np.zeros(23), jacobian=False)[0] - loc)) for _, q, loc in groups)
     # And H is the derivative of ΔX (central differences at a perturbed model).
     rng = np.random.default_rng(1)
     at = rng.uniform(-1, 1, 23) * np.array([1.0 if n[0] in "ad" else 0.01 for n in NAMES])
-    _, h = residual_and_jacobian(groups, at)
-    fd = np.stack([(residual_and_jacobian(groups, at + e)[0] - residual_and_jacobian(groups, at - e)[0]) / (2 * e.sum()) for e in np.diag([1e-4 if n[0] in "ad" else 1e-6 for n in NAMES])], axis=1)
+    _, h = residual_and_jacobian(touches, at)
+    fd = np.stack([(residual_and_jacobian(touches, at + e)[0] - residual_and_jacobian(touches, at - e)[0]) / (2 * e.sum()) for e in np.diag([1e-4 if n[0] in "ad" else 1e-6 for n in NAMES])], axis=1)
     fd_err = np.max(np.abs(fd - h)) / np.max(np.abs(h))
 
     # probecal's LM answer on the same touches (held out: the 61st of each plane).
     out = subprocess.run(["cargo", "run", "--quiet", "--release", "--bin", "probecal", "--", "identify", log, "--solver", "lm", "--model", "difference", "--holdout", "0.02", "--json"], cwd=ROOT, capture_output=True, text=True)
     ours = json.loads(out.stdout)["errors"]
     ours = np.array([ours[n] for n in NAMES])
-    delta, res, unknowns = scipy_solve(groups)
+    delta, res, unknowns = scipy_solve(touches)
     q_all = np.concatenate([q for _, q, _ in groups])
     tips_gap = similarity_max(kinematics(q_all, delta, False)[0], kinematics(q_all, ours, False)[0])
-    rms = lambda d: np.sqrt(np.mean(residual_and_jacobian(groups, d)[0] ** 2))  # noqa: E731
+    rms = lambda d: np.sqrt(np.mean(residual_and_jacobian(touches, d, jacobian=False)[0] ** 2))  # noqa: E731
     print(f"log {os.path.relpath(log, ROOT)}: 180 touches; numpy FK vs logged locations {fk_err:.1e} mm; numpy H vs central differences {fd_err:.1e} (relative)")
     print(f"scipy least_squares(lm): {unknowns} unknowns, {res.nfev} residual and {res.njev} Jacobian evaluations, status {res.status}")
     print(f"residual RMS: scipy {rms(delta):.2e} mm, probecal lm {rms(ours):.2e} mm; tips after similarity alignment differ by {tips_gap:.1e} mm at most")
@@ -247,7 +263,7 @@ def main():
         times = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            scipy_solve(groups)
+            scipy_solve(touches)
             times.append(time.perf_counter() - t0)
         sp = float(np.median(times))
         med = cargo_bench(log)
