@@ -9,7 +9,9 @@
 //! pairs are what [`Listing::pairs`] returns. Parsing is strict about what a line
 //! says (a malformed line is an error naming its line number and the fault) and
 //! lenient about what is missing (a location without its partner is reported,
-//! not fatal).
+//! not fatal). A number no PUMA 560 location can hold ([`PLAUSIBLE`]) is a
+//! malformed line too, and a token quoted in an error is cut to [`ECHO_CHARS`]
+//! characters, so a corrupt file cannot flood the terminal.
 //!
 //! [`check`] compares each pair with a model (the model's location from the
 //! joints against the listed one), and [`fit_tool_translation`] estimates the
@@ -93,6 +95,40 @@ pub enum Fault {
     NotANumber { name: String, field: &'static str, text: String },
     #[error("{name} is listed twice (first on line {first_line})")]
     Duplicate { name: String, first_line: usize },
+    #[error("{name}: {field} is {text}, beyond the plausible {limit} of a PUMA 560 listing")]
+    OutOfRange { name: String, field: &'static str, text: String, limit: String },
+}
+
+/// The largest magnitudes a listing's values may have.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlausibleRange {
+    /// Each of X, Y, Z (mm).
+    pub cartesian_mm: f64,
+    /// Each of O, A, T and of the joint readings (degrees).
+    pub angle_deg: f64,
+}
+
+/// What a PUMA 560 listing can hold. The arm reaches about 1.24 m from D-H
+/// frame 0 with the probe (d2 = 149.09 mm sideways; a2 + √(a3² + d4²) = 865.4 mm
+/// to the wrist; d6 + the probe's 302.34 mm beyond it, Table 5.1); 5 m leaves
+/// room for any TOOL the arm can carry and a BASE that moves the world frame a
+/// few metres, and a value beyond it is a corrupt file, not a location. VAL II
+/// prints O and T in (−180°, 180°] and A and the joints within the joint ranges
+/// (the widest is J6's ±266°): one turn either way covers a listing written by
+/// any convention, and keeps a value whose sine and cosine would be noise.
+pub const PLAUSIBLE: PlausibleRange = PlausibleRange { cartesian_mm: 5000.0, angle_deg: 360.0 };
+
+/// How many characters of a token an error message quotes; longer tokens are
+/// cut there and their length in bytes is said instead.
+pub const ECHO_CHARS: usize = 40;
+
+/// A token as an error message quotes it: whole up to [`ECHO_CHARS`]
+/// characters, else its first [`ECHO_CHARS`] and its length.
+pub fn echo(token: &str) -> String {
+    match token.char_indices().nth(ECHO_CHARS) {
+        None => token.to_string(),
+        Some((cut, _)) => format!("{}… ({} bytes)", &token[..cut], token.len()),
+    }
 }
 
 const TRANSFORMATION_FIELDS: [&str; 6] = ["X", "Y", "Z", "O", "A", "T"];
@@ -146,27 +182,32 @@ impl Listing {
                 None => (listed, false),
             };
             if !is_name(name) {
-                return Err(err(Fault::BadName { name: listed.to_string() }));
+                return Err(err(Fault::BadName { name: echo(listed) }));
             }
             let fields = if precision { JOINT_FIELDS } else { TRANSFORMATION_FIELDS };
             let values = &tokens[1..];
             if values.len() != 6 {
                 return Err(err(Fault::WrongCount {
-                    name: listed.to_string(),
+                    name: echo(listed),
                     fields: if precision { "J1 … J6" } else { "X Y Z O A T" },
                     found: values.len(),
                 }));
             }
             let mut v = [0.0; 6];
             for (k, text) in values.iter().enumerate() {
-                v[k] = text
+                let number = text
                     .parse::<f64>()
                     .ok()
                     .filter(|x| x.is_finite())
-                    .ok_or_else(|| err(Fault::NotANumber { name: listed.to_string(), field: fields[k], text: text.to_string() }))?;
+                    .ok_or_else(|| err(Fault::NotANumber { name: echo(listed), field: fields[k], text: echo(text) }))?;
+                let (limit, unit) = if !precision && k < 3 { (PLAUSIBLE.cartesian_mm, " mm") } else { (PLAUSIBLE.angle_deg, "°") };
+                if number.abs() > limit {
+                    return Err(err(Fault::OutOfRange { name: echo(listed), field: fields[k], text: echo(text), limit: format!("±{limit}{unit}") }));
+                }
+                v[k] = number;
             }
             if let Some(&first_line) = seen.get(listed) {
-                return Err(err(Fault::Duplicate { name: listed.to_string(), first_line }));
+                return Err(err(Fault::Duplicate { name: echo(listed), first_line }));
             }
             seen.insert(listed.to_string(), line);
             let value = if precision { Value::PrecisionPoint(JointsDeg(v)) } else { Value::Transformation(Location::from_values(v)) };
@@ -385,10 +426,37 @@ home.1 0 0 0 0 90 0
                 "line 1: \"loc[x]\" is not a location name (a letter, then letters, digits, '.' or '_', optionally an index such as [7]; '#' for a precision point)",
             ),
             ("p 1 2 3 4 5 6\n#p 1 2 3 4 5 6\np 1 2 3 4 5 6\n", "line 3: p is listed twice (first on line 1)"),
+            ("loc[2] 1e300 0 0 0 0 0\n", "line 1: loc[2]: X is 1e300, beyond the plausible ±5000 mm of a PUMA 560 listing"),
+            ("p 0 0 -5000.01 0 0 0\n", "line 1: p: Z is -5000.01, beyond the plausible ±5000 mm of a PUMA 560 listing"),
+            ("p 0 0 0 0 0 361\n", "line 1: p: T is 361, beyond the plausible ±360° of a PUMA 560 listing"),
+            ("#p 0 0 0 -400 0 0\n", "line 1: #p: J4 is -400, beyond the plausible ±360° of a PUMA 560 listing"),
         ];
         for (text, message) in cases {
             assert_eq!(Listing::parse(text).unwrap_err().to_string(), message, "{text:?}");
         }
+    }
+
+    /// The limits themselves are values a listing may hold.
+    #[test]
+    fn values_at_the_limits_are_accepted() {
+        let l = Listing::parse("p 5000 -5000 0 360 -360 0\n#p 360 -360 0 0 0 0\n").unwrap();
+        assert_eq!(l.entries.len(), 2);
+    }
+
+    /// Tokens longer than `ECHO_CHARS` characters are cut at a character
+    /// boundary (multi-byte ones included) and their length is said.
+    #[test]
+    fn long_tokens_are_cut_in_messages() {
+        assert_eq!(echo("short"), "short");
+        let exact = "x".repeat(ECHO_CHARS);
+        assert_eq!(echo(&exact), exact);
+        let long = "é".repeat(ECHO_CHARS + 5);
+        assert_eq!(echo(&long), format!("{}… ({} bytes)", "é".repeat(ECHO_CHARS), 2 * (ECHO_CHARS + 5)));
+        let token = "1".repeat(100_000) + "x";
+        let e = Listing::parse(&format!("p 1 {token} 3 4 5 6\n")).unwrap_err().to_string();
+        assert_eq!(e, format!("line 1: p: Y is \"{}… (100001 bytes)\", not a number", "1".repeat(ECHO_CHARS)));
+        let e = Listing::parse(&format!("{token} 1 2 3 4 5 6\n")).unwrap_err().to_string();
+        assert!(e.len() < 300 && e.contains("(100001 bytes)"), "{e}");
     }
 
     /// On exact data (no print rounding) the fit returns the TOOL the locations

@@ -11,6 +11,7 @@ mod kinematics;
 mod identify;
 mod inverse_nn;
 mod link;
+mod listing_limits;
 mod robust;
 mod report;
 mod run;
