@@ -9,6 +9,12 @@
 //! ```
 //!
 //! Fault flags add to (and override) the scenario's `[faults]`.
+//!
+//! A host that starts the mock for itself (`probecal run --sim`) passes
+//! `--host-pid` with its own process id: the mock then exits when that process
+//! ends, however it ends (SIGKILL included, when the host cannot stop it). The
+//! pseudo-terminal cannot tell, since the mock keeps its slave side open so
+//! that clients may close and reopen the device.
 
 use clap::{Parser, ValueEnum};
 use puma_mock::{Mock, ProbeFault, Scenario, ServeOptions, scenario::InjectedError};
@@ -67,6 +73,38 @@ struct Args {
     /// An error reply instead of command N: `N:Text` (repeatable).
     #[arg(long)]
     error_reply: Vec<String>,
+    /// Exit when this process (the mock's parent, the host that started it) ends.
+    #[arg(long, value_name = "PID")]
+    host_pid: Option<u32>,
+}
+
+/// How often the parent is looked at where no parent-death signal exists.
+const PARENT_POLL: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// Arranges for the mock to end with its host, process `host`, which must be
+/// its parent. On Linux the kernel sends SIGTERM when the parent goes (the
+/// parent-death signal; strictly, when the parent's thread that started the
+/// mock ends, which for `probecal run` is its main thread). Elsewhere, and as a
+/// second guard, a task watches the parent process id, which changes when the
+/// mock is adopted. A host already gone before this runs is seen the same way.
+fn end_with_host(host: u32) -> Result<(), String> {
+    #[cfg(target_os = "linux")]
+    nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM).map_err(|e| format!("--host-pid: prctl(PR_SET_PDEATHSIG): {e}"))?;
+    let parent = || nix::unistd::getppid().as_raw() as u32;
+    if parent() != host {
+        return Err(format!("--host-pid {host}: the parent is process {}, so the host has gone (or is not the parent)", parent()));
+    }
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(PARENT_POLL);
+        loop {
+            tick.tick().await;
+            if parent() != host {
+                tracing::info!(host, "the host has gone: exiting");
+                std::process::exit(0);
+            }
+        }
+    });
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -112,6 +150,9 @@ fn run(args: Args) -> Result<(), String> {
     let mock = Mock::new(&scenario, seed).map_err(|e| e.to_string())?.with_options(options);
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| e.to_string())?;
     rt.block_on(async move {
+        if let Some(host) = args.host_pid {
+            end_with_host(host)?;
+        }
         let announce = |line: String| {
             let mut out = std::io::stdout().lock();
             let _ = writeln!(out, "{line}");

@@ -154,6 +154,10 @@ async fn spawn_mock(scenario: &Path, seed: u64, time_scale: f64) -> anyhow::Resu
         .arg(seed.to_string())
         .arg("--time-scale")
         .arg(time_scale.to_string())
+        // The mock exits when this process does, even when it is killed and
+        // cannot stop the mock itself.
+        .arg("--host-pid")
+        .arg(std::process::id().to_string())
         .stdout(Stdio::piped())
         .stdin(Stdio::null())
         .kill_on_drop(true)
@@ -166,7 +170,9 @@ async fn spawn_mock(scenario: &Path, seed: u64, time_scale: f64) -> anyhow::Resu
         Some(path) if !path.trim().is_empty() => Ok((child, path.trim().to_string())),
         _ => {
             let status = child.wait().await?;
-            Err(CliError::bad_input(anyhow::anyhow!("puma-mock exited ({status}) without serving {}", scenario.display())).into())
+            Err(CliError::bad_input(anyhow::anyhow!("puma-mock exited ({status}) without serving {}", scenario.display()))
+                .with_hint(format!("if it says an argument is unexpected, {} is older than this probecal: rebuild it (cargo build -p puma-mock)", binary.display()))
+                .into())
         }
     }
 }

@@ -12,6 +12,7 @@ mod identify;
 mod inverse_nn;
 mod link;
 mod listing_limits;
+mod mock_lifetime;
 mod robust;
 mod report;
 mod run;
