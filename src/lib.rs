@@ -6,12 +6,14 @@
 //! the [`link`] and records [`touch::Touch`]es; the [`identify`] module turns them
 //! into parameter errors of the [`kinematics`] model; [`sim`] is the simulated
 //! world the mock controller and the studies run on; [`report`] is the calibration
-//! report (HTML and PNG); [`cli`] is the command line; [`fuzz`] holds the
-//! properties the fuzz targets and the test suite both check.
+//! report (HTML and PNG); [`export`] writes the calibrated model for other tools
+//! (URDF, YAML); [`cli`] is the command line; [`fuzz`] holds the properties the
+//! fuzz targets and the test suite both check.
 
 pub mod agent;
 pub mod cli;
 pub mod compensate;
+pub mod export;
 pub mod fuzz;
 pub mod identify;
 pub mod kinematics;

@@ -16,6 +16,7 @@ use std::process::ExitCode;
 pub mod check_listing;
 pub mod collect;
 pub mod compensate;
+pub mod export;
 pub mod fk;
 pub mod identify;
 pub mod ik;
@@ -95,6 +96,8 @@ pub enum Command {
     Ik(ik::Args),
     /// Compensate a listing's targets with identified errors (thesis §7.3).
     Compensate(compensate::Args),
+    /// Write the calibrated model as a URDF (for ROS) and its parameters as YAML.
+    Export(export::Args),
     /// Identify the kinematic errors from a touch log (thesis §5.2–5.3).
     Identify(identify::IdentifyArgs),
     /// Run the simulation study of thesis §5.5.1.
@@ -120,6 +123,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::Fk(args) => fk::run(args),
         Command::Ik(args) => ik::run(args),
         Command::Compensate(args) => compensate::run(args),
+        Command::Export(args) => export::run(args),
         Command::Identify(args) => identify::run(args),
         Command::Simulate(args) => simulate::run(args),
     }

@@ -6,6 +6,7 @@ mod cli;
 mod cmm;
 mod fuzz_bodies;
 mod compensate;
+mod export;
 mod ik;
 mod kinematics;
 mod identify;

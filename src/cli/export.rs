@@ -1,0 +1,73 @@
+//! `probecal export --params PARAMS.json --urdf OUT.urdf [--yaml OUT.yaml]`:
+//! the calibrated model for ROS users ([`crate::export`]). The errors are the
+//! document `probecal identify --json` prints, read as `compensate --params`
+//! reads it; the nominal model is `--model` (Table 5.1's probe model unless
+//! told), with `--tool` replacing its TOOL translation.
+
+use super::Exit;
+use super::compensate::read_errors;
+use super::model::{Model, ModelArgs, bad_input};
+use crate::export::urdf::{UrdfOptions, to_urdf};
+use crate::export::yaml::ParamsDocument;
+use crate::export::calibrated;
+use anyhow::Context;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The identified errors: the JSON `probecal identify --json` prints.
+    #[arg(long, value_name = "FILE")]
+    pub params: PathBuf,
+    /// Write the calibrated PUMA 560 as a URDF here (metres, radians).
+    #[arg(long, value_name = "FILE", required_unless_present = "yaml")]
+    pub urdf: Option<PathBuf>,
+    /// Write the errors and the calibrated parameters as YAML here.
+    #[arg(long, value_name = "FILE")]
+    pub yaml: Option<PathBuf>,
+    /// The URDF's robot name.
+    #[arg(long, default_value = "puma560_calibrated")]
+    pub robot_name: String,
+    #[command(flatten)]
+    pub model: ModelArgs,
+}
+
+fn describe(model: Model) -> &'static str {
+    match model {
+        Model::Standard => "PUMA 560, standard D-H with the measuring-cube TOOL (thesis Table 4.1)",
+        Model::ModifiedBase => "PUMA 560, modified D-H with base link 0 and BOFF (thesis Table 4.4)",
+        Model::Probe => "PUMA 560, modified D-H with the probe TOOL (thesis Table 5.1)",
+    }
+}
+
+/// How the YAML names the URDF: by file name when both are in one directory
+/// (as `robot_calibration` does), else as given.
+fn urdf_reference(urdf: &Path, yaml: &Path) -> String {
+    let dir = |p: &Path| p.parent().map(Path::to_path_buf).unwrap_or_default();
+    match urdf.file_name() {
+        Some(name) if dir(urdf) == dir(yaml) => name.to_string_lossy().into_owned(),
+        _ => urdf.display().to_string(),
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<Exit> {
+    let errors = read_errors(&args.params)?;
+    let robot = calibrated(&args.model.robot(), &errors).map_err(|e| bad_input(format!("bad parameter file {}", args.params.display()), e))?;
+    let source = format!("{} identified errors from {}", errors.set.len(), args.params.display());
+    if let Some(path) = &args.urdf {
+        let options = UrdfOptions {
+            name: args.robot_name.clone(),
+            comments: vec![format!("The calibrated {}: nominal + the {source} (probecal {}).", describe(args.model.model), env!("CARGO_PKG_VERSION"))],
+            ..UrdfOptions::default()
+        };
+        std::fs::write(path, to_urdf(&robot, &options)).with_context(|| format!("cannot write {}", path.display()))?;
+        eprintln!("calibrated URDF: {} ({source})", path.display());
+    }
+    if let Some(path) = &args.yaml {
+        let mut doc = ParamsDocument::new(describe(args.model.model), &errors, &robot);
+        doc.params = Some(args.params.display().to_string());
+        doc.urdf = args.urdf.as_deref().map(|u| urdf_reference(u, path));
+        std::fs::write(path, doc.to_yaml()).with_context(|| format!("cannot write {}", path.display()))?;
+        eprintln!("calibrated parameters: {} ({source})", path.display());
+    }
+    Ok(Exit::Success)
+}
