@@ -19,8 +19,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 #[derive(Debug, Args)]
 pub struct CollectArgs {
-    /// The controller's serial device (e.g. /dev/ttyUSB0).
-    #[arg(long)]
+    /// The controller's serial device (e.g. /dev/ttyUSB0; `probecal ports` lists them).
+    #[arg(long, env = "PROBECAL_PORT")]
     pub port: String,
     /// The collection plan (TOML; see scripts/plans/).
     #[arg(long)]
@@ -39,7 +39,7 @@ pub struct CollectArgs {
 #[derive(Debug, Clone, Args)]
 pub struct LineArgs {
     /// Baud rate of the serial line.
-    #[arg(long, default_value_t = 9600)]
+    #[arg(long, default_value_t = 9600, env = "PROBECAL_BAUD")]
     pub baud: u32,
     /// Switch arm power on and calibrate if the controller needs it (otherwise
     /// a controller with power off is an error: a person should be there).

@@ -9,6 +9,10 @@
 //! | 2 | bad usage or bad input (a file, a field, a value) |
 //! | 3 | the controller or the serial line failed |
 //! | 4 | the job ran, but the result did not pass the user's threshold |
+//!
+//! Colour (the log lines and `error:`) goes to a terminal only, never to a file
+//! or a pipe, and never when `NO_COLOR` is set: the choice clap makes for its
+//! own messages (`anstream`).
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -16,11 +20,13 @@ use std::process::ExitCode;
 pub mod check_listing;
 pub mod collect;
 pub mod compensate;
+pub mod completions;
 pub mod export;
 pub mod fk;
 pub mod identify;
 pub mod ik;
 pub mod model;
+pub mod ports;
 pub mod replay;
 pub mod run;
 pub mod simulate;
@@ -98,6 +104,10 @@ pub enum Command {
     Compensate(compensate::Args),
     /// Write the calibrated model as a URDF (for ROS) and its parameters as YAML.
     Export(export::Args),
+    /// List the serial ports of this machine.
+    Ports(ports::Args),
+    /// Print the shell completion script (bash, zsh, fish, elvish, powershell).
+    Completions(completions::Args),
     /// Identify the kinematic errors from a touch log (thesis §5.2–5.3).
     Identify(identify::IdentifyArgs),
     /// Run the simulation study of thesis §5.5.1.
@@ -124,6 +134,8 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::Ik(args) => ik::run(args),
         Command::Compensate(args) => compensate::run(args),
         Command::Export(args) => export::run(args),
+        Command::Ports(args) => ports::run(args),
+        Command::Completions(args) => completions::run(args),
         Command::Identify(args) => identify::run(args),
         Command::Simulate(args) => simulate::run(args),
     }
@@ -137,7 +149,13 @@ fn init_logging(verbose: u8) {
         _ => "trace",
     };
     let filter = tracing_subscriber::EnvFilter::try_from_env("PROBECAL_LOG").unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(colour_on_stderr()).try_init();
+}
+
+/// Whether standard error takes colour: a terminal, and no `NO_COLOR` (or a
+/// `CLICOLOR_FORCE`), as clap decides for its own messages.
+fn colour_on_stderr() -> bool {
+    anstream::AutoStream::choice(&std::io::stderr()) != anstream::ColorChoice::Never
 }
 
 /// Prints an error with its cause chain and hint, and picks the exit code.
@@ -150,21 +168,32 @@ fn report(err: &anyhow::Error) -> ExitCode {
         Some(c) => (c.exit, c.hint.as_deref()),
         None => (Exit::Failure, None),
     };
-    eprintln!("error: {err}");
-    // A CliError displays as the error it wraps, which is also its source: print
-    // each distinct message of the chain once.
-    let mut last = err.to_string();
-    for cause in err.chain().skip(1) {
-        let text = cause.to_string();
-        if text != last {
-            eprintln!("  caused by: {text}");
-        }
-        last = text;
+    // `error:` in clap's style for its own errors; anstream drops the style
+    // where colour does not belong (see `colour_on_stderr`).
+    let style = *clap::builder::styling::Styles::default().get_error();
+    anstream::eprintln!("{style}error:{style:#} {err}");
+    for text in causes(err) {
+        eprintln!("  caused by: {text}");
     }
     if let Some(h) = hint {
         eprintln!("  hint: {h}");
     }
     exit.into()
+}
+
+/// The messages of an error's causes worth printing below it. A CliError
+/// displays as the error it wraps, which is also its source, and many errors
+/// quote their source in their own message (`"{path}: {source}"`): a cause
+/// already said by the message above it is left out.
+fn causes(err: &anyhow::Error) -> Vec<String> {
+    let mut said = vec![err.to_string()];
+    for cause in err.chain().skip(1) {
+        let text = cause.to_string();
+        if !said.iter().any(|s| s.contains(&text)) {
+            said.push(text);
+        }
+    }
+    said.split_off(1)
 }
 
 fn is_broken_pipe(err: &anyhow::Error) -> bool {

@@ -38,8 +38,8 @@ pub struct RunArgs {
     /// time, 0 waits for nothing.
     #[arg(long, default_value_t = 0.0, requires = "sim")]
     pub time_scale: f64,
-    /// The controller's serial device (without --sim).
-    #[arg(long, required_unless_present = "sim", conflicts_with = "sim")]
+    /// The controller's serial device (without --sim; `probecal ports` lists them).
+    #[arg(long, env = "PROBECAL_PORT", required_unless_present = "sim")]
     pub port: Option<String>,
     /// The collection plan (default with --sim: scripts/plans/realistic-step-plate.toml).
     #[arg(long, required_unless_present = "sim")]
@@ -62,6 +62,11 @@ pub struct RunArgs {
 }
 
 pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
+    // `--sim` serves its own pty. A PROBECAL_PORT in the environment is then
+    // not used; a --port on the command line is a mistake.
+    if args.sim && args.port.is_some() && args.port != std::env::var("PROBECAL_PORT").ok() {
+        return Err(CliError::bad_input(anyhow::anyhow!("--sim drives the simulated controller on its own pseudo-terminal: --port cannot be used with it")).into());
+    }
     let source = Path::new(SOURCE_DIR);
     let plan_path = match &args.plan {
         Some(p) => p.clone(),

@@ -6,6 +6,7 @@ mod cli;
 mod cmm;
 mod fuzz_bodies;
 mod compensate;
+mod conventions;
 mod export;
 mod ik;
 mod kinematics;
