@@ -5,7 +5,6 @@
 //! not already say it.
 
 use std::io::Read as _;
-use std::os::fd::OwnedFd;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
@@ -38,7 +37,7 @@ fn log_lines(text: &str) -> Vec<&str> {
 /// what the terminal received.
 fn stderr_on_a_terminal(mut cmd: Command) -> String {
     let pty = nix::pty::openpty(None, None).unwrap();
-    let mut child = cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::from(OwnedFd::from(pty.slave))).spawn().unwrap();
+    let mut child = cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::from(pty.slave)).spawn().unwrap();
     // Our copy of the slave went into the child's Command; once the child
     // exits, reading the master ends (EIO on Linux).
     drop(cmd);

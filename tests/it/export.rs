@@ -46,9 +46,18 @@ fn homogeneous(r: Matrix3<f64>, p: Vector3<f64>) -> Matrix4<f64> {
     m
 }
 
-/// The chain from `world` to `tool0` as the URDF describes it: (origin in mm,
-/// the revolute axis if the joint moves).
-fn urdf_chain(robot: &urdf_rs::Robot) -> Vec<(Matrix4<f64>, Option<Vector3<f64>>, (f64, f64))> {
+/// One joint as the URDF describes it.
+struct UrdfJoint {
+    /// Its origin in the parent link's frame, mm.
+    origin: Matrix4<f64>,
+    /// The axis of a revolute joint; `None` for a fixed one.
+    axis: Option<Vector3<f64>>,
+    /// `<limit lower upper>` (rad).
+    limits: (f64, f64),
+}
+
+/// The chain from `world` to `tool0` as the URDF describes it.
+fn urdf_chain(robot: &urdf_rs::Robot) -> Vec<UrdfJoint> {
     let mut chain = Vec::new();
     let mut link = "world".to_string();
     while link != "tool0" {
@@ -60,18 +69,18 @@ fn urdf_chain(robot: &urdf_rs::Robot) -> Vec<(Matrix4<f64>, Option<Vector3<f64>>
             urdf_rs::JointType::Fixed => None,
             ref other => panic!("joint {} is {other:?}", joint.name),
         };
-        chain.push((origin, axis, (joint.limit.lower, joint.limit.upper)));
+        chain.push(UrdfJoint { origin, axis, limits: (joint.limit.lower, joint.limit.upper) });
         link = joint.child.link.clone();
     }
     chain
 }
 
-fn fk(chain: &[(Matrix4<f64>, Option<Vector3<f64>>, (f64, f64))], q: &[f64; 6]) -> Matrix4<f64> {
+fn fk(chain: &[UrdfJoint], q: &[f64; 6]) -> Matrix4<f64> {
     let mut t = Matrix4::identity();
     let mut joints = q.iter();
-    for (origin, axis, _) in chain {
-        t *= origin;
-        if let Some(axis) = axis {
+    for j in chain {
+        t *= j.origin;
+        if let Some(axis) = &j.axis {
             t *= homogeneous(axis_angle(*axis, *joints.next().expect("six revolute joints")), Vector3::zeros());
         }
     }
@@ -90,8 +99,8 @@ fn round_trip(model: &str, errors: &ParamVector, calibrated: &Robot, seed: u64) 
     let parsed = urdf_rs::read_file(&urdf).expect("urdf-rs parses the export");
     assert_eq!(parsed.links.len(), 10);
     let chain = urdf_chain(&parsed);
-    assert_eq!(chain.iter().filter(|(_, a, _)| a.is_some()).count(), 6);
-    let limits: Vec<(f64, f64)> = chain.iter().filter(|(_, a, _)| a.is_some()).map(|(_, _, l)| *l).collect();
+    let limits: Vec<(f64, f64)> = chain.iter().filter(|j| j.axis.is_some()).map(|j| j.limits).collect();
+    assert_eq!(limits.len(), 6);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     for _ in 0..200 {
         let q: [f64; 6] = std::array::from_fn(|i| rng.random_range(limits[i].0..=limits[i].1));
