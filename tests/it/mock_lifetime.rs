@@ -2,6 +2,8 @@
 //! started it: killed with SIGKILL or SIGTERM mid-collection, the host cannot
 //! stop its mock itself, so the mock watches for its host's death (the
 //! parent-death signal on Linux, its parent process elsewhere) and exits.
+//! The test finds the mock's process through Linux's /proc.
+#![cfg(target_os = "linux")]
 
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
