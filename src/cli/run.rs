@@ -38,8 +38,8 @@ pub struct RunArgs {
     /// time, 0 waits for nothing.
     #[arg(long, default_value_t = 0.0, requires = "sim")]
     pub time_scale: f64,
-    /// The controller's serial device (without --sim).
-    #[arg(long, required_unless_present = "sim", conflicts_with = "sim")]
+    /// The controller's serial device (without --sim; `probecal ports` lists them).
+    #[arg(long, env = "PROBECAL_PORT", required_unless_present = "sim")]
     pub port: Option<String>,
     /// The collection plan (default with --sim: scripts/plans/realistic-step-plate.toml).
     #[arg(long, required_unless_present = "sim")]
@@ -62,6 +62,11 @@ pub struct RunArgs {
 }
 
 pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
+    // `--sim` serves its own pty. A PROBECAL_PORT in the environment is then
+    // not used; a --port on the command line is a mistake.
+    if args.sim && args.port.is_some() && args.port != std::env::var("PROBECAL_PORT").ok() {
+        return Err(CliError::bad_input(anyhow::anyhow!("--sim drives the simulated controller on its own pseudo-terminal: --port cannot be used with it")).into());
+    }
     let source = Path::new(SOURCE_DIR);
     let plan_path = match &args.plan {
         Some(p) => p.clone(),
@@ -154,6 +159,10 @@ async fn spawn_mock(scenario: &Path, seed: u64, time_scale: f64) -> anyhow::Resu
         .arg(seed.to_string())
         .arg("--time-scale")
         .arg(time_scale.to_string())
+        // The mock exits when this process does, even when it is killed and
+        // cannot stop the mock itself.
+        .arg("--host-pid")
+        .arg(std::process::id().to_string())
         .stdout(Stdio::piped())
         .stdin(Stdio::null())
         .kill_on_drop(true)
@@ -166,7 +175,9 @@ async fn spawn_mock(scenario: &Path, seed: u64, time_scale: f64) -> anyhow::Resu
         Some(path) if !path.trim().is_empty() => Ok((child, path.trim().to_string())),
         _ => {
             let status = child.wait().await?;
-            Err(CliError::bad_input(anyhow::anyhow!("puma-mock exited ({status}) without serving {}", scenario.display())).into())
+            Err(CliError::bad_input(anyhow::anyhow!("puma-mock exited ({status}) without serving {}", scenario.display()))
+                .with_hint(format!("if it says an argument is unexpected, {} is older than this probecal: rebuild it (cargo build -p puma-mock)", binary.display()))
+                .into())
         }
     }
 }
