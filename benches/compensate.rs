@@ -5,7 +5,7 @@
 //! (Appendix 2) is benched beside it.
 
 use probecal::compensate::path::{PATH_CONFIGURATION, spiral_pose};
-use probecal::compensate::study::thesis_models;
+use probecal::study::compensation::thesis_models;
 use probecal::compensate::{RnnCompOptions, Stop, Task, newton_raphson, rnn};
 use probecal::kinematics::{JointLimits, inverse};
 
@@ -72,7 +72,8 @@ fn pisigma_inference_per_point(bencher: divan::Bencher) {
 /// a prediction, which does not depend on how well the weights fit.
 #[divan::bench]
 fn pisigma_accuracy_model_per_pose(bencher: divan::Bencher) {
-    use probecal::compensate::accuracy_model::{AccuracyModelConfig, PiSigmaAccuracyModel, generate, samples};
+    use probecal::compensate::accuracy_model::PiSigmaAccuracyModel;
+    use probecal::study::accuracy_model::{AccuracyModelConfig, generate, samples};
     use probecal::compensate::pisigma::Training;
     let cfg = AccuracyModelConfig::thesis(1);
     let data = generate(&cfg).expect("the grid is in reach");

@@ -1,7 +1,7 @@
 //! One full identification per solver: 180 touches (60 on each plane of §5.5.1),
 //! the 23 parameters of §5.5, iterated to convergence (Table 5.4's protocol).
 
-use probecal::identify::study::{self, StudyConfig};
+use probecal::study::planes::{self as study, StudyConfig};
 use probecal::identify::{PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, Solver, solve};
 
 fn main() {
@@ -27,9 +27,9 @@ fn problem(model: PlaneModel) -> (study::StudyData, PlaneProblem) {
     let cfg = StudyConfig { per_plane: 61, calibration_per_plane: 60, volume_points: 1, ..StudyConfig::table_5_4(1) };
     let mut data = study::generate(&cfg).expect("study data");
     if let Some(path) = std::env::var_os("PROBECAL_BENCH_LOG") {
-        let log = probecal::agent::log::read_log(&path).expect("PROBECAL_BENCH_LOG names a touch log");
+        let log = probecal::touch::log::read_log::<probecal::agent::Plan>(&path).expect("PROBECAL_BENCH_LOG names a touch log");
         let all = log.touch_set();
-        let mut cal = probecal::touch::TouchSet { planes: all.planes.clone(), references: all.references.clone(), touches: Vec::new() };
+        let mut cal = all.with_touches(Vec::new());
         for spec in &all.planes {
             cal.touches.extend(all.on_plane(&spec.name).take(cfg.calibration_per_plane).cloned());
         }

@@ -3,12 +3,15 @@
 //! Neural Networks*, Chapters 3–7).
 //!
 //! The modules follow the data flow: the [`agent`] drives the controller through
-//! the [`link`] and records [`touch::Touch`]es; the [`identify`] module turns them
-//! into parameter errors of the [`kinematics`] model; [`sim`] is the simulated
-//! world the mock controller and the studies run on; [`report`] is the calibration
-//! report (HTML and PNG); [`export`] writes the calibrated model for other tools
-//! (URDF, YAML); [`cli`] is the command line; [`fuzz`] holds the properties the
-//! fuzz targets and the test suite both check.
+//! the [`link`] and records [`touch::Touch`]es in the touch log ([`touch::log`],
+//! the contract between agent and identifier); the [`identify`] module turns
+//! them into parameter errors of the [`kinematics`] model and [`compensate`]
+//! corrects commands with them; [`sim`] is the simulated world the mock
+//! controller runs on; [`study`] holds the thesis's simulation studies, above
+//! the product path; [`report`] lays out the calibration report (HTML and PNG);
+//! [`export`] writes the calibrated model for other tools (URDF, YAML); [`cli`]
+//! is the command line; [`fuzz`] holds the properties the fuzz targets
+//! and the test suite both check.
 
 pub mod agent;
 pub mod cli;
@@ -20,4 +23,5 @@ pub mod kinematics;
 pub mod link;
 pub mod report;
 pub mod sim;
+pub mod study;
 pub mod touch;

@@ -125,7 +125,8 @@ def read_log(path, per_plane):
         for line in f:
             rec = json.loads(line)
             if rec.get("kind") == "header":
-                planes = rec["planes"]
+                # Version 2 of the touch log names them features, version 1 planes.
+                planes = rec["features"] if "features" in rec else rec["planes"]
             elif rec.get("kind") == "touch":
                 groups.setdefault(rec["plane"], []).append(rec)
     out = []

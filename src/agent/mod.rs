@@ -1,6 +1,7 @@
 //! The unattended probe-collection agent (thesis §5.4, Appendix 5): the plan,
 //! where each touch goes, the probe cycle and its strategies, the safety
-//! rules, the durable touch log and resume.
+//! rules, and the durable touch log ([`crate::touch::log`]) as the sink of
+//! the touches, with resume.
 //!
 //! The agent talks to the controller through [`controller::Controller`] and
 //! never parses bytes; the link never decides motions. The seams, each a trait
@@ -15,7 +16,7 @@ pub mod cycle;
 #[cfg(test)]
 mod fake;
 pub mod locations;
-pub mod log;
+pub mod log_sink;
 pub mod plan;
 pub mod reach;
 pub mod strategy;

@@ -8,74 +8,70 @@
 //! change), the nominal forward kinematics (Eq. 4.1–4.4, the controller's own
 //! model) gives the probe's flange and tip at each sample, and every point of
 //! the shaft between them must stay `margin_mm` (plus the ball's radius at the
-//! tip) away from every plate the plan knows about. A plate is the part of its
-//! plane where the plan touches it — the start plus the random offsets,
-//! projected onto the plane — widened by `border_mm` on every side, since the
-//! real plate is larger than where it is touched.
+//! tip) away from every fixture the plan knows about, each a surface of the
+//! simulated world's fixture seam ([`Surface::distance_to_body`]). A plate is the
+//! part of its plane where the plan touches it — the start plus the random
+//! offsets, projected onto the plane — widened by `border_mm` on every side,
+//! since the real plate is larger than where it is touched: a face
+//! ([`ConstraintPlane`]) of that rectangle.
 
 use super::controller::{Controller, Fault, Readings};
 use super::plan::Plan;
 use crate::kinematics::Robot;
 use crate::kinematics::inverse::{JointLimits, inverse_nearest};
 use crate::kinematics::val2::Location;
-use nalgebra::Vector3;
+use crate::sim::{ConstraintPlane, Flatness, Surface};
+use nalgebra::{Unit, Vector3};
+use std::sync::Arc;
 
-/// A plate as a rectangle in its plane.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Plate {
-    pub name: String,
-    pub centre: Vector3<f64>,
-    pub normal: Vector3<f64>,
-    /// Unit axes in the plane and the half sizes along them, mm.
-    pub axes: [Vector3<f64>; 2],
-    pub half_mm: [f64; 2],
-}
-
-impl Plate {
-    /// Distance (mm) from `p` to the rectangle.
-    pub fn distance(&self, p: &Vector3<f64>) -> f64 {
-        let d = p - self.centre;
-        let h = d.dot(&self.normal);
-        let out: f64 = (0..2).map(|k| (d.dot(&self.axes[k]).abs() - self.half_mm[k]).max(0.0).powi(2)).sum();
-        (h * h + out).sqrt()
-    }
-
-    /// The plates of a plan: where each plane is touched, widened by `border_mm`.
-    pub fn of_plan(plan: &Plan, border_mm: f64) -> Vec<Plate> {
-        plan.planes
-            .iter()
-            .map(|plane| {
-                let n = plane.unit_normal();
-                // Any in-plane axis pair: the rectangle is grown to cover the
-                // touch region whatever its orientation.
-                let seed = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-                let u = (seed - n * n.dot(&seed)).normalize();
-                let v = n.cross(&u);
-                let r = plane.random.as_array();
-                let start = Vector3::new(plane.start[0], plane.start[1], plane.start[2]);
-                // The corners of the random box, projected onto the plane.
-                let mut lo = [f64::INFINITY; 2];
-                let mut hi = [f64::NEG_INFINITY; 2];
-                for corner in 0..8 {
-                    let c = Vector3::new(r[0][corner & 1], r[1][(corner >> 1) & 1], r[2][(corner >> 2) & 1]) + start;
-                    for (k, axis) in [u, v].iter().enumerate() {
-                        lo[k] = lo[k].min(c.dot(axis));
-                        hi[k] = hi[k].max(c.dot(axis));
-                    }
+/// The plates of a plan as faces: where each plane is touched, widened by
+/// `border_mm`.
+pub fn plates_of_plan(plan: &Plan, border_mm: f64) -> Vec<ConstraintPlane> {
+    plan.planes
+        .iter()
+        .map(|plane| {
+            let n = plane.unit_normal();
+            // Any in-plane axis pair: the rectangle is grown to cover the
+            // touch region whatever its orientation.
+            let seed = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            let u = (seed - n * n.dot(&seed)).normalize();
+            let v = n.cross(&u);
+            let r = plane.random.as_array();
+            let start = Vector3::new(plane.start[0], plane.start[1], plane.start[2]);
+            // The corners of the random box, projected onto the plane.
+            let mut lo = [f64::INFINITY; 2];
+            let mut hi = [f64::NEG_INFINITY; 2];
+            for corner in 0..8 {
+                let c = Vector3::new(r[0][corner & 1], r[1][(corner >> 1) & 1], r[2][(corner >> 2) & 1]) + start;
+                for (k, axis) in [u, v].iter().enumerate() {
+                    lo[k] = lo[k].min(c.dot(axis));
+                    hi[k] = hi[k].max(c.dot(axis));
                 }
-                let on_plane = n.dot(&Vector3::from(plane.point));
-                let centre = u * (0.5 * (lo[0] + hi[0])) + v * (0.5 * (lo[1] + hi[1])) + n * on_plane;
-                Plate { name: plane.name.clone(), centre, normal: n, axes: [u, v], half_mm: [0.5 * (hi[0] - lo[0]) + border_mm, 0.5 * (hi[1] - lo[1]) + border_mm] }
-            })
-            .collect()
-    }
+            }
+            let on_plane = n.dot(&Vector3::from(plane.point));
+            let centre = u * (0.5 * (lo[0] + hi[0])) + v * (0.5 * (lo[1] + hi[1])) + n * on_plane;
+            // n and u are unit by construction; kept as computed (not
+            // normalised again), so the clearances do not move in the last bit.
+            ConstraintPlane {
+                name: plane.name.clone(),
+                origin: centre,
+                normal: Unit::new_unchecked(n),
+                u: Unit::new_unchecked(u),
+                half_extent: [0.5 * (hi[0] - lo[0]) + border_mm, 0.5 * (hi[1] - lo[1]) + border_mm],
+                thickness_mm: 0.0,
+                flatness: Flatness::perfect(),
+                present: true,
+            }
+        })
+        .collect()
 }
 
-/// How close a swept path came to a plate.
+/// How close a swept path came to a fixture.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Closest {
+    /// The fixture's name (a plate's: its plane's).
     pub plate: String,
-    /// Clearance of the probe's surface (ball or shaft) from the plate, mm.
+    /// Clearance of the probe's surface (ball or shaft) from the fixture, mm.
     pub clearance_mm: f64,
     /// Where along the move, 0 (start) to 1 (end).
     pub at: f64,
@@ -83,12 +79,13 @@ pub struct Closest {
     pub tip: bool,
 }
 
-/// The check of joint-interpolated moves against a plan's plates.
+/// The check of joint-interpolated moves against a plan's fixtures.
 #[derive(Debug, Clone)]
 pub struct SweepCheck {
     /// The nominal robot with the probe as its TOOL.
     pub robot: Robot,
-    pub plates: Vec<Plate>,
+    /// What the probe must keep clear of: the plan's plates.
+    pub fixtures: Vec<Arc<dyn Surface>>,
     pub margin_mm: f64,
     pub ball_radius_mm: f64,
     /// The largest joint change between samples, degrees.
@@ -102,23 +99,24 @@ impl SweepCheck {
     /// probe (Table 5.3's errors over a 358 mm probe), and the ball sits 27 mm
     /// over the plate at the taught starts.
     pub fn new(robot: Robot, plan: &Plan) -> Self {
-        SweepCheck { robot, plates: Plate::of_plan(plan, 100.0), margin_mm: 20.0, ball_radius_mm: plan.probe.ball_radius_mm, step_deg: 0.5, shaft_points: 12 }
+        let fixtures = plates_of_plan(plan, 100.0).into_iter().map(|p| Arc::new(p) as Arc<dyn Surface>).collect();
+        SweepCheck { robot, fixtures, margin_mm: 20.0, ball_radius_mm: plan.probe.ball_radius_mm, step_deg: 0.5, shaft_points: 12 }
     }
 
-    /// The clearance (mm) of the probe's surface from each plate at joints `q_deg`,
-    /// and whether the ball (not the shaft) is what comes closest.
+    /// The clearance (mm) of the probe's surface from each fixture at joints
+    /// `q_deg`, and whether the ball (not the shaft) is what comes closest.
     fn clearances(&self, q_deg: &[f64; 6]) -> Vec<(f64, bool)> {
         let q = q_deg.map(f64::to_radians);
         let flange = self.robot.flange(&q).translation.vector;
         let tip = self.robot.fk(&q).translation.vector;
-        self.plates
+        self.fixtures
             .iter()
-            .map(|plate| {
+            .map(|fixture| {
                 (0..=self.shaft_points)
                     .map(|j| {
                         let is_tip = j == self.shaft_points;
                         let p = flange + (tip - flange) * (j as f64 / self.shaft_points as f64);
-                        (plate.distance(&p) - if is_tip { self.ball_radius_mm } else { 0.0 }, is_tip)
+                        (fixture.distance_to_body(&p) - if is_tip { self.ball_radius_mm } else { 0.0 }, is_tip)
                     })
                     .fold((f64::INFINITY, false), |a, b| if b.0 < a.0 { b } else { a })
             })
@@ -130,7 +128,7 @@ impl SweepCheck {
     pub fn closest_each(&self, from_deg: &[f64; 6], to_deg: &[f64; 6]) -> Vec<Closest> {
         let span = from_deg.iter().zip(to_deg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         let samples = ((span / self.step_deg).ceil() as usize).max(1);
-        let mut best: Vec<Closest> = self.plates.iter().map(|p| Closest { plate: p.name.clone(), clearance_mm: f64::INFINITY, at: 0.0, tip: false }).collect();
+        let mut best: Vec<Closest> = self.fixtures.iter().map(|f| Closest { plate: f.name().to_string(), clearance_mm: f64::INFINITY, at: 0.0, tip: false }).collect();
         for i in 0..=samples {
             let s = i as f64 / samples as f64;
             let q: [f64; 6] = std::array::from_fn(|k| from_deg[k] + s * (to_deg[k] - from_deg[k]));
@@ -261,14 +259,54 @@ mod tests {
         Plan::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/plans/thesis-three-planes.toml"))).unwrap()
     }
 
-    /// The distance to a rectangle: along the normal over it, to the edge beside it.
+    /// A plan's plate is the rectangle its touches span, widened by the
+    /// border: the thesis plan's z plate (x −450 ± 100, y −250 ± 80 around the
+    /// start, tests of `agent::plan`) at the declared z, 10 mm wider each side.
     #[test]
-    fn distance_to_a_plate_is_to_the_rectangle_not_the_plane() {
-        let p = Plate { name: "z".into(), centre: Vector3::zeros(), normal: Vector3::z(), axes: [Vector3::x(), Vector3::y()], half_mm: [10.0, 5.0] };
-        assert!((p.distance(&Vector3::new(3.0, 2.0, 7.0)) - 7.0).abs() < 1e-12);
-        // 3-4-5: 3 mm beyond the x edge, 4 mm above.
-        assert!((p.distance(&Vector3::new(13.0, 0.0, 4.0)) - 5.0).abs() < 1e-12);
-        assert!((p.distance(&Vector3::new(0.0, 0.0, -2.0)) - 2.0).abs() < 1e-12);
+    fn a_plate_is_where_the_plan_touches_widened() {
+        let plan = plan();
+        let plates = plates_of_plan(&plan, 10.0);
+        let z = plates.iter().find(|p| p.name == "z").unwrap();
+        assert!((z.normal.into_inner() - Vector3::z()).norm() < 1e-15);
+        let mut half = z.half_extent;
+        half.sort_by(f64::total_cmp);
+        assert!((half[0] - 90.0).abs() < 1e-9 && (half[1] - 110.0).abs() < 1e-9, "{half:?}");
+        // Over the plate its clearance is the height; beyond its edge, to the edge.
+        let over = Vector3::new(-450.0, -250.0, z.origin.z + 30.0);
+        assert!((z.distance_to_body(&over) - 30.0).abs() < 1e-9);
+        let beside = Vector3::new(-450.0 + 113.0, -250.0, z.origin.z + 4.0);
+        assert!((z.distance_to_body(&beside) - 5.0).abs() < 1e-9, "3-4-5: {}", z.distance_to_body(&beside));
+    }
+
+    /// Any surface can stand in the check: a sphere on the path of a move is
+    /// what the probe must keep clear of, as a plate is.
+    #[test]
+    fn a_sphere_in_the_way_is_refused_like_a_plate() {
+        let robot = puma560_probe();
+        let mut check = SweepCheck::new(robot.clone(), &plan());
+        check.fixtures.clear();
+        let q = [46.292f64, -132.125, -16.873, 0.0, -31.002, 136.292];
+        let tip = robot.fk(&q.map(f64::to_radians)).translation.vector;
+        let ball = crate::sim::ConstraintSphere::new("ball", tip + Vector3::new(0.0, 0.0, -40.0), 12.7).unwrap();
+        check.fixtures.push(Arc::new(ball));
+        let c = check.closest(&q, &q).unwrap();
+        // 40 mm between the centres, less the sphere's 12.7 and the ball's 3.
+        assert_eq!(c.plate, "ball");
+        assert!((c.clearance_mm - 24.3).abs() < 1e-9 && c.tip, "{c:?}");
+        check.check(&q, &q).unwrap();
+        // 25 mm between the centres: a move that comes to q from farther away
+        // ends 9.3 mm from the sphere (if it does not pass nearer on the way),
+        // inside the 20 mm margin.
+        check.fixtures[0] = Arc::new(crate::sim::ConstraintSphere::new("ball", tip + Vector3::new(0.0, 0.0, -25.0), 12.7).unwrap());
+        let away = [-10.0, 10.0].map(|d| {
+            let mut a = q;
+            a[1] += d;
+            a
+        });
+        let from = away.into_iter().find(|a| check.closest(a, a).unwrap().clearance_mm > 20.0).expect("one side is farther");
+        let err = check.check(&from, &q).unwrap_err();
+        assert!(err.contains("\"ball\"") && err.contains("the margin is 20 mm"), "{err}");
+        assert!(check.closest(&from, &q).unwrap().clearance_mm <= 9.3 + 1e-9);
     }
 
     /// A move that stands still at a location 40 mm (ball centre) over the z

@@ -4,13 +4,13 @@
 use super::{CliError, Exit};
 use crate::agent::collect::{CollectReport, Collection, Ended, Progress, collect};
 use crate::agent::cycle::TouchOutcome;
-use crate::agent::log::{LogHeader, ReferenceDecl, TouchLogWriter};
 use crate::agent::plan::Plan;
 use crate::agent::reach::NominalReach;
-use crate::identify::Facing;
 use crate::kinematics::presets::puma560_probe;
 use crate::link::val2::{Link, LinkConfig};
 use crate::link::transport::SerialSettings;
+use crate::touch::log::{LogHeader, SerialLine, Source, TouchLogWriter};
+use crate::touch::{Facing, FeatureSpec, ReferenceSpec};
 use anyhow::Context;
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -51,10 +51,10 @@ pub struct LineArgs {
 }
 
 impl LineArgs {
-    /// What the log's header says about the controller: enough for a replay to
+    /// What the log's header says about the line: enough for a replay to
     /// bring the controller up the same way.
-    pub fn describe(&self, port: &str) -> serde_json::Value {
-        serde_json::json!({"port": port, "baud": self.baud, "power_on": self.power_on, "capture": self.capture})
+    pub fn describe(&self, port: &str) -> SerialLine {
+        SerialLine { port: port.to_string(), baud: self.baud, power_on: self.power_on, capture: self.capture.clone() }
     }
 
     /// Opens the serial line, capturing it if asked.
@@ -91,26 +91,27 @@ impl Progress for Bar {
     }
 }
 
-/// The log's header for a plan.
-pub fn header(plan: &Plan, controller: serde_json::Value) -> LogHeader {
-    let mut h = LogHeader::new(plan.plane_specs());
-    h.plan = serde_json::to_value(plan).expect("plans serialise");
+/// The log's header for a plan collected from `source`.
+pub fn header(plan: &Plan, source: Source) -> LogHeader<Plan> {
+    let mut h = LogHeader::new(source, plan.plane_specs().iter().map(FeatureSpec::from).collect());
+    h.plan = Some(plan.clone());
     h.seed = Some(plan.seed);
-    h.controller = controller;
     // The plan requires reference faces to face the same way (a step plate).
-    h.references = plan.references.iter().map(|r| ReferenceDecl { reference: r.clone(), facing: Facing::SameWay }).collect();
+    h.references = plan.references.iter().map(|r| ReferenceSpec::new(r, Facing::SameWay)).collect();
     h.ball_radius_mm = plan.probe.ball_radius_mm;
     h
 }
 
 /// Opens the log: a new one, or the existing one to resume, checked against the
 /// plan. Returns the writer and the first touch index to collect.
-pub fn open_log(path: &Path, plan: &Plan, resume: bool, controller: serde_json::Value) -> anyhow::Result<(TouchLogWriter, u64)> {
+pub fn open_log(path: &Path, plan: &Plan, resume: bool, source: Source) -> anyhow::Result<(TouchLogWriter, u64)> {
     if resume {
-        let (w, log) = TouchLogWriter::append(path).map_err(CliError::bad_input)?;
-        let same = log.header.seed == Some(plan.seed) && log.header.plan.get("name").and_then(|n| n.as_str()) == Some(plan.name.as_str());
-        if !same {
-            return Err(CliError::bad_input(anyhow::anyhow!("{} was written by another plan or seed (its header names {:?}, seed {:?})", path.display(), log.header.plan.get("name"), log.header.seed))
+        let (w, log) = TouchLogWriter::append::<Plan>(path).map_err(CliError::bad_input)?;
+        let name = log.header.plan.as_ref().map(|p| p.name.as_str());
+        if log.header.seed != Some(plan.seed) || name != Some(plan.name.as_str()) {
+            let named = name.map_or("no plan".to_string(), |n| format!("plan {n:?}"));
+            let seed = log.header.seed.map_or("no seed".to_string(), |s| format!("seed {s}"));
+            return Err(CliError::bad_input(anyhow::anyhow!("{} was written by another plan or seed (its header names {named}, {seed}; this is plan {:?}, seed {})", path.display(), plan.name, plan.seed))
                 .with_hint("resume with the plan that wrote the log")
                 .into());
         }
@@ -121,7 +122,7 @@ pub fn open_log(path: &Path, plan: &Plan, resume: bool, controller: serde_json::
         if path.exists() {
             return Err(CliError::bad_input(anyhow::anyhow!("{} exists; a touch log is never overwritten", path.display())).with_hint("pass --resume to continue it, or choose another --out").into());
         }
-        Ok((TouchLogWriter::create(path, &header(plan, controller)).map_err(CliError::bad_input)?, 0))
+        Ok((TouchLogWriter::create(path, &header(plan, source)).map_err(CliError::bad_input)?, 0))
     }
 }
 
@@ -193,7 +194,7 @@ pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
     let plan = Plan::load(&args.plan).map_err(CliError::bad_input)?;
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(async {
-        let (mut log, first) = open_log(&args.out, &plan, args.resume, args.line.describe(&args.port))?;
+        let (mut log, first) = open_log(&args.out, &plan, args.resume, Source::Serial { line: args.line.describe(&args.port) })?;
         let mut link = args.line.open(&args.port).await?;
         prepare(&mut link, &args.line).await?;
         let stop = stop_on_ctrl_c();

@@ -3,13 +3,16 @@
 //! write the calibration report ([`crate::report`]).
 
 use super::{CliError, Exit};
-use crate::agent::log::read_log;
+use crate::agent::plan::Plan;
+use crate::identify::holdout::HeldOut;
 use crate::identify::planes::split_holdout;
 use crate::identify::table::{self, Stats};
 use crate::identify::{IdentifyError, PlaneModel, PlaneOptions, SolveOptions, Solver, identify_touches};
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::{ParamId, ParamSet};
-use crate::report::{CalibrationReport, Inputs, SessionRecord, Truth};
+use crate::report::{CalibrationReport, Inputs, SessionRecord};
+use crate::study::volumetric::{Truth, VolumetricAccuracy};
+use crate::touch::log::read_log;
 use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
@@ -71,7 +74,7 @@ pub struct SolveArgs {
 // `!(v > 0.0)` also refuses NaN.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
-    let log = read_log(&args.log).map_err(CliError::bad_input)?;
+    let log = read_log::<Plan>(&args.log).map_err(CliError::bad_input)?;
     for w in &log.warnings {
         tracing::warn!("{w}");
         eprintln!("warning: {w}");
@@ -102,7 +105,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     let nominal = puma560_probe();
     let all = log.touch_set();
     let (cal, test) = split_holdout(&all, args.holdout);
-    let planes = PlaneOptions { model: args.solve.model, ball_radius_mm: log.header.ball_radius_mm, facings: log.facings() };
+    let planes = PlaneOptions { model: args.solve.model, ball_radius_mm: log.header.ball_radius_mm };
     let mut opts = SolveOptions { reject_undetermined: true, trace_samples: 40, ..SolveOptions::default().with_solver(args.solve.solver).with_max_iterations(args.iterations) };
     if let Some(v) = args.sigmoid {
         if !(v > 0.0) {
@@ -135,21 +138,22 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     for n in &notes {
         eprintln!("warning: {n}");
     }
+    // The identifier's held-out check and verdict, the study's truth: the
+    // report only lays them out.
+    let held_out = HeldOut::measure(&nominal, &identified, &cal, &test, args.solve.model);
+    let verdict = held_out.verdict(report.was_successful(), args.solve.repeatability_mm, args.solve.pass_mm);
     let inputs = Inputs {
         log: &log,
         log_path: &args.log,
-        nominal: &nominal,
-        identified: &identified,
-        calibration: &cal,
-        test: &test,
-        model: args.solve.model,
-        repeatability_mm: args.solve.repeatability_mm,
-        pass_mm: args.solve.pass_mm,
-        truth: truth.as_ref(),
+        held_out,
+        verdict,
+        calibration_touches: cal.touches.len(),
+        test_touches: test.touches.len(),
+        volumetric: truth.as_ref().and_then(|t| VolumetricAccuracy::measure(t, &nominal, &identified, &log, log.header.seed.unwrap_or(0))),
         session: session.as_ref(),
         notes,
     };
-    let summary = CalibrationReport::build(&inputs, report);
+    let summary = CalibrationReport::build(inputs, report);
     let report = &summary.report;
     if args.solve.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

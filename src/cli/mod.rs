@@ -137,7 +137,12 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::Ports(args) => ports::run(args),
         Command::Completions(args) => completions::run(args),
         Command::Identify(args) => identify::run(args),
-        Command::Simulate(args) => simulate::run(args),
+        Command::Simulate(args) => match args.protocol {
+            simulate::Protocol::Cmm => simulate_cmm::run(&args),
+            simulate::Protocol::AccuracyModel => simulate_accuracy::run(&args),
+            simulate::Protocol::InverseCompensation => simulate_inverse::run(&args),
+            simulate::Protocol::Table52 | simulate::Protocol::Table54 => simulate::run(args),
+        },
     }
 }
 

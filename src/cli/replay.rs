@@ -5,7 +5,6 @@
 use super::collect::{LineArgs, prepare};
 use super::{CliError, Exit};
 use crate::agent::collect::{Collection, MemorySink, collect};
-use crate::agent::log::read_log;
 use crate::agent::plan::Plan;
 use crate::agent::reach::NominalReach;
 use crate::identify::{PlaneModel, PlaneOptions, SolveOptions, identify_touches};
@@ -14,7 +13,7 @@ use crate::kinematics::presets::puma560_probe;
 use crate::link::capture::CaptureFile;
 use crate::link::val2::{Link, LinkConfig};
 use crate::link::replay::{Pace, Replay};
-use crate::touch::TouchSet;
+use crate::touch::log::read_log;
 use clap::Args;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -37,10 +36,12 @@ pub struct ReplayArgs {
 
 pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
     let capture = CaptureFile::load(&args.capture).map_err(CliError::bad_input)?;
-    let log = read_log(&args.log).map_err(CliError::bad_input)?;
-    let plan: Plan = serde_json::from_value(log.header.plan.clone())
-        .map_err(|e| CliError::bad_input(anyhow::anyhow!("{}: the header's plan cannot be read: {e}", args.log.display())))?;
-    let power_on = log.header.controller.get("power_on").and_then(|v| v.as_bool()).unwrap_or(false);
+    let log = read_log::<Plan>(&args.log).map_err(CliError::bad_input)?;
+    let Some(plan) = log.header.plan.clone() else {
+        let why = log.warnings.first().map_or("it records no plan".to_string(), |w| w.clone());
+        return Err(CliError::bad_input(anyhow::anyhow!("{}: the header holds no plan to replay: {why}", args.log.display())).with_hint("replay a log that probecal collect or probecal run wrote").into());
+    };
+    let power_on = log.header.source.line().is_some_and(|l| l.power_on);
     let baud = capture.header.serial.as_ref().map_or(9600, |s| s.baud);
     let pace = if args.realtime { Pace::Realtime } else { Pace::AsFastAsPossible };
     let started = std::time::Instant::now();
@@ -64,15 +65,17 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
     let original: Vec<_> = log.touches.iter().filter(|t| t.index >= args.first).cloned().collect();
     println!("replayed {} touches in {:.2} s of wall time", sink.touches.len(), started.elapsed().as_secs_f64());
     if let Some(k) = (0..original.len().max(sink.touches.len())).find(|&k| original.get(k) != sink.touches.get(k)) {
-        println!("touch log differs at position {k}: original {:?}, replayed {:?}", original.get(k), sink.touches.get(k));
+        // As the log writes a touch, not as Rust prints one.
+        let show = |t: Option<&crate::touch::Touch>| t.map_or("none (the session ended before it)".to_string(), |t| serde_json::to_string(t).expect("touches serialise"));
+        println!("touch log differs at position {k}: original {}, replayed {}", show(original.get(k)), show(sink.touches.get(k)));
         return Ok(Exit::Failure);
     }
     println!("touch log identical: {} touches", original.len());
     // The identifier on both touch sets: the same touches must give the same
     // parameters, to the last bit.
     let identify = |touches: Vec<crate::touch::Touch>| {
-        let set = TouchSet { touches, ..log.touch_set() };
-        let planes = PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm, facings: log.facings() };
+        let set = log.touch_set().with_touches(touches);
+        let planes = PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm };
         identify_touches(&puma560_probe(), &ParamSet::probe_position(), &set, &planes, &SolveOptions::default())
     };
     match (identify(original), identify(sink.touches)) {

@@ -10,6 +10,7 @@ use super::{CliError, Exit};
 use crate::agent::plan::Plan;
 use crate::report::SessionRecord;
 use crate::sim::ScenarioWorld;
+use crate::touch::log::Source;
 use anyhow::Context;
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -110,11 +111,12 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         } else {
             args.port.clone().expect("clap requires --port without --sim")
         };
-        let mut controller = args.line.describe(&port);
-        controller["sim"] = serde_json::json!(args.sim);
-        controller["scenario"] = serde_json::json!(scenario);
-        controller["scenario_seed"] = serde_json::json!(scenario_seed);
-        let (mut log, first) = open_log(&log_path, &plan, args.resume, controller)?;
+        let line = args.line.describe(&port);
+        let source = match (&scenario, scenario_seed) {
+            (Some(scenario), Some(seed)) => Source::Simulation { line, scenario: scenario.clone(), scenario_seed: Some(seed) },
+            _ => Source::Serial { line },
+        };
+        let (mut log, first) = open_log(&log_path, &plan, args.resume, source)?;
         let mut link = args.line.open(&port).await?;
         prepare(&mut link, &args.line).await?;
         let stop = stop_on_ctrl_c();

@@ -1,10 +1,12 @@
 //! `probecal simulate`: the simulation study of thesis §5.5.1 (Tables 5.2–5.5).
 
 use super::{CliError, Exit};
-use crate::agent::log::{LogHeader, ReferenceDecl, TouchLogWriter};
-use crate::identify::study::{self, StudyConfig, StudyResult};
+use crate::agent::plan::Plan;
+use crate::study::planes::{self as study, StudyConfig, StudyResult};
 use crate::identify::table::{self, Stats};
-use crate::identify::{Facing, PlaneModel, Solver};
+use crate::identify::{PlaneModel, Solver};
+use crate::touch::FeatureSpec;
+use crate::touch::log::{LogHeader, Source, StudySource, TouchLogWriter};
 use clap::{Args, ValueEnum};
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -92,13 +94,12 @@ pub struct SimulateArgs {
     pub encoding: crate::compensate::inverse_nn::Encoding,
 }
 
+/// The §5.5.1 protocols (Tables 5.2–5.5); the command line sends the others
+/// to their own files.
 pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
     let mut cfg = match args.protocol {
         Protocol::Table52 => StudyConfig::table_5_2(args.seed),
-        Protocol::Table54 => StudyConfig::table_5_4(args.seed),
-        Protocol::Cmm => return super::simulate_cmm::run(&args),
-        Protocol::AccuracyModel => return super::simulate_accuracy::run(&args),
-        Protocol::InverseCompensation => return super::simulate_inverse::run(&args),
+        _ => StudyConfig::table_5_4(args.seed),
     };
     if let Some(m) = args.model {
         cfg.model = m;
@@ -113,12 +114,21 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
     cfg.solve.trace_samples = 40;
     let data = study::generate(&cfg).map_err(CliError::bad_input)?;
     if let Some(path) = &args.write_log {
-        let mut header = LogHeader::new(data.calibration.planes.clone());
+        let source = Source::Study(StudySource {
+            study: "thesis §5.5.1".into(),
+            seed: cfg.seed,
+            linear_error_mm: cfg.linear_error_mm,
+            angular_error_rad: cfg.angular_error_rad,
+            probe_noise_mm: cfg.probe_noise_mm,
+            joint_noise_deg: cfg.joint_noise_deg,
+            length_reference_mm: cfg.length_reference_mm,
+            per_plane: cfg.per_plane,
+            calibration_per_plane: cfg.calibration_per_plane,
+        });
+        let mut header = LogHeader::<Plan>::new(source, data.calibration.planes.iter().map(FeatureSpec::from).collect());
         header.seed = Some(cfg.seed);
-        header.plan = serde_json::json!({"study": "thesis §5.5.1", "config": cfg});
-        header.controller = serde_json::json!({"kind": "simulated", "note": "nominal forward kinematics of the reported joints"});
         header.ball_radius_mm = cfg.ball_radius_mm;
-        header.references = data.calibration.references.iter().map(|r| ReferenceDecl { reference: r.clone(), facing: Facing::Outward }).collect();
+        header.references = data.calibration.references.clone();
         let mut w = TouchLogWriter::create(path, &header).map_err(CliError::bad_input)?;
         for spec in &data.calibration.planes {
             for t in data.calibration.on_plane(&spec.name).chain(data.test.on_plane(&spec.name)) {
@@ -126,7 +136,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
             }
         }
     }
-    let planes = crate::identify::PlaneOptions { model: cfg.model, ball_radius_mm: cfg.ball_radius_mm, facings: vec![Facing::Outward; data.calibration.references.len()] };
+    let planes = crate::identify::PlaneOptions { model: cfg.model, ball_radius_mm: cfg.ball_radius_mm };
     let opts = crate::identify::SolveOptions { solver: cfg.solver, ..cfg.solve.clone() };
     let report = crate::identify::identify_touches(&data.nominal, &data.set, &data.calibration, &planes, &opts).map_err(CliError::bad_input)?;
     let result = study::evaluate(&cfg, &data, report).map_err(CliError::bad_input)?;

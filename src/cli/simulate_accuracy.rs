@@ -1,11 +1,11 @@
 //! `probecal simulate --protocol accuracy-model`: the generic accuracy model of
 //! thesis §6.5 on the simulated CMM — Pi-sigma (Table 6.1), back-propagation
 //! (Table 6.2) and kinematic calibration side by side (see
-//! [`crate::compensate::accuracy_model`]).
+//! [`crate::study::accuracy_model`]).
 
 use super::simulate::SimulateArgs;
 use super::{CliError, Exit};
-use crate::compensate::accuracy_model::{self, AccuracyModelConfig, AccuracyModelResult, ModelSummary};
+use crate::study::accuracy_model::{self, AccuracyModelConfig, AccuracyModelResult, ModelSummary};
 use std::fmt::Write;
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
@@ -68,7 +68,7 @@ pub fn render(r: &AccuracyModelResult) -> String {
     s.push('\n');
     for (quantity, unit) in [("position", "mm"), ("orientation", "deg")] {
         for (label, f) in [("average", 0usize), ("std. dev.", 1), ("max.", 2)] {
-            let pick = |p: &crate::identify::cmm_study::PoseStats| {
+            let pick = |p: &crate::study::cmm::PoseStats| {
                 let st = if quantity == "position" { p.position_mm } else { p.orientation_deg };
                 [st.avg, st.stdev, st.max][f]
             };

@@ -1,10 +1,10 @@
 //! `probecal simulate --protocol cmm`: the full-pose study of thesis §4.4–4.5 on
 //! the simulated CMM (Tables 4.3, 4.6, 4.7, Figures 4.9, 4.10; see
-//! [`crate::identify::cmm_study`]).
+//! [`crate::study::cmm`]).
 
 use super::simulate::SimulateArgs;
 use super::{CliError, Exit};
-use crate::identify::cmm_study::{self, CmmCase, CmmStudyConfig, CmmStudyResult};
+use crate::study::cmm::{self as cmm_study, CmmCase, CmmStudyConfig, CmmStudyResult};
 use crate::kinematics::{LinkParam, ParamId};
 use std::fmt::Write;
 

@@ -1,10 +1,11 @@
 //! `probecal simulate --protocol inverse-compensation`: non-parametric inverse
 //! compensation with Pi-sigma networks (thesis §7.2.2, Table 7.1; see
-//! [`crate::compensate::inverse_nn`]).
+//! [`crate::study::inverse_compensation`]).
 
 use super::simulate::SimulateArgs;
 use super::{CliError, Exit};
-use crate::compensate::inverse_nn::{self, Encoding, ErrorStats, InverseCompConfig, InverseCompResult, TRANSDUCER_RESOLUTION_DEG, Table71};
+use crate::compensate::inverse_nn::Encoding;
+use crate::study::inverse_compensation::{self as inverse_nn, ErrorStats, InverseCompConfig, InverseCompResult, TRANSDUCER_RESOLUTION_DEG, Table71};
 use std::fmt::Write;
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {

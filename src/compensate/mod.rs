@@ -42,7 +42,6 @@ pub mod backprop;
 pub mod inverse_nn;
 pub mod path;
 pub mod pisigma;
-pub mod study;
 
 use crate::kinematics::transform::pose_error;
 use crate::kinematics::{Joints, Pose, Robot};
@@ -375,7 +374,8 @@ mod tests {
     #[test]
     fn jacobi_eigen_reconstructs() {
         let robot = puma560_standard();
-        for q in [crate::compensate::study::singular_posture(-1.0), [-0.15, -2.86, -0.0005, 2.64, 2.62, -1.76]] {
+        // §7.3.4's near-singular posture [90, −90, 45, 45, −1, 0]° and another.
+        for q in [[90.0, -90.0, 45.0, 45.0, -1.0, 0.0].map(f64::to_radians), [-0.15, -2.86, -0.0005, 2.64, 2.62, -1.76]] {
             let j = network_jacobian(&robot, &q);
             let h = j.transpose() * j;
             let (d, v) = jacobi_eigen(h);

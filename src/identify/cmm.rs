@@ -3,13 +3,13 @@
 //! `protocols/cmm.md`.
 //!
 //! Each pose's measured TOOL frame `T_a` is the cube's pose from its touch points
-//! (Eq. 4.26–4.32, [`crate::sim::cube_pose_from_faces`]: three or more points on
+//! (Eq. 4.26–4.32, [`super::cube::cube_pose_from_faces`]: three or more points on
 //! each of the n, s and o faces); the pose error against the model's `T_n` is
 //! [`crate::kinematics::pose_error`] (Eq. 4.33–4.45), taken by
 //! [`super::FullPoseProblem`]. Nothing here computes either a second time.
 
 use crate::kinematics::{Joints, Pose};
-use crate::sim::{CubeTouches, SimError, cube_pose_from_faces};
+use super::cube::{CubeFitError, CubeTouches, cube_pose_from_faces};
 use nalgebra::Vector3;
 use std::fmt::Write;
 use std::path::Path;
@@ -61,7 +61,7 @@ impl CmmPose {
     }
 
     /// The measured TOOL frame `T_a` (Eq. 4.26–4.32).
-    pub fn measured_pose(&self, side_mm: f64) -> Result<Pose, SimError> {
+    pub fn measured_pose(&self, side_mm: f64) -> Result<Pose, CubeFitError> {
         cube_pose_from_faces([&self.faces[0], &self.faces[1], &self.faces[2]], side_mm)
     }
 
@@ -219,7 +219,7 @@ impl CmmSession {
 
     /// `(joints, T_a)` for each pose: the measurements of
     /// [`super::FullPoseProblem`], in the CMM's world frame.
-    pub fn measurements(&self) -> Result<Vec<(Joints, Pose)>, SimError> {
+    pub fn measurements(&self) -> Result<Vec<(Joints, Pose)>, CubeFitError> {
         self.poses.iter().map(|p| Ok((p.joints_rad(), p.measured_pose(self.cube_side_mm)?))).collect()
     }
 }

@@ -1,17 +1,22 @@
-//! The identifier (issue 6): touches in, kinematic parameter errors out.
+//! The identifier: touches in, kinematic parameter errors out (thesis Chapters
+//! 4–5).
 //!
 //! * [`planes`]: the plane-constraint error models of thesis §5.2 (Eq. 5.1–5.12),
 //!   a per-touch plane fit beside them, and the length reference.
 //! * [`fullpose`]: the full-pose model of §4.3 (Eq. 4.3, 4.10).
-//! * [`cmm`]: CMM sessions of §4.4 (touch points and joints, Eq. 4.26–4.32);
-//!   [`cmm_study`]: the full-pose study of §4.4–4.5 (Tables 4.3–4.7).
+//! * [`cmm`]: CMM sessions of §4.4 (touch points and joints); [`cube`]: the
+//!   measuring cube's pose from its touch points (Eq. 4.26–4.32).
+//! * [`holdout`]: the held-out check of a calibration and its verdict (Table
+//!   5.7 without external truth).
 //! * [`gauge`]: the motions plane data cannot see (shift along z0, uniform scale,
 //!   rotation about z0), found from the data.
 //! * [`rnn`]: the Hopfield network of §4.2–4.3 and §5.3 (Eq. 4.7–4.18,
 //!   5.13–5.17).
 //! * [`solve`]: the outer iteration, the SVD and Levenberg–Marquardt comparators
 //!   and the report.
-//! * [`study`]: the simulation study of §5.5.1.
+//!
+//! The thesis's simulation studies that exercise it live above it, in the
+//! `study` module.
 //!
 //! The identifier takes touches, not a transport: [`identify_touches`] gives the
 //! same answer on a live run's [`TouchSet`], a log file or a replayed session.
@@ -20,18 +25,18 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod cmm;
-pub mod cmm_study;
+pub mod cube;
 pub mod fullpose;
 pub mod gauge;
+pub mod holdout;
 pub mod planes;
 pub mod rnn;
 pub mod solve;
-pub mod study;
 pub mod table;
 
 pub use fullpose::FullPoseProblem;
 pub use gauge::{Motion, UnseenMotion};
-pub use planes::{Facing, PlaneModel, PlaneOptions, PlaneProblem};
+pub use planes::{PlaneModel, PlaneOptions, PlaneProblem};
 pub use rnn::RnnOptions;
 pub use solve::{ErrorModel, IdentifyReport, LinearSystem, SolveOptions, Solver, Termination, solve};
 
@@ -52,10 +57,16 @@ pub enum IdentifyError {
     Undetermined { directions: Vec<String> },
     #[error("the identification diverged: {detail}")]
     Diverged { detail: String },
+    #[error("feature {feature:?} is a {kind}: {kind} features have no error model yet, so its touches cannot be identified; identify from the plane touches (leave the {kind} out of the features)")]
+    NoErrorModel { feature: String, kind: String },
 }
 
-/// Identifies `set` from plane touches: builds the plane problem and solves it.
+/// Identifies `set` from the touches: builds the error model of their features
+/// (the plane problem; a sphere has none yet) and solves it.
 pub fn identify_touches(nominal: &Robot, set: &ParamSet, touches: &TouchSet, planes: &PlaneOptions, solve_options: &SolveOptions) -> Result<IdentifyReport, IdentifyError> {
+    if let Some(sphere) = touches.spheres.first() {
+        return Err(IdentifyError::NoErrorModel { feature: sphere.name.clone(), kind: "sphere".into() });
+    }
     let problem = PlaneProblem::new(touches, nominal, set, planes)?;
     solve(&problem, nominal, solve_options)
 }

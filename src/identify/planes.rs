@@ -21,7 +21,8 @@
 //!   for general ones), and `H` includes the derivative of that best plane.
 //! * Length reference: the distance between the centroids of two parallel planes'
 //!   touches along their normal equals the declared separation, corrected for the
-//!   probe ball (see [`Facing`]).
+//!   probe ball (see [`crate::touch::Facing`], which each declared reference
+//!   carries).
 //!
 //! Touches are grouped by plane and the constraints never mix planes, except for a
 //! declared reference.
@@ -80,36 +81,6 @@ impl std::str::FromStr for PlaneModel {
     }
 }
 
-/// How the two faces of a length reference face the probe. The recorded location
-/// is the probe ball's centre, so a face's touches lie on a plane offset from the
-/// face by the ball radius `r`, towards the side the probe came from. The distance
-/// between the two planes of ball centres is therefore the declared face
-/// separation plus `2r` for the two outer faces of a gauge block, plus 0 for two
-/// faces of a step plate that face the same way, and minus `2r` for the two inner
-/// faces of a slot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Facing {
-    /// Outer faces of a gauge block, probed from outside: centres `D + 2r` apart.
-    #[default]
-    Outward,
-    /// Faces that look the same way (a step): centres `D` apart.
-    SameWay,
-    /// Faces that look at each other (a slot): centres `D − 2r` apart.
-    Inward,
-}
-
-impl Facing {
-    /// The distance between the planes of ball centres.
-    pub fn centre_separation(self, face_separation_mm: f64, ball_radius_mm: f64) -> f64 {
-        match self {
-            Facing::Outward => face_separation_mm + 2.0 * ball_radius_mm,
-            Facing::SameWay => face_separation_mm,
-            Facing::Inward => face_separation_mm - 2.0 * ball_radius_mm,
-        }
-    }
-}
-
 /// The plane treatment actually used for one group.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum GroupKind {
@@ -146,14 +117,11 @@ pub struct PlaneOptions {
     pub model: PlaneModel,
     /// Radius of the probe's ruby ball, mm (only length references use it).
     pub ball_radius_mm: f64,
-    /// Facing of each declared length reference, in declaration order; missing
-    /// entries are [`Facing::Outward`].
-    pub facings: Vec<Facing>,
 }
 
 impl Default for PlaneOptions {
     fn default() -> Self {
-        PlaneOptions { model: PlaneModel::Difference, ball_radius_mm: 0.0, facings: Vec::new() }
+        PlaneOptions { model: PlaneModel::Difference, ball_radius_mm: 0.0 }
     }
 }
 
@@ -250,10 +218,9 @@ impl PlaneProblem {
             if !parallel {
                 return Err(IdentifyError::Declaration { what: format!("length reference {k}: planes {:?} and {:?} are not declared parallel", r.planes[0], r.planes[1]) });
             }
-            let facing = options.facings.get(k).copied().unwrap_or_default();
-            let centre_separation = facing.centre_separation(r.separation_mm, options.ball_radius_mm);
+            let centre_separation = r.facing.centre_separation(r.separation_mm, options.ball_radius_mm);
             if !(centre_separation > 0.0) {
-                return Err(IdentifyError::Declaration { what: format!("length reference {k}: the ball-centre separation {centre_separation} mm is not positive (ball radius {} mm, {facing:?})", options.ball_radius_mm) });
+                return Err(IdentifyError::Declaration { what: format!("length reference {k}: the ball-centre separation {centre_separation} mm is not positive (ball radius {} mm, facing {})", options.ball_radius_mm, r.facing.name()) });
             }
             references.push(Reference { a, b, centre_separation, sign: 1.0 });
         }
@@ -537,7 +504,7 @@ impl PlaneEigen {
 /// Splits each plane's touches: the last `fraction` of them (rounded down) are
 /// held out for testing, the rest calibrate.
 pub fn split_holdout(touches: &TouchSet, fraction: f64) -> (TouchSet, TouchSet) {
-    let mut cal = TouchSet { planes: touches.planes.clone(), references: touches.references.clone(), touches: Vec::new() };
+    let mut cal = touches.with_touches(Vec::new());
     let mut test = cal.clone();
     for spec in &touches.planes {
         let on: Vec<_> = touches.on_plane(&spec.name).cloned().collect();

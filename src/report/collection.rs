@@ -1,7 +1,8 @@
-//! The collection as the report shows it (issue 7, "the agent's results when
-//! they are there"): touches recorded and given up per plate with the reasons,
-//! the strategy, and — for the session `probecal run` just drove — the time per
-//! touch and the probing resolution the edge search reached.
+//! The collection as the report shows it (the agent's results, when they are
+//! there; thesis §5.4, Appendix 5): touches recorded and given up per plate
+//! with the reasons, the strategy, and — for the session `probecal run` just
+//! drove — the time per touch and the probing resolution the edge search
+//! reached.
 //!
 //! Touches and failures come from the touch log itself. The timing and the
 //! resolutions are not in the log (its lines are the identifier's input and stay
@@ -10,7 +11,8 @@
 //! report reads that file when it describes the same log.
 
 use crate::agent::collect::CollectReport;
-use crate::agent::log::{FailedTouch, TouchLog};
+use crate::agent::plan::{Plan, Strategy};
+use crate::touch::log::{FailedTouch, TouchLog, read_log};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -64,7 +66,7 @@ impl SessionRecord {
     /// Records a finished session of `report` beside `log` (which holds the
     /// session's touches by now); returns the record's path.
     pub fn record(report: &CollectReport, log: &Path, wall_time_s: f64, sim_time_scale: Option<f64>) -> anyhow::Result<PathBuf> {
-        let in_log = crate::agent::log::read_log(log).map(|l| l.touches.len()).unwrap_or(report.touches.len());
+        let in_log = read_log::<Plan>(log).map(|l| l.touches.len()).unwrap_or(report.touches.len());
         SessionRecord::new(report, in_log, wall_time_s, sim_time_scale).write_beside(log)
     }
 
@@ -149,15 +151,15 @@ fn max(v: &[f64]) -> Option<f64> {
 
 impl CollectionSummary {
     /// The summary of `log`, with `session` if a record describes it.
-    pub fn of(log: &TouchLog, session: Option<&SessionRecord>) -> CollectionSummary {
-        let plan = &log.header.plan;
-        let per_plane = plan.get("touches_per_plane").and_then(|v| v.as_u64());
+    pub fn of(log: &TouchLog<Plan>, session: Option<&SessionRecord>) -> CollectionSummary {
+        let plan = log.header.plan.as_ref();
         let planned = |name: &str| -> Option<u64> {
-            let p = plan.get("planes")?.as_array()?.iter().find(|p| p.get("name").and_then(|n| n.as_str()) == Some(name))?;
-            p.get("touches").and_then(|t| t.as_u64()).or(per_plane)
+            let plan = plan?;
+            let i = plan.planes.iter().position(|p| p.name == name)?;
+            Some(u64::from(plan.touches_on(i)))
         };
-        // The log's plane order, then any plane only a failure names.
-        let mut names: Vec<String> = log.header.planes.iter().map(|p| p.name.clone()).collect();
+        // The log's feature order, then any feature only a failure names.
+        let mut names: Vec<String> = log.header.features.iter().map(|f| f.name.clone()).collect();
         for n in log.touches.iter().map(|t| &t.plane).chain(log.failures.iter().map(|f| &f.plane)) {
             if !names.contains(n) {
                 names.push(n.clone());
@@ -191,14 +193,22 @@ impl CollectionSummary {
             }
         });
         CollectionSummary {
-            strategy: plan.get("strategy").and_then(|v| v.as_str()).map(str::to_string),
-            edge_resolution_mm: plan.get("motion").and_then(|m| m.get("edge_resolution_mm")).and_then(|v| v.as_f64()),
+            strategy: plan.map(|p| strategy_name(p.strategy).to_string()),
+            edge_resolution_mm: plan.map(|p| p.motion.edge_resolution_mm),
             plates,
             recorded: log.touches.len(),
             given_up: log.failures.len(),
             failures: log.failures.clone(),
             session,
         }
+    }
+}
+
+/// The strategy as a plan names it (`scripts/plans/README.md`).
+fn strategy_name(s: Strategy) -> &'static str {
+    match s {
+        Strategy::Thesis => "thesis",
+        Strategy::EdgeSearch => "edge-search",
     }
 }
 

@@ -1,5 +1,6 @@
 //! The physics of one motion: where along a joint path the TRUE probe ball first
-//! meets a face, when it leaves it, and whether it over-travels on the way.
+//! meets a surface (a face, a sphere: [`Surface`]), when it leaves it, and
+//! whether it over-travels on the way.
 //!
 //! A motion is a joint path q(s), s ∈ [0, 1]: a straight line in joint space for a
 //! joint-interpolated `MOVE`, or — for a straight-line `MOVES` — a polyline
@@ -17,6 +18,8 @@
 
 use super::plane::ConstraintPlane;
 use super::probe::{Deflection, Probe};
+use super::sphere::ConstraintSphere;
+use super::surface::Surface;
 use crate::kinematics::{Joints, Pose, Robot};
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::Rng;
@@ -117,10 +120,10 @@ fn lerp(a: &Joints, b: &Joints, s: f64) -> Joints {
 pub struct ContactState {
     /// The true ball centre, world mm.
     pub centre: Vector3<f64>,
-    /// The face the ball is pressed deepest into (or nearest above), if any face
-    /// is under it.
-    pub plane: Option<usize>,
-    /// Penetration into that face, mm (negative: clearance above it; −∞: no face).
+    /// The surface ([`Scene::surface`]) the ball is pressed deepest into (or
+    /// nearest above), if any surface can be met from where it is.
+    pub surface: Option<usize>,
+    /// Penetration into that surface, mm (negative: clearance above it; −∞: none).
     pub penetration_mm: f64,
     pub deflection: Deflection,
 }
@@ -130,31 +133,55 @@ pub struct ContactState {
 pub struct Scene<'a> {
     pub truth: &'a Robot,
     pub planes: &'a [ConstraintPlane],
+    pub spheres: &'a [ConstraintSphere],
     pub probe: &'a Probe,
 }
 
 impl Scene<'_> {
+    /// Every surface, the planes first: the index of one is its place here.
+    pub fn surfaces(&self) -> impl Iterator<Item = &dyn Surface> + '_ {
+        self.planes.iter().map(|p| p as &dyn Surface).chain(self.spheres.iter().map(|s| s as &dyn Surface))
+    }
+
+    /// Surface `i` of [`Scene::surfaces`].
+    pub fn surface(&self, i: usize) -> &dyn Surface {
+        match self.planes.get(i) {
+            Some(p) => p,
+            None => &self.spheres[i - self.planes.len()],
+        }
+    }
+
     /// The ball's state for true joints `q`.
     pub fn state(&self, q: &Joints) -> ContactState {
         let pose = self.truth.fk(q);
         let centre = pose.translation.vector;
         let stylus = pose.rotation * Vector3::z();
         let mut best: Option<(usize, f64)> = None;
-        for (i, p) in self.planes.iter().enumerate() {
-            if let Some(gap) = p.clearance(&centre, self.probe.ball_radius_mm) {
-                if best.is_none_or(|(_, b)| -gap > b) {
-                    best = Some((i, -gap));
-                }
+        let mut consider = |i: usize, gap: Option<f64>| {
+            if let Some(gap) = gap
+                && best.is_none_or(|(_, b)| -gap > b)
+            {
+                best = Some((i, -gap));
             }
+        };
+        // The surfaces in `surfaces()` order, each kind without a virtual call:
+        // this runs at every scanned point of every motion.
+        let r = self.probe.ball_radius_mm;
+        for (i, p) in self.planes.iter().enumerate() {
+            consider(i, p.clearance(&centre, r));
+        }
+        for (k, s) in self.spheres.iter().enumerate() {
+            consider(self.planes.len() + k, s.ball_clearance(&centre, r));
         }
         match best {
-            Some((i, pen)) => ContactState {
-                centre,
-                plane: Some(i),
-                penetration_mm: pen,
-                deflection: self.probe.deflection(pen, &self.planes[i].normal, &stylus),
-            },
-            None => ContactState { centre, plane: None, penetration_mm: f64::NEG_INFINITY, deflection: Deflection::default() },
+            Some((i, pen)) => {
+                let normal = match self.planes.get(i) {
+                    Some(p) => p.normal,
+                    None => self.spheres[i - self.planes.len()].outward_normal(&centre),
+                };
+                ContactState { centre, surface: Some(i), penetration_mm: pen, deflection: self.probe.deflection(pen, &normal, &stylus) }
+            }
+            None => ContactState { centre, surface: None, penetration_mm: f64::NEG_INFINITY, deflection: Deflection::default() },
         }
     }
 }
@@ -174,11 +201,11 @@ pub struct ProbeState {
 #[derive(Debug, Clone, PartialEq)]
 pub enum SweepEvent {
     /// The signal came on: the ball centre, the true surface point it touches.
-    Trigger { s: f64, plane: usize, centre: Vector3<f64>, contact: Vector3<f64>, joints: Joints },
+    Trigger { s: f64, surface: usize, centre: Vector3<f64>, contact: Vector3<f64>, joints: Joints },
     /// The signal went off.
-    Release { s: f64, plane: usize },
+    Release { s: f64, surface: usize },
     /// The stylus passed its over-travel limit.
-    Damage { s: f64, plane: usize, deflection: Deflection },
+    Damage { s: f64, surface: usize, deflection: Deflection },
 }
 
 impl SweepEvent {
@@ -221,7 +248,7 @@ pub fn sweep(scene: &Scene, q: &dyn Fn(f64) -> Joints, s_end: f64, probe: &mut P
     // A probe already pressed in past its limit at the start is damaged at once.
     if !probe.damaged && scene.probe.load(&st0.deflection) >= 1.0 {
         probe.damaged = true;
-        events.push(SweepEvent::Damage { s: 0.0, plane: st0.plane.unwrap_or(0), deflection: st0.deflection });
+        events.push(SweepEvent::Damage { s: 0.0, surface: st0.surface.unwrap_or(0), deflection: st0.deflection });
     }
     for k in 1..=n {
         let s1 = s_end * k as f64 / n as f64;
@@ -239,22 +266,22 @@ pub fn sweep(scene: &Scene, q: &dyn Fn(f64) -> Joints, s_end: f64, probe: &mut P
             if triggers {
                 let th = probe.threshold_mm;
                 let (s, st) = bisect(scene, q, a, s1, |c| c.penetration_mm >= th);
-                let plane = st.plane.unwrap_or(0);
-                let contact = scene.planes[plane].surface_point(&st.centre);
+                let surface = st.surface.unwrap_or(0);
+                let contact = scene.surface(surface).surface_point(&st.centre);
                 probe.on = true;
-                events.push(SweepEvent::Trigger { s, plane, centre: st.centre, contact, joints: q(s) });
+                events.push(SweepEvent::Trigger { s, surface, centre: st.centre, contact, joints: q(s) });
                 (a, sa) = (s, st);
             } else if releases {
                 let th = probe.threshold_mm;
                 let (s, st) = bisect(scene, q, a, s1, |c| c.penetration_mm < th);
                 probe.on = false;
                 probe.threshold_mm = scene.probe.draw_threshold(rng);
-                events.push(SweepEvent::Release { s, plane: sa.plane.or(st.plane).unwrap_or(0) });
+                events.push(SweepEvent::Release { s, surface: sa.surface.or(st.surface).unwrap_or(0) });
                 (a, sa) = (s, st);
             } else if damages {
                 let (s, st) = bisect(scene, q, a, s1, |c| scene.probe.load(&c.deflection) >= 1.0);
                 probe.damaged = true;
-                events.push(SweepEvent::Damage { s, plane: st.plane.unwrap_or(0), deflection: st.deflection });
+                events.push(SweepEvent::Damage { s, surface: st.surface.unwrap_or(0), deflection: st.deflection });
                 (a, sa) = (s, st);
             } else {
                 break;

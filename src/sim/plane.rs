@@ -10,6 +10,7 @@
 //! rectangle meets nothing ("no plate there").
 
 use super::SimError;
+use super::surface::Surface;
 use nalgebra::{Unit, Vector3};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -146,6 +147,45 @@ impl ConstraintPlane {
         let (u, v, h) = self.local(p);
         h - self.flatness.height(u, v)
     }
+
+    /// Distance of a point from the face's rectangle (the ideal plane within its
+    /// extent), mm: along the normal over it, to the nearest edge beside it.
+    pub fn distance_to_face(&self, p: &Vector3<f64>) -> f64 {
+        let (u, v, h) = self.local(p);
+        let out = (u.abs() - self.half_extent[0]).max(0.0).powi(2) + (v.abs() - self.half_extent[1]).max(0.0).powi(2);
+        (h * h + out).sqrt()
+    }
+}
+
+/// A face as a surface. Its normal is the ideal plane's: the flatness error
+/// (micrometres over hundreds of millimetres) moves where the ball meets it,
+/// not the direction it is pushed.
+impl Surface for ConstraintPlane {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn signed_distance(&self, p: &Vector3<f64>) -> f64 {
+        self.distance(p)
+    }
+
+    fn outward_normal(&self, _p: &Vector3<f64>) -> Unit<Vector3<f64>> {
+        self.normal
+    }
+
+    fn surface_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        ConstraintPlane::surface_point(self, p)
+    }
+
+    fn ball_clearance(&self, centre: &Vector3<f64>, radius: f64) -> Option<f64> {
+        self.clearance(centre, radius)
+    }
+
+    /// The face's rectangle; the material behind it is what the ball's
+    /// contact model knows of ([`ConstraintPlane::clearance`]).
+    fn distance_to_body(&self, p: &Vector3<f64>) -> f64 {
+        self.distance_to_face(p)
+    }
 }
 
 /// Two parallel faces at a known separation along their common normal: the
@@ -210,6 +250,20 @@ mod tests {
         assert!((p.clearance(&Vector3::new(10.0, 5.0, -448.0), 3.0).unwrap() + 1.0).abs() < 1e-12);
         assert_eq!(p.clearance(&Vector3::new(101.0, 0.0, -440.0), 3.0), None, "off the plate");
         assert_eq!(p.clearance(&Vector3::new(0.0, 0.0, -500.0), 3.0), None, "behind its 25 mm of material");
+    }
+
+    /// The face as a surface: the normal is the distance's gradient (a perfect
+    /// face), the distance to the body is to the rectangle, not the plane.
+    #[test]
+    fn a_face_as_a_surface() {
+        let p = ConstraintPlane::new("z", Vector3::new(0.0, 0.0, -450.0), Vector3::new(0.0, 0.6, 0.8), Vector3::x(), [100.0, 50.0]).unwrap();
+        crate::sim::surface::tests::normal_is_the_distance_gradient(&p, &Vector3::new(10.0, 5.0, -440.0));
+        let flat = ConstraintPlane::new("z", Vector3::zeros(), Vector3::z(), Vector3::x(), [10.0, 5.0]).unwrap();
+        assert!((flat.distance_to_body(&Vector3::new(3.0, 2.0, 7.0)) - 7.0).abs() < 1e-12);
+        // 3-4-5: 3 mm beyond the x edge, 4 mm above.
+        assert!((flat.distance_to_body(&Vector3::new(13.0, 0.0, 4.0)) - 5.0).abs() < 1e-12);
+        assert!((flat.distance_to_body(&Vector3::new(0.0, 0.0, -2.0)) - 2.0).abs() < 1e-12);
+        assert_eq!(flat.ball_clearance(&Vector3::new(0.0, 0.0, 7.0), 3.0), Some(4.0));
     }
 
     #[test]

@@ -4,7 +4,7 @@
 
 use super::*;
 use crate::kinematics::presets::puma560_probe;
-use crate::kinematics::{Joints, ParamSet, ParamVector, Pose, Robot};
+use crate::kinematics::{Joints, ParamSet, ParamVector, Pose, Robot, refine};
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,11 +18,13 @@ fn posture(rng: &mut impl Rng) -> Joints {
 }
 
 /// A straight line of `robot`'s tool point from where `q0` puts it, by `delta`
-/// (world mm), orientation held: `MOVES` as the given model sees it.
+/// (world mm), orientation held: `MOVES` as the given model sees it, each set
+/// point's joints found by the kinematics' Newton refinement from the previous
+/// one (so they stay on the current configuration, as a controller's do).
 fn line(robot: &Robot, q0: Joints, delta: Vector3<f64>) -> JointPath {
     let from = robot.fk(&q0);
     let to = Pose::from_parts((from.translation.vector + delta).into(), from.rotation);
-    JointPath::cartesian_line(&from, &to, q0, 1.0, 0.01, |p, q| ik::newton_inverse(robot, p, q)).unwrap()
+    JointPath::cartesian_line(&from, &to, q0, 1.0, 0.01, |p, q| refine(robot, p, q, 1e-9, 1e-12, 100).map(|(q, _)| q)).unwrap()
 }
 
 /// A world with the large errors of Table 5.4 (±2 mm, ±0.02 rad) and one face
@@ -202,4 +204,52 @@ fn induced_errors_move_the_tip() {
     let q = posture(&mut rng);
     let d = (truth.fk(&q).translation.vector - nominal.fk(&q).translation.vector).norm();
     assert!(d > 1.0 && d < 40.0, "{d}");
+}
+
+/// A sphere is met where the ball's centre is the sphere's radius plus the
+/// ball's from the sphere's centre, pressed in by the trigger threshold (within
+/// §5.4's 1 µm repeatability), and the contact lies on the sphere — from off
+/// its centre line too: the controller's straight line comes at it along the
+/// stylus with the sphere up to 5 mm to the side, on the robot of Table 5.4's
+/// errors.
+#[test]
+fn a_sphere_triggers_at_its_radius_plus_the_balls() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let nominal = puma560_probe();
+    let radius = 12.7;
+    for seed in 0..10 {
+        let q0 = posture(&mut rng);
+        let cfg = WorldConfig { errors: InducedErrors::Uniform { linear_mm: 2.0, angular_rad: 0.02, params: None }, ..Default::default() };
+        let mut w = World::new(&cfg, seed, q0).unwrap();
+        let axis = stylus_axis(&w);
+        let side = axis.cross(&if axis.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+        let centre = w.true_tool().translation.vector + axis * (5.0 + w.probe.ball_radius_mm + radius) + side * rng.random_range(-5.0..5.0);
+        w.spheres.push(ConstraintSphere::new("ball", centre, radius).unwrap());
+        let nominal_axis = nominal.fk(&q0).rotation * Vector3::z();
+        let report = w.execute(&line(&nominal, q0, nominal_axis * 10.0), None);
+        assert_eq!(report.touches.len(), 1, "seed {seed}: {:?}", report.sweep.events);
+        let t = &report.touches[0];
+        assert_eq!(t.plane, "ball");
+        let d = (Vector3::from(t.centre) - centre).norm() - radius - w.probe.ball_radius_mm;
+        assert!(d <= 1e-6 && d >= -w.probe.repeatability_mm - 1e-6, "seed {seed}: ball centre {d:e} mm from contact");
+        assert!(((Vector3::from(t.contact) - centre).norm() - radius).abs() < 1e-9, "seed {seed}: the contact is on the sphere");
+        assert!(w.signal() && !w.damaged(), "seed {seed}: still pressed in, within the over-travel");
+    }
+}
+
+/// A scenario's world states spheres beside its faces; a bad one is named by
+/// its field, and a sphere may not share a face's name.
+#[test]
+fn spheres_in_a_world_config() {
+    let text = "[[planes]]\nname = \"z\"\npoint = [0, 0, -450]\nnormal = [0, 0, 1]\nsize_mm = [300, 300]\n[[spheres]]\nname = \"ball\"\ncentre = [-400, 200, -300]\nradius_mm = 12.7\n";
+    let cfg: WorldConfig = toml::from_str(text).unwrap();
+    let w = World::new(&cfg, 1, [0.0; 6]).unwrap();
+    assert_eq!((w.planes.len(), w.spheres.len(), w.spheres[0].radius_mm), (1, 1, 12.7));
+    assert_eq!(w.scene().surfaces().map(|s| s.name().to_string()).collect::<Vec<_>>(), ["z", "ball"]);
+    let bad: WorldConfig = toml::from_str(&text.replace("radius_mm = 12.7", "radius_mm = -1")).unwrap();
+    let e = World::new(&bad, 1, [0.0; 6]).unwrap_err().to_string();
+    assert!(e.contains("spheres[0]") && e.contains("radius"), "{e}");
+    let twice: WorldConfig = toml::from_str(&text.replace("name = \"ball\"", "name = \"z\"")).unwrap();
+    let e = World::new(&twice, 1, [0.0; 6]).unwrap_err().to_string();
+    assert!(e.contains("two surfaces are named \"z\""), "{e}");
 }

@@ -1,7 +1,7 @@
 //! The simulated world as one seeded, stateful value: the true robot (the nominal
 //! model plus induced parameter errors, drawn uniformly in ±mm / ±rad as thesis
-//! Tables 5.2 and 5.4 do, or given), the faces it may touch, the probe, and the
-//! arm's repeatability.
+//! Tables 5.2 and 5.4 do, or given), the surfaces it may touch (faces and
+//! spheres), the probe, and the arm's repeatability.
 //!
 //! Two robots live here. The *nominal* one is all the controller knows: it turns
 //! Cartesian targets into joints with the nominal inverse and reports locations
@@ -14,6 +14,7 @@ use super::SimError;
 use super::motion::{JointPath, ProbeState, Scene, Sweep, SweepEvent, sweep};
 use super::plane::{ConstraintPlane, Flatness, LengthReference};
 use super::probe::Probe;
+use super::sphere::ConstraintSphere;
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::{Joints, ParamId, ParamSet, ParamVector, Pose, Robot};
 use nalgebra::Vector3;
@@ -138,6 +139,15 @@ pub struct StepPlateConfig {
     pub flatness_mm: f64,
 }
 
+/// A calibration sphere as a scenario states it, mm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereConfig {
+    pub name: String,
+    pub centre: [f64; 3],
+    pub radius_mm: f64,
+}
+
 /// The arm's repeatability: the true link angle differs from the joint reading by
 /// a normal deviation of this standard deviation, drawn per joint per motion.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -156,6 +166,8 @@ pub struct WorldConfig {
     pub planes: Vec<PlaneConfig>,
     #[serde(default)]
     pub step_plates: Vec<StepPlateConfig>,
+    #[serde(default)]
+    pub spheres: Vec<SphereConfig>,
     #[serde(default)]
     pub probe: Probe,
     #[serde(default)]
@@ -189,6 +201,7 @@ fn default_u(n: &Vector3<f64>) -> Vector3<f64> {
 /// physics against what the controller reported.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrueTouch {
+    /// The surface touched (a face's or a sphere's name).
     pub plane: String,
     /// The true ball centre and the true surface point under it at the trigger.
     pub centre: [f64; 3],
@@ -217,6 +230,7 @@ pub struct World {
     pub errors: ParamVector,
     pub planes: Vec<ConstraintPlane>,
     pub references: Vec<LengthReference>,
+    pub spheres: Vec<ConstraintSphere>,
     pub probe: Probe,
     pub repeatability: Repeatability,
     reading: Joints,
@@ -282,10 +296,15 @@ impl World {
             }
             references.push(LengthReference { name: sc.name.clone(), faces: [first, first + 1], separation_mm: sc.step_mm });
         }
-        let mut names: Vec<&str> = planes.iter().map(|p| p.name.as_str()).collect();
+        let mut spheres = Vec::new();
+        for (i, sc) in config.spheres.iter().enumerate() {
+            let sphere = ConstraintSphere::new(&sc.name, vec3(sc.centre), sc.radius_mm).map_err(|e| SimError::Field { field: format!("spheres[{i}]"), why: e.to_string() })?;
+            spheres.push(sphere);
+        }
+        let mut names: Vec<&str> = planes.iter().map(|p| p.name.as_str()).chain(spheres.iter().map(|s| s.name.as_str())).collect();
         names.sort_unstable();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(SimError::Field { field: "planes".into(), why: format!("two faces are named {:?}", w[0]) });
+            return Err(SimError::Field { field: "planes".into(), why: format!("two surfaces are named {:?}", w[0]) });
         }
         let mut world = World {
             nominal,
@@ -293,6 +312,7 @@ impl World {
             errors,
             planes,
             references,
+            spheres,
             probe: config.probe,
             repeatability: config.repeatability,
             reading,
@@ -354,7 +374,7 @@ impl World {
 
     /// The scene a motion interacts with.
     pub fn scene(&self) -> Scene<'_> {
-        Scene { truth: &self.truth, planes: &self.planes, probe: &self.probe }
+        Scene { truth: &self.truth, planes: &self.planes, spheres: &self.spheres, probe: &self.probe }
     }
 
     /// The index of a face by name.
@@ -386,8 +406,8 @@ impl World {
         self.reading = path.at(completed);
         let mut touches = Vec::new();
         for e in &result.events {
-            if let SweepEvent::Trigger { s, plane, centre, contact, .. } = e {
-                let t = TrueTouch { plane: self.planes[*plane].name.clone(), centre: (*centre).into(), contact: (*contact).into(), reading: path.at(*s) };
+            if let SweepEvent::Trigger { s, surface, centre, contact, .. } = e {
+                let t = TrueTouch { plane: self.scene().surface(*surface).name().to_string(), centre: (*centre).into(), contact: (*contact).into(), reading: path.at(*s) };
                 touches.push(t);
             }
         }

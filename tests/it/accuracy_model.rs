@@ -1,5 +1,5 @@
-//! The generic accuracy model of thesis Chapter 6 on the simulated CMM (issue 9,
-//! §6.2 and §6.5, Tables 6.1 and 6.2): the non-geometric errors of the true
+//! The generic accuracy model of thesis Chapter 6 on the simulated CMM
+//! (§6.2 and §6.5, Tables 6.1 and 6.2): the non-geometric errors of the true
 //! robot, the Pi-sigma and back-propagation accuracy models and their weight
 //! counts, and the back-propagation gradient against finite differences.
 //!
@@ -7,10 +7,10 @@
 //! keep the debug-profile tests short; the back-propagation networks run the
 //! thesis's 1500. Figures quoted below are of seed 1 with these settings.
 
-use probecal::compensate::accuracy_model::{self, AccuracyModelConfig, NonGeometricErrors, run_backprop, run_kinematic, run_pisigma};
+use probecal::study::accuracy_model::{self, AccuracyModelConfig, NonGeometricErrors, run_backprop, run_kinematic, run_pisigma};
 use probecal::compensate::backprop::Mlp;
 use probecal::compensate::pisigma::PiSigma;
-use probecal::identify::cmm_study::{self, CmmData, CmmModel};
+use probecal::study::cmm::{self as cmm_study, CmmData, CmmModel};
 use probecal::kinematics::presets::READY_DEG;
 use std::process::Command;
 use std::sync::OnceLock;

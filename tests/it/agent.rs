@@ -246,7 +246,7 @@ async fn every_injected_fault_recovers_or_stops_cleanly() {
 #[tokio::test(start_paused = true)]
 async fn kill_and_resume_loses_and_repeats_nothing() {
     use probecal::agent::collect::collect;
-    use probecal::agent::log::{TouchLogWriter, read_log};
+    use probecal::touch::log::{Source, TouchLogWriter, read_log};
     use rand::{Rng, SeedableRng};
     use std::io::Write;
     let plan = plan("edge-search-three-planes", 3);
@@ -263,7 +263,7 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
         let cut = rng.random_range(500..9_000u64);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("touches.jsonl");
-        let header = probecal::cli::collect::header(&plan, serde_json::Value::Null);
+        let header = probecal::cli::collect::header(&plan, Source::Unrecorded);
         let mut log = TouchLogWriter::create(&path, &header).unwrap();
         // The same controller for both sessions: the arm is where the first left it.
         let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.dead_after_bytes = Some(cut)).await.unwrap();
@@ -275,12 +275,12 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
         let served = mock.with_line_faults(Default::default());
         tokio::spawn(async move { served.serve(controller).await });
         let mut link = Link::connect(host, "duplex", LinkConfig::default()).await.unwrap();
-        let (mut log, before) = TouchLogWriter::append(&path).unwrap();
+        let (mut log, before) = TouchLogWriter::append::<probecal::agent::Plan>(&path).unwrap();
         let next = before.next_index();
         assert_eq!(next, first.next_index.max(before.touches.iter().map(|t| t.index + 1).max().unwrap_or(0)), "trial {trial}");
         let second = collect(&run, next, &mut link, &mut log).await.unwrap();
         assert_eq!(second.ended, Ended::Complete, "trial {trial} (cut after {cut} bytes, resumed at {next}): {second:?}");
-        let after = read_log(&path).unwrap();
+        let after = read_log::<probecal::agent::Plan>(&path).unwrap();
         let indices: Vec<u64> = after.touches.iter().map(|t| t.index).chain(after.failures.iter().map(|f| f.index)).collect();
         let mut sorted = indices.clone();
         sorted.sort_unstable();

@@ -31,11 +31,11 @@
 //! did not flip.
 
 use nalgebra::{DMatrix, DVector, Isometry3, Quaternion, Translation3, UnitQuaternion};
-use probecal::identify::study::{self, StudyConfig};
+use probecal::study::planes::{self as study, StudyConfig};
 use probecal::identify::{FullPoseProblem, PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, Solver, solve};
 use probecal::kinematics::presets::{puma560_modified_with_base, puma560_probe, puma560_standard};
 use probecal::kinematics::{ParamSet, ParamVector, Robot};
-use probecal::touch::{LengthReference, PlaneKind, PlaneSpec, Touch, TouchSet};
+use probecal::touch::{PlaneKind, PlaneSpec, ReferenceSpec, Touch, TouchSet};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -53,7 +53,9 @@ fn round(x: f64, grid: f64) -> f64 {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct PlaneData {
     planes: Vec<PlaneSpec>,
-    references: Vec<LengthReference>,
+    /// A reference's facing defaults to outward (the gauge block's) when the
+    /// fixture omits it.
+    references: Vec<ReferenceSpec>,
     ball_radius_mm: f64,
     /// Touches as (plane index, joints in degrees).
     touches: Vec<(usize, [f64; 6])>,
@@ -76,7 +78,7 @@ impl PlaneData {
             .enumerate()
             .map(|(i, (p, j))| Touch { index: i as u64, plane: self.planes[*p].name.clone(), joints_deg: *j, location: [0.0; 6] })
             .collect();
-        TouchSet { planes: self.planes.clone(), references: self.references.clone(), touches }
+        TouchSet { planes: self.planes.clone(), spheres: Vec::new(), references: self.references.clone(), touches }
     }
 }
 
@@ -279,7 +281,7 @@ fn run_case(case: &Case, datasets: &[Dataset]) -> Outcome {
             let nominal = puma560_probe();
             let set = ParamSet::probe_position().with(&extra);
             let model: PlaneModel = case.model.parse().unwrap();
-            let opts_p = PlaneOptions { model, ball_radius_mm: p.ball_radius_mm, facings: vec![] };
+            let opts_p = PlaneOptions { model, ball_radius_mm: p.ball_radius_mm };
             PlaneProblem::new(&p.touch_set(), &nominal, &set, &opts_p).and_then(|problem| solve(&problem, &nominal, &opts))
         }
         Data::Poses(p) => {
@@ -346,7 +348,7 @@ fn difference(case: &Case, datasets: &[Dataset], a: &[(String, f64)], b: &[(Stri
         Data::Poses(p) => (p.nominal_and_set().0, p.measurements.iter().map(|m| m.0).collect(), "none"),
     };
     let model = |e: &[(String, f64)]| nominal.perturbed(&ParamVector::new(set.clone(), e.iter().map(|x| x.1).collect())).unwrap();
-    let v = study::volumetric(&model(b), &model(a), &joints);
+    let v = probecal::study::volumetric::volumetric(&model(b), &model(a), &joints);
     let tips = match alignment {
         "similarity" => v.similarity.max,
         "rigid" => v.rigid.max,

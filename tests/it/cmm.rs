@@ -1,14 +1,15 @@
-//! Full-pose calibration with the CMM measuring cube (issue 8, thesis §4.4–4.5):
+//! Full-pose calibration with the CMM measuring cube (thesis §4.4–4.5):
 //! the session file, the cube's pose from more than three points per face, and
 //! the study's claims on simulated data with Table 4.5's true errors.
 
 use nalgebra::Vector3;
 use probecal::identify::cmm::{CmmFileError, CmmSession, HEADER};
-use probecal::identify::cmm_study::{self, CmmModel, CmmStudyConfig, table_4_5_errors};
+use probecal::study::cmm::{self as cmm_study, CmmModel, CmmStudyConfig, table_4_5_errors};
 use probecal::identify::{FullPoseProblem, Solver};
 use probecal::kinematics::transform::{rot_x, rot_y, rot_z, trans};
 use probecal::kinematics::{LinkParam, ParamId, ParamVector, pose_error};
-use probecal::sim::{Cmm, MeasuringCube, cube_pose, cube_pose_from_faces};
+use probecal::identify::cube::{cube_pose, cube_pose_from_faces};
+use probecal::sim::{Cmm, MeasuringCube};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -144,7 +145,7 @@ fn cube_pose_from_more_points_per_face() {
         three += pose_error(&p3, &pose).fixed_rows::<3>(3).norm();
     }
     assert!(nine < 0.7 * three, "nine {nine} three {three}");
-    // The three-point path is the sim's cube_pose.
+    // The three-point path is cube_pose, the one the simulated CMM measures with.
     let t = Cmm { accuracy_mm: 0.004 }.touch(&cube, &pose, &mut rng);
     let a = cube_pose(&t, 50.0).unwrap();
     let b = cube_pose_from_faces([&t.n, &t.s, &t.o], 50.0).unwrap();

@@ -1,8 +1,8 @@
-//! Model-based compensation (issue 9, thesis §7.3): the spiral path of
+//! Model-based compensation (thesis §7.3): the spiral path of
 //! Eq. 7.22–7.27 and `probecal compensate`.
 
 use probecal::compensate::path::{compensate_path, task_times};
-use probecal::compensate::study::thesis_models;
+use probecal::study::compensation::thesis_models;
 use probecal::compensate::{RnnCompOptions, Stop};
 use probecal::kinematics::presets::puma560_probe;
 use probecal::kinematics::listing::Value;

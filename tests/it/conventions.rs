@@ -110,8 +110,8 @@ fn port_and_baud_from_the_environment() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(&log).unwrap();
     let header: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
-    assert_eq!(header["controller"]["port"].as_str(), Some(path.to_str().unwrap()), "{header}");
-    assert_eq!(header["controller"]["baud"], 19200, "{header}");
+    assert_eq!(header["source"]["line"]["port"].as_str(), Some(path.to_str().unwrap()), "{header}");
+    assert_eq!(header["source"]["line"]["baud"], 19200, "{header}");
     assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"")).count(), 3, "one touch a plane: {text}");
     // The command line wins over the environment; a bad value is named as --baud's.
     let o = probecal().args(["collect", "--plan", PLAN, "--out"]).arg(dir.path().join("x.jsonl")).env("PROBECAL_PORT", &path).env("PROBECAL_BAUD", "fast").output().unwrap();

@@ -2,7 +2,8 @@
 //! issue's bounds; every analytic `H` against central finite differences.
 
 use nalgebra::DVector;
-use probecal::identify::study::{self, StudyConfig};
+use probecal::study::planes::{self as study, StudyConfig};
+use probecal::study::volumetric;
 use probecal::identify::{
     ErrorModel, FullPoseProblem, IdentifyError, Motion, PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, Solver, identify_touches, solve,
 };
@@ -47,7 +48,7 @@ fn every_plane_model_jacobian_matches_finite_differences() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let at = data.nominal.perturbed(&ParamVector::uniform(data.set.clone(), 1.0, 0.01, &mut rng)).unwrap();
     for model in PlaneModel::ALL {
-        let opts = PlaneOptions { model, ball_radius_mm: 3.0, facings: vec![] };
+        let opts = PlaneOptions { model, ball_radius_mm: 3.0 };
         let p = PlaneProblem::new(&data.calibration, &data.nominal, &data.set, &opts).unwrap();
         check_h(&p, &at);
     }
@@ -176,7 +177,7 @@ fn solvers_agree_on_what_the_data_determine() {
     // what that tolerance and the RNN's α bias on the weakest directions allow,
     // and is a hundredth of the 0.01 mm accuracy bound.
     for m in &models[1..] {
-        let v = study::volumetric(m, &models[0], &data.volume);
+        let v = volumetric::volumetric(m, &models[0], &data.volume);
         assert!(v.similarity.max < 1e-4, "{v:?}");
     }
 }
@@ -191,7 +192,7 @@ fn no_solver_returns_a_collapsed_arm() {
         match identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &opts) {
             Ok(r) => {
                 let m = data.nominal.perturbed(&r.errors).unwrap();
-                let v = study::volumetric(&m, &data.nominal, &data.volume);
+                let v = volumetric::volumetric(&m, &data.nominal, &data.volume);
                 eprintln!("{solver:?} without fixing unseen motions: {:?}, scale − 1 = {:.3e}", r.termination, v.similarity_scale_minus_one);
                 assert!(v.similarity_scale_minus_one.abs() < 2e-3, "{solver:?}: scale off by more than 0.2 %, the 0.15 % the regulariser alone leaves (thesis_regularisation_alone_avoids_the_collapse) plus a third: {v:?}");
             }
@@ -340,7 +341,7 @@ fn sigmoid_network_identifies_like_the_linear_one() {
     assert!(run.steps > 0 && run.final_energy < run.initial_energy, "{run:?}");
     let a = data.nominal.perturbed(&linear.errors).unwrap();
     let b = data.nominal.perturbed(&sigmoid.errors).unwrap();
-    let v = study::volumetric(&b, &a, &data.volume);
+    let v = volumetric::volumetric(&b, &a, &data.volume);
     assert!(v.similarity.max < 1e-4, "{v:?}");
 }
 
@@ -389,7 +390,7 @@ fn thesis_regularisation_alone_avoids_the_collapse() {
     opts.rnn.alpha_relative = 1e-3;
     let r = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &opts).unwrap();
     let m = data.nominal.perturbed(&r.errors).unwrap();
-    let v = study::volumetric(&m, &data.actual, &data.volume);
+    let v = volumetric::volumetric(&m, &data.actual, &data.volume);
     eprintln!("α = 1e-3 λmax, unseen motions not fixed: {:?} after {} iterations, volumetric after similarity {:?}, scale − 1 = {:.3e}", r.termination, r.iterations, v.similarity, v.similarity_scale_minus_one);
     assert!((v.similarity_scale_minus_one - 1.5e-3).abs() < 0.375e-3, "the arm 0.15 % smaller (s − 1 = +1.5e-3, ±25 %): {v:?}");
     assert!(!r.was_successful(), "the slide along the unseen scale does not stop: {:?}", r.history.last());

@@ -1,4 +1,4 @@
-//! Non-parametric inverse compensation (issue 9, thesis §7.2.2, Table 7.1):
+//! Non-parametric inverse compensation (thesis §7.2.2, Table 7.1):
 //! Eq. 7.3 by Newton–Raphson on the CMM-calibrated model, six Pi-sigma
 //! networks, and `probecal simulate --protocol inverse-compensation`.
 //!
@@ -10,7 +10,8 @@
 //! below: about 1.5 s each at the tests' opt-level 1 (0.3 s for the 3 000-epoch
 //! study).
 
-use probecal::compensate::inverse_nn::{self, Encoding, InverseCompConfig, InverseCompResult, TRANSDUCER_RESOLUTION_DEG};
+use probecal::compensate::inverse_nn::Encoding;
+use probecal::study::inverse_compensation::{self as inverse_nn, InverseCompConfig, InverseCompResult, TRANSDUCER_RESOLUTION_DEG};
 use std::process::Command;
 use std::sync::OnceLock;
 

@@ -17,6 +17,7 @@ mod link;
 mod listing_limits;
 mod mock_lifetime;
 mod robust;
+mod touch_log;
 mod report;
 mod run;
 mod val2_convention;

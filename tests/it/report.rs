@@ -1,4 +1,4 @@
-//! The calibration report (issue 7): `probecal identify LOG --json --report DIR`
+//! The calibration report: `probecal identify LOG --json --report DIR`
 //! on a simulated touch log. The numbers in the HTML are the numbers in the
 //! JSON; the figures are there as SVG and PNG; a failed threshold exits 4; and
 //! headless Chromium loads the page and draws its plots.

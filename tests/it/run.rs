@@ -86,11 +86,10 @@ fn run_sim_world_seed_overrides_the_scenarios() {
         }
         let o = cmd.output().unwrap();
         assert!(o.status.success(), "run --sim ({name}) failed: {}", String::from_utf8_lossy(&o.stderr));
-        let text = std::fs::read_to_string(out.join("touches.jsonl")).unwrap();
-        let header: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
-        assert_eq!(header["controller"]["scenario_seed"], serde_json::json!(seed.map_or(56, |s| s.parse::<u64>().unwrap())), "{name}");
-        let touches: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()).filter(|r| r["kind"] == "touch").map(|r| r["location"].clone()).collect();
-        logs.push(touches);
+        let log = probecal::touch::log::read_log::<probecal::agent::Plan>(out.join("touches.jsonl")).unwrap();
+        let probecal::touch::log::Source::Simulation { scenario_seed, .. } = log.header.source else { panic!("{name}: {:?}", log.header.source) };
+        assert_eq!(scenario_seed, Some(seed.map_or(56, |s| s.parse::<u64>().unwrap())), "{name}");
+        logs.push(log.touches.into_iter().map(|t| t.location).collect::<Vec<_>>());
     }
     assert_ne!(logs[0], logs[1], "another world seed, other noise: the touches' readings differ");
 }

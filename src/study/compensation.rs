@@ -1,8 +1,9 @@
-//! The thesis's compensation studies (§7.3.3–7.3.4): the calibrated model of
-//! Table 4.2 and the near-singular posture θ = [90, −90, 45, 45, θ5, 0]° with
-//! the tables at θ5 = −1° (Tables 7.3–7.5) beside Newton–Raphson.
+//! The thesis's compensation studies (§7.3.3–7.3.4) of [`crate::compensate`]:
+//! the calibrated model of Table 4.2 and the near-singular posture
+//! θ = [90, −90, 45, 45, θ5, 0]° with the tables at θ5 = −1° (Tables 7.3–7.5)
+//! beside Newton–Raphson.
 
-use super::{CompensationReport, RnnCompOptions, Stop, Task, newton_raphson, rnn};
+use crate::compensate::{CompensationReport, RnnCompOptions, Stop, Task, newton_raphson, rnn};
 use crate::kinematics::presets::puma560_standard;
 use crate::kinematics::{LinkParam, ParamId, ParamSet, ParamVector, Robot};
 

@@ -21,11 +21,9 @@
 //! * Residuals "in length": position `dr = ‖dp‖` (Eq. 4.44, mm) and orientation
 //!   `dtr = ‖δ‖` (Eq. 4.45, degrees as the tables print it) over the test poses.
 
-use super::cmm::{CmmPose, CmmSession, in_frame};
-use super::fullpose::FullPoseProblem;
-use super::solve::{IdentifyReport, SolveOptions, Solver, solve};
-use super::table::Stats;
-use super::IdentifyError;
+use crate::identify::cmm::{CmmPose, CmmSession, in_frame};
+use crate::identify::table::Stats;
+use crate::identify::{FullPoseProblem, IdentifyError, IdentifyReport, SolveOptions, Solver, solve};
 use crate::kinematics::presets::{puma560_modified_with_base, puma560_standard};
 use crate::kinematics::transform::{rot_x, rot_y, rot_z, trans};
 use crate::kinematics::{Configuration, JointLimits, Joints, LinkParam, ParamId, ParamSet, ParamVector, Pose, Robot, inverse, pose_error};

@@ -13,27 +13,23 @@
 //!
 //! The study reports induced against identified errors on what the data
 //! determine, the deviations from the planes before and after (Tables 5.3/5.5),
-//! and the true volumetric accuracy: over random configurations in the
-//! calibration volume, the distance between the model's and the actual tip,
-//! raw, after the best rigid alignment of the base and after the best similarity
-//! alignment.
+//! and the true volumetric accuracy ([`super::volumetric`]): over random
+//! configurations in the calibration volume, the distance between the model's
+//! and the actual tip, raw, after the best rigid alignment of the base and
+//! after the best similarity alignment.
 
-use super::planes::{Facing, PlaneModel, PlaneOptions};
-use super::solve::{IdentifyReport, SolveOptions, Solver};
-use super::IdentifyError;
+use super::volumetric::{Volumetric, calibration_volume, volumetric};
+use crate::identify::planes::axis_vector;
+use crate::identify::{IdentifyError, IdentifyReport, PlaneModel, PlaneOptions, SolveOptions, Solver, identify_touches};
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::val2::Location;
 use crate::kinematics::{Configuration, Joints, JointLimits, ParamSet, ParamVector, Pose, Robot, inverse, refine_position};
-use crate::touch::{Axis, LengthReference, PlaneKind, PlaneSpec, Touch, TouchSet};
+use crate::touch::{Axis, Facing, PlaneKind, PlaneSpec, ReferenceSpec, Touch, TouchSet};
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
-
-/// The joint ranges (degrees) the volumetric configurations are drawn from: the
-/// PUMA 560's limits, with J6 kept to one turn.
-const JOINT_RANGES_DEG: [(f64, f64); 6] = [(-160.0, 160.0), (-225.0, 45.0), (-45.0, 225.0), (-110.0, 170.0), (-100.0, 100.0), (-180.0, 180.0)];
 
 /// One plane of the study: a plane of ball centres `n·p = offset`, approached
 /// along `approach` (the direction the probe moves when it touches), touched
@@ -138,7 +134,7 @@ pub struct StudyData {
 }
 
 fn normal_of(axis: Axis) -> Vector3<f64> {
-    super::planes::axis_vector(axis)
+    axis_vector(axis)
 }
 
 /// Half-width of the square on each plane the random touch points are drawn
@@ -172,50 +168,6 @@ fn random_pose_on(plane: &StudyPlane, rng: &mut impl Rng) -> Pose {
     let y = z.cross(&x);
     let r = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
     Pose::from_parts(nalgebra::Translation3::from(p), nalgebra::UnitQuaternion::from_rotation_matrix(&r))
-}
-
-fn random_joints(rng: &mut impl Rng) -> Joints {
-    let mut q = [0.0; 6];
-    for (k, (lo, hi)) in JOINT_RANGES_DEG.iter().enumerate() {
-        q[k] = rng.random_range(*lo..*hi).to_radians();
-    }
-    q
-}
-
-/// Configurations in the calibration volume, for the volumetric accuracy.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CalibrationVolume {
-    /// The box (base coordinates, mm) around the true tips of the touches.
-    pub min_mm: [f64; 3],
-    pub max_mm: [f64; 3],
-    /// Configurations uniform in the PUMA 560's joint ranges whose true tip
-    /// falls in the box.
-    pub configurations: Vec<Joints>,
-}
-
-/// The calibration volume of a set of touches: the box around their true tips
-/// `tips`, and `n` configurations drawn uniformly in the joint ranges (the PUMA
-/// 560's limits, J6 one turn) whose `actual` tip falls inside it — any pose of
-/// the hand, so the volumetric accuracy also covers wrist orientations the
-/// touches did not use. Fewer than `n` if five million draws do not find them.
-pub fn calibration_volume(actual: &Robot, tips: &[Vector3<f64>], n: usize, rng: &mut impl Rng) -> CalibrationVolume {
-    let mut lo = Vector3::repeat(f64::INFINITY);
-    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-    for p in tips {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
-    }
-    let mut configurations = Vec::with_capacity(n);
-    let mut tries = 0;
-    while configurations.len() < n && tries < 5_000_000 && !tips.is_empty() {
-        tries += 1;
-        let q = random_joints(rng);
-        let p = actual.fk(&q).translation.vector;
-        if (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]) {
-            configurations.push(q);
-        }
-    }
-    CalibrationVolume { min_mm: lo.into(), max_mm: hi.into(), configurations }
 }
 
 /// Generates the study's touches.
@@ -269,7 +221,8 @@ pub fn generate(config: &StudyConfig) -> Result<StudyData, IdentifyError> {
         }
     }
     if let Some(d) = config.length_reference_mm {
-        let r = LengthReference { planes: ["gauge_minus".to_string(), "gauge_plus".to_string()], separation_mm: d };
+        // The gauge block's two outer faces, each probed from outside.
+        let r = ReferenceSpec { planes: ["gauge_minus".to_string(), "gauge_plus".to_string()], separation_mm: d, facing: Facing::Outward };
         calibration.references.push(r.clone());
         test.references.push(r);
     }
@@ -328,62 +281,6 @@ pub fn deviation(model: &Robot, touches: &TouchSet, name: &str, plane: &StudyPla
     }
 }
 
-/// Tip distance statistics, mm.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Accuracy {
-    pub rms: f64,
-    pub max: f64,
-}
-
-/// True volumetric accuracy of a model: raw, after the best rigid and after the
-/// best similarity alignment of its tips onto the actual ones.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Volumetric {
-    pub raw: Accuracy,
-    pub rigid: Accuracy,
-    pub similarity: Accuracy,
-    /// The similarity's scale factor minus one.
-    pub similarity_scale_minus_one: f64,
-}
-
-fn accuracy(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> Accuracy {
-    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| (x - y).norm()).collect();
-    Accuracy { rms: (d.iter().map(|v| v * v).sum::<f64>() / d.len() as f64).sqrt(), max: d.iter().copied().fold(0.0, f64::max) }
-}
-
-/// The best similarity `y ≈ s R x + t` (Umeyama); with `scale = false` the best
-/// rigid one (Kabsch). Returns the aligned `x` and `s`.
-pub fn align(x: &[Vector3<f64>], y: &[Vector3<f64>], scale: bool) -> (Vec<Vector3<f64>>, f64) {
-    let m = x.len() as f64;
-    let cx = x.iter().sum::<Vector3<f64>>() / m;
-    let cy = y.iter().sum::<Vector3<f64>>() / m;
-    let mut cov = Matrix3::zeros();
-    let mut var_x = 0.0;
-    for (a, b) in x.iter().zip(y) {
-        cov += (b - cy) * (a - cx).transpose();
-        var_x += (a - cx).norm_squared();
-    }
-    cov /= m;
-    var_x /= m;
-    let svd = cov.svd(true, true);
-    let (u, vt) = (svd.u.expect("U"), svd.v_t.expect("V"));
-    let mut d = Matrix3::identity();
-    if (u.determinant() * vt.determinant()) < 0.0 {
-        d[(2, 2)] = -1.0;
-    }
-    let r = u * d * vt;
-    let s = if scale { (svd.singular_values.component_mul(&d.diagonal())).sum() / var_x } else { 1.0 };
-    (x.iter().map(|a| (r * (a - cx)) * s + cy).collect(), s)
-}
-
-pub fn volumetric(model: &Robot, actual: &Robot, volume: &[Joints]) -> Volumetric {
-    let x: Vec<Vector3<f64>> = volume.iter().map(|q| model.fk(q).translation.vector).collect();
-    let y: Vec<Vector3<f64>> = volume.iter().map(|q| actual.fk(q).translation.vector).collect();
-    let (rig, _) = align(&x, &y, false);
-    let (sim, s) = align(&x, &y, true);
-    Volumetric { raw: accuracy(&x, &y), rigid: accuracy(&rig, &y), similarity: accuracy(&sim, &y), similarity_scale_minus_one: s - 1.0 }
-}
-
 /// Per-plane deviations before and after.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlaneRow {
@@ -427,9 +324,9 @@ impl StudyResult {
 /// Runs the study: generate, identify, evaluate.
 pub fn run(config: &StudyConfig) -> Result<StudyResult, IdentifyError> {
     let data = generate(config)?;
-    let planes = PlaneOptions { model: config.model, ball_radius_mm: config.ball_radius_mm, facings: vec![Facing::Outward; data.calibration.references.len()] };
+    let planes = PlaneOptions { model: config.model, ball_radius_mm: config.ball_radius_mm };
     let solve = SolveOptions { solver: config.solver, ..config.solve.clone() };
-    let report = super::identify_touches(&data.nominal, &data.set, &data.calibration, &planes, &solve)?;
+    let report = identify_touches(&data.nominal, &data.set, &data.calibration, &planes, &solve)?;
     evaluate(config, &data, report)
 }
 

@@ -1,0 +1,414 @@
+//! The durable touch log: JSON Lines, appended and synced after every touch, so
+//! a session that dies loses at most the touch being written
+//! (`protocols/touch-log.md`).
+//!
+//! Line 1 is the header ([`LogHeader`], version 2), every further line one
+//! touch or one given-up index:
+//!
+//! ```text
+//! {"kind":"header","version":2,
+//!  "source":{"kind":"simulation","line":{"port":"/dev/pts/3","baud":9600,"power_on":true,"capture":null},
+//!            "scenario":"mocks/scenarios/realistic.toml","scenario_seed":56},
+//!  "plan":{…the agent's plan…},"seed":11,
+//!  "features":[{"name":"x","kind":"aligned","axis":"x"}, …],
+//!  "references":[{"planes":["step.low","step.high"],"separation_mm":25.0,"facing":"same-way"}],
+//!  "ball_radius_mm":3.0}
+//! {"kind":"touch","index":0,"plane":"x","joints_deg":[…6],"location":[X,Y,Z,O,A,T]}
+//! {"kind":"failure","index":1,"plane":"x","reason":"no contact within 12.0 mm …"}
+//! ```
+//!
+//! * Touch fields are [`Touch`]'s, in the controller's units; `plane` names the
+//!   feature touched.
+//! * A `failure` line records a touch index the agent gave up (the plan said
+//!   skip, or retries ran out), so that a resumed collection neither retries it
+//!   nor reuses its index.
+//! * Version-1 logs (free-JSON `plan` and `controller`, `planes` for the
+//!   features) are read and upgraded (`touch/header_v1.rs`), with a warning for
+//!   anything that does not fit the typed header.
+//!
+//! The reader keeps the touches before a damaged line and reports its number; a
+//! last line without its newline that does not parse is a write torn by a crash,
+//! dropped with a warning.
+
+pub use super::header::{LOG_VERSION, LogHeader, SerialLine, Source, StudySource};
+
+use super::header_v1::HeaderV1;
+use super::{Touch, TouchSet};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::fs::{File, OpenOptions};
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+/// The oldest version this probecal reads.
+pub const OLDEST_READABLE_VERSION: u32 = 1;
+
+/// A record as written: the header, a touch or a given-up index.
+#[derive(Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+enum Written<'a, P: Serialize> {
+    Header(&'a LogHeader<P>),
+    Touch(&'a Touch),
+    Failure(&'a FailedTouch),
+}
+
+/// A line after the first, as read.
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+enum Line {
+    Header(serde::de::IgnoredAny),
+    Touch(Touch),
+    Failure(FailedTouch),
+}
+
+/// The first line's kind and version, read before the rest of it.
+#[derive(Deserialize)]
+struct FirstLine {
+    kind: String,
+    #[serde(default)]
+    version: Option<u32>,
+}
+
+/// A touch index given up, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FailedTouch {
+    pub index: u64,
+    pub plane: String,
+    pub reason: String,
+}
+
+/// Why a log could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: io::Error },
+    #[error("{path}: line 1: {message}")]
+    Header { path: PathBuf, message: String },
+    #[error("{path}: line {line}: field `{field}`: {message}")]
+    Invalid { path: PathBuf, line: usize, field: String, message: String },
+}
+
+/// A damaged line: the reader stopped there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Damage {
+    pub line: usize,
+    pub message: String,
+}
+
+/// What was read. `P` is the plan type of the header ([`LogHeader::plan`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TouchLog<P> {
+    pub header: LogHeader<P>,
+    pub touches: Vec<Touch>,
+    pub failures: Vec<FailedTouch>,
+    /// Set if a line other than a torn last one failed to parse; `touches` holds
+    /// those before it.
+    pub damaged: Option<Damage>,
+    pub warnings: Vec<String>,
+}
+
+impl<P> TouchLog<P> {
+    /// The touches with their declarations, for the identifier.
+    pub fn touch_set(&self) -> TouchSet {
+        TouchSet::of_features(&self.header.features, self.header.references.clone(), self.touches.clone())
+    }
+
+    /// The index a resumed collection starts at: one past the last index the
+    /// log accounts for, touched or given up.
+    pub fn next_index(&self) -> u64 {
+        let touched = self.touches.iter().map(|t| t.index + 1);
+        let failed = self.failures.iter().map(|f| f.index + 1);
+        touched.chain(failed).max().unwrap_or(0)
+    }
+}
+
+/// Appends touches to a log, syncing each to the disk before returning.
+pub struct TouchLogWriter {
+    file: File,
+    path: PathBuf,
+}
+
+impl TouchLogWriter {
+    /// Creates a new log (an existing file is an error: never overwrite touches).
+    pub fn create<P: Serialize>(path: impl AsRef<Path>, header: &LogHeader<P>) -> Result<Self, LogError> {
+        let path = path.as_ref().to_path_buf();
+        if let Err(message) = check_features(header) {
+            return Err(LogError::Header { path, message });
+        }
+        let io = |source| LogError::Io { path: path.clone(), source };
+        let file = OpenOptions::new().write(true).create_new(true).open(&path).map_err(io)?;
+        let mut w = TouchLogWriter { file, path };
+        w.write_record(&Written::Header(header))?;
+        Ok(w)
+    }
+
+    /// Opens an existing log to append to (to resume a session). A torn last line
+    /// is cut off first, so the next touch starts on a line of its own.
+    pub fn append<P: DeserializeOwned>(path: impl AsRef<Path>) -> Result<(Self, TouchLog<P>), LogError> {
+        let path = path.as_ref().to_path_buf();
+        let log = read_log(&path)?;
+        if let Some(d) = &log.damaged {
+            return Err(LogError::Invalid { path, line: d.line, field: "line".into(), message: format!("damaged ({}); repair the log before appending", d.message) });
+        }
+        let io = |source| LogError::Io { path: path.clone(), source };
+        let text = std::fs::read(&path).map_err(io)?;
+        let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        let file = OpenOptions::new().write(true).open(&path).map_err(io)?;
+        file.set_len(keep as u64).map_err(io)?;
+        let mut file = file;
+        use std::io::Seek;
+        file.seek(io::SeekFrom::End(0)).map_err(io)?;
+        Ok((TouchLogWriter { file, path }, log))
+    }
+
+    pub fn write_touch(&mut self, touch: &Touch) -> Result<(), LogError> {
+        self.write_record::<()>(&Written::Touch(touch))
+    }
+
+    pub fn write_failure(&mut self, failure: &FailedTouch) -> Result<(), LogError> {
+        self.write_record::<()>(&Written::Failure(failure))
+    }
+
+    fn write_record<P: Serialize>(&mut self, r: &Written<'_, P>) -> Result<(), LogError> {
+        let mut line = serde_json::to_string(r).expect("records serialise");
+        line.push('\n');
+        let io = |source| LogError::Io { path: self.path.clone(), source };
+        // One write of the whole line, then fsync: a crash leaves at most a torn
+        // last line, which the reader drops.
+        self.file.write_all(line.as_bytes()).map_err(io)?;
+        self.file.sync_data().map_err(|source| LogError::Io { path: self.path.clone(), source })
+    }
+}
+
+/// Feature names are unique and a sphere's radius is a positive length.
+fn check_features<P>(header: &LogHeader<P>) -> Result<(), String> {
+    for (i, f) in header.features.iter().enumerate() {
+        if header.features[..i].iter().any(|g| g.name == f.name) {
+            return Err(format!("field `features[{i}].name`: feature {:?} is declared twice", f.name));
+        }
+        if let Some(s) = f.sphere()
+            && !(s.radius_mm.is_finite() && s.radius_mm > 0.0)
+        {
+            return Err(format!("field `features[{i}].radius_mm`: sphere {:?} needs a positive radius, got {}", f.name, s.radius_mm));
+        }
+    }
+    Ok(())
+}
+
+/// Reads a log file.
+pub fn read_log<P: DeserializeOwned>(path: impl AsRef<Path>) -> Result<TouchLog<P>, LogError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io { path: path.to_path_buf(), source })?;
+    parse_log(path, &bytes)
+}
+
+/// The header of the first line, of any version this probecal reads.
+fn parse_header<P: DeserializeOwned>(first: &str) -> Result<(LogHeader<P>, Vec<String>), String> {
+    let head: FirstLine = serde_json::from_str(first).map_err(|e| format!("not a header: {e}"))?;
+    if head.kind != "header" {
+        return Err(format!("expected the header, found a {} record", head.kind));
+    }
+    match head.version {
+        None => Err("the header has no `version`".into()),
+        Some(1) => {
+            let v1: HeaderV1 = serde_json::from_str(first).map_err(|e| format!("not a version-1 header: {e}"))?;
+            Ok(v1.upgrade())
+        }
+        Some(LOG_VERSION) => {
+            let h: LogHeader<P> = serde_json::from_str(first).map_err(|e| format!("not a version-{LOG_VERSION} header: {e}"))?;
+            Ok((h, Vec::new()))
+        }
+        Some(v) => Err(format!("version {v} is not supported (this probecal reads versions {OLDEST_READABLE_VERSION} to {LOG_VERSION})")),
+    }
+}
+
+/// Parses a log's bytes (`path` only names it in errors).
+pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<TouchLog<P>, LogError> {
+    let pb = || path.to_path_buf();
+    let ends_with_newline = bytes.last() == Some(&b'\n');
+    let text = String::from_utf8_lossy(bytes);
+    let lines: Vec<&str> = text.split_terminator('\n').collect();
+    let Some(first) = lines.first() else {
+        return Err(LogError::Header { path: pb(), message: "the log is empty: expected a header line".into() });
+    };
+    let (header, header_warnings) = parse_header::<P>(first.trim_end_matches('\r')).map_err(|message| LogError::Header { path: pb(), message })?;
+    check_features(&header).map_err(|message| LogError::Header { path: pb(), message })?;
+    let mut touches = Vec::new();
+    let mut failures = Vec::new();
+    let mut warnings: Vec<String> = header_warnings.into_iter().map(|w| format!("{}: {w}", path.display())).collect();
+    let mut damaged = None;
+    for (k, raw) in lines.iter().enumerate().skip(1) {
+        let line_no = k + 1;
+        let line = raw.trim_end_matches('\r');
+        if line.trim().is_empty() {
+            continue;
+        }
+        let last = k + 1 == lines.len();
+        match serde_json::from_str::<Line>(line) {
+            Ok(Line::Touch(t)) => {
+                if header.feature(&t.plane).is_none() {
+                    return Err(LogError::Invalid { path: pb(), line: line_no, field: "plane".into(), message: format!("plane {:?} is not a feature the header declares", t.plane) });
+                }
+                if let Some(j) = t.joints_deg.iter().position(|v| !v.is_finite()) {
+                    return Err(LogError::Invalid { path: pb(), line: line_no, field: "joints_deg".into(), message: format!("J{} is not a finite number", j + 1) });
+                }
+                touches.push(t);
+            }
+            Ok(Line::Failure(f)) => failures.push(f),
+            Ok(Line::Header(_)) => {
+                damaged = Some(Damage { line: line_no, message: "a second header".into() });
+                break;
+            }
+            Err(e) if last && !ends_with_newline => {
+                warnings.push(format!("{}: line {line_no}: dropped a torn last line (a write cut off by a crash): {e}", path.display()));
+            }
+            Err(e) => {
+                damaged = Some(Damage { line: line_no, message: e.to_string() });
+                break;
+            }
+        }
+    }
+    Ok(TouchLog { header, touches, failures, damaged, warnings })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::touch::{Axis, FeatureKind, FeatureSpec};
+
+    /// A stand-in for the agent's plan: the log only writes and reads it.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    struct TestPlan {
+        name: String,
+    }
+
+    fn line() -> SerialLine {
+        SerialLine { port: "/dev/ttyUSB0".into(), baud: 9600, power_on: false, capture: None }
+    }
+
+    fn header() -> LogHeader<TestPlan> {
+        let mut h = LogHeader::new(Source::Serial { line: line() }, vec![FeatureSpec { name: "x".into(), kind: FeatureKind::Aligned { axis: Axis::X } }]);
+        h.seed = Some(7);
+        h.plan = Some(TestPlan { name: "p".into() });
+        h
+    }
+
+    fn touch(i: u64) -> Touch {
+        Touch { index: i, plane: "x".into(), joints_deg: [1.0, -90.0, 90.0, 0.0, 45.0, i as f64], location: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0] }
+    }
+
+    fn text_of(header: &LogHeader<TestPlan>, touches: &[Touch]) -> String {
+        let mut text = serde_json::to_string(&Written::Header(header)).unwrap() + "\n";
+        for t in touches {
+            text += &(serde_json::to_string(&Written::<()>::Touch(t)).unwrap() + "\n");
+        }
+        text
+    }
+
+    #[test]
+    fn round_trip_and_resume() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.jsonl");
+        let mut w = TouchLogWriter::create(&path, &header()).unwrap();
+        w.write_touch(&touch(0)).unwrap();
+        w.write_touch(&touch(1)).unwrap();
+        drop(w);
+        assert!(TouchLogWriter::create(&path, &header()).is_err(), "never overwrite a log");
+        // A crash mid-write: half a line without its newline.
+        let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+        f.write_all(br#"{"kind":"touch","index":2,"pla"#).unwrap();
+        drop(f);
+        let log = read_log::<TestPlan>(&path).unwrap();
+        assert_eq!(log.touches, vec![touch(0), touch(1)]);
+        assert_eq!(log.warnings.len(), 1, "{:?}", log.warnings);
+        assert!(log.warnings[0].contains("line 4"), "{:?}", log.warnings);
+        assert_eq!(log.header, header());
+        let (mut w, _) = TouchLogWriter::append::<TestPlan>(&path).unwrap();
+        w.write_touch(&touch(2)).unwrap();
+        let log = read_log::<TestPlan>(&path).unwrap();
+        assert_eq!(log.touches.len(), 3);
+        assert!(log.warnings.is_empty() && log.damaged.is_none());
+    }
+
+    #[test]
+    fn damaged_line_keeps_touches_before_it() {
+        let mut text = text_of(&header(), &[touch(0)]);
+        text += "{\"kind\":\"touch\",\"index\":1,\"plane\":\"x\",\"joints_deg\":[1,2]}\n";
+        text += &(serde_json::to_string(&Written::<()>::Touch(&touch(2))).unwrap() + "\n");
+        let log = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap();
+        assert_eq!(log.touches, vec![touch(0)]);
+        assert_eq!(log.damaged.as_ref().unwrap().line, 3);
+        // A second header is damage too.
+        let text = text_of(&header(), &[touch(0)]) + &text_of(&header(), &[]);
+        let log = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap();
+        assert_eq!(log.damaged, Some(Damage { line: 3, message: "a second header".into() }));
+    }
+
+    #[test]
+    fn bad_header_and_undeclared_plane_name_the_line() {
+        let e = parse_log::<TestPlan>(Path::new("t.jsonl"), b"{\"kind\":\"touch\"}\n").unwrap_err();
+        assert!(e.to_string().contains("line 1") && e.to_string().contains("found a touch"), "{e}");
+        let mut t = touch(0);
+        t.plane = "q".into();
+        let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text_of(&header(), &[t]).as_bytes()).unwrap_err();
+        assert!(e.to_string().contains("line 2") && e.to_string().contains("plane"), "{e}");
+        let e = parse_log::<TestPlan>(Path::new("t.jsonl"), b"").unwrap_err();
+        assert!(e.to_string().contains("empty"), "{e}");
+        let v3 = text_of(&header(), &[]).replace("\"version\":2", "\"version\":3");
+        let e = parse_log::<TestPlan>(Path::new("t.jsonl"), v3.as_bytes()).unwrap_err();
+        assert!(e.to_string().contains("version 3 is not supported"), "{e}");
+    }
+
+    /// Feature declarations are checked on both sides: a name twice, a sphere
+    /// without a positive radius. A sphere itself is a feature like a plane.
+    #[test]
+    fn features_are_checked_and_spheres_kept() {
+        let mut h = header();
+        h.features.push(FeatureSpec { name: "ball".into(), kind: FeatureKind::Sphere { radius_mm: 12.7 } });
+        let mut on_ball = touch(1);
+        on_ball.plane = "ball".into();
+        let log = parse_log::<TestPlan>(Path::new("t.jsonl"), text_of(&h, &[touch(0), on_ball]).as_bytes()).unwrap();
+        let set = log.touch_set();
+        assert_eq!((set.planes.len(), set.spheres.len(), set.touches.len()), (1, 1, 2));
+        assert_eq!(set.spheres[0].radius_mm, 12.7);
+        h.features[1].kind = FeatureKind::Sphere { radius_mm: -1.0 };
+        let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text_of(&h, &[]).as_bytes()).unwrap_err().to_string();
+        assert!(e.contains("features[1].radius_mm") && e.contains("ball"), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let e = TouchLogWriter::create(dir.path().join("a.jsonl"), &h).err().unwrap().to_string();
+        assert!(e.contains("features[1].radius_mm"), "{e}");
+        h.features[1] = h.features[0].clone();
+        let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text_of(&h, &[]).as_bytes()).unwrap_err().to_string();
+        assert!(e.contains("declared twice"), "{e}");
+    }
+
+    /// A version-1 header, as `probecal run --sim` wrote it, reads as the typed
+    /// header: the plan, the simulated controller with its scenario and seed,
+    /// the planes as features, the reference with its facing. A plan of another
+    /// shape is left out with a warning that says so, without Rust debug text.
+    #[test]
+    fn version_1_headers_are_upgraded() {
+        let v1 = r#"{"kind":"header","version":1,"plan":{"name":"realistic"},"seed":11,"controller":{"baud":9600,"capture":null,"port":"/dev/pts/0","power_on":true,"scenario":"s.toml","scenario_seed":56,"sim":true},"planes":[{"name":"x","kind":"aligned","axis":"x"}],"references":[{"planes":["x","x"],"separation_mm":25.0,"facing":"same-way"}],"ball_radius_mm":3.0}"#;
+        let text = format!("{v1}\n{}\n", serde_json::to_string(&Written::<()>::Touch(&touch(0))).unwrap());
+        let log = parse_log::<TestPlan>(Path::new("v1.jsonl"), text.as_bytes()).unwrap();
+        let h = &log.header;
+        assert_eq!(h.version, 1);
+        assert_eq!(h.plan, Some(TestPlan { name: "realistic".into() }));
+        assert_eq!(h.source, Source::Simulation { line: SerialLine { port: "/dev/pts/0".into(), baud: 9600, power_on: true, capture: None }, scenario: "s.toml".into(), scenario_seed: Some(56) });
+        assert_eq!((h.seed, h.ball_radius_mm, h.references[0].facing), (Some(11), 3.0, crate::touch::Facing::SameWay));
+        assert_eq!(log.touches, vec![touch(0)]);
+        assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+        let odd = text.replace(r#"{"name":"realistic"}"#, r#"{"title":7}"#);
+        let log = parse_log::<TestPlan>(Path::new("v1.jsonl"), odd.as_bytes()).unwrap();
+        assert_eq!(log.header.plan, None);
+        assert_eq!(log.warnings.len(), 1, "{:?}", log.warnings);
+        let w = &log.warnings[0];
+        assert!(w.contains("v1.jsonl: line 1") && w.contains("plan") && !w.contains("Some(") && !w.contains("String("), "{w}");
+        // A study's log: no plan, the study's settings as the source.
+        let study = r#"{"kind":"header","version":1,"plan":{"config":{"seed":4,"linear_error_mm":2.0,"angular_error_rad":0.02,"probe_noise_mm":0.0,"joint_noise_deg":0.001,"length_reference_mm":null,"per_plane":60,"calibration_per_plane":40,"model":"difference"},"study":"thesis §5.5.1"},"seed":4,"controller":{"kind":"simulated","note":"n"},"planes":[{"name":"x","kind":"aligned","axis":"x"}],"references":[],"ball_radius_mm":3.0}"#;
+        let log = parse_log::<TestPlan>(Path::new("s.jsonl"), format!("{study}\n").as_bytes()).unwrap();
+        let Source::Study(s) = &log.header.source else { panic!("{:?}", log.header.source) };
+        assert_eq!((s.study.as_str(), s.seed, s.joint_noise_deg, s.per_plane), ("thesis §5.5.1", 4, 0.001, 60));
+        assert!(log.header.plan.is_none() && log.warnings.is_empty(), "{:?}", log.warnings);
+    }
+}

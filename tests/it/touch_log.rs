@@ -1,0 +1,127 @@
+//! Version-1 touch logs, as probecal wrote them before the typed header
+//! (`tests/data/touch-log-v1/`), read as version 2: the header's fields land
+//! in the typed ones, and the identifier gives bit for bit the same answer on
+//! a version-1 log as on the same touches written as version 2.
+
+use probecal::agent::Plan;
+use probecal::identify::{PlaneModel, PlaneOptions, SolveOptions, identify_touches};
+use probecal::kinematics::ParamSet;
+use probecal::kinematics::presets::puma560_probe;
+use probecal::touch::Facing;
+use probecal::touch::log::{LOG_VERSION, Source, TouchLog, TouchLogWriter, read_log};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/touch-log-v1").join(name)
+}
+
+/// The log's touches and failures written again by this probecal (version 2).
+fn rewritten(log: &TouchLog<Plan>, dir: &Path) -> TouchLog<Plan> {
+    let path = dir.join("v2.jsonl");
+    let mut header = log.header.clone();
+    header.version = LOG_VERSION;
+    let mut w = TouchLogWriter::create(&path, &header).unwrap();
+    for t in &log.touches {
+        w.write_touch(t).unwrap();
+    }
+    for f in &log.failures {
+        w.write_failure(f).unwrap();
+    }
+    read_log::<Plan>(&path).unwrap()
+}
+
+fn identified(log: &TouchLog<Plan>) -> probecal::kinematics::ParamVector {
+    let planes = PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm };
+    identify_touches(&puma560_probe(), &ParamSet::probe_position(), &log.touch_set(), &planes, &SolveOptions::default()).unwrap().errors
+}
+
+/// `probecal run --sim`'s log: the plan, the simulated controller with its
+/// scenario and seed, the step plate's reference facing the same way.
+#[test]
+fn a_version_1_run_log_reads_into_the_typed_header() {
+    let log = read_log::<Plan>(fixture("run-sim.jsonl")).unwrap();
+    assert!(log.warnings.is_empty() && log.damaged.is_none(), "{:?}", log.warnings);
+    let h = &log.header;
+    assert_eq!(h.version, 1);
+    let plan = h.plan.as_ref().expect("the agent's plan");
+    assert_eq!((plan.name.as_str(), plan.seed, plan.total_touches()), ("realistic-step-plate", 11, 220));
+    let Source::Simulation { line, scenario, scenario_seed } = &h.source else { panic!("{:?}", h.source) };
+    assert_eq!((line.baud, line.power_on, scenario.as_path(), *scenario_seed), (9600, true, Path::new("mocks/scenarios/realistic.toml"), Some(56)));
+    assert_eq!(h.features.iter().map(|f| f.name.as_str()).collect::<Vec<_>>(), ["x", "z", "step.low", "step.high", "y"]);
+    assert_eq!((h.references.len(), h.references[0].facing, h.ball_radius_mm), (1, Facing::SameWay, 3.0));
+    assert_eq!((log.touches.len(), log.failures.len(), log.next_index()), (218, 2, 220));
+}
+
+/// `probecal simulate --write-log`'s logs: the study as the source, no plan,
+/// a gauge block's reference facing outward.
+#[test]
+fn version_1_study_logs_read_into_the_typed_header() {
+    let log = read_log::<Plan>(fixture("simulate.jsonl")).unwrap();
+    assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+    let Source::Study(s) = &log.header.source else { panic!("{:?}", log.header.source) };
+    assert_eq!((s.study.as_str(), s.seed, s.linear_error_mm, s.per_plane, s.calibration_per_plane), ("thesis §5.5.1", 1, 2.0, 60, 40));
+    assert!(log.header.plan.is_none());
+    assert_eq!(log.touches.len(), 180);
+    let gauge = read_log::<Plan>(fixture("simulate-gauge.jsonl")).unwrap();
+    let Source::Study(s) = &gauge.header.source else { panic!("{:?}", gauge.header.source) };
+    assert_eq!((s.length_reference_mm, s.joint_noise_deg, s.probe_noise_mm), (Some(300.0), 0.002, 0.001));
+    assert_eq!(gauge.header.references[0].facing, Facing::Outward);
+    assert_eq!(gauge.header.features.len(), 5);
+}
+
+/// The same touches identify to the same parameters, to the last bit, from a
+/// version-1 log and from its version-2 rewrite: nothing the identifier reads
+/// changed meaning (the facings, the ball radius, the plane kinds).
+#[test]
+fn version_1_and_version_2_logs_identify_alike() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["run-sim.jsonl", "simulate-gauge.jsonl"] {
+        let v1 = read_log::<Plan>(fixture(name)).unwrap();
+        let v2 = rewritten(&v1, dir.path());
+        assert_eq!(v2.header.version, LOG_VERSION);
+        assert_eq!((&v2.header.source, &v2.header.plan, &v2.header.features, &v2.header.references), (&v1.header.source, &v1.header.plan, &v1.header.features, &v1.header.references), "{name}");
+        assert_eq!((&v2.touches, &v2.failures), (&v1.touches, &v1.failures), "{name}");
+        assert_eq!(identified(&v1), identified(&v2), "{name}");
+        std::fs::remove_file(dir.path().join("v2.jsonl")).unwrap();
+    }
+}
+
+/// `probecal identify` on the version-1 run log: the collection from the typed
+/// plan, the true volumetric accuracy from the scenario its header names.
+#[test]
+fn identify_reads_a_version_1_run_log() {
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).current_dir(env!("CARGO_MANIFEST_DIR")).arg("identify").arg(fixture("run-sim.jsonl")).arg("--json").output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(matches!(o.status.code(), Some(0 | 4)), "{stderr}");
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(json["context"]["plan"], "realistic-step-plate");
+    assert_eq!(json["collection"]["strategy"], "edge-search");
+    assert_eq!(json["collection"]["plates"][0]["planned"], 60);
+    assert_eq!(json["volumetric"]["scenario_seed"], 56, "{stderr}");
+}
+
+/// A log that declares a sphere: the identifier refuses it, naming the sphere
+/// and saying that sphere features have no error model yet (exit 2, bad
+/// input), rather than identifying the planes as if the sphere were not there.
+#[test]
+fn identify_refuses_a_sphere_it_has_no_error_model_for() {
+    use probecal::touch::{FeatureKind, FeatureSpec};
+    let dir = tempfile::tempdir().unwrap();
+    let mut log = read_log::<Plan>(fixture("simulate.jsonl")).unwrap();
+    log.header.version = LOG_VERSION;
+    log.header.features.push(FeatureSpec { name: "ball".into(), kind: FeatureKind::Sphere { radius_mm: 12.7 } });
+    let path = dir.path().join("sphere.jsonl");
+    let mut w = TouchLogWriter::create(&path, &log.header).unwrap();
+    for t in &log.touches {
+        w.write_touch(t).unwrap();
+    }
+    drop(w);
+    let e = identify_touches(&puma560_probe(), &ParamSet::probe_position(), &read_log::<Plan>(&path).unwrap().touch_set(), &PlaneOptions::default(), &SolveOptions::default()).unwrap_err();
+    assert!(matches!(&e, probecal::identify::IdentifyError::NoErrorModel { feature, .. } if feature == "ball"), "{e}");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("identify").arg(&path).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("\"ball\"") && stderr.contains("sphere features have no error model yet"), "{stderr}");
+    assert!(!stderr.contains("Some(") && !stderr.contains("String("), "{stderr}");
+}
