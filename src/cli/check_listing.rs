@@ -70,7 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     let tool_mm = [robot.tool.x, robot.tool.y, robot.tool.z];
     if args.json {
         let summary = Summary { file: path, pairs: pairing.pairs.len(), unpaired: &pairing.unpaired, tool_mm, fitted_tool: fit.as_ref(), check: &result };
-        writeln!(out, "{}", serde_json::to_string_pretty(&summary)?)?;
+        writeln!(out, "{}", super::json_document("check-listing", &summary)?)?;
         return Ok(Exit::Success);
     }
     writeln!(out, "listing {path}: {} pairs, {} unpaired", pairing.pairs.len(), pairing.unpaired.len())?;

@@ -262,7 +262,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     let refused = summary.refused.len();
     if args.json {
         let doc = Document { listing: shown, params: args.params.display().to_string(), compensated_listing: args.output.is_none().then_some(listing_text), targets: rows, summary };
-        println!("{}", serde_json::to_string_pretty(&doc)?);
+        println!("{}", super::json_document("compensate", &doc)?);
     } else {
         let table = table(&rows, &summary);
         match &args.output {

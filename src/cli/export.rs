@@ -52,22 +52,46 @@ fn urdf_reference(urdf: &Path, yaml: &Path) -> String {
 pub fn run(args: Args) -> anyhow::Result<Exit> {
     let errors = read_errors(&args.params)?;
     let robot = calibrated(&args.model.robot(), &errors).map_err(|e| bad_input(format!("bad parameter file {}", args.params.display()), e))?;
-    let source = format!("{} identified errors from {}", errors.set.len(), args.params.display());
-    if let Some(path) = &args.urdf {
-        let options = UrdfOptions {
-            name: args.robot_name.clone(),
-            comments: vec![format!("The calibrated {}: nominal + the {source} (probecal {}).", describe(args.model.model), env!("CARGO_PKG_VERSION"))],
-            ..UrdfOptions::default()
-        };
-        std::fs::write(path, to_urdf(&robot, &options)).with_context(|| format!("cannot write {}", path.display()))?;
-        eprintln!("calibrated URDF: {} ({source})", path.display());
-    }
-    if let Some(path) = &args.yaml {
-        let mut doc = ParamsDocument::new(describe(args.model.model), &errors, &robot);
-        doc.params = Some(args.params.display().to_string());
-        doc.urdf = args.urdf.as_deref().map(|u| urdf_reference(u, path));
-        std::fs::write(path, doc.to_yaml()).with_context(|| format!("cannot write {}", path.display()))?;
-        eprintln!("calibrated parameters: {} ({source})", path.display());
-    }
+    let files = ModelFiles { params: &args.params, urdf: args.urdf.as_deref(), yaml: args.yaml.as_deref(), robot_name: &args.robot_name };
+    files.write(&robot, &errors, describe(args.model.model))?;
     Ok(Exit::Success)
+}
+
+/// Where the calibrated model goes: the URDF and the YAML beside the parameter
+/// document they were made from (`identify --json`'s, as `params.json`).
+pub struct ModelFiles<'a> {
+    pub params: &'a Path,
+    pub urdf: Option<&'a Path>,
+    pub yaml: Option<&'a Path>,
+    pub robot_name: &'a str,
+}
+
+impl ModelFiles<'_> {
+    /// Writes the calibrated `robot` (nominal `description` + `errors`) as
+    /// a URDF and its parameters as YAML, where asked.
+    pub fn write(&self, robot: &crate::kinematics::Robot, errors: &crate::kinematics::ParamVector, description: &str) -> anyhow::Result<()> {
+        let source = format!("{} identified errors from {}", errors.set.len(), self.params.display());
+        if let Some(path) = self.urdf {
+            let options = UrdfOptions {
+                name: self.robot_name.to_string(),
+                comments: vec![format!("The calibrated {description}: nominal + the {source} (probecal {}).", env!("CARGO_PKG_VERSION"))],
+                ..UrdfOptions::default()
+            };
+            std::fs::write(path, to_urdf(robot, &options)).with_context(|| format!("cannot write {}", path.display()))?;
+            eprintln!("calibrated URDF: {} ({source})", path.display());
+        }
+        if let Some(path) = self.yaml {
+            let mut doc = ParamsDocument::new(description, errors, robot);
+            doc.params = Some(self.params.display().to_string());
+            doc.urdf = self.urdf.map(|u| urdf_reference(u, path));
+            std::fs::write(path, doc.to_yaml()).with_context(|| format!("cannot write {}", path.display()))?;
+            eprintln!("calibrated parameters: {} ({source})", path.display());
+        }
+        Ok(())
+    }
+}
+
+/// The description of the probe model `identify` and `run` calibrate.
+pub fn probe_model_description() -> &'static str {
+    describe(Model::Probe)
 }

@@ -15,7 +15,7 @@ use crate::study::volumetric::{Truth, VolumetricAccuracy};
 use crate::touch::log::read_log;
 use anyhow::Context;
 use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
@@ -46,6 +46,12 @@ pub struct IdentifyArgs {
     /// this directory.
     #[arg(long, value_name = "DIR")]
     pub report: Option<PathBuf>,
+    /// Write the calibrated model into this directory: params.json (the
+    /// document --json prints, which `compensate --params` and `export`
+    /// read), calibrated.urdf and calibrated.yaml (for ROS users, as
+    /// `probecal export` writes them).
+    #[arg(long, value_name = "DIR")]
+    pub write_model: Option<PathBuf>,
 }
 
 /// The identification flags `identify` and `run` share.
@@ -156,7 +162,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     let summary = CalibrationReport::build(inputs, report);
     let report = &summary.report;
     if args.solve.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        println!("{}", super::json_document("calibration", &summary)?);
     } else {
         println!("{}", summary.collection.text());
         println!("Identified kinematic errors (Table 5.6 layout); standard deviations in parentheses\n");
@@ -181,8 +187,29 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         let path = summary.write(dir).with_context(|| format!("writing the calibration report into {}", dir.display()))?;
         eprintln!("calibration report: {}", path.display());
     }
+    if let Some(dir) = &args.write_model {
+        write_model(dir, &summary, &identified)?;
+        if !summary.verdict.passed {
+            eprintln!("the model in {} did not pass: it is there to study, not to load into the controller", dir.display());
+        }
+    }
     if !summary.verdict.passed {
         eprintln!("not passed: {}", summary.verdict.statement);
     }
     Ok(if summary.verdict.passed { Exit::Success } else { Exit::NotPassed })
+}
+
+/// Writes `params.json`, `calibrated.urdf` and `calibrated.yaml` into `dir`.
+fn write_model(dir: &Path, summary: &CalibrationReport, identified: &crate::kinematics::Robot) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).map_err(CliError::bad_input).with_context(|| format!("creating {}", dir.display()))?;
+    let params = dir.join("params.json");
+    std::fs::write(&params, super::json_document("calibration", summary)? + "\n").with_context(|| format!("cannot write {}", params.display()))?;
+    eprintln!("identified parameters: {}", params.display());
+    let files = super::export::ModelFiles {
+        params: &params,
+        urdf: Some(&dir.join("calibrated.urdf")),
+        yaml: Some(&dir.join("calibrated.yaml")),
+        robot_name: "puma560_calibrated",
+    };
+    files.write(identified, &summary.report.errors, super::export::probe_model_description())
 }

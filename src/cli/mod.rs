@@ -34,6 +34,25 @@ pub mod simulate_cmm;
 pub mod simulate_accuracy;
 pub mod simulate_inverse;
 
+/// The version of the JSON documents `--json` prints (`protocols/outputs.md`
+/// says what each holds and in which units). It changes when a field is
+/// renamed, removed or changes its meaning or unit; added fields keep it.
+pub const JSON_SCHEMA_VERSION: u32 = 1;
+
+/// A `--json` document: `{"schema_version": …, "document": KIND, …body}`, the
+/// body's fields at the top level beside the two (so `jq .errors` reads an
+/// identification as before).
+pub fn json_document<T: serde::Serialize>(document: &str, body: &T) -> serde_json::Result<String> {
+    #[derive(serde::Serialize)]
+    struct Document<'a, T> {
+        schema_version: u32,
+        document: &'a str,
+        #[serde(flatten)]
+        body: &'a T,
+    }
+    serde_json::to_string_pretty(&Document { schema_version: JSON_SCHEMA_VERSION, document, body })
+}
+
 /// Exit codes, as documented above.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Exit {

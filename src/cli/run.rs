@@ -77,8 +77,8 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     let out = match &args.out {
         Some(d) => d.clone(),
         None => {
-            let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-            PathBuf::from("probecal-runs").join(format!("{}-{secs}", plan.name))
+            let stamp = crate::report::utc_folder_stamp(time::OffsetDateTime::now_utc());
+            PathBuf::from("probecal-runs").join(format!("{}-{stamp}", plan.name))
         }
     };
     std::fs::create_dir_all(&out).map_err(CliError::bad_input).with_context(|| format!("creating {}", out.display()))?;
@@ -146,7 +146,8 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         iterations: 20,
         sigmoid: None,
         keep_partial: false,
-        report: Some(args.report.unwrap_or(out)),
+        report: Some(args.report.unwrap_or_else(|| out.clone())),
+        write_model: Some(out),
     })
 }
 

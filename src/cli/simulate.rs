@@ -141,7 +141,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
     let report = crate::identify::identify_touches(&data.nominal, &data.set, &data.calibration, &planes, &opts).map_err(CliError::bad_input)?;
     let result = study::evaluate(&cfg, &data, report).map_err(CliError::bad_input)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&result)?);
+        println!("{}", super::json_document("simulate", &result)?);
     } else {
         print!("{}", render(&result));
     }

@@ -27,7 +27,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     let data = accuracy_model::generate(&cfg).map_err(CliError::bad_input)?;
     let result = accuracy_model::run(&cfg, &data).map_err(CliError::bad_input)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&result)?);
+        println!("{}", super::json_document("simulate-accuracy-model", &result)?);
     } else {
         print!("{}", render(&result));
     }

@@ -30,7 +30,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     }
     let result = cmm_study::run(&cfg, &data).map_err(CliError::bad_input)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&result)?);
+        println!("{}", super::json_document("simulate-cmm", &result)?);
     } else {
         print!("{}", render(&result));
     }

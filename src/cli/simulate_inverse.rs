@@ -23,7 +23,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     }
     let result = inverse_nn::run(&cfg).map_err(CliError::bad_input)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&result)?);
+        println!("{}", super::json_document("simulate-inverse-compensation", &result)?);
     } else {
         print!("{}", render(&result));
     }

@@ -216,25 +216,25 @@ fn plan_name(plan: Option<&Plan>, source: &Source) -> String {
     }
 }
 
-/// The current UTC time as `YYYY-MM-DD HH:MM:SS UTC`.
+/// The current UTC time as `YYYY-MM-DD HH:MM:SS UTC`, the report's date.
 pub fn utc_now() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() as i64).unwrap_or(0);
-    utc_from_unix(secs)
+    utc_text(time::OffsetDateTime::now_utc())
 }
 
-/// Civil date of a Unix time (Howard Hinnant's days-from-civil inverse).
-pub fn utc_from_unix(secs: i64) -> String {
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
-    format!("{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02} UTC", rem / 3600, rem % 3600 / 60, rem % 60)
+/// A UTC time as the report prints it: `YYYY-MM-DD HH:MM:SS UTC`.
+pub fn utc_text(t: time::OffsetDateTime) -> String {
+    t.to_offset(time::UtcOffset::UTC)
+        .format(time::macros::format_description!("[year]-[month]-[day] [hour]:[minute]:[second] UTC"))
+        .expect("the format names only the fields a date-time has")
+}
+
+/// A UTC time as a run folder's name carries it: `YYYY-MM-DDTHH-MM-SSZ`
+/// (ISO 8601 with `-` for `:`, which some file systems refuse), so run
+/// folders sort by time and read as dates.
+pub fn utc_folder_stamp(t: time::OffsetDateTime) -> String {
+    t.to_offset(time::UtcOffset::UTC)
+        .format(time::macros::format_description!("[year]-[month]-[day]T[hour]-[minute]-[second]Z"))
+        .expect("the format names only the fields a date-time has")
 }
 
 #[cfg(test)]
@@ -242,9 +242,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn civil_dates() {
-        assert_eq!(utc_from_unix(0), "1970-01-01 00:00:00 UTC");
-        // 2000-02-29 12:34:56 UTC, a leap day.
-        assert_eq!(utc_from_unix(951_827_696), "2000-02-29 12:34:56 UTC");
+    fn dates_as_the_report_and_run_folders_print_them() {
+        let epoch = time::OffsetDateTime::UNIX_EPOCH;
+        assert_eq!(utc_text(epoch), "1970-01-01 00:00:00 UTC");
+        // 2000-02-29 12:34:56 UTC, a leap day (Unix time 951 827 696).
+        let leap = time::OffsetDateTime::from_unix_timestamp(951_827_696).unwrap();
+        assert_eq!(utc_text(leap), "2000-02-29 12:34:56 UTC");
+        assert_eq!(utc_folder_stamp(leap), "2000-02-29T12-34-56Z");
+        // Another offset is printed as the same instant in UTC.
+        let east = leap.to_offset(time::UtcOffset::from_hms(2, 0, 0).unwrap());
+        assert_eq!(utc_text(east), "2000-02-29 12:34:56 UTC");
     }
 }

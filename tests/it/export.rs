@@ -87,15 +87,11 @@ fn fk(chain: &[UrdfJoint], q: &[f64; 6]) -> Matrix4<f64> {
     t
 }
 
-/// Exports `errors` on `model`, parses the URDF and checks its kinematics
-/// against `calibrated` at 200 random joint vectors within the URDF's limits.
-fn round_trip(model: &str, errors: &ParamVector, calibrated: &Robot, seed: u64) {
-    let dir = tempfile::tempdir().unwrap();
-    let params = dir.path().join("params.json");
-    write_params(&params, errors);
-    let (urdf, yaml) = (dir.path().join("calibrated.urdf"), dir.path().join("calibration.yaml"));
-    let o = export(&["--model", model, "--params", params.to_str().unwrap(), "--urdf", urdf.to_str().unwrap(), "--yaml", yaml.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+/// Parses the URDF at `urdf` with urdf-rs and checks its kinematics against
+/// `calibrated` at 200 random joint vectors within the URDF's limits: to
+/// 1e-6 mm in position and 1e-9 in the rotation matrix (the export writes
+/// 17 significant digits; these are rounding bounds, far below any error).
+pub(crate) fn urdf_reproduces(urdf: &Path, calibrated: &Robot, seed: u64) {
     let parsed = urdf_rs::read_file(&urdf).expect("urdf-rs parses the export");
     assert_eq!(parsed.links.len(), 10);
     let chain = urdf_chain(&parsed);
@@ -109,8 +105,20 @@ fn round_trip(model: &str, errors: &ParamVector, calibrated: &Robot, seed: u64) 
         let dp = (t.fixed_view::<3, 1>(0, 3) - want.translation.vector).norm();
         let r: Matrix3<f64> = t.fixed_view::<3, 3>(0, 0).into();
         let dr = (r - want.rotation.to_rotation_matrix().into_inner()).abs().max();
-        assert!(dp < 1e-6 && dr < 1e-9, "{model} at {q:?}: {dp} mm, {dr} off in the rotation matrix");
+        assert!(dp < 1e-6 && dr < 1e-9, "{} at {q:?}: {dp} mm, {dr} off in the rotation matrix", urdf.display());
     }
+}
+
+/// Exports `errors` on `model`, parses the URDF and checks its kinematics
+/// against `calibrated` at 200 random joint vectors within the URDF's limits.
+fn round_trip(model: &str, errors: &ParamVector, calibrated: &Robot, seed: u64) {
+    let dir = tempfile::tempdir().unwrap();
+    let params = dir.path().join("params.json");
+    write_params(&params, errors);
+    let (urdf, yaml) = (dir.path().join("calibrated.urdf"), dir.path().join("calibration.yaml"));
+    let o = export(&["--model", model, "--params", params.to_str().unwrap(), "--urdf", urdf.to_str().unwrap(), "--yaml", yaml.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    urdf_reproduces(&urdf, calibrated, seed);
     // The YAML says the same errors as the parameter file (as serde_json reads
     // it, which may differ from the value written by an ulp) and names the URDF
     // beside it.

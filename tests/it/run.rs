@@ -37,6 +37,7 @@ fn run_sim_then_replay() {
     // The calibration report goes into --out by default.
     assert!(out.join("report.html").is_file() && out.join("deviations.png").is_file(), "no report in {}: {stderr}", out.display());
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
+    calibrated_model_in(&out, &summary, dir.path());
     // Held-out accuracy after calibration beats before on the three plates
     // (Table 5.6's errors put them a millimetre or so off before, Table 5.7);
     // the step faces are small and start out near 0.1 mm.
@@ -92,4 +93,23 @@ fn run_sim_world_seed_overrides_the_scenarios() {
         logs.push(log.touches.into_iter().map(|t| t.location).collect::<Vec<_>>());
     }
     assert_ne!(logs[0], logs[1], "another world seed, other noise: the touches' readings differ");
+}
+
+/// `run --out D` leaves the calibrated model in D: `params.json` is the
+/// document `--json` printed, `compensate --params` accepts it, and the URDF
+/// beside it reproduces the calibrated model's kinematics.
+fn calibrated_model_in(out: &std::path::Path, summary: &serde_json::Value, scratch: &std::path::Path) {
+    let params = out.join("params.json");
+    let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&params).unwrap_or_else(|e| panic!("{}: {e}", params.display()))).unwrap();
+    assert_eq!(written["errors"], summary["errors"]);
+    let errors: Vec<(probecal::kinematics::ParamId, f64)> = written["errors"].as_object().unwrap().iter().map(|(k, v)| (k.parse().unwrap(), v.as_f64().unwrap())).collect();
+    assert!(errors.len() >= 20, "{written}");
+    let errors = probecal::kinematics::ParamVector::new(probecal::kinematics::ParamSet::new(errors.iter().map(|e| e.0).collect()), errors.iter().map(|e| e.1).collect());
+    let calibrated = probecal::kinematics::presets::puma560_probe().perturbed(&errors).unwrap();
+    crate::export::urdf_reproduces(&out.join("calibrated.urdf"), &calibrated, 3);
+    let yaml = std::fs::read_to_string(out.join("calibrated.yaml")).unwrap();
+    assert!(yaml.contains("calibrated.urdf"), "{yaml}");
+    let targets = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/listings/targets.lst");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("compensate").arg("--params").arg(&params).arg(targets).arg("-o").arg(scratch.join("compensated.lst")).output().unwrap();
+    assert!(o.status.success(), "compensate --params {}: {}", params.display(), String::from_utf8_lossy(&o.stderr));
 }
