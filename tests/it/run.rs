@@ -104,12 +104,18 @@ fn calibrated_model_in(out: &std::path::Path, summary: &serde_json::Value, scrat
     assert_eq!(written["errors"], summary["errors"]);
     let errors: Vec<(probecal::kinematics::ParamId, f64)> = written["errors"].as_object().unwrap().iter().map(|(k, v)| (k.parse().unwrap(), v.as_f64().unwrap())).collect();
     assert!(errors.len() >= 20, "{written}");
-    let errors = probecal::kinematics::ParamVector::new(probecal::kinematics::ParamSet::new(errors.iter().map(|e| e.0).collect()), errors.iter().map(|e| e.1).collect());
+    let errors = probecal::kinematics::ParamVector::new(probecal::kinematics::ParamSet::new(errors.iter().map(|e| e.0)), errors.iter().map(|e| e.1).collect());
     let calibrated = probecal::kinematics::presets::puma560_probe().perturbed(&errors).unwrap();
     crate::export::urdf_reproduces(&out.join("calibrated.urdf"), &calibrated, 3);
     let yaml = std::fs::read_to_string(out.join("calibrated.yaml")).unwrap();
     assert!(yaml.contains("calibrated.urdf"), "{yaml}");
     let targets = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/listings/targets.lst");
     let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("compensate").arg("--params").arg(&params).arg(targets).arg("-o").arg(scratch.join("compensated.lst")).output().unwrap();
-    assert!(o.status.success(), "compensate --params {}: {}", params.display(), String::from_utf8_lossy(&o.stderr));
+    // Read and used: every target has its row (exit 4 means one was refused
+    // as a singular correction, a judgement on the model, not on the file).
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(matches!(o.status.code(), Some(0 | 4)), "compensate --params {}: {stdout}{stderr}", params.display());
+    for t in ["t1", "t2", "t3", "t4", "t5"] {
+        assert!(stdout.lines().any(|l| l.starts_with(t)), "{t} has no row: {stdout}");
+    }
 }
