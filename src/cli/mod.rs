@@ -129,7 +129,7 @@ pub enum Command {
     Completions(completions::Args),
     /// Identify the kinematic errors from a touch log (thesis §5.2–5.3).
     Identify(identify::IdentifyArgs),
-    /// Run the simulation study of thesis §5.5.1.
+    /// Run one of the thesis's simulation studies: planes (§5.5.1, Tables 5.2–5.5), CMM (Chapter 4), accuracy model (Chapter 6), inverse compensation (§7.2.2).
     Simulate(simulate::SimulateArgs),
 }
 

@@ -33,6 +33,7 @@ pub enum Protocol {
 
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
+    /// Which of the thesis's studies to run.
     #[arg(long, value_enum, default_value = "table-5-4")]
     pub protocol: Protocol,
     /// Seed of the induced errors, configurations and noise.
@@ -41,6 +42,7 @@ pub struct SimulateArgs {
     /// Error model (default: the protocol's).
     #[arg(long)]
     pub model: Option<PlaneModel>,
+    /// Solver: rnn (Hopfield network, §5.3), svd or lm (the comparators).
     #[arg(long, default_value = "rnn")]
     pub solver: Solver,
     /// Probe trigger noise, 1σ, mm.
@@ -55,6 +57,8 @@ pub struct SimulateArgs {
     /// Touches per plane, and how many of them calibrate (the rest test).
     #[arg(long, default_value_t = 60)]
     pub per_plane: usize,
+    /// Of the --per-plane touches, how many calibrate (the first ones); the
+    /// rest are held out to test (the thesis's 40 of 60).
     #[arg(long, default_value_t = 40)]
     pub calibration: usize,
     /// Outer iterations at most (the thesis uses 3).
@@ -63,6 +67,7 @@ pub struct SimulateArgs {
     /// Also write all touches (calibration first per plane) as a touch log.
     #[arg(long)]
     pub write_log: Option<PathBuf>,
+    /// Print the result as JSON (`protocols/outputs.md`).
     #[arg(long)]
     pub json: bool,
     /// `--protocol cmm`: largest error of each touch-point coordinate, mm (§4.4).
@@ -77,7 +82,7 @@ pub struct SimulateArgs {
     /// `--protocol cmm`: also write the 288 simulated poses as a CMM session file.
     #[arg(long)]
     pub write_session: Option<PathBuf>,
-    /// `--protocol accuracy-model`: Pi-sigma training epochs (default 3000).
+    /// `--protocol accuracy-model`: Pi-sigma training epochs (default 20000).
     #[arg(long)]
     pub pisigma_epochs: Option<usize>,
     /// `--protocol accuracy-model`: back-propagation training epochs (default 1500, §6.5).
@@ -86,7 +91,7 @@ pub struct SimulateArgs {
     /// `--protocol accuracy-model`: multiply the non-geometric joint errors (0: none).
     #[arg(long, default_value_t = 1.0)]
     pub nongeometric_scale: f64,
-    /// `--protocol inverse-compensation`: training epochs at most per network.
+    /// `--protocol inverse-compensation`: training epochs at most per network (default 20000).
     #[arg(long)]
     pub epochs: Option<usize>,
     /// `--protocol inverse-compensation`: the networks' inputs (§7.2.2: sin).

@@ -179,3 +179,39 @@ fn check_listing_reports_unpaired_locations() {
     let o = probecal(&["check-listing", path.to_str().unwrap()]);
     assert!(stdout(&o).contains("unpaired: loc[3] (line"), "{}", stdout(&o));
 }
+
+/// Every option and argument of every subcommand says what it is in `--help`
+/// (an option without a line of help is one a technician has to guess at).
+#[test]
+fn every_option_has_help() {
+    use clap::CommandFactory;
+    fn walk(cmd: &clap::Command, path: &str, missing: &mut Vec<String>) {
+        for arg in cmd.get_arguments() {
+            let builtin = matches!(arg.get_id().as_str(), "help" | "version");
+            if !builtin && arg.get_help().is_none() && arg.get_long_help().is_none() {
+                missing.push(format!("{path} {}", arg.get_long().map(|l| format!("--{l}")).unwrap_or_else(|| arg.get_id().to_string())));
+            }
+        }
+        for sub in cmd.get_subcommands() {
+            walk(sub, &format!("{path} {}", sub.get_name()), missing);
+        }
+    }
+    let mut missing = Vec::new();
+    walk(&probecal::cli::Cli::command(), "probecal", &mut missing);
+    assert!(missing.is_empty(), "options without help: {missing:?}");
+}
+
+/// The defaults `simulate --help` states for the networks' training are the
+/// ones the studies use (`study::accuracy_model`, `study::inverse_compensation`).
+#[test]
+fn simulate_help_states_the_training_defaults() {
+    let help = stdout(&probecal(&["simulate", "--help"]));
+    let pisigma = probecal::study::accuracy_model::AccuracyModelConfig::thesis(1).pisigma.epochs;
+    let backprop = probecal::study::accuracy_model::AccuracyModelConfig::thesis(1).backprop.epochs;
+    let inverse = probecal::study::inverse_compensation::InverseCompConfig::thesis(1).epochs;
+    for (flag, epochs) in [("--pisigma-epochs", pisigma), ("--backprop-epochs", backprop), ("--epochs", inverse)] {
+        let line = help.split(&format!("{flag} <")).nth(1).unwrap_or_else(|| panic!("{flag} not in {help}"));
+        let text: String = line.split("\n  -").next().unwrap().split_whitespace().collect::<Vec<_>>().join(" ");
+        assert!(text.contains(&format!("(default {epochs}")), "{flag}: {text}");
+    }
+}
