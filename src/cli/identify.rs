@@ -109,7 +109,12 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         return Err(CliError::bad_input(anyhow::anyhow!("--holdout must be in [0, 0.9), got {}", args.holdout)).into());
     }
     let nominal = puma560_probe();
-    let all = log.touch_set();
+    let mut all = log.touch_set();
+    // A log that stopped before a reference's faces were touched is still a
+    // log of valid touches: identify the planes it has.
+    for why in all.without_untouched_references() {
+        eprintln!("warning: {why}");
+    }
     let (cal, test) = split_holdout(&all, args.holdout);
     let planes = PlaneOptions { model: args.solve.model, ball_radius_mm: log.header.ball_radius_mm };
     let mut opts = SolveOptions { reject_undetermined: true, trace_samples: 40, ..SolveOptions::default().with_solver(args.solve.solver).with_max_iterations(args.iterations) };

@@ -74,4 +74,29 @@ impl TouchSet {
     pub fn on_plane<'a>(&'a self, name: &'a str) -> impl Iterator<Item = &'a Touch> + 'a {
         self.touches.iter().filter(move |t| t.plane == name)
     }
+
+    /// Leaves out the length references a face of which has no touch (a
+    /// collection stopped before it reached the step plate, say) and says for
+    /// each why, so the planes that were touched can still be identified; the
+    /// scale the reference would have fixed is then left to the prior and the
+    /// identifier's report says what could not be seen.
+    pub fn without_untouched_references(&mut self) -> Vec<String> {
+        let mut left_out = Vec::new();
+        let touches = &self.touches;
+        self.references.retain(|r| {
+            let untouched: Vec<&str> = r.planes.iter().map(String::as_str).filter(|p| !touches.iter().any(|t| t.plane == *p)).collect();
+            if untouched.is_empty() {
+                return true;
+            }
+            left_out.push(format!(
+                "length reference {} – {} ({} mm) left out: no touch on {}",
+                r.planes[0],
+                r.planes[1],
+                r.separation_mm,
+                untouched.join(" or ")
+            ));
+            false
+        });
+        left_out
+    }
 }

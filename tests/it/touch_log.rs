@@ -125,3 +125,25 @@ fn identify_refuses_a_sphere_it_has_no_error_model_for() {
     assert!(stderr.contains("\"ball\"") && stderr.contains("sphere features have no error model yet"), "{stderr}");
     assert!(!stderr.contains("Some(") && !stderr.contains("String("), "{stderr}");
 }
+
+/// A collection that stopped before the step plate (a user stop, a fault):
+/// its log declares the step's length reference but has no touch on either
+/// face. `identify` leaves the reference out, says so naming it, and
+/// identifies the three plates (before this, exit 2: "length reference 0 names
+/// planes step.low and step.high; both must be declared and touched").
+#[test]
+fn identify_leaves_out_a_reference_whose_faces_were_never_touched() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture("run-sim.jsonl")).unwrap();
+    let partial: String = text.lines().filter(|l| !l.contains("\"plane\":\"step.")).map(|l| format!("{l}\n")).collect();
+    assert!(partial.lines().count() > 100 && partial.lines().count() < text.lines().count(), "the fixture has step touches to remove");
+    let log = dir.path().join("stopped.jsonl");
+    std::fs::write(&log, partial).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).current_dir(env!("CARGO_MANIFEST_DIR")).arg("identify").arg(&log).arg("--json").output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(matches!(o.status.code(), Some(0 | 4)), "{stderr}");
+    assert!(stderr.contains("length reference step.low – step.high (25 mm) left out: no touch on step.low or step.high"), "{stderr}");
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let planes: Vec<&str> = json["holdout"].as_array().unwrap().iter().map(|p| p["plane"].as_str().unwrap()).collect();
+    assert_eq!(planes, ["x", "z", "y"], "{stderr}");
+}
