@@ -1,4 +1,4 @@
-//! RNN compensation per task point (thesis §7.3.3): the issue asks it to fit the
+//! RNN compensation per task point (thesis §7.3.3): it is required to fit the
 //! 25 ms cycle with a factor of 1,000 to spare, i.e. under 25 µs. One point is
 //! two iterations of the RNN compensator (Eq. 7.13–7.21) at a spiral point
 //! (Eq. 7.22–7.27) with Table 4.2 as the calibrated model; the nominal inverse

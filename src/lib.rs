@@ -12,8 +12,14 @@
 //! [`export`] writes the calibrated model for other tools (URDF, YAML); [`cli`]
 //! is the command line; [`fuzz`] holds the properties the fuzz targets
 //! and the test suite both check.
+//!
+//! The command line and the report it writes are the default `cli` feature;
+//! without it (`--no-default-features`) the library builds without clap,
+//! indicatif, plotters or anyhow, for a program that embeds the agent or the
+//! identifier.
 
 pub mod agent;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod compensate;
 pub mod export;
@@ -21,6 +27,7 @@ pub mod fuzz;
 pub mod identify;
 pub mod kinematics;
 pub mod link;
+#[cfg(feature = "cli")]
 pub mod report;
 pub mod sim;
 pub mod study;

@@ -14,7 +14,8 @@ use serde::{Deserialize, Serialize};
 
 /// How joint variables enter a network (the bias is the network's own leading
 /// 1): §6.5 and §7.2.2 use the sines, §6.4 the sines and cosines.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum Encoding {
     /// §6.5, §7.2.2: `sin q_1 … sin q_6`.
@@ -186,7 +187,7 @@ mod tests {
 
     /// §6.4: 25 patterns uniform in [−π/2, π/2], a second-order network; the
     /// thesis reaches an RMS error of order 1e-6 after about 1000 epochs. The
-    /// issue asks below 1e-5, on the training patterns and on 101 others in the
+    /// requirement is below 1e-5, on the training patterns and on 101 others in the
     /// range, and the expansion must be Eq. 6.14 as Eq. 6.15 shows it, with
     /// cos² and sin² folded by cos² + sin² = 1 (they are one function on the
     /// range). Here: RMS 9.9e-8 after 2282 epochs; 0.3 cos − 0.2 sin +

@@ -167,7 +167,8 @@ pub struct JointLimits {
 
 impl JointLimits {
     /// The PUMA 560's joint ranges (J1 ±160, J2 −225…45, J3 −45…225, J4 −110…170,
-    /// J5 ±100, J6 ±266), as the project's brief for issue 2 states them.
+    /// J5 ±100, J6 ±266), Unimation's specified ranges as robotics toolboxes carry them, in this model's
+    /// joint signs.
     pub const PUMA560: JointLimits =
         JointLimits { min_deg: [-160.0, -225.0, -45.0, -110.0, -100.0, -266.0], max_deg: [160.0, 45.0, 225.0, 170.0, 100.0, 266.0] };
 

@@ -46,7 +46,7 @@ fn stylus_axis(w: &World) -> Vector3<f64> {
     w.true_tool().rotation * Vector3::z()
 }
 
-/// The physics test: the ball centre at a trigger lies at one ball radius
+/// The physics test: the ball centre at a trigger lies at one ball radius
 /// from the TRUE (non-flat) surface, pressed in by the trigger threshold, which is
 /// within the probe's repeatability (§5.4: 1 µm). The root-finder's tolerance
 /// (1e-7 mm of ball travel) is the only other slack.

@@ -154,7 +154,7 @@ fn cube_pose_from_more_points_per_face() {
 
 /// Noise-free, the modified model with the base (Table 4.4, 28 parameters)
 /// recovers every error of Table 4.5 — full poses determine all 28, nothing is
-/// left unseen — and brings the test poses under 0.01 mm (the bounds:
+/// left unseen — and brings the test poses under 0.01 mm (the required bounds:
 /// 1e-6 mm and 1e-9 rad; the iteration converges quadratically on zero-residual
 /// data, far below its 1 nm / 1e-9 rad step tolerance).
 #[test]

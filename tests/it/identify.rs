@@ -1,5 +1,5 @@
 //! The identifier against the thesis's simulation protocols (§5.5.1) and the
-//! issue's bounds; every analytic `H` against central finite differences.
+//! required bounds; every analytic `H` against central finite differences.
 
 use nalgebra::DVector;
 use probecal::study::planes::{self as study, StudyConfig};
@@ -126,7 +126,7 @@ fn aligned_model_table_5_4_noise_free() {
     assert!(r.report.was_successful(), "{:?}", r.report.termination);
     let unseen = names(&r.report.unseen_motions);
     assert!(unseen.contains(&Motion::ShiftZ) && unseen.contains(&Motion::Scale) && unseen.len() == 2, "{unseen:?}");
-    // The issue's bound: 0.01 mm once each plane's parallel offset is removed
+    // The required bound: 0.01 mm once each plane's parallel offset is removed
     // (the thesis reached 0.12 mm, Table 5.5).
     for row in &r.test {
         assert!(row.after.max_offset_removed < 0.01, "{}: {:?}", row.plane, row.after);
@@ -238,7 +238,7 @@ fn noisy_residuals(base: impl Fn(u64) -> StudyConfig, model: PlaneModel, seeds: 
     (fit / n as f64, floor / n as f64)
 }
 
-/// The issue's noise bound: with 1 µm probe noise and 0.005° joint noise, over
+/// The required noise bound: with 1 µm probe noise and 0.005° joint noise, over
 /// 10 seeds, the mean test residual of the better plane formulation is within
 /// 1.3× the residual the noise alone gives (the actual robot on the same data).
 /// Both formulations are measured, for the aligned (Table 5.4) and the general
@@ -345,7 +345,7 @@ fn sigmoid_network_identifies_like_the_linear_one() {
     assert!(v.similarity.max < 1e-4, "{v:?}");
 }
 
-/// Issue 2's plane-data identifiability: at a model that fits the data (the
+/// Plane-data identifiability: at a model that fits the data (the
 /// actual robot, where every residual vanishes), the singular values of the
 /// plane model's H find the directions plane differences cannot see — two for
 /// aligned planes (a shift along z0, a uniform scale), three for general ones

@@ -1,4 +1,4 @@
-//! Property tests of the inverse kinematics (issue 2, "must show"): FK ∘ IK round
+//! Property tests of the inverse kinematics (what the inverse must reach): FK ∘ IK round
 //! trips for all eight configurations over seeded random reachable poses, on the
 //! three presets and on PUMA-shaped robots with perturbed lengths, offsets, base
 //! and tool; unreachable poses and joint limits as errors; the Newton refinement
@@ -63,11 +63,11 @@ prop_compose! {
 fn assert_same_pose(a: &Pose, b: &Pose, what: &str) {
     let dp = (a.translation.vector - b.translation.vector).norm();
     let dr = a.rotation.angle_to(&b.rotation);
-    // The issue's bound: below 1e-8 mm and 1e-9 rad.
+    // The required bound: below 1e-8 mm and 1e-9 rad.
     assert!(dp < 1e-8 && dr < 1e-9, "{what}: {dp:e} mm, {dr:e} rad");
 }
 
-/// Issue 2: FK ∘ IK below 1e-8 mm and 1e-9 rad for all eight configurations over
+/// FK ∘ IK below 1e-8 mm and 1e-9 rad for all eight configurations over
 /// random reachable poses (FK of random joints), each solution in the
 /// configuration asked for; one of the eight is the posture the pose came from.
 #[test]

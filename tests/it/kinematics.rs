@@ -23,7 +23,7 @@ fn fd_column(robot: &Robot, q: &Joints, id: ParamId) -> Vector6<f64> {
     pose_error(&plus, &minus) / (2.0 * h)
 }
 
-/// 1e-6 relative to the column (the bound), with an absolute floor for
+/// 1e-6 relative to the column (the required bound), with an absolute floor for
 /// columns that are exactly zero (e.g. a length's rotation part).
 fn assert_close(analytic: &Vector6<f64>, numeric: &Vector6<f64>, what: &str) {
     let err = (analytic - numeric).norm();
