@@ -15,7 +15,7 @@
 //! since the real plate is larger than where it is touched: a face
 //! ([`ConstraintPlane`]) of that rectangle.
 
-use super::controller::{Controller, Fault, Readings};
+use super::controller::{Controller, Fault, Layer};
 use super::plan::Plan;
 use crate::kinematics::Robot;
 use crate::kinematics::inverse::{JointLimits, inverse_nearest};
@@ -196,12 +196,12 @@ impl<C: Controller> Guarded<'_, C> {
     }
 }
 
-impl<C: Controller> Controller for Guarded<'_, C> {
-    async fn readings(&mut self) -> Result<Readings, Fault> {
-        self.inner.readings().await
-    }
-    async fn trigger(&mut self) -> Result<bool, Fault> {
-        self.inner.trigger().await
+// Only the joint-interpolated moves are checked; every other operation goes
+// to the controller behind unchanged (`Layer`'s defaults).
+impl<C: Controller> Layer for Guarded<'_, C> {
+    type Behind = C;
+    fn behind(&mut self) -> &mut C {
+        self.inner
     }
     async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
         if let Some(robot) = self.check.as_ref().map(|c| c.robot.clone()) {
@@ -226,27 +226,6 @@ impl<C: Controller> Controller for Guarded<'_, C> {
         };
         self.guard(&format!("MOVE #{name}"), to).await?;
         self.inner.move_to_point(name).await
-    }
-    async fn precision_point(&mut self, name: &str) -> Result<[f64; 6], Fault> {
-        self.inner.precision_point(name).await
-    }
-    async fn move_straight_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
-        self.inner.move_straight_to(location).await
-    }
-    async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
-        self.inner.move_straight_by(displacement).await
-    }
-    async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
-        self.inner.set_speed(percent).await
-    }
-    async fn set_fine(&mut self, fine: bool) -> Result<(), Fault> {
-        self.inner.set_fine(fine).await
-    }
-    async fn delay(&mut self, seconds: f64) -> Result<(), Fault> {
-        self.inner.delay(seconds).await
-    }
-    async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
-        self.inner.set_tool(offset).await
     }
 }
 
