@@ -1,5 +1,7 @@
 //! `probecal identify LOG`: identify the kinematic errors from a touch log,
-//! judge the held-out accuracy against `--pass-mm`, and with `--report DIR`
+//! predict the 3-D accuracy near the plates and in the touches' box
+//! ([`crate::identify::predict`]), judge the prediction against `--pass-mm`
+//! with the held-out touches as its consistency check, and with `--report DIR`
 //! write the calibration report ([`crate::report`]).
 
 use super::{CliError, Exit};
@@ -11,7 +13,8 @@ use crate::identify::{IdentifyError, PlaneModel, PlaneOptions, SolveOptions, Sol
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::{ParamId, ParamSet};
 use crate::report::{CalibrationReport, Inputs, SessionRecord};
-use crate::study::volumetric::{Truth, VolumetricAccuracy};
+use crate::identify::predict::{PredictedAccuracy, predict};
+use crate::study::volumetric::{Truth, VolumetricAccuracy, volumes};
 use crate::touch::log::read_log;
 use anyhow::Context;
 use clap::Args;
@@ -48,6 +51,10 @@ pub struct IdentifyArgs {
     pub report: Option<PathBuf>,
 }
 
+/// The default pass threshold on the predicted RMS 3-D accuracy near the
+/// plates, mm: twice the PUMA 560's repeatability (see `--pass-mm`).
+pub const DEFAULT_PASS_MM: f64 = 0.2;
+
 /// The identification flags `identify` and `run` share.
 #[derive(Debug, Clone, Args)]
 pub struct SolveArgs {
@@ -61,9 +68,17 @@ pub struct SolveArgs {
     /// Print the result as JSON (the numbers the report shows).
     #[arg(long)]
     pub json: bool,
-    /// Pass threshold: the largest held-out deviation after calibration, mm.
-    /// Exit code 4 when it is exceeded (or the solver did not converge).
-    #[arg(long, default_value_t = 0.1, value_name = "MM")]
+    /// Pass threshold on the predicted 3-D accuracy near the plates after
+    /// calibration (RMS, after locating the base), mm. The held-out touches'
+    /// deviation from their plates is its consistency check: the run also fails
+    /// if they got worse or lie far above the noise. Exit code 4 when not
+    /// passed (or the solver did not converge, or no prediction can be made).
+    /// The default, 0.2 mm, is twice the PUMA 560's ±0.1 mm repeatability: the
+    /// level the thesis reaches after calibration (0.19–0.26 mm mean held-out
+    /// deviation in Table 5.7, 0.19 mm mean 3-D error in §4.4) and the most a
+    /// model can promise for a robot that does not return to the same point
+    /// closer than 0.1 mm.
+    #[arg(long, default_value_t = DEFAULT_PASS_MM, value_name = "MM")]
     pub pass_mm: f64,
     /// The robot's repeatability the accuracy is compared with, mm (the PUMA
     /// 560's specified ±0.1 mm; thesis §2.1: 0.1–1 mm for PUMA robots).
@@ -141,15 +156,31 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     // The identifier's held-out check and verdict, the study's truth: the
     // report only lays them out.
     let held_out = HeldOut::measure(&nominal, &identified, &cal, &test, args.solve.model);
-    let verdict = held_out.verdict(report.was_successful(), args.solve.repeatability_mm, args.solve.pass_mm);
+    // The predicted 3-D accuracy over the same volumes the truth is measured
+    // over, drawn around the identified model's tips (there is no other
+    // model outside simulation); it decides the verdict.
+    let volume_seed = log.header.seed.unwrap_or(0);
+    let predicted_accuracy: Vec<PredictedAccuracy> = match &report.covariance {
+        Some(p) => volumes(&log, &identified, volume_seed)
+            .iter()
+            .filter_map(|v| {
+                predict(&v.name, &identified, &report.errors.set, p, &v.configurations, volume_seed)
+                    .map_err(|e| eprintln!("warning: no predicted accuracy {}: {e}", v.name))
+                    .ok()
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let verdict = held_out.verdict(report.was_successful(), args.solve.repeatability_mm, args.solve.pass_mm, &predicted_accuracy, report.noise_sigma_mm);
     let inputs = Inputs {
         log: &log,
         log_path: &args.log,
         held_out,
         verdict,
+        predicted_accuracy,
         calibration_touches: cal.touches.len(),
         test_touches: test.touches.len(),
-        volumetric: truth.as_ref().and_then(|t| VolumetricAccuracy::measure(t, &nominal, &identified, &log, log.header.seed.unwrap_or(0))),
+        volumetric: truth.as_ref().and_then(|t| VolumetricAccuracy::measure(t, &nominal, &identified, &log, volume_seed)),
         session: session.as_ref(),
         notes,
     };
@@ -175,7 +206,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
             println!();
             print!("{}", v.table());
         }
-        println!("\n{}: {}", if summary.verdict.passed { "PASSED" } else { "NOT PASSED" }, summary.verdict.statement);
+        println!("\n{}", summary.verdict_text());
     }
     if let Some(dir) = &args.report {
         let path = summary.write(dir).with_context(|| format!("writing the calibration report into {}", dir.display()))?;

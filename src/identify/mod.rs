@@ -7,7 +7,9 @@
 //! * [`cmm`]: CMM sessions of §4.4 (touch points and joints); [`cube`]: the
 //!   measuring cube's pose from its touch points (Eq. 4.26–4.32).
 //! * [`holdout`]: the held-out check of a calibration and its verdict (Table
-//!   5.7 without external truth).
+//!   5.7 without external truth, as the consistency check of the prediction).
+//! * [`predict`]: the predicted 3-D accuracy, from the identified errors'
+//!   covariance propagated to tip positions after rigid alignment.
 //! * [`gauge`]: the motions plane data cannot see (shift along z0, uniform scale,
 //!   rotation about z0), found from the data.
 //! * [`rnn`]: the Hopfield network of §4.2–4.3 and §5.3 (Eq. 4.7–4.18,
@@ -30,6 +32,7 @@ pub mod fullpose;
 pub mod gauge;
 pub mod holdout;
 pub mod planes;
+pub mod predict;
 pub mod rnn;
 pub mod solve;
 pub mod table;

@@ -262,6 +262,16 @@ pub struct IdentifyReport {
     /// `σ̂² (HᵀH)⁺` on the determined directions (σ̂² from the final residual); the
     /// rows of difference models are correlated, so read it as an estimate.
     pub std_dev: Vec<(ParamId, f64)>,
+    /// Posterior covariance of the identified errors, in the order of the
+    /// parameter set's entries (mm and rad): here the `σ̂² (HᵀH)⁺` on the
+    /// determined directions that `std_dev` is read from, zero along what was
+    /// left at nominal. `None` when the residual has no degrees of freedom left
+    /// to estimate σ̂ from — then no accuracy can be predicted
+    /// ([`super::predict`]).
+    pub covariance: Option<DMatrix<f64>>,
+    /// The noise of one constraint equation estimated from the final residual,
+    /// `σ̂ = |ΔX| / √(m − rank)`, mm; `None` without degrees of freedom.
+    pub noise_sigma_mm: Option<f64>,
     pub correlated: Vec<Correlation>,
     /// The network of the first iteration (Figure 5.6), for the RNN solver; its
     /// trace holds the states as parameter errors (mm, rad).
@@ -594,6 +604,8 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         condition_number,
         identifiability: identifiability(&sys.h, &set, opts.rank_tolerance),
         std_dev,
+        covariance: (dof > 0 && cov.iter().all(|v| v.is_finite())).then_some(cov),
+        noise_sigma_mm: (dof > 0).then(|| var.sqrt()),
         correlated,
         rnn: first_rnn,
         evaluations,

@@ -39,28 +39,13 @@ pub fn page(r: &CalibrationReport, figures: &[Figure]) -> String {
     }
     let _ = writeln!(s, "</tbody></table>");
 
-    // The verdict.
+    // The verdict: what was measured, what is predicted, and in simulation
+    // what is true.
     let _ = writeln!(s, "<h2>Verdict</h2>");
     let class = if v.passed { "pass" } else { "fail" };
     let word = if v.passed { "PASSED" } else { "NOT PASSED" };
     let _ = writeln!(s, "<div class=\"verdict {class}\" id=\"verdict\"><b>{word}</b>: {}</div>", esc(&v.statement));
-    let _ = writeln!(s, "<table><thead><tr><th class=\"l\">held-out accuracy ({} touches)</th><th>before (mm)</th><th>after (mm)</th></tr></thead><tbody>", v.held_out);
-    let cell = |p: &str, x: Option<f64>| x.map(|x| num(p, x, 4)).unwrap_or_else(|| "—".into());
-    let _ = writeln!(s, "<tr><td class=\"l\">largest |deviation|</td><td>{}</td><td>{}</td></tr>", cell("/verdict/before_max_mm", v.before_max_mm), cell("/verdict/after_max_mm", v.after_max_mm));
-    let _ = writeln!(s, "<tr><td class=\"l\">RMS deviation</td><td>{}</td><td>{}</td></tr>", cell("/verdict/before_rms_mm", v.before_rms_mm), cell("/verdict/after_rms_mm", v.after_rms_mm));
-    let _ = writeln!(s, "<tr><td class=\"l\">robot's repeatability</td><td colspan=\"2\">{}</td></tr>", num("/verdict/repeatability_mm", v.repeatability_mm, 4));
-    let _ = writeln!(s, "<tr><td class=\"l\">pass threshold (largest after)</td><td colspan=\"2\">{}</td></tr>", num("/verdict/pass_mm", v.pass_mm, 4));
-    let _ = writeln!(s, "</tbody></table>");
-    if let Some(near) = r.volumetric.as_ref().and_then(|v| v.volumes.first()) {
-        let i = 0;
-        let _ = writeln!(
-            s,
-            "<p>The held-out figures measure each touch's error across its plate only. In this simulation the whole 3-D error is known: {} it is {} mm RMS after calibration once the base is aligned (was {} mm); see the volumetric accuracy below.</p>",
-            near.label(),
-            num(&format!("/volumetric/volumes/{i}/after/rigid/rms"), near.after.rigid.rms, 4),
-            num(&format!("/volumetric/volumes/{i}/before/rigid/rms"), near.before.rigid.rms, 4)
-        );
-    }
+    verdict_box(&mut s, r);
     let rep = &r.report;
     let _ = writeln!(
         s,
@@ -242,6 +227,81 @@ fn collection(s: &mut String, r: &CalibrationReport) {
             let _ = writeln!(s, "<tr><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>", f.index, esc(&f.plane), esc(&f.reason));
         }
         let _ = writeln!(s, "</tbody></table>");
+    }
+}
+
+/// The verdict box's explanation and tables: the held-out touches (measured),
+/// the predicted 3-D accuracy per volume, and the true figures beside it in
+/// simulation.
+fn verdict_box(s: &mut String, r: &CalibrationReport) {
+    let v = &r.verdict;
+    let cell = |p: &str, x: Option<f64>| x.map(|x| num(p, x, 4)).unwrap_or_else(|| "—".into());
+    let _ = writeln!(s, "<h3>What was measured</h3>");
+    match (v.after_rms_mm, v.before_rms_mm) {
+        (Some(_), Some(_)) => {
+            let _ = writeln!(
+                s,
+                "<p id=\"measured\">{} touches were kept out of the calibration and used to test it. After calibration they lie {} mm RMS from the plates the other touches place (with the robot's own model: {} mm). This checks the calibration across each plate only: it cannot see an error along the plates or in the arm's scale, so it does not decide the verdict; it checks that the prediction below can be trusted. {}</p>",
+                v.held_out,
+                cell("/verdict/after_rms_mm", v.after_rms_mm),
+                cell("/verdict/before_rms_mm", v.before_rms_mm),
+                esc(&upper_first(&v.consistency))
+            );
+        }
+        _ => {
+            let _ = writeln!(s, "<p id=\"measured\">No touches were kept out of the calibration, so nothing checks the prediction below.</p>");
+        }
+    }
+    let _ = writeln!(s, "<table><thead><tr><th class=\"l\">held-out touches ({})</th><th>before (mm)</th><th>after (mm)</th></tr></thead><tbody>", v.held_out);
+    let _ = writeln!(s, "<tr><td class=\"l\">largest |deviation| from the plate</td><td>{}</td><td>{}</td></tr>", cell("/verdict/before_max_mm", v.before_max_mm), cell("/verdict/after_max_mm", v.after_max_mm));
+    let _ = writeln!(s, "<tr><td class=\"l\">RMS deviation from the plate</td><td>{}</td><td>{}</td></tr>", cell("/verdict/before_rms_mm", v.before_rms_mm), cell("/verdict/after_rms_mm", v.after_rms_mm));
+    let _ = writeln!(s, "<tr><td class=\"l\">consistent with the prediction up to (RMS after)</td><td colspan=\"2\">{}</td></tr>", cell("/verdict/consistency_limit_mm", v.consistency_limit_mm));
+    let _ = writeln!(s, "<tr><td class=\"l\">noise of one touch, estimated from the calibration</td><td colspan=\"2\">{}</td></tr>", cell("/verdict/noise_sigma_mm", v.noise_sigma_mm));
+    let _ = writeln!(s, "</tbody></table>");
+    let _ = writeln!(s, "<h3>What is predicted</h3>");
+    if r.predicted_accuracy.is_empty() {
+        let _ = writeln!(s, "<p id=\"predicted\">No 3-D accuracy could be predicted: the identification gave no estimate of how uncertain its errors are. The calibration cannot be judged, and does not pass.</p>");
+    } else {
+        let _ = writeln!(
+            s,
+            "<p id=\"predicted\">From the scatter of the touches, this is how far the calibrated robot will put the probe from where it is told, once its base is located (plane touches cannot see where the base stands, so a fixed shift and turn of the whole arm is left out). The verdict compares the RMS near the plates with the pass threshold of {} mm{}</p>",
+            num("/verdict/pass_mm", v.pass_mm, 4),
+            if r.volumetric.is_some() { "; this simulation knows the true robot, whose figures stand beside the predicted ones." } else { "." }
+        );
+        let truth = r.volumetric.as_ref();
+        let _ = write!(s, "<table id=\"predicted-accuracy\"><thead><tr><th class=\"l\">3-D accuracy after calibration</th><th>predicted RMS (mm)</th><th>predicted 95 % (mm)</th>");
+        if truth.is_some() {
+            let _ = write!(s, "<th>true RMS (mm)</th><th>true max. (mm)</th>");
+        }
+        let _ = writeln!(s, "</tr></thead><tbody>");
+        for (i, p) in r.predicted_accuracy.iter().enumerate() {
+            let label = match p.name.as_str() {
+                "plates" => "near the plates",
+                "box" => "in the touches' box, any hand pose",
+                other => other,
+            };
+            let _ = write!(s, "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td>", esc(label), num(&format!("/predicted_accuracy/{i}/rms_mm"), p.rms_mm, 4), num(&format!("/predicted_accuracy/{i}/p95_mm"), p.p95_mm, 4));
+            if let Some(t) = truth {
+                match t.volumes.iter().enumerate().find(|(_, f)| f.name == p.name) {
+                    Some((j, f)) => {
+                        let _ = write!(s, "<td>{}</td><td>{}</td>", num(&format!("/volumetric/volumes/{j}/after/rigid/rms"), f.after.rigid.rms, 4), num(&format!("/volumetric/volumes/{j}/after/rigid/max"), f.after.rigid.max, 4));
+                    }
+                    None => s.push_str("<td>—</td><td>—</td>"),
+                }
+            }
+            let _ = writeln!(s, "</tr>");
+        }
+        let _ = writeln!(s, "</tbody></table>");
+    }
+    let _ = writeln!(s, "<table><tbody><tr><td class=\"l\">robot's repeatability</td><td>{}</td></tr><tr><td class=\"l\">pass threshold (predicted RMS near the plates)</td><td>{}</td></tr></tbody></table>", num("/verdict/repeatability_mm", v.repeatability_mm, 4), num("/verdict/pass_mm", v.pass_mm, 4));
+}
+
+/// The sentence with its first letter in upper case.
+fn upper_first(t: &str) -> String {
+    let mut c = t.chars();
+    match c.next() {
+        Some(f) => f.to_uppercase().chain(c).collect(),
+        None => String::new(),
     }
 }
 

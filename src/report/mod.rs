@@ -7,8 +7,10 @@
 //! and 5.7 (each touch's deviation from its plane before and after), Figure 5.8
 //! (a plane as the robot perceives it before and after), Figure 5.6 (the
 //! network's states over time) and Figure 4.9 (the distribution of the residual
-//! errors), under a verdict: the held-out accuracy before and after against the
-//! robot's repeatability and a pass threshold the user sets. For a collected
+//! errors), under a verdict: the predicted 3-D accuracy near the plates and in
+//! the touches' box against a pass threshold the user sets, with the held-out
+//! accuracy before and after as its consistency check (and, in simulation, the
+//! true 3-D figures beside the predicted ones). For a collected
 //! log it shows the collection ([`collection`]: touches and failures per plate,
 //! strategy, time per touch, probing resolution), and in simulation the true
 //! volumetric accuracy before and after, as the study measured it
@@ -25,6 +27,7 @@
 pub mod collection;
 pub mod html;
 pub mod plots;
+pub mod verdict;
 pub mod volumetric;
 
 pub use collection::{CollectionSummary, SessionRecord};
@@ -34,6 +37,7 @@ pub use crate::identify::holdout::{PlaneRow, TouchPoint, Verdict};
 use crate::agent::plan::Plan;
 use crate::identify::IdentifyReport;
 use crate::identify::holdout::HeldOut;
+use crate::identify::predict::PredictedAccuracy;
 use crate::kinematics::{LinkParam, ParamId};
 use crate::study::volumetric::VolumetricAccuracy;
 use crate::touch::log::{Source, TouchLog};
@@ -86,6 +90,10 @@ pub struct RnnFigure {
 pub struct CalibrationReport {
     pub context: Context,
     pub verdict: Verdict,
+    /// The predicted 3-D accuracy after calibration per volume (`plates`,
+    /// `box`), after rigid alignment ([`crate::identify::predict`]); empty when
+    /// the identification gave no covariance.
+    pub predicted_accuracy: Vec<PredictedAccuracy>,
     /// The identified errors by name (mm, rad).
     pub errors: BTreeMap<String, f64>,
     pub parameters: Vec<ParameterRow>,
@@ -110,6 +118,8 @@ pub struct Inputs<'a> {
     pub log_path: &'a Path,
     pub held_out: HeldOut,
     pub verdict: Verdict,
+    /// The predicted 3-D accuracy ([`crate::identify::predict`]).
+    pub predicted_accuracy: Vec<PredictedAccuracy>,
     /// Touches that calibrated and that were held out.
     pub calibration_touches: usize,
     pub test_touches: usize,
@@ -152,6 +162,7 @@ impl CalibrationReport {
         CalibrationReport {
             context,
             verdict: inp.verdict,
+            predicted_accuracy: inp.predicted_accuracy,
             errors,
             parameters,
             report,

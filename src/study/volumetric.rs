@@ -225,36 +225,69 @@ fn near_the_plates(log: &TouchLog<Plan>, plan: &Plan, n: usize) -> Vec<Joints> {
     out
 }
 
-impl VolumetricAccuracy {
-    /// Measures `nominal` and `identified` against `truth` near the plates (if
-    /// the log records the plan) and over the touches' box. `None` if the log
-    /// has no touches.
-    pub fn measure(truth: &Truth, nominal: &Robot, identified: &Robot, log: &TouchLog<Plan>, volume_seed: u64) -> Option<VolumetricAccuracy> {
-        let mut volumes = Vec::new();
-        let figures = |name: &str, description: String, q: &[Joints]| VolumeFigures {
-            name: name.into(),
-            description,
-            configurations: q.len(),
-            before: volumetric(nominal, &truth.robot, q),
-            after: volumetric(identified, &truth.robot, q),
-        };
-        if let Some(plan) = &log.header.plan {
+/// One volume of configurations a calibration is judged over: measured against
+/// the truth here, predicted from the covariance by
+/// [`crate::identify::predict`] — the same configurations for both.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Volume {
+    /// `plates` or `box`.
+    pub name: String,
+    pub description: String,
+    pub configurations: Vec<Joints>,
+}
+
+/// A run's two volumes (see the module notes), `robot` giving the tips the box
+/// is drawn around and the configurations are kept by: the true robot when the
+/// truth is measured, the identified one when the accuracy is predicted (its
+/// tips are within the calibration's error of the true ones, so the boxes agree
+/// to that). Near the plates: the plan's random locations when the log records
+/// the plan, otherwise the configurations the touches themselves were made in.
+/// The box's configurations are drawn from `volume_seed`.
+pub fn volumes(log: &TouchLog<Plan>, robot: &Robot, volume_seed: u64) -> Vec<Volume> {
+    let mut out = Vec::new();
+    match &log.header.plan {
+        Some(plan) => {
             let q = near_the_plates(log, plan, VOLUME_CONFIGURATIONS);
             if !q.is_empty() {
-                volumes.push(figures("plates", format!("the plan's random locations around each plate's start, {} mm of approach clearance above it, in the arm configuration of its touches", plan.motion.approach_clearance_mm), &q));
+                let description = format!("the plan's random locations around each plate's start, {} mm of approach clearance above it, in the arm configuration of its touches", plan.motion.approach_clearance_mm);
+                out.push(Volume { name: "plates".into(), description, configurations: q });
             }
         }
-        let tips: Vec<Vector3<f64>> = log.touches.iter().map(|t| truth.robot.fk(&t.joints_rad()).translation.vector).collect();
-        let mut rng = ChaCha8Rng::seed_from_u64(volume_seed);
-        let volume = calibration_volume(&truth.robot, &tips, VOLUME_CONFIGURATIONS, &mut rng);
-        if !volume.configurations.is_empty() {
-            let (lo, hi) = (volume.min_mm, volume.max_mm);
-            let description = format!(
-                "joints uniform in the PUMA 560's ranges with the true tip in x {:.0}…{:.0}, y {:.0}…{:.0}, z {:.0}…{:.0} mm (as probecal simulate)",
-                lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
-            );
-            volumes.push(figures("box", description, &volume.configurations));
+        None if !log.touches.is_empty() => {
+            let q = log.touches.iter().map(|t| t.joints_rad()).collect();
+            out.push(Volume { name: "plates".into(), description: "the configurations of the log's touches (the log records no plan)".into(), configurations: q });
         }
+        None => {}
+    }
+    let tips: Vec<Vector3<f64>> = log.touches.iter().map(|t| robot.fk(&t.joints_rad()).translation.vector).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(volume_seed);
+    let volume = calibration_volume(robot, &tips, VOLUME_CONFIGURATIONS, &mut rng);
+    if !volume.configurations.is_empty() {
+        let (lo, hi) = (volume.min_mm, volume.max_mm);
+        let description = format!(
+            "joints uniform in the PUMA 560's ranges with the tip in x {:.0}…{:.0}, y {:.0}…{:.0}, z {:.0}…{:.0} mm (as probecal simulate)",
+            lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+        );
+        out.push(Volume { name: "box".into(), description, configurations: volume.configurations });
+    }
+    out
+}
+
+impl VolumetricAccuracy {
+    /// Measures `nominal` and `identified` against `truth` over the run's
+    /// [`volumes`] (drawn around the true tips). `None` if the log has no
+    /// touches.
+    pub fn measure(truth: &Truth, nominal: &Robot, identified: &Robot, log: &TouchLog<Plan>, volume_seed: u64) -> Option<VolumetricAccuracy> {
+        let volumes: Vec<VolumeFigures> = volumes(log, &truth.robot, volume_seed)
+            .into_iter()
+            .map(|v| VolumeFigures {
+                before: volumetric(nominal, &truth.robot, &v.configurations),
+                after: volumetric(identified, &truth.robot, &v.configurations),
+                configurations: v.configurations.len(),
+                name: v.name,
+                description: v.description,
+            })
+            .collect();
         if volumes.is_empty() {
             return None;
         }
