@@ -245,7 +245,7 @@ fn verdict_box(s: &mut String, r: &CalibrationReport) {
                 v.held_out,
                 cell("/verdict/after_rms_mm", v.after_rms_mm),
                 cell("/verdict/before_rms_mm", v.before_rms_mm),
-                esc(&upper_first(&v.consistency))
+                if v.consistent { "They are consistent with it.".to_string() } else { format!("<b>They are not consistent with it</b>: {}.", esc(&v.consistency)) }
             );
         }
         _ => {
@@ -294,15 +294,6 @@ fn verdict_box(s: &mut String, r: &CalibrationReport) {
         let _ = writeln!(s, "</tbody></table>");
     }
     let _ = writeln!(s, "<table><tbody><tr><td class=\"l\">robot's repeatability</td><td>{}</td></tr><tr><td class=\"l\">pass threshold (predicted RMS near the plates)</td><td>{}</td></tr></tbody></table>", num("/verdict/repeatability_mm", v.repeatability_mm, 4), num("/verdict/pass_mm", v.pass_mm, 4));
-}
-
-/// The sentence with its first letter in upper case.
-fn upper_first(t: &str) -> String {
-    let mut c = t.chars();
-    match c.next() {
-        Some(f) => f.to_uppercase().chain(c).collect(),
-        None => String::new(),
-    }
 }
 
 /// The true volumetric accuracy, in simulation.

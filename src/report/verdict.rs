@@ -15,10 +15,15 @@ impl CalibrationReport {
         let _ = writeln!(s, "What was measured:");
         match (v.before_rms_mm, v.after_rms_mm) {
             (Some(b), Some(a)) => {
+                let check = match (v.consistent, v.consistency_limit_mm) {
+                    (true, Some(limit)) => format!("consistent with the prediction (which allows up to {limit:.4} mm RMS)"),
+                    (true, None) => "not worse than before".to_string(),
+                    (false, _) => format!("NOT consistent: {}", v.consistency),
+                };
                 let _ = writeln!(
                     s,
-                    "  {} touches kept out of the calibration lie {a:.4} mm RMS from their plates after calibration (robot's own model: {b:.4} mm).\n  This checks the calibration across each plate only; it checks the prediction, it does not decide the verdict.\n  {}",
-                    v.held_out, v.consistency
+                    "  {} touches kept out of the calibration lie {a:.4} mm RMS from their plates after calibration (robot's own model: {b:.4} mm):\n  {check}. This checks the calibration across each plate only; it checks the prediction, it does not decide the verdict.",
+                    v.held_out
                 );
             }
             _ => {

@@ -16,6 +16,7 @@ mod inverse_nn;
 mod link;
 mod listing_limits;
 mod mock_lifetime;
+mod predict;
 mod robust;
 mod touch_log;
 mod report;

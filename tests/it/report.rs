@@ -90,9 +90,16 @@ fn report_numbers_are_the_json_numbers() {
             assert!(shown(&format!("/parameters/{i}/sigma")), "{p}");
         }
     }
-    for k in ["before_max_mm", "after_max_mm", "before_rms_mm", "after_rms_mm", "pass_mm", "repeatability_mm"] {
+    for k in ["before_max_mm", "after_max_mm", "before_rms_mm", "after_rms_mm", "pass_mm", "repeatability_mm", "noise_sigma_mm", "consistency_limit_mm"] {
         assert!(shown(&format!("/verdict/{k}")), "{k}");
     }
+    // The verdict box's predicted rows: both volumes' RMS and 95th percentile.
+    for i in 0..2 {
+        for k in ["rms_mm", "p95_mm"] {
+            assert!(shown(&format!("/predicted_accuracy/{i}/{k}")), "predicted {i} {k}");
+        }
+    }
+    assert!(html.contains("What was measured") && html.contains("What is predicted"));
     assert!(json["verdict"]["passed"].as_bool().unwrap());
     assert!(html.contains("PASSED"));
     // The unseen motions of a plane calibration (at least the shift along z0)
@@ -127,6 +134,60 @@ fn a_failed_threshold_exits_4_and_says_so() {
     let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("identify").arg(&log).args(["--pass-mm", "0"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--pass-mm"));
+}
+
+/// `--json`'s `predicted_accuracy`: a top-level list of `{name, rms_mm,
+/// p95_mm}` for the volumes `plates` and `box`, the verdict's predicted figure
+/// the plates' entry; the terminal prints the same rows.
+#[test]
+fn predicted_accuracy_json_shape_and_terminal_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = touch_log(dir.path());
+    let (_, json) = identify(&log, &dir.path().join("report"), &[]);
+    let list = json["predicted_accuracy"].as_array().unwrap_or_else(|| panic!("no predicted_accuracy list: {json}"));
+    let names: Vec<&str> = list.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["plates", "box"]);
+    for p in list {
+        let mut keys: Vec<&str> = p.as_object().unwrap().keys().map(String::as_str).collect();
+        keys.sort();
+        assert_eq!(keys, ["name", "p95_mm", "rms_mm"], "{p}");
+        let (rms, p95) = (p["rms_mm"].as_f64().unwrap(), p["p95_mm"].as_f64().unwrap());
+        // A Gaussian tip error's 95 % point lies above its RMS (2.80 σ against
+        // √3 σ per axis for an isotropic one); both are positive with noise.
+        assert!(rms > 0.0 && p95 > rms && p95 < 3.0 * rms, "{p}");
+    }
+    assert_eq!(json["verdict"]["predicted_rms_mm"], list[0]["rms_mm"]);
+    assert_eq!(json["verdict"]["predicted_p95_mm"], list[0]["p95_mm"]);
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("identify").arg(&log).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    for (label, p) in [("near the plates", &list[0]), ("the touches' box, any hand pose", &list[1])] {
+        let row = text.lines().find(|l| l.trim_start().starts_with(label) && l.contains(&format!("{:.4}", p["rms_mm"].as_f64().unwrap()))).unwrap_or_else(|| panic!("no predicted row {label}: {text}"));
+        assert!(row.contains(&format!("{:.4}", p["p95_mm"].as_f64().unwrap())), "{row}");
+    }
+    assert!(text.contains("What was measured") && text.contains("What is predicted"), "{text}");
+}
+
+/// The failure mode the verdict is there to catch: a threshold the held-out
+/// plane deviation meets by a wide margin (it sees only each touch's error
+/// across its plate) but the predicted 3-D accuracy near the plates does not.
+/// The threshold is the geometric mean of the two figures of the same log, so
+/// the held-out one is below it and the predicted one above it.
+#[test]
+fn a_tiny_plane_deviation_does_not_pass_a_large_predicted_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = touch_log(dir.path());
+    let (code, json) = identify(&log, &dir.path().join("first"), &[]);
+    assert_eq!(code, Some(0), "{}", json["verdict"]);
+    let held_out = json["verdict"]["after_max_mm"].as_f64().unwrap();
+    let predicted = json["verdict"]["predicted_rms_mm"].as_f64().unwrap();
+    assert!(predicted > 2.0 * held_out, "this log's predicted 3-D error {predicted} is not well above its held-out deviation {held_out}");
+    let pass = format!("{}", (held_out * predicted).sqrt());
+    let (code, json) = identify(&log, &dir.path().join("second"), &["--pass-mm", &pass]);
+    assert_eq!(code, Some(4), "{}", json["verdict"]);
+    let v = &json["verdict"];
+    assert!(!v["passed"].as_bool().unwrap() && v["consistent"].as_bool().unwrap(), "{v}");
+    assert!(v["after_max_mm"].as_f64().unwrap() < v["pass_mm"].as_f64().unwrap(), "{v}");
+    assert!(v["statement"].as_str().unwrap().contains("beyond the pass threshold"), "{v}");
 }
 
 /// The browser: `$PROBECAL_CHROMIUM`, or `chromium` / `chromium-browser` on

@@ -30,7 +30,9 @@ fn run_sim_then_replay() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "run --sim failed: {stderr}");
+    // Collected and identified: exit 0 (passed) or 4 (not passed); the
+    // verdict is checked below.
+    assert!(matches!(o.status.code(), Some(0 | 4)), "run --sim failed: {stderr}");
     let collected: usize = stderr.split("collected ").nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{stderr}"));
     // 5 plates and faces of 12 touches; a few random locations may be given up.
     assert!(collected >= 55, "{stderr}");
@@ -48,6 +50,21 @@ fn run_sim_then_replay() {
             assert!(after < before / 5.0, "{plane}");
         }
     }
+    // The verdict is the predicted 3-D accuracy near the plates against
+    // --pass-mm, whatever the held-out plane deviation says (today's default
+    // runs hold out at a few hundredths of a millimetre while the arm is off
+    // by tenths in space): the exit code follows the prediction.
+    let v = &summary["verdict"];
+    let predicted = summary["predicted_accuracy"].as_array().unwrap();
+    assert_eq!(predicted.iter().map(|p| p["name"].as_str().unwrap()).collect::<Vec<_>>(), ["plates", "box"], "{v}");
+    let plates = predicted[0]["rms_mm"].as_f64().unwrap();
+    assert_eq!(v["predicted_rms_mm"].as_f64(), Some(plates));
+    let expect_pass = plates <= v["pass_mm"].as_f64().unwrap() && v["consistent"].as_bool().unwrap() && v["converged"].as_bool().unwrap();
+    assert_eq!(v["passed"].as_bool(), Some(expect_pass), "{v}");
+    assert_eq!(o.status.code(), Some(if expect_pass { 0 } else { 4 }), "{v}");
+    // In simulation the truth stands beside the prediction in the report.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(html.contains("predicted-accuracy") && html.contains("true RMS"), "no predicted and true rows in the report");
     let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("replay").arg(&capture).arg("--log").arg(out.join("touches.jsonl")).output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "replay failed: {stdout} {}", String::from_utf8_lossy(&o.stderr));
@@ -85,7 +102,8 @@ fn run_sim_world_seed_overrides_the_scenarios() {
             cmd.args(["--world-seed", s]);
         }
         let o = cmd.output().unwrap();
-        assert!(o.status.success(), "run --sim ({name}) failed: {}", String::from_utf8_lossy(&o.stderr));
+        // 0 passed, 4 not passed: collected and identified either way.
+        assert!(matches!(o.status.code(), Some(0 | 4)), "run --sim ({name}) failed: {}", String::from_utf8_lossy(&o.stderr));
         let log = probecal::touch::log::read_log::<probecal::agent::Plan>(out.join("touches.jsonl")).unwrap();
         let probecal::touch::log::Source::Simulation { scenario_seed, .. } = log.header.source else { panic!("{name}: {:?}", log.header.source) };
         assert_eq!(scenario_seed, Some(seed.map_or(56, |s| s.parse::<u64>().unwrap())), "{name}");
