@@ -274,11 +274,25 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     let out = dir.path().join("run");
     let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--json"]).arg("--out").arg(&out).output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "run --sim failed: {stderr}");
+    // Collected and identified: 0 passed, 4 not passed (the verdict follows
+    // the predicted accuracy, checked in run::run_sim_then_replay).
+    assert!(matches!(o.status.code(), Some(0 | 4)), "run --sim failed: {stderr}");
     let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     let tagged = tagged_numbers_match_json(&html, &json);
     let shown = |p: &str| tagged.iter().any(|(q, _)| q == p);
+    // The verdict box: predicted RMS and 95 % per volume, the true rigid-aligned
+    // RMS and maximum beside them.
+    for i in 0..2 {
+        for k in ["rms_mm", "p95_mm"] {
+            assert!(shown(&format!("/predicted_accuracy/{i}/{k}")), "predicted {i} {k} not on the page");
+        }
+        for k in ["rms", "max"] {
+            assert!(shown(&format!("/volumetric/volumes/{i}/after/rigid/{k}")), "true {i} {k} not on the page");
+        }
+    }
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(!text.contains("What is predicted"), "--json prints JSON only");
 
     let v = &json["volumetric"];
     assert!(v.is_object(), "no volumetric accuracy in a --sim run: {stderr}");
