@@ -18,7 +18,7 @@ fn chi2_quantile(k: f64, z: f64) -> f64 {
     k * (1.0 - c + z * c.sqrt()).powi(3)
 }
 
-/// Ten seeds of the Table 5.4 protocol (three planes, 40 calibration touches
+/// A hundred seeds of the Table 5.4 protocol (three planes, 40 calibration touches
 /// each, errors ±2 mm / ±0.02 rad) with the fit model, probe noise 5 µm, joint
 /// noise 0.002° and a 100 mm gauge block (so the arm's scale is seen and every
 /// motion the touches cannot see — shift along and turn about z0 — is rigid,
@@ -33,11 +33,13 @@ fn chi2_quantile(k: f64, z: f64) -> f64 {
 /// `Σ true / Σ predicted` (per-seed normalised) lies within the χ²_K quantiles
 /// at z = ±3.29 (99.9 % two-sided) divided by K, widened by 15 % for what the
 /// first-order propagation leaves out (σ̂ from ~120 residual dof has a 13 %
-/// standard deviation per seed, 4 % averaged over ten; the linearisation at
+/// standard deviation per seed, about 1 % averaged over a hundred; the linearisation at
 /// errors of a few mm is good to well below that).
 #[test]
 fn predicted_rms_matches_monte_carlo_of_identifications() {
-    let seeds = 10;
+    // One direction dominates each identification's error (k ≈ 1, measured),
+    // so it takes ~100 seeds for K ≈ 100 and a bound of about ±30 % on the RMS.
+    let seeds = 100;
     let (mut ratio_sum, mut dof_sum) = (0.0, 0.0);
     let mut rows = Vec::new();
     for seed in 1..=seeds {
