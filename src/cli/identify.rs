@@ -75,7 +75,7 @@ pub struct SolveArgs {
     /// passed (or the solver did not converge, or no prediction can be made).
     /// The default, 0.2 mm, is twice the PUMA 560's ±0.1 mm repeatability: the
     /// level the thesis reaches after calibration (0.19–0.26 mm mean held-out
-    /// deviation in Table 5.7, 0.19 mm mean 3-D error in §4.4) and the most a
+    /// deviation in Table 5.7, 0.19 mm mean 3-D error measured by CMM in §4.5) and the most a
     /// model can promise for a robot that does not return to the same point
     /// closer than 0.1 mm.
     #[arg(long, default_value_t = DEFAULT_PASS_MM, value_name = "MM")]
