@@ -15,6 +15,7 @@ use super::controller::{Controller, Fault, Memo};
 use super::cycle::{Located, Reachability, TouchAt, TouchOutcome, depart, locate, touch};
 use super::locations::{Locations, RandomLocations};
 use super::plan::{OnFailedTouch, Plan};
+use super::redundancy::Checked;
 use super::strategy::StopFlag;
 use super::sweep::Guarded;
 use crate::touch::Touch;
@@ -131,17 +132,31 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     let Collection { plan, locations, reach, progress, stop } = *run;
     let total = plan.total_touches();
     let mut memo = Memo::new(controller);
-    // Every joint-interpolated move is checked against the plates first, when
-    // the reach check knows the robot to check it with.
-    let mut guarded = Guarded { inner: &mut memo, check: reach.sweep_check(plan) };
-    let controller = &mut guarded;
     let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
     if let Some(tool) = plan.tool
-        && let Err(f) = controller.set_tool(tool).await
+        && let Err(f) = memo.set_tool(tool).await
     {
         report.ended = Ended::Fault(f);
         return Ok(report);
     }
+    // Every reading is checked against the controller's model with the TOOL
+    // the controller reports, when the reach check knows the robot.
+    let reading_check = match reach.reading_check() {
+        Some(check) => match memo.tool().await {
+            Ok(Some(tool)) => Some(check.with_tool(tool)),
+            Ok(None) => Some(check),
+            Err(f) => {
+                report.ended = Ended::Fault(f);
+                return Ok(report);
+            }
+        },
+        None => None,
+    };
+    let mut checked = Checked { inner: &mut memo, check: reading_check };
+    // Every joint-interpolated move is checked against the plates first, when
+    // the reach check knows the robot to check it with.
+    let mut guarded = Guarded { inner: &mut checked, check: reach.sweep_check(plan) };
+    let controller = &mut guarded;
     let attempts = match plan.on_failed_touch {
         OnFailedTouch::Retry => plan.max_retries + 1,
         OnFailedTouch::Skip | OnFailedTouch::Abort => 1,

@@ -42,6 +42,11 @@ pub enum Fault {
     /// a plate. Nothing was sent; the collection stops, since the way on is not
     /// safe.
     Unsafe(String),
+    /// The controller's readings disagree with themselves (the joints' forward
+    /// kinematics with its model are not the location it shows), however often
+    /// they are read: they are never recorded, and no motion is checked with
+    /// them ([`super::redundancy`]).
+    Unreadable(String),
     /// Any other error the controller reported, or a signal the agent cannot
     /// trust (a trigger stuck on).
     Controller(Why),
@@ -56,7 +61,7 @@ impl Fault {
     fn why(&self) -> Option<&Why> {
         match self {
             Fault::Refused(w) | Fault::PowerOff(w) | Fault::ProbeDamaged(w) | Fault::Line(w) | Fault::Controller(w) => Some(w),
-            Fault::Unsafe(_) => None,
+            Fault::Unsafe(_) | Fault::Unreadable(_) => None,
         }
     }
 }
@@ -69,6 +74,7 @@ impl fmt::Display for Fault {
             Fault::ProbeDamaged(w) => write!(f, "the probe is damaged: {w}"),
             Fault::Line(w) => write!(f, "the serial line failed: {w}"),
             Fault::Unsafe(w) => write!(f, "the agent refused an unsafe motion: {w}"),
+            Fault::Unreadable(w) => write!(f, "the controller's readings cannot be trusted: {w}"),
             Fault::Controller(w) => write!(f, "the controller reported an error: {w}"),
         }
     }
@@ -166,6 +172,11 @@ pub trait Controller {
     async fn delay(&mut self, seconds: f64) -> Result<(), Fault>;
     /// Sets the TOOL translation (frame-6 axes, mm).
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault>;
+    /// The controller's TOOL transformation X Y Z O A T (bare `TOOL`), when it
+    /// can say; the model its readings are computed with.
+    async fn tool(&mut self) -> Result<Option<[f64; 6]>, Fault> {
+        Ok(None)
+    }
 }
 
 /// A controller in front of another that changes a few of its operations:
@@ -210,6 +221,9 @@ pub trait Layer {
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
         self.behind().set_tool(offset).await
     }
+    async fn tool(&mut self) -> Result<Option<[f64; 6]>, Fault> {
+        self.behind().tool().await
+    }
 }
 
 impl<L: Layer> Controller for L {
@@ -245,6 +259,9 @@ impl<L: Layer> Controller for L {
     }
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
         Layer::set_tool(self, offset).await
+    }
+    async fn tool(&mut self) -> Result<Option<[f64; 6]>, Fault> {
+        Layer::tool(self).await
     }
 }
 

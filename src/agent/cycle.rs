@@ -20,6 +20,7 @@ use super::controller::{Controller, Fault, Readings};
 use super::locations::{clearance_of, place};
 use super::plan::{Motion, Plan, Strategy};
 use super::strategy::{EdgeSearch, Probe, Probing, ProbingStrategy, StopFlag, Thesis, scaled};
+use super::redundancy::ReadingCheck;
 use super::sweep::SweepCheck;
 use crate::kinematics::val2::Location;
 
@@ -30,6 +31,10 @@ pub trait Reachability {
     /// The check of joint-interpolated moves against the plan's plates, when
     /// the model to make it with is known.
     fn sweep_check(&self, _plan: &Plan) -> Option<SweepCheck> {
+        None
+    }
+    /// The check of readings against the controller's model, when it is known.
+    fn reading_check(&self) -> Option<ReadingCheck> {
         None
     }
 }
@@ -253,7 +258,17 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
     }
     Ok(match strategy.probe(&mut p).await? {
         Probe::Edge { resolution_mm } => {
-            let readings = strategy.read(&mut p).await?;
+            let readings = match strategy.read(&mut p).await {
+                Ok(r) => r,
+                // Readings that disagree with themselves however often they are
+                // read are never recorded: the touch fails, off the plate.
+                Err(Fault::Unreadable(why)) => {
+                    p.controller.set_speed(m.speed).await?;
+                    p.move_along(m.retract_height_mm).await?;
+                    return Ok(TouchOutcome::Failed { reason: format!("the readings at the edge below {shown} were not recorded: {why}") });
+                }
+                Err(e) => return Err(e),
+            };
             p.controller.set_speed(m.speed).await?;
             // The readings are in hand: whatever the retract meets, the touch
             // is returned.

@@ -19,6 +19,7 @@ pub mod locations;
 pub mod log_sink;
 pub mod plan;
 pub mod reach;
+pub mod redundancy;
 pub mod strategy;
 pub mod sweep;
 

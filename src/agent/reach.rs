@@ -47,6 +47,10 @@ impl Reachability for NominalReach {
     fn sweep_check(&self, plan: &crate::agent::plan::Plan) -> Option<crate::agent::sweep::SweepCheck> {
         Some(crate::agent::sweep::SweepCheck::new(self.robot.clone(), plan))
     }
+
+    fn reading_check(&self) -> Option<crate::agent::redundancy::ReadingCheck> {
+        Some(crate::agent::redundancy::ReadingCheck::new(self.robot.clone()))
+    }
 }
 
 #[cfg(test)]

@@ -248,6 +248,9 @@ impl<C: Controller> Controller for Guarded<'_, C> {
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
         self.inner.set_tool(offset).await
     }
+    async fn tool(&mut self) -> Result<Option<[f64; 6]>, Fault> {
+        self.inner.tool().await
+    }
 }
 
 #[cfg(test)]

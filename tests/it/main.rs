@@ -2,6 +2,7 @@
 
 mod accuracy_model;
 mod answers;
+mod arm;
 mod agent;
 mod cli;
 mod cmm;

@@ -75,4 +75,18 @@ impl<S: Transport> Controller for Link<S> {
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
         Ok(Link::set_tool(self, [offset[0], offset[1], offset[2], 0.0, 0.0, 0.0]).await?)
     }
+
+    /// Bare `TOOL`, read until two replies in a row agree: it has no checksum
+    /// either, and every reading of the session is checked against it.
+    async fn tool(&mut self) -> Result<Option<[f64; 6]>, Fault> {
+        let mut last = Link::tool(self).await?;
+        for _ in 0..self.config().confirm_readings {
+            let again = Link::tool(self).await?;
+            if again == last {
+                return Ok(Some(again));
+            }
+            last = again;
+        }
+        Err(Fault::Unreadable(format!("the TOOL replies on {} never agreed twice in a row", self.port())))
+    }
 }
