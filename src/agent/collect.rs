@@ -13,7 +13,7 @@
 
 use super::controller::{Controller, Fault, Memo};
 use super::cycle::{Located, Reachability, TouchAt, TouchOutcome, depart, locate, touch};
-use super::locations::{Locations, RandomLocations};
+use super::locations::{Locations, RandomLocations, clearance_of};
 use super::plan::{OnFailedTouch, Plan};
 use super::redundancy::Checked;
 use super::strategy::StopFlag;
@@ -164,6 +164,10 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     // Where each plate is, as the arm perceives it: found on its first touch of
     // the session (`None`: not yet looked for).
     let mut located: Vec<Option<Located>> = vec![None; plan.planes.len()];
+    // The deepest each plate has been found along −normal this session (the
+    // located plate, then its touches), mm from its declared point: a touch
+    // probes no further than half the probe's over-travel past it.
+    let mut deepest: Vec<f64> = vec![f64::INFINITY; plan.planes.len()];
     // The plate the arm is at.
     let mut current: Option<usize> = None;
     for index in first_index..total {
@@ -198,8 +202,8 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                 report.ended = Ended::Stopped;
                 return Ok(report);
             }
-            Some(Located::NotFound { reason }) => {
-                let reason = format!("plate {plane:?} not found: {reason}");
+            Some(Located::NotFound { past_mm }) => {
+                let reason = format!("no contact: plate {plane:?} not found down to {past_mm:.2} mm past where the plan puts it (its motion.plate_tolerance_mm and half the probe's over-travel): is the plate there, does the probe trigger?");
                 report.next_index = index + 1;
                 report.failures.push((index, plane.clone(), reason.clone()));
                 if let Err(source) = sink.record_failure(index, &plane, &reason) {
@@ -222,7 +226,7 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                 }
                 break;
             };
-            let at = TouchAt { plane_index, offset_mm, index, location };
+            let at = TouchAt { plane_index, offset_mm, deepest_mm: deepest[plane_index].min(offset_mm), index, location };
             let outcome = match touch(plan, &at, controller, reach, stop).await {
                 Ok(o) => o,
                 // A motion the controller refused did not happen: the touch
@@ -237,6 +241,7 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
             progress.touch_done(index, &plane, total, &outcome);
             match outcome {
                 TouchOutcome::Touched { readings, resolution_mm, motions } => {
+                    deepest[plane_index] = deepest[plane_index].min(clearance_of(plan, &plan.planes[plane_index], 0.0, &readings.location));
                     let t = Touch { index, plane: plane.clone(), joints_deg: readings.joints_deg, location: readings.location };
                     report.motions += u64::from(motions);
                     report.touches.push(t.clone());

@@ -5,7 +5,11 @@
 //! Renishaw's advice):
 //!
 //! * refuse to probe when the trigger is already on;
-//! * fail the touch when there is no contact within the maximum travel;
+//! * fail the touch when there is no contact within the maximum travel, and
+//!   never drive the probe further past where the plate should be (the plate
+//!   as located, or the deepest touch of it so far) than half its smallest
+//!   over-travel: a probe whose signal never comes is not driven into the
+//!   plate until it breaks;
 //! * never command a step toward the plane larger than half the probe's smallest
 //!   over-travel (the plan is checked for it, and the strategies never exceed the
 //!   plan's steps): a VAL motion completes even after the trigger comes on, so
@@ -18,7 +22,7 @@
 
 use super::controller::{Controller, Fault, Readings};
 use super::locations::{clearance_of, place};
-use super::plan::{Motion, Plan, Strategy};
+use super::plan::{Motion, Plan, STEP_OVERTRAVEL_FRACTION, Strategy};
 use super::strategy::{EdgeSearch, Probe, Probing, ProbingStrategy, StopFlag, Thesis, scaled};
 use super::redundancy::ReadingCheck;
 use super::sweep::SweepCheck;
@@ -63,7 +67,8 @@ pub enum Located {
     /// The perceived surface lies `offset_mm` along the normal from the declared
     /// point (the arm's model errors move it by millimetres: Table 5.3).
     Found { offset_mm: f64 },
-    NotFound { reason: &'static str },
+    /// No contact down to `past_mm` beyond where the plan puts the plate.
+    NotFound { past_mm: f64 },
     Stopped,
 }
 
@@ -143,7 +148,12 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
             format!("the probe is triggered {:.0} mm above plane {:?}, before searching for it: the signal is stuck on or something is in the way", m.search_height_mm, plane.name).into(),
         ));
     }
-    let search = Motion { max_probe_travel_mm: m.search_travel_mm, edge_resolution_mm: 0.1, ..*m };
+    // The search never goes further past the declared plate than the plan's
+    // tolerance of it and half the probe's over-travel: with a signal that
+    // never comes, the stylus would otherwise be driven into the plate until
+    // it breaks.
+    let past = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
+    let search = Motion { max_probe_travel_mm: m.search_travel_mm.min(m.search_height_mm + m.plate_tolerance_mm + past), edge_resolution_mm: 0.1, ..*m };
     let mut p = Probing { controller, normal: n, motion: &search, stop, motions: 0 };
     Ok(match EdgeSearch.probe(&mut p).await? {
         Probe::Edge { .. } => {
@@ -154,7 +164,7 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
         }
         Probe::NoContact { travel } => {
             p.move_along(travel).await?;
-            Located::NotFound { reason: "no contact within the search travel" }
+            Located::NotFound { past_mm: travel - m.search_height_mm }
         }
         Probe::Stopped { travel } => {
             p.move_along(travel + m.retract_height_mm).await?;
@@ -188,12 +198,15 @@ pub async fn depart<C: Controller>(plan: &Plan, plane_index: usize, offset_mm: f
 }
 
 /// One touch of the collection: its plane, where [`locate`] found the plate
-/// (`offset_mm` along the normal from its declared point), its index, and the
-/// location its provider gave, on the plate as the plan declares it.
+/// (`offset_mm` along the normal from its declared point), the deepest the
+/// plate has been found so far (`deepest_mm`, the same measure: the located
+/// plate or a touch of it, whichever is further along −normal), its index,
+/// and the location its provider gave, on the plate as the plan declares it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TouchAt {
     pub plane_index: usize,
     pub offset_mm: f64,
+    pub deepest_mm: f64,
     pub index: u64,
     pub location: [f64; 6],
 }
@@ -224,7 +237,15 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
     if stop.stop_requested() {
         return Ok(TouchOutcome::Stopped);
     }
-    let m = &plan.motion;
+    // The probe goes no further than half its over-travel past the deepest the
+    // plate has been found (and the plan's tolerance of how the arm perceives
+    // it across the plate): the plate should be there, and a signal that has
+    // not come by then is not coming.
+    let past = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
+    let surface = clearance_of(plan, plane, at.deepest_mm.min(at.offset_mm), &target);
+    let depth = surface + plan.motion.plate_tolerance_mm + past;
+    let motion = Motion { max_probe_travel_mm: plan.motion.max_probe_travel_mm.min(depth), ..plan.motion };
+    let m = &motion;
     let mut p = Probing { controller, normal: plane.unit_normal(), motion: m, stop, motions: 0 };
     p.controller.set_speed(m.speed).await?;
     // A failed attempt may have left the probe against the plate: never move
@@ -277,7 +298,13 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
         }
         Probe::NoContact { travel } => {
             p.move_along(travel).await?;
-            TouchOutcome::Failed { reason: format!("no contact within {:.1} mm of travel from {shown}: is the plate there?", m.max_probe_travel_mm) }
+            TouchOutcome::Failed {
+                reason: format!(
+                    "no contact on plate {:?} within {travel:.1} mm of travel from {shown}, {:.2} mm past where the plate should be: is the plate there, does the probe trigger?",
+                    plane.name,
+                    travel - surface
+                ),
+            }
         }
         Probe::Stopped { travel } => {
             p.move_along(travel + m.retract_height_mm).await?;
@@ -348,7 +375,7 @@ mod tests {
     /// Touch `index` of the plan's plane at its random location (first try),
     /// the plate where the plan declares it.
     fn at(plan: &Plan, index: u64) -> TouchAt {
-        TouchAt { plane_index: 0, offset_mm: 0.0, index, location: RandomLocations.location(plan, 0, index, 0).unwrap() }
+        TouchAt { plane_index: 0, offset_mm: 0.0, deepest_mm: 0.0, index, location: RandomLocations.location(plan, 0, index, 0).unwrap() }
     }
 
     fn run(plan: &Plan, fake: &mut Fake, index: u64) -> Result<TouchOutcome, Fault> {

@@ -172,6 +172,15 @@ pub struct Motion {
     /// Locating a plate: how far the search goes, mm.
     #[serde(default = "default_search_travel")]
     pub search_travel_mm: f64,
+    /// How far the arm may perceive a plate beyond where the plan declares it
+    /// (its model errors: Table 5.3), mm. The first search of a plate goes no
+    /// further past the declared plate than this plus half the probe's
+    /// over-travel, so that a probe whose signal never comes is not driven
+    /// into the plate until it breaks; 0 (the default) trusts the plan's plate
+    /// to that half over-travel. Later touches go no further than half the
+    /// over-travel past the deepest the plate has been found.
+    #[serde(default)]
+    pub plate_tolerance_mm: f64,
 }
 
 fn default_search_height() -> f64 {
@@ -202,6 +211,7 @@ impl Default for Motion {
             via_height_mm: default_via_height(),
             search_height_mm: default_search_height(),
             search_travel_mm: default_search_travel(),
+            plate_tolerance_mm: 0.0,
         }
     }
 }
@@ -328,7 +338,7 @@ impl Plan {
                 return Err(field(name, format!("must be a positive number, got {v}")));
             }
         }
-        for (name, v) in [("motion.approach_clearance_mm", m.approach_clearance_mm), ("motion.settle_delay_s", m.settle_delay_s), ("probe.ball_radius_mm", self.probe.ball_radius_mm)] {
+        for (name, v) in [("motion.approach_clearance_mm", m.approach_clearance_mm), ("motion.settle_delay_s", m.settle_delay_s), ("motion.plate_tolerance_mm", m.plate_tolerance_mm), ("probe.ball_radius_mm", self.probe.ball_radius_mm)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(field(name, format!("must be zero or positive, got {v}")));
             }

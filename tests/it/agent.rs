@@ -220,7 +220,8 @@ async fn every_injected_fault_recovers_or_stops_cleanly() {
     // Faults after which nothing may move: the collection stops, keeps what it has.
     let cases: Vec<(&str, Box<dyn FnOnce(&mut Scenario)>, fn(&Fault) -> bool)> = vec![
         ("probe stuck on", Box::new(|s: &mut Scenario| s.faults.probe = ProbeFault::StuckOn), |f| matches!(f, Fault::Controller(w) if w.to_string().contains("stuck on") || w.to_string().contains("triggered"))),
-        ("probe never triggers", Box::new(|s: &mut Scenario| s.faults.probe = ProbeFault::NeverTriggers), |f| matches!(f, Fault::ProbeDamaged(_))),
+        // A probe that never triggers is not a stop: every touch fails "no
+        // contact" with the probe undamaged (`arm::a_probe_that_never_triggers_is_not_driven_into_the_plate`).
         // The controller's own error line is kept whole as the fault's source.
         ("power lost mid-move", Box::new(|s: &mut Scenario| s.faults.power_loss_at_motion = Some(40)), |f| {
             matches!(f, Fault::PowerOff(_)) && matches!(from_link(f).and_then(LinkError::controller_error), Some(ControllerError::PowerFailure | ControllerError::ArmPowerOff))

@@ -52,3 +52,37 @@ async fn a_corrupted_joint_reading_is_never_recorded() {
         }
     }
 }
+
+/// A probe whose signal never comes (the mock's `--probe never-triggers`):
+/// the campaign saw the first plate search take 18 steps of 3 mm into the
+/// plate until the controller answered *Probe damaged*. On the shop floor's
+/// plan (realistic-step-plate: its plates are declared where the arm finds
+/// them, within 1.7 mm over seeds 5–8 and 56) no search goes further past
+/// where the plate should be than half the probe's 6.5 mm over-travel, so the
+/// probe is never damaged (the mock damages it past 6.5 mm), and every touch
+/// fails with "no contact" naming its plate and the depth, for both
+/// strategies; the collection goes on to its end.
+#[tokio::test(start_paused = true)]
+async fn a_probe_that_never_triggers_is_not_driven_into_the_plate() {
+    use probecal::agent::collect::Ended;
+    use probecal::agent::plan::Strategy;
+    use probecal::link::val2::dialect::ControllerError;
+    use puma_mock::ProbeFault;
+    for strategy in [Strategy::EdgeSearch, Strategy::Thesis] {
+        let (mock, mut link) = connect_with("mocks/scenarios/realistic.toml", 56, |s| s.faults.probe = ProbeFault::NeverTriggers).await.unwrap();
+        let mut plan = plan("realistic-step-plate", 2);
+        plan.strategy = strategy;
+        assert_eq!(plan.motion.plate_tolerance_mm, 0.0, "the shop floor's plan trusts its plates");
+        let mut sink = Memory::default();
+        let report = run(&plan, &mut link, &mut sink).await;
+        assert_eq!(report.ended, Ended::Complete, "{strategy:?}: {report:?}");
+        assert!(sink.touches.is_empty(), "{strategy:?}: a touch without a trigger: {:?}", sink.touches);
+        assert_eq!(report.failures.len() as u64, plan.total_touches(), "{strategy:?}: {report:?}");
+        for (index, plane, reason) in &report.failures {
+            assert!(reason.contains("no contact") && reason.contains(&format!("plate {plane:?}")) && reason.contains("3.25 mm past"), "{strategy:?}, touch {index}: {reason}");
+        }
+        let last = mock.with_controller(|c| c.last_error.clone());
+        assert!(!matches!(last, Some(ControllerError::ProbeDamaged)), "{strategy:?}: {last:?}");
+        assert!(mock.with_world(|w| !w.probe_state().damaged), "{strategy:?}: the probe was damaged");
+    }
+}
