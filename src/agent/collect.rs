@@ -26,6 +26,19 @@ pub trait TouchSink {
     fn record(&mut self, touch: &Touch) -> std::io::Result<()>;
     /// A touch index that was used up without a touch (skipped after failing).
     fn record_failure(&mut self, index: u64, plane: &str, reason: &str) -> std::io::Result<()>;
+    /// Attempt `attempt` of touch `index` failed and a new location is about
+    /// to be drawn for it: recorded before the draw, so that no location is
+    /// ever abandoned without a word. By default a failure record of the
+    /// index whose reason says so; the touch itself may follow under the same
+    /// index.
+    fn record_redraw(&mut self, index: u64, plane: &str, attempt: u32, reason: &str) -> std::io::Result<()> {
+        self.record_failure(index, plane, &redraw_reason(attempt, reason))
+    }
+}
+
+/// The reason a redraw's failure record gives.
+pub fn redraw_reason(attempt: u32, reason: &str) -> String {
+    format!("attempt {} failed, a new location is drawn: {reason}", attempt + 1)
 }
 
 /// Touches kept in memory (a replay, a test).
@@ -79,6 +92,9 @@ pub struct CollectReport {
     pub touches: Vec<Touch>,
     /// (index, plane, reason) of every touch index given up.
     pub failures: Vec<(u64, String, String)>,
+    /// (index, plane, reason) of every attempt that failed and was followed by
+    /// another at a new location, in order.
+    pub redraws: Vec<(u64, String, String)>,
     /// Edge bracket width of each touch, mm, in the order of `touches`.
     pub resolutions_mm: Vec<f64>,
     /// Motions commanded, over all touches.
@@ -132,7 +148,7 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     let Collection { plan, locations, reach, progress, stop } = *run;
     let total = plan.total_touches();
     let mut memo = Memo::new(controller);
-    let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
+    let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), redraws: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
     if let Some(tool) = plan.tool
         && let Err(f) = memo.set_tool(tool).await
     {
@@ -254,7 +270,17 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                     break;
                 }
                 TouchOutcome::Failed { reason } => {
-                    tracing::info!(index, %plane, attempt, %reason, "touch attempt failed");
+                    // A retry draws a new location: the failure is on disk
+                    // first, with its reason.
+                    if attempt + 1 < attempts && locations.location(plan, plane_index, index, attempt + 1).is_some() {
+                        tracing::warn!(index, %plane, attempt, %reason, "touch attempt failed; drawing a new location");
+                        report.redraws.push((index, plane.clone(), reason.clone()));
+                        if let Err(source) = sink.record_redraw(index, &plane, attempt, &reason) {
+                            return Err(SinkError { index, source, report: Box::new(report) });
+                        }
+                    } else {
+                        tracing::info!(index, %plane, attempt, %reason, "touch attempt failed");
+                    }
                     last_reason = reason;
                 }
                 TouchOutcome::Stopped => {

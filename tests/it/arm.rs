@@ -86,3 +86,69 @@ async fn a_probe_that_never_triggers_is_not_driven_into_the_plate() {
         assert!(mock.with_world(|w| !w.probe_state().damaged), "{strategy:?}: the probe was damaged");
     }
 }
+
+/// What a sink was told, in order.
+#[derive(Debug, Clone, PartialEq)]
+enum Record {
+    Touch(u64),
+    Failure(u64, String),
+}
+
+#[derive(Default)]
+struct Ordered(Vec<Record>);
+
+impl probecal::agent::collect::TouchSink for Ordered {
+    fn record(&mut self, touch: &Touch) -> std::io::Result<()> {
+        self.0.push(Record::Touch(touch.index));
+        Ok(())
+    }
+    fn record_failure(&mut self, index: u64, _: &str, reason: &str) -> std::io::Result<()> {
+        self.0.push(Record::Failure(index, reason.to_string()));
+        Ok(())
+    }
+}
+
+/// An injected *Joint limit* on a probing step (the campaign: touch 3 moved
+/// to a new random location with no word): every touch recorded away from its
+/// first draw has, before it, a failure record of its index giving the reason
+/// and saying a new location is drawn. Touches at their first draw are the
+/// plan's random location across the plate to the arm's settling (0.2 mm, as
+/// in `agent::a_designed_list_is_touched_where_it_says`); a redraw is tens of
+/// millimetres away. The injected command numbers are ones that fall on
+/// touches' motions for this plan and world (seed 5); at least one must have
+/// caused a redraw, or the test proves nothing.
+#[tokio::test(start_paused = true)]
+async fn every_redraw_is_logged_with_its_reason_first() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::locations::{RandomLocations, place, Locations};
+    use probecal::agent::reach::NominalReach;
+    use puma_mock::scenario::InjectedError;
+    let plan = plan("edge-search-three-planes", 3);
+    let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let mut redrawn = 0;
+    for command in [150u64, 180, 210, 240, 270, 300] {
+        let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.error_replies = vec![InjectedError { command, text: "Joint limit".into() }]).await.unwrap();
+        let mut sink = Ordered::default();
+        let report = collect(&Collection::new(&plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
+        if report.ended != Ended::Complete {
+            println!("command {command}: {:?}", report.ended);
+            continue;
+        }
+        for t in &report.touches {
+            let i = plan.planes.iter().position(|p| p.name == t.plane).unwrap();
+            let normal = plan.planes[i].unit_normal();
+            let first = place(&plan, &plan.planes[i], 0.0, &RandomLocations.location(&plan, i, t.index, 0).unwrap());
+            let across = (0..3).filter(|&k| normal[k].abs() < 0.5).map(|k| (t.location[k] - first[k]).abs()).fold(0.0, f64::max);
+            if across <= 0.2 {
+                continue;
+            }
+            redrawn += 1;
+            let at = sink.0.iter().position(|r| *r == Record::Touch(t.index)).unwrap();
+            let logged = sink.0[..at].iter().any(|r| matches!(r, Record::Failure(i, why) if *i == t.index && why.contains("new location is drawn") && why.contains("Joint limit")));
+            println!("command {command}: touch {} redrawn ({across:.1} mm from its first draw); records {:?}", t.index, sink.0);
+            assert!(logged, "command {command}: touch {} was moved {across:.1} mm to a new location with no failure record before it: {:?}", t.index, sink.0);
+        }
+    }
+    assert!(redrawn > 0, "no injected *Joint limit* caused a redraw: choose other command numbers");
+}
