@@ -15,6 +15,7 @@ use super::controller::{Controller, Fault, Memo};
 use super::cycle::{Located, Reachability, TouchAt, TouchOutcome, depart, locate, touch};
 use super::locations::{Locations, RandomLocations, clearance_of};
 use super::plan::{OnFailedTouch, Plan};
+use super::preflight::{Preflight, check_plan_reach};
 use super::redundancy::Checked;
 use super::strategy::StopFlag;
 use super::sweep::Guarded;
@@ -84,6 +85,9 @@ pub enum Ended {
     Aborted { index: u64, reason: String },
     /// The controller or the line failed; nothing more was commanded.
     Fault(Fault),
+    /// The plan asks for a location the arm cannot reach (checked before the
+    /// first motion, [`super::preflight`]); nothing was moved.
+    Unreachable { reason: String },
 }
 
 /// What a collection did.
@@ -169,6 +173,21 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
         None => None,
     };
     let mut checked = Checked { inner: &mut memo, check: reading_check };
+    // Before the first motion: every location the plan names, reachable from
+    // where the controller will be.
+    if let Some(sweep) = reach.sweep_check(plan) {
+        match check_plan_reach(plan, &sweep.robot, &mut checked).await {
+            Ok(()) => {}
+            Err(Preflight::Unreachable(reason)) => {
+                report.ended = Ended::Unreachable { reason };
+                return Ok(report);
+            }
+            Err(Preflight::Fault(f)) => {
+                report.ended = Ended::Fault(f);
+                return Ok(report);
+            }
+        }
+    }
     // Every joint-interpolated move is checked against the plates first, when
     // the reach check knows the robot to check it with.
     let mut guarded = Guarded { inner: &mut checked, check: reach.sweep_check(plan) };

@@ -18,6 +18,7 @@ mod fake;
 pub mod locations;
 pub mod log_sink;
 pub mod plan;
+pub mod preflight;
 pub mod reach;
 pub mod redundancy;
 pub mod strategy;

@@ -183,6 +183,10 @@ pub fn summarise(report: &CollectReport, log: &Path, total: u64) -> Exit {
             eprintln!("aborted at touch {index} as the plan asks: {reason}; {n} touches are in {}", log.display());
             Exit::Failure
         }
+        Ended::Unreachable { reason } => {
+            eprintln!("error: the plan cannot be run: {reason}; nothing was moved ({n} touches are in {})", log.display());
+            Exit::BadInput
+        }
         Ended::Fault(f) => {
             eprintln!("error: the collection stopped at touch {}: {f}\n  {n} touches are safe in {}; continue with --resume once the controller is fixed", report.next_index, log.display());
             Exit::Controller

@@ -23,6 +23,9 @@ pub fn repo(path: &str) -> String {
 pub struct Memory {
     pub touches: Vec<Touch>,
     pub failures: Vec<u64>,
+    /// Attempts that failed and were drawn again (their index), apart from
+    /// the indices given up.
+    pub redraws: Vec<u64>,
     pub clock: Option<Mock>,
     pub at_s: Vec<f64>,
 }
@@ -52,6 +55,10 @@ impl TouchSink for Memory {
     }
     fn record_failure(&mut self, index: u64, _: &str, _: &str) -> std::io::Result<()> {
         self.failures.push(index);
+        Ok(())
+    }
+    fn record_redraw(&mut self, index: u64, _: &str, _: u32, _: &str) -> std::io::Result<()> {
+        self.redraws.push(index);
         Ok(())
     }
 }

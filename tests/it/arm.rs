@@ -152,3 +152,24 @@ async fn every_redraw_is_logged_with_its_reason_first() {
     }
     assert!(redrawn > 0, "no injected *Joint limit* caused a redraw: choose other command numbers");
 }
+
+/// A start the arm cannot reach (2 m out, beyond the PUMA's 1.2 m with the
+/// probe) on the second plate: refused before the first motion, naming the
+/// plate and the field, with the mock's arm where it was parked and no motion
+/// made. The unchanged plan passes the check (the collection completes).
+#[tokio::test(start_paused = true)]
+async fn an_unreachable_start_is_refused_before_the_first_motion() {
+    use probecal::agent::collect::Ended;
+    let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let mut p = plan("edge-search-three-planes", 1);
+    p.planes[1].start[0] = 2000.0;
+    let before = mock.with_controller(|c| c.motions);
+    let mut sink = Memory::default();
+    let report = run(&p, &mut link, &mut sink).await;
+    let Ended::Unreachable { reason } = &report.ended else { panic!("expected a refused plan, got {:?}", report.ended) };
+    assert!(reason.contains("planes[1].start") && reason.contains(&format!("plate {:?}", p.planes[1].name)), "{reason}");
+    assert_eq!(mock.with_controller(|c| c.motions), before, "the arm moved before the plan was refused");
+    let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let report = run(&plan("edge-search-three-planes", 1), &mut link, &mut Memory::default()).await;
+    assert_eq!(report.ended, Ended::Complete, "{report:?}");
+}
