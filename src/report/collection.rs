@@ -166,6 +166,15 @@ impl CollectionSummary {
             }
         }
         let resolutions = |plane: Option<&str>| -> Vec<f64> { session.map(|s| s.resolutions.iter().filter(|r| plane.is_none_or(|p| r.plane == p)).map(|r| r.resolution_mm).collect()).unwrap_or_default() };
+        // A failure record of an index that was touched afterwards is a redraw
+        // (the attempt failed, a new location was drawn), not an index given
+        // up: an index is given up when it has failure records and no touch.
+        let given_up = |plane: Option<&str>| -> usize {
+            let mut idx: Vec<u64> = log.failures.iter().filter(|f| plane.is_none_or(|p| f.plane == p) && !log.touches.iter().any(|t| t.index == f.index)).map(|f| f.index).collect();
+            idx.sort_unstable();
+            idx.dedup();
+            idx.len()
+        };
         let plates = names
             .iter()
             .map(|n| {
@@ -174,7 +183,7 @@ impl CollectionSummary {
                     plane: n.clone(),
                     planned: planned(n),
                     recorded: log.touches.iter().filter(|t| &t.plane == n).count(),
-                    given_up: log.failures.iter().filter(|f| &f.plane == n).count(),
+                    given_up: given_up(Some(n)),
                     resolution_max_mm: max(&r),
                     resolution_median_mm: median(&mut r),
                 }
@@ -197,7 +206,7 @@ impl CollectionSummary {
             edge_resolution_mm: plan.map(|p| p.motion.edge_resolution_mm),
             plates,
             recorded: log.touches.len(),
-            given_up: log.failures.len(),
+            given_up: given_up(None),
             failures: log.failures.clone(),
             session,
         }

@@ -278,7 +278,11 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
         assert!(p["resolution_median_mm"].as_f64().unwrap() <= 0.004 + 1e-9, "{p}");
         assert!(p["resolution_max_mm"].as_f64().unwrap() >= p["resolution_median_mm"].as_f64().unwrap(), "{p}");
     }
-    assert_eq!(c["failures"].as_array().unwrap().len() as u64, c["given_up"].as_u64().unwrap());
+    // The failure records are the indices given up and the redraws (an
+    // attempt that failed before a new location was drawn, which says so).
+    let given: std::collections::BTreeSet<u64> =
+        c["failures"].as_array().unwrap().iter().filter(|f| !f["reason"].as_str().unwrap().contains("a new location is drawn")).map(|f| f["index"].as_u64().unwrap()).collect();
+    assert_eq!(given.len() as u64, c["given_up"].as_u64().unwrap(), "{c}");
     let session = &c["session"];
     assert!(session["wall_s_per_touch"].as_f64().unwrap() > 0.0, "{c}");
     assert!(shown("/collection/session/wall_s_per_touch") && shown("/collection/plates/0/resolution_median_mm"));
