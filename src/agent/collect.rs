@@ -13,8 +13,10 @@
 
 use super::controller::{Controller, Fault, Memo};
 use super::cycle::{Located, Reachability, TouchAt, TouchOutcome, depart, locate, touch};
-use super::locations::{Locations, RandomLocations};
+use super::locations::{Locations, RandomLocations, clearance_of};
 use super::plan::{OnFailedTouch, Plan};
+use super::preflight::{Preflight, check_plan_reach};
+use super::redundancy::Checked;
 use super::strategy::StopFlag;
 use super::sweep::Guarded;
 use crate::touch::Touch;
@@ -25,6 +27,19 @@ pub trait TouchSink {
     fn record(&mut self, touch: &Touch) -> std::io::Result<()>;
     /// A touch index that was used up without a touch (skipped after failing).
     fn record_failure(&mut self, index: u64, plane: &str, reason: &str) -> std::io::Result<()>;
+    /// Attempt `attempt` of touch `index` failed and a new location is about
+    /// to be drawn for it: recorded before the draw, so that no location is
+    /// ever abandoned without a word. By default a failure record of the
+    /// index whose reason says so; the touch itself may follow under the same
+    /// index.
+    fn record_redraw(&mut self, index: u64, plane: &str, attempt: u32, reason: &str) -> std::io::Result<()> {
+        self.record_failure(index, plane, &redraw_reason(attempt, reason))
+    }
+}
+
+/// The reason a redraw's failure record gives.
+pub fn redraw_reason(attempt: u32, reason: &str) -> String {
+    format!("attempt {} failed, a new location is drawn: {reason}", attempt + 1)
 }
 
 /// Touches kept in memory (a replay, a test).
@@ -70,6 +85,9 @@ pub enum Ended {
     Aborted { index: u64, reason: String },
     /// The controller or the line failed; nothing more was commanded.
     Fault(Fault),
+    /// The plan asks for a location the arm cannot reach (checked before the
+    /// first motion, [`super::preflight`]); nothing was moved.
+    Unreachable { reason: String },
 }
 
 /// What a collection did.
@@ -78,6 +96,9 @@ pub struct CollectReport {
     pub touches: Vec<Touch>,
     /// (index, plane, reason) of every touch index given up.
     pub failures: Vec<(u64, String, String)>,
+    /// (index, plane, reason) of every attempt that failed and was followed by
+    /// another at a new location, in order.
+    pub redraws: Vec<(u64, String, String)>,
     /// Edge bracket width of each touch, mm, in the order of `touches`.
     pub resolutions_mm: Vec<f64>,
     /// Motions commanded, over all touches.
@@ -131,17 +152,46 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     let Collection { plan, locations, reach, progress, stop } = *run;
     let total = plan.total_touches();
     let mut memo = Memo::new(controller);
-    // Every joint-interpolated move is checked against the plates first, when
-    // the reach check knows the robot to check it with.
-    let mut guarded = Guarded { inner: &mut memo, check: reach.sweep_check(plan) };
-    let controller = &mut guarded;
-    let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
+    let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), redraws: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
     if let Some(tool) = plan.tool
-        && let Err(f) = controller.set_tool(tool).await
+        && let Err(f) = memo.set_tool(tool).await
     {
         report.ended = Ended::Fault(f);
         return Ok(report);
     }
+    // Every reading is checked against the controller's model with the TOOL
+    // the controller reports, when the reach check knows the robot.
+    let reading_check = match reach.reading_check() {
+        Some(check) => match memo.tool().await {
+            Ok(Some(tool)) => Some(check.with_tool(tool)),
+            Ok(None) => Some(check),
+            Err(f) => {
+                report.ended = Ended::Fault(f);
+                return Ok(report);
+            }
+        },
+        None => None,
+    };
+    let mut checked = Checked { inner: &mut memo, check: reading_check };
+    // Before the first motion: every location the plan names, reachable from
+    // where the controller will be.
+    if let Some(sweep) = reach.sweep_check(plan) {
+        match check_plan_reach(plan, &sweep.robot, &mut checked).await {
+            Ok(()) => {}
+            Err(Preflight::Unreachable(reason)) => {
+                report.ended = Ended::Unreachable { reason };
+                return Ok(report);
+            }
+            Err(Preflight::Fault(f)) => {
+                report.ended = Ended::Fault(f);
+                return Ok(report);
+            }
+        }
+    }
+    // Every joint-interpolated move is checked against the plates first, when
+    // the reach check knows the robot to check it with.
+    let mut guarded = Guarded { inner: &mut checked, check: reach.sweep_check(plan) };
+    let controller = &mut guarded;
     let attempts = match plan.on_failed_touch {
         OnFailedTouch::Retry => plan.max_retries + 1,
         OnFailedTouch::Skip | OnFailedTouch::Abort => 1,
@@ -149,6 +199,10 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     // Where each plate is, as the arm perceives it: found on its first touch of
     // the session (`None`: not yet looked for).
     let mut located: Vec<Option<Located>> = vec![None; plan.planes.len()];
+    // The deepest each plate has been found along −normal this session (the
+    // located plate, then its touches), mm from its declared point: a touch
+    // probes no further than half the probe's over-travel past it.
+    let mut deepest: Vec<f64> = vec![f64::INFINITY; plan.planes.len()];
     // The plate the arm is at.
     let mut current: Option<usize> = None;
     for index in first_index..total {
@@ -183,8 +237,8 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                 report.ended = Ended::Stopped;
                 return Ok(report);
             }
-            Some(Located::NotFound { reason }) => {
-                let reason = format!("plate {plane:?} not found: {reason}");
+            Some(Located::NotFound { past_mm }) => {
+                let reason = format!("no contact: plate {plane:?} not found down to {past_mm:.2} mm past where the plan puts it (its motion.plate_tolerance_mm and half the probe's over-travel): is the plate there, does the probe trigger?");
                 report.next_index = index + 1;
                 report.failures.push((index, plane.clone(), reason.clone()));
                 if let Err(source) = sink.record_failure(index, &plane, &reason) {
@@ -207,7 +261,7 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                 }
                 break;
             };
-            let at = TouchAt { plane_index, offset_mm, index, location };
+            let at = TouchAt { plane_index, offset_mm, deepest_mm: deepest[plane_index].min(offset_mm), index, location };
             let outcome = match touch(plan, &at, controller, reach, stop).await {
                 Ok(o) => o,
                 // A motion the controller refused did not happen: the touch
@@ -222,6 +276,7 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
             progress.touch_done(index, &plane, total, &outcome);
             match outcome {
                 TouchOutcome::Touched { readings, resolution_mm, motions } => {
+                    deepest[plane_index] = deepest[plane_index].min(clearance_of(plan, &plan.planes[plane_index], 0.0, &readings.location));
                     let t = Touch { index, plane: plane.clone(), joints_deg: readings.joints_deg, location: readings.location };
                     report.motions += u64::from(motions);
                     report.touches.push(t.clone());
@@ -234,7 +289,17 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                     break;
                 }
                 TouchOutcome::Failed { reason } => {
-                    tracing::info!(index, %plane, attempt, %reason, "touch attempt failed");
+                    // A retry draws a new location: the failure is on disk
+                    // first, with its reason.
+                    if attempt + 1 < attempts && locations.location(plan, plane_index, index, attempt + 1).is_some() {
+                        tracing::warn!(index, %plane, attempt, %reason, "touch attempt failed; drawing a new location");
+                        report.redraws.push((index, plane.clone(), reason.clone()));
+                        if let Err(source) = sink.record_redraw(index, &plane, attempt, &reason) {
+                            return Err(SinkError { index, source, report: Box::new(report) });
+                        }
+                    } else {
+                        tracing::info!(index, %plane, attempt, %reason, "touch attempt failed");
+                    }
                     last_reason = reason;
                 }
                 TouchOutcome::Stopped => {

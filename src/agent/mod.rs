@@ -18,7 +18,9 @@ mod fake;
 pub mod locations;
 pub mod log_sink;
 pub mod plan;
+pub mod preflight;
 pub mod reach;
+pub mod redundancy;
 pub mod strategy;
 pub mod sweep;
 

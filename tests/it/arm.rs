@@ -1,0 +1,175 @@
+//! Nothing broken on the arm, nothing corrupted recorded: the agent against
+//! the mock with faults on the line, the probe and the controller (the fault
+//! campaign's cases), end to end through the real link code with paused time,
+//! as in `agent.rs`.
+
+use crate::agent::{Memory, connect_with, plan, run};
+use probecal::kinematics::presets::puma560_probe;
+use probecal::kinematics::val2::Location;
+use probecal::touch::Touch;
+
+/// How far a recorded touch's location is from the nominal forward
+/// kinematics of its joints (the controller's own model with its TOOL, which
+/// is how the mock computes the location it prints): mm and degrees.
+fn fk_gap(t: &Touch) -> (f64, f64) {
+    let pose = puma560_probe().fk(&t.joints_deg.map(f64::to_radians));
+    let printed = Location::from_values(t.location).to_pose();
+    ((pose.translation.vector - printed.translation.vector).norm(), pose.rotation.angle_to(&printed.rotation).to_degrees())
+}
+
+/// The print resolution's worth of disagreement between a clean reading's
+/// joints and its location: six joints rounded by up to 0.0005° each, at a
+/// lever of at most the arm's 1.2 m reach with the probe (`agent::reach`),
+/// move the tool point by at most 6 × 1200 mm × 8.7e-6 = 0.063 mm, and the
+/// printed X Y Z are rounded by up to √3 × 0.005 mm = 0.009 mm; the rotation
+/// by 6 × 0.0005° plus 3 × 0.0005° for the printed O A T.
+const CLEAN_MM: f64 = 0.1;
+const CLEAN_DEG: f64 = 0.0045;
+
+/// The fault campaign's case (issue: mock seed 5, 0.5 % of the bytes to the
+/// host dropped, the edge-search plan with 10 touches a plane): two WHERE
+/// replies that lost the same digit agreed, and touch 1 was recorded with
+/// J3 = 1.006 instead of 12.006, 72 mm from its location. Over the in-memory
+/// line of these tests seed 5 loses other bytes than the pty did and records
+/// no spoilt touch; a sweep of seeds 1–59 at 0.5 % and 1 % found the same
+/// defect at (30, 0.5 %: touch 3, 0.22 mm), (24, 1 %: touch 8, 317 mm) and
+/// (34, 1 %: touch 9, 542 mm), which are kept here with the issue's. Every
+/// recorded touch's joints must reproduce its location to the print
+/// resolution, and the line's spoilt readings must have been seen and read
+/// again (the collection goes on).
+#[tokio::test(start_paused = true)]
+async fn a_corrupted_joint_reading_is_never_recorded() {
+    for (seed, rate) in [(5u64, 0.005), (30, 0.005), (24, 0.01), (34, 0.01)] {
+        let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", seed, |s| s.faults.drop_rate = rate).await.unwrap();
+        let plan = plan("edge-search-three-planes", 10);
+        let mut sink = Memory::default();
+        let report = run(&plan, &mut link, &mut sink).await;
+        println!("seed {seed}, drop {rate}: {:?} after {} touches, {} failures {:?}; {:?}", report.ended, sink.touches.len(), sink.failures.len(), report.failures, link.stats());
+        assert!(sink.touches.len() >= 20, "seed {seed}: the line was lossy, not dead: {report:?}");
+        for t in &sink.touches {
+            let (mm, deg) = fk_gap(t);
+            assert!(mm <= CLEAN_MM && deg <= CLEAN_DEG, "seed {seed}, drop {rate}: touch {}: its joints' forward kinematics are {mm:.3} mm, {deg:.4}° from its location: {t:?}", t.index);
+        }
+    }
+}
+
+/// A probe whose signal never comes (the mock's `--probe never-triggers`):
+/// the campaign saw the first plate search take 18 steps of 3 mm into the
+/// plate until the controller answered *Probe damaged*. On the shop floor's
+/// plan (realistic-step-plate: its plates are declared where the arm finds
+/// them, within 1.7 mm over seeds 5–8 and 56) no search goes further past
+/// where the plate should be than half the probe's 6.5 mm over-travel, so the
+/// probe is never damaged (the mock damages it past 6.5 mm), and every touch
+/// fails with "no contact" naming its plate and the depth, for both
+/// strategies; the collection goes on to its end.
+#[tokio::test(start_paused = true)]
+async fn a_probe_that_never_triggers_is_not_driven_into_the_plate() {
+    use probecal::agent::collect::Ended;
+    use probecal::agent::plan::Strategy;
+    use probecal::link::val2::dialect::ControllerError;
+    use puma_mock::ProbeFault;
+    for strategy in [Strategy::EdgeSearch, Strategy::Thesis] {
+        let (mock, mut link) = connect_with("mocks/scenarios/realistic.toml", 56, |s| s.faults.probe = ProbeFault::NeverTriggers).await.unwrap();
+        let mut plan = plan("realistic-step-plate", 2);
+        plan.strategy = strategy;
+        assert_eq!(plan.motion.plate_tolerance_mm, 0.0, "the shop floor's plan trusts its plates");
+        let mut sink = Memory::default();
+        let report = run(&plan, &mut link, &mut sink).await;
+        assert_eq!(report.ended, Ended::Complete, "{strategy:?}: {report:?}");
+        assert!(sink.touches.is_empty(), "{strategy:?}: a touch without a trigger: {:?}", sink.touches);
+        assert_eq!(report.failures.len() as u64, plan.total_touches(), "{strategy:?}: {report:?}");
+        for (index, plane, reason) in &report.failures {
+            assert!(reason.contains("no contact") && reason.contains(&format!("plate {plane:?}")) && reason.contains("3.25 mm past"), "{strategy:?}, touch {index}: {reason}");
+        }
+        let last = mock.with_controller(|c| c.last_error.clone());
+        assert!(!matches!(last, Some(ControllerError::ProbeDamaged)), "{strategy:?}: {last:?}");
+        assert!(mock.with_world(|w| !w.probe_state().damaged), "{strategy:?}: the probe was damaged");
+    }
+}
+
+/// What a sink was told, in order.
+#[derive(Debug, Clone, PartialEq)]
+enum Record {
+    Touch(u64),
+    Failure(u64, String),
+}
+
+#[derive(Default)]
+struct Ordered(Vec<Record>);
+
+impl probecal::agent::collect::TouchSink for Ordered {
+    fn record(&mut self, touch: &Touch) -> std::io::Result<()> {
+        self.0.push(Record::Touch(touch.index));
+        Ok(())
+    }
+    fn record_failure(&mut self, index: u64, _: &str, reason: &str) -> std::io::Result<()> {
+        self.0.push(Record::Failure(index, reason.to_string()));
+        Ok(())
+    }
+}
+
+/// An injected *Joint limit* on a probing step (the campaign: touch 3 moved
+/// to a new random location with no word): every touch recorded away from its
+/// first draw has, before it, a failure record of its index giving the reason
+/// and saying a new location is drawn. Touches at their first draw are the
+/// plan's random location across the plate to the arm's settling (0.2 mm, as
+/// in `agent::a_designed_list_is_touched_where_it_says`); a redraw is tens of
+/// millimetres away. The injected command numbers are ones that fall on
+/// touches' motions for this plan and world (seed 5); at least one must have
+/// caused a redraw, or the test proves nothing.
+#[tokio::test(start_paused = true)]
+async fn every_redraw_is_logged_with_its_reason_first() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::locations::{RandomLocations, place, Locations};
+    use probecal::agent::reach::NominalReach;
+    use puma_mock::scenario::InjectedError;
+    let plan = plan("edge-search-three-planes", 3);
+    let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let mut redrawn = 0;
+    for command in [150u64, 180, 210, 240, 270, 300] {
+        let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.error_replies = vec![InjectedError { command, text: "Joint limit".into() }]).await.unwrap();
+        let mut sink = Ordered::default();
+        let report = collect(&Collection::new(&plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
+        if report.ended != Ended::Complete {
+            println!("command {command}: {:?}", report.ended);
+            continue;
+        }
+        for t in &report.touches {
+            let i = plan.planes.iter().position(|p| p.name == t.plane).unwrap();
+            let normal = plan.planes[i].unit_normal();
+            let first = place(&plan, &plan.planes[i], 0.0, &RandomLocations.location(&plan, i, t.index, 0).unwrap());
+            let across = (0..3).filter(|&k| normal[k].abs() < 0.5).map(|k| (t.location[k] - first[k]).abs()).fold(0.0, f64::max);
+            if across <= 0.2 {
+                continue;
+            }
+            redrawn += 1;
+            let at = sink.0.iter().position(|r| *r == Record::Touch(t.index)).unwrap();
+            let logged = sink.0[..at].iter().any(|r| matches!(r, Record::Failure(i, why) if *i == t.index && why.contains("new location is drawn") && why.contains("Joint limit")));
+            println!("command {command}: touch {} redrawn ({across:.1} mm from its first draw); records {:?}", t.index, sink.0);
+            assert!(logged, "command {command}: touch {} was moved {across:.1} mm to a new location with no failure record before it: {:?}", t.index, sink.0);
+        }
+    }
+    assert!(redrawn > 0, "no injected *Joint limit* caused a redraw: choose other command numbers");
+}
+
+/// A start the arm cannot reach (2 m out, beyond the PUMA's 1.2 m with the
+/// probe) on the second plate: refused before the first motion, naming the
+/// plate and the field, with the mock's arm where it was parked and no motion
+/// made. The unchanged plan passes the check (the collection completes).
+#[tokio::test(start_paused = true)]
+async fn an_unreachable_start_is_refused_before_the_first_motion() {
+    use probecal::agent::collect::Ended;
+    let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let mut p = plan("edge-search-three-planes", 1);
+    p.planes[1].start[0] = 2000.0;
+    let before = mock.with_controller(|c| c.motions);
+    let mut sink = Memory::default();
+    let report = run(&p, &mut link, &mut sink).await;
+    let Ended::Unreachable { reason } = &report.ended else { panic!("expected a refused plan, got {:?}", report.ended) };
+    assert!(reason.contains("planes[1].start") && reason.contains(&format!("plate {:?}", p.planes[1].name)), "{reason}");
+    assert_eq!(mock.with_controller(|c| c.motions), before, "the arm moved before the plan was refused");
+    let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let report = run(&plan("edge-search-three-planes", 1), &mut link, &mut Memory::default()).await;
+    assert_eq!(report.ended, Ended::Complete, "{report:?}");
+}
