@@ -268,6 +268,11 @@ pub struct IdentifyReport {
     pub rnn: Option<RnnRun>,
     /// Residual and Jacobian evaluations, for LM.
     pub evaluations: usize,
+    /// Posterior covariance of the identified errors, in the order of the
+    /// parameter set's entries, mm and rad (mm², mm·rad, rad²).
+    pub covariance: Option<DMatrix<f64>>,
+    /// The noise level estimated from the residuals, mm.
+    pub noise_sigma_mm: Option<f64>,
 }
 
 impl IdentifyReport {
@@ -597,6 +602,8 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         correlated,
         rnn: first_rnn,
         evaluations,
+        covariance: None,
+        noise_sigma_mm: None,
     })
 }
 
