@@ -7,7 +7,7 @@ use crate::agent::plan::Plan;
 use crate::identify::holdout::HeldOut;
 use crate::identify::planes::split_holdout;
 use crate::identify::table::{self, Stats};
-use crate::identify::{IdentifyError, PlaneModel, PlaneOptions, SolveOptions, Solver, identify_touches};
+use crate::identify::{Estimator, IdentifyError, PlaneModel, PlaneOptions, Prior, SolveOptions, Solver, identify_touches};
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::{ParamId, ParamSet};
 use crate::report::{CalibrationReport, Inputs, SessionRecord};
@@ -69,6 +69,19 @@ pub struct SolveArgs {
     /// 560's specified ±0.1 mm; thesis §2.1: 0.1–1 mm for PUMA robots).
     #[arg(long, default_value_t = 0.1, value_name = "MM")]
     pub repeatability_mm: f64,
+    /// The prior's standard deviation of every length error, mm: the
+    /// identifier estimates under it (MAP), so what the touches cannot carry
+    /// stays near nominal.
+    #[arg(long, default_value_t = 1.0, value_name = "MM")]
+    pub prior_mm: f64,
+    /// The prior's standard deviation of every angle error, degrees (default
+    /// 0.01 rad).
+    #[arg(long, default_value_t = 0.01f64.to_degrees(), value_name = "DEG")]
+    pub prior_deg: f64,
+    /// The rule that keeps the estimate out of what the data cannot carry:
+    /// map (MAP under the prior, recommended) or truncated-svd (its comparator).
+    #[arg(long, default_value = "map")]
+    pub estimator: Estimator,
 }
 
 // `!(v > 0.0)` also refuses NaN.
@@ -94,9 +107,9 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         let fixed: Vec<ParamId> = ParamSet::parse_list(list).map_err(CliError::bad_input).context("--fix")?.iter().collect();
         set = set.without(&fixed);
     }
-    for (flag, v) in [("--pass-mm", args.solve.pass_mm), ("--repeatability-mm", args.solve.repeatability_mm)] {
+    for (flag, v, unit) in [("--pass-mm", args.solve.pass_mm, "mm"), ("--repeatability-mm", args.solve.repeatability_mm, "mm"), ("--prior-mm", args.solve.prior_mm, "mm"), ("--prior-deg", args.solve.prior_deg, "degrees")] {
         if !(v > 0.0) || !v.is_finite() {
-            return Err(CliError::bad_input(anyhow::anyhow!("{flag} must be a positive number of mm, got {v}")).into());
+            return Err(CliError::bad_input(anyhow::anyhow!("{flag} must be a positive number of {unit}, got {v}")).into());
         }
     }
     if !(0.0..0.9).contains(&args.holdout) {
@@ -106,7 +119,13 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     let all = log.touch_set();
     let (cal, test) = split_holdout(&all, args.holdout);
     let planes = PlaneOptions { model: args.solve.model, ball_radius_mm: log.header.ball_radius_mm };
-    let mut opts = SolveOptions { reject_undetermined: true, trace_samples: 40, ..SolveOptions::default().with_solver(args.solve.solver).with_max_iterations(args.iterations) };
+    let mut opts = SolveOptions {
+        reject_undetermined: true,
+        trace_samples: 40,
+        prior: Some(Prior { length_mm: args.solve.prior_mm, angle_rad: args.solve.prior_deg.to_radians() }),
+        estimator: args.solve.estimator,
+        ..SolveOptions::default().with_solver(args.solve.solver).with_max_iterations(args.iterations)
+    };
     if let Some(v) = args.sigmoid {
         if !(v > 0.0) {
             return Err(CliError::bad_input(anyhow::anyhow!("--sigmoid must be positive, got {v}")).into());
@@ -141,6 +160,19 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     // The identifier's held-out check and verdict, the study's truth: the
     // report only lays them out.
     let held_out = HeldOut::measure(&nominal, &identified, &cal, &test, args.solve.model);
+    // Never worse than nominal on its own held-out touches: an answer that is
+    // is refused rather than reported.
+    if let (Some(before), Some(after)) = (rms_of(&held_out.before_mm), rms_of(&held_out.after_mm)) {
+        if after > before {
+            return Err(CliError::bad_input(anyhow::anyhow!(
+                "the identified model places the {} held-out touches worse than the nominal one ({after:.4} mm RMS after, {before:.4} mm before): the {} calibration touches do not carry the errors they were fitted to",
+                held_out.after_mm.len(),
+                cal.touches.len()
+            ))
+            .with_hint("add touches: more per plane, on a plate of another orientation, and with the arm in more varied configurations (elbow, wrist) on each")
+            .into());
+        }
+    }
     let verdict = held_out.verdict(report.was_successful(), args.solve.repeatability_mm, args.solve.pass_mm);
     let inputs = Inputs {
         log: &log,
@@ -185,4 +217,8 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         eprintln!("not passed: {}", summary.verdict.statement);
     }
     Ok(if summary.verdict.passed { Exit::Success } else { Exit::NotPassed })
+}
+
+fn rms_of(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
 }

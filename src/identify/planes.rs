@@ -272,6 +272,25 @@ impl PlaneProblem {
         per_group + self.references.len()
     }
 
+    /// Unknowns the fit models eliminate from their rows by projection (each
+    /// plane's offset, and for a general plane its normal's two degrees of
+    /// freedom): the residual's degrees of freedom are the equations less these,
+    /// which the noise estimate needs. The difference models have none (their
+    /// rows are differences already).
+    pub fn eliminated_unknowns(&self) -> usize {
+        if !self.model.is_fit() {
+            return 0;
+        }
+        self.groups
+            .iter()
+            .filter(|g| !g.joints.is_empty())
+            .map(|g| match g.kind {
+                GroupKind::Aligned(_) => 1,
+                GroupKind::General(_) => 3,
+            })
+            .sum()
+    }
+
     /// Equations a model needs per extra touch, for "how many more" messages.
     pub fn equations_per_touch(&self) -> usize {
         1

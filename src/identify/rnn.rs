@@ -16,6 +16,15 @@
 //!
 //! The neurons carry column-scaled parameters (each column of `H` of unit norm),
 //! as the thesis's choice of cm and rad for Figure 5.6 balances them.
+//!
+//! With a physical prior on the errors ([`run_with_prior`]) the α of Eq. 5.13
+//! becomes a weight per neuron, `αᵢ = σ²/σ_pᵢ²` (noise variance over the prior
+//! variance of that error), written as a symmetric ridge matrix `R` once the
+//! neurons are restricted to the directions the data can see; the energy is
+//! `E = ½(‖H x + ΔX‖² + α‖x‖² + xᵀ R x) + pᵀ x`, where `p` is the prior's
+//! gradient at a zero step (it pulls the total error of the outer iteration, not
+//! only this step, towards nominal), and the network is `T = −(HᵀH + αI + R)`,
+//! `I = −HᵀΔX − p`.
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use serde::{Deserialize, Serialize};
@@ -58,6 +67,8 @@ pub struct RnnRun {
     /// The neuron states at `final_time` (scaled units).
     #[serde(skip)]
     pub states: DVector<f64>,
+    /// α of Eq. 5.13: the numerical floor `alpha_relative · λ_max` plus, under a
+    /// prior, the mean of the per-neuron weights αᵢ.
     pub alpha: f64,
     pub mu: f64,
     /// Time for the states to come within 2 % of their final value (the control
@@ -90,15 +101,41 @@ pub fn gram(h: &DMatrix<f64>) -> DMatrix<f64> {
     a
 }
 
-fn energy(h: &DMatrix<f64>, dx: &DVector<f64>, alpha: f64, x: &DVector<f64>) -> f64 {
-    0.5 * ((h * x + dx).norm_squared() + alpha * x.norm_squared())
+/// The prior's terms of the energy: the ridge matrix `R` and the linear pull `p`.
+struct PriorTerms<'a> {
+    ridge: Option<&'a DMatrix<f64>>,
+    pull: Option<&'a DVector<f64>>,
+}
+
+fn energy(h: &DMatrix<f64>, dx: &DVector<f64>, alpha: f64, prior: &PriorTerms<'_>, x: &DVector<f64>) -> f64 {
+    let ridge = prior.ridge.map_or(0.0, |r| x.dot(&(r * x)));
+    let pull = prior.pull.map_or(0.0, |p| p.dot(x));
+    0.5 * ((h * x + dx).norm_squared() + alpha * x.norm_squared() + ridge) + pull
 }
 
 /// Runs the network for `H x + ΔX = 0` (`h` already column-scaled).
 pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
+    run_inner(h, dx, &PriorTerms { ridge: None, pull: None }, opts)
+}
+
+/// Runs the network for `H x + ΔX = 0` under a prior: the ridge `R` (symmetric,
+/// positive semi-definite, the per-neuron αᵢ of Eq. 5.13 in the neurons'
+/// coordinates) and the pull `p` (the prior's gradient at a zero step), so that
+/// the equilibrium is `(HᵀH + αI + R) x = −HᵀΔX − p`.
+pub fn run_with_prior(h: &DMatrix<f64>, dx: &DVector<f64>, ridge: &DMatrix<f64>, pull: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
+    run_inner(h, dx, &PriorTerms { ridge: Some(ridge), pull: Some(pull) }, opts)
+}
+
+fn run_inner(h: &DMatrix<f64>, dx: &DVector<f64>, prior: &PriorTerms<'_>, opts: &RnnOptions) -> RnnRun {
     let n = h.ncols();
-    let a = gram(h);
-    let input = -h.tr_mul(dx); // Eq. 5.16
+    let mut a = gram(h);
+    if let Some(r) = prior.ridge {
+        a += r;
+    }
+    let mut input = -h.tr_mul(dx); // Eq. 5.16
+    if let Some(p) = prior.pull {
+        input -= p;
+    }
     // The sigmoid network needs T = −(HᵀH + αI) itself; the linear one only its
     // eigen-decomposition.
     let (eig, a) = match opts.sigmoid_saturation {
@@ -108,7 +145,7 @@ pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
     let lmax = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
     let alpha = opts.alpha_relative * lmax;
     let mu = opts.mu;
-    let e0 = energy(h, dx, alpha, &DVector::zeros(n));
+    let e0 = energy(h, dx, alpha, prior, &DVector::zeros(n));
     match opts.sigmoid_saturation {
         None => {
             let lam: Vec<f64> = eig.eigenvalues.iter().map(|l| l.max(0.0) + alpha).collect();
@@ -149,14 +186,23 @@ pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
                 .into_iter()
                 .map(|t| {
                     let x = state_at(t);
-                    RnnSample { time: t, energy: energy(h, dx, alpha, &x), states: x.iter().copied().collect() }
+                    RnnSample { time: t, energy: energy(h, dx, alpha, prior, &x), states: x.iter().copied().collect() }
                 })
                 .collect();
-            let final_energy = energy(h, dx, alpha, &states);
-            RnnRun { states, alpha, mu, settling_time, final_time, initial_energy: e0, final_energy, steps: 0, trace }
+            let final_energy = energy(h, dx, alpha, prior, &states);
+            RnnRun { states, alpha: alpha + mean_diagonal(prior.ridge), mu, settling_time, final_time, initial_energy: e0, final_energy, steps: 0, trace }
         }
-        Some(v) => sigmoid(h, dx, &a.expect("kept for the sigmoid network"), &input, alpha, mu, v, lmax, e0, opts.trace_samples),
+        Some(v) => {
+            let mut run = sigmoid(h, dx, &a.expect("kept for the sigmoid network"), &input, alpha, prior, mu, v, lmax, e0, opts.trace_samples);
+            run.alpha += mean_diagonal(prior.ridge);
+            run
+        }
     }
+}
+
+/// The mean per-neuron α of a ridge (0 without one), for the report.
+fn mean_diagonal(r: Option<&DMatrix<f64>>) -> f64 {
+    r.map_or(0.0, |r| if r.nrows() == 0 { 0.0 } else { r.trace() / r.nrows() as f64 })
 }
 
 /// Log-spaced sample times, denser around the settling time.
@@ -173,7 +219,7 @@ fn sample_times(settling: f64, end: f64, count: usize) -> Vec<f64> {
 
 /// Eq. 4.7–4.8 with sigmoid neurons, by linearly implicit Euler with step doubling.
 #[allow(clippy::too_many_arguments)]
-fn sigmoid(h: &DMatrix<f64>, dx: &DVector<f64>, a: &DMatrix<f64>, input: &DVector<f64>, alpha: f64, mu: f64, sat: f64, lmax: f64, e0: f64, samples: usize) -> RnnRun {
+fn sigmoid(h: &DMatrix<f64>, dx: &DVector<f64>, a: &DMatrix<f64>, input: &DVector<f64>, alpha: f64, prior: &PriorTerms<'_>, mu: f64, sat: f64, lmax: f64, e0: f64, samples: usize) -> RnnRun {
     let n = a.nrows();
     let t_mat = -(a + DMatrix::identity(n, n) * alpha); // Eq. 5.15
     let g = |u: &DVector<f64>| u.map(|x| sat * (x / sat).tanh());
@@ -229,10 +275,10 @@ fn sigmoid(h: &DMatrix<f64>, dx: &DVector<f64>, a: &DMatrix<f64>, input: &DVecto
     if let Some(stride) = history.len().checked_div(samples) {
         let stride = stride.max(1);
         for (ti, x) in history.iter().step_by(stride) {
-            trace.push(RnnSample { time: *ti, energy: energy(h, dx, alpha, x), states: x.iter().copied().collect() });
+            trace.push(RnnSample { time: *ti, energy: energy(h, dx, alpha, prior, x), states: x.iter().copied().collect() });
         }
     }
-    let final_energy = energy(h, dx, alpha, &states);
+    let final_energy = energy(h, dx, alpha, prior, &states);
     RnnRun { states, alpha, mu, settling_time, final_time: t, initial_energy: e0, final_energy, steps, trace }
 }
 
@@ -275,6 +321,30 @@ mod tests {
         for w in run.trace.windows(2) {
             assert!(w[1].energy <= w[0].energy + 1e-15);
         }
+    }
+
+    /// Under a prior the equilibrium is the MAP step of the augmented normal
+    /// equations `(HᵀH + αI + R) x = −HᵀΔX − p`, and the energy (which now
+    /// includes the ridge and the pull) still never rises.
+    #[test]
+    fn prior_network_settles_at_the_map_step() {
+        let h = DMatrix::from_row_slice(4, 3, &[1.0, 0.2, 0.0, 0.1, 0.9, 0.3, 0.0, 0.4, 1.1, 0.5, 0.0, 0.2]);
+        let dx = DVector::from_row_slice(&[0.3, -0.2, 0.1, 0.05]);
+        let ridge = DMatrix::from_row_slice(3, 3, &[0.5, 0.1, 0.0, 0.1, 0.2, 0.0, 0.0, 0.0, 2.0]);
+        let pull = DVector::from_row_slice(&[0.05, -0.1, 0.2]);
+        let opts = RnnOptions { mu: 1.0, alpha_relative: 1e-9, sigmoid_saturation: None, trace_samples: 20 };
+        let run = run_with_prior(&h, &dx, &ridge, &pull, &opts);
+        let a = h.transpose() * &h;
+        let lmax = SymmetricEigen::new(a.clone() + &ridge).eigenvalues.max();
+        let want = -(a + &ridge + DMatrix::identity(3, 3) * (1e-9 * lmax)).lu().solve(&(h.transpose() * &dx + &pull)).unwrap();
+        assert!((&run.states - &want).norm() < 1e-9, "{} vs {}", run.states, want);
+        // Without the prior the answer differs: the test sees the ridge.
+        assert!((&run.states - &super::run(&h, &dx, &opts).states).norm() > 1e-2);
+        for w in run.trace.windows(2) {
+            assert!(w[1].energy <= w[0].energy + 1e-15);
+        }
+        let sig = run_with_prior(&h, &dx, &ridge, &pull, &RnnOptions { mu: 1e6, sigmoid_saturation: Some(10.0), ..opts });
+        assert!((&sig.states - &run.states).norm() < 1e-6 * run.states.norm(), "{} vs {}", sig.states, run.states);
     }
 
     /// With a saturation far above the states, the sigmoid network settles where

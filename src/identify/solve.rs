@@ -26,7 +26,7 @@ use crate::kinematics::identifiability::{DEFAULT_RANK_TOLERANCE, UnseenDirection
 use crate::kinematics::{Identifiability, ParamId, ParamSet, ParamVector, Robot};
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::storage::Owned;
-use nalgebra::{DMatrix, DVector, Dyn, MatrixView, U1, U3, Vector3};
+use nalgebra::{DMatrix, DVector, Dyn, MatrixView, SymmetricEigen, U1, U3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// The linear identification system `H Δρ + ΔX = 0` (Eq. 4.10, 5.9) at one
@@ -104,6 +104,11 @@ pub trait ErrorModel {
     /// ([`LinearSystem::tips`]) for the unseen-motion analysis.
     fn linearise(&self, robot: &Robot) -> LinearSystem;
     fn name(&self) -> String;
+    /// Unknowns eliminated from the rows (a fit model's plane offsets): the
+    /// residual's degrees of freedom are the rows less these and the estimate's.
+    fn eliminated_unknowns(&self) -> usize {
+        0
+    }
 }
 
 impl ErrorModel for super::planes::PlaneProblem {
@@ -115,6 +120,9 @@ impl ErrorModel for super::planes::PlaneProblem {
     }
     fn name(&self) -> String {
         self.model.name().to_string()
+    }
+    fn eliminated_unknowns(&self) -> usize {
+        super::planes::PlaneProblem::eliminated_unknowns(self)
     }
 }
 
@@ -150,6 +158,74 @@ impl std::str::FromStr for Solver {
     }
 }
 
+/// The physical prior on each kinematic error: zero mean, this standard
+/// deviation by the parameter's kind. The defaults, 1 mm and 0.01 rad (0.57°),
+/// are the size of the errors a PUMA 560 has after manufacture and re-assembly
+/// (thesis Table 5.6's identified errors are all within ±2σ of them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Prior {
+    pub length_mm: f64,
+    pub angle_rad: f64,
+}
+
+impl Default for Prior {
+    fn default() -> Self {
+        Prior { length_mm: 1.0, angle_rad: 0.01 }
+    }
+}
+
+impl Prior {
+    /// The prior standard deviation of `id` (mm or rad).
+    pub fn sigma(&self, id: ParamId) -> f64 {
+        if id.is_length() { self.length_mm } else { self.angle_rad }
+    }
+}
+
+/// How the estimate keeps out of the directions the data cannot carry (with a
+/// prior).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Estimator {
+    /// MAP under the prior, the noise by empirical Bayes (the recommended rule).
+    #[default]
+    Map,
+    /// Truncated SVD: a singular direction is estimated only where the data's
+    /// precision along it exceeds the prior's (`s_k² > σ² v_kᵀ Λ v_k`), else left
+    /// at nominal. The comparator of the MAP rule; it uses the SVD step whatever
+    /// the solver.
+    TruncatedSvd,
+}
+
+impl Estimator {
+    pub fn name(self) -> &'static str {
+        match self {
+            Estimator::Map => "map",
+            Estimator::TruncatedSvd => "truncated-svd",
+        }
+    }
+}
+
+impl std::str::FromStr for Estimator {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Estimator::Map, Estimator::TruncatedSvd].into_iter().find(|e| e.name() == s).ok_or_else(|| format!("unknown estimator {s:?}: expected map or truncated-svd"))
+    }
+}
+
+fn default_prior() -> Option<Prior> {
+    Some(Prior::default())
+}
+
+fn default_trust_region() -> f64 {
+    DEFAULT_TRUST_REGION_MM
+}
+
+/// The trust region's default bound on any tip's move in one step, mm: twice
+/// the size the prior gives a typical error, so that a step the linearisation
+/// predicts well is taken whole and a slide along a barely seen direction is
+/// not.
+pub const DEFAULT_TRUST_REGION_MM: f64 = 2.0;
+
 /// Solver settings; `Default` is the recommended configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SolveOptions {
@@ -173,6 +249,16 @@ pub struct SolveOptions {
     pub reject_undetermined: bool,
     /// Samples of the first RNN run's trajectory to keep in the report.
     pub trace_samples: usize,
+    /// The physical prior of the MAP estimate; `None` solves without one (the
+    /// plain solvers, truncated at `rank_tolerance`).
+    #[serde(default = "default_prior")]
+    pub prior: Option<Prior>,
+    #[serde(default)]
+    pub estimator: Estimator,
+    /// A step that would move any touch's tip by more than this (mm) is scaled
+    /// down to it (RNN, SVD; LM has its own trust region).
+    #[serde(default = "default_trust_region")]
+    pub trust_region_mm: f64,
 }
 
 impl Default for SolveOptions {
@@ -187,6 +273,9 @@ impl Default for SolveOptions {
             fix_unseen_motions: true,
             reject_undetermined: false,
             trace_samples: 0,
+            prior: default_prior(),
+            estimator: Estimator::Map,
+            trust_region_mm: DEFAULT_TRUST_REGION_MM,
         }
     }
 }
@@ -221,6 +310,23 @@ pub struct IterationRecord {
     pub max_length_step_mm: f64,
     pub max_angle_step_rad: f64,
 }
+
+/// A parameter the data left (near) its prior: its posterior σ is above
+/// [`LEFT_AT_PRIOR`] of the prior's, so the estimate keeps it close to nominal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeftAtPrior {
+    pub param: ParamId,
+    /// Posterior and prior standard deviations, mm or rad.
+    pub posterior_sigma: f64,
+    pub prior_sigma: f64,
+    /// The largest tip displacement over the touches its posterior σ would
+    /// cause, mm: what leaving it near nominal may cost in position.
+    pub tip_effect_mm: f64,
+}
+
+/// Posterior σ over prior σ above which a parameter counts as left at its
+/// prior: the data have then reduced its uncertainty by less than about 30 %.
+pub const LEFT_AT_PRIOR: f64 = 0.7;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Correlation {
@@ -271,8 +377,17 @@ pub struct IdentifyReport {
     /// Posterior covariance of the identified errors, in the order of the
     /// parameter set's entries, mm and rad (mm², mm·rad, rad²).
     pub covariance: Option<DMatrix<f64>>,
-    /// The noise level estimated from the residuals, mm.
+    /// The noise level estimated from the residuals, mm: the standard deviation
+    /// of one row of the model (for the fit models a touch's distance from its
+    /// plane; for the difference models the difference of two touches, about
+    /// √2 times a touch's).
     pub noise_sigma_mm: Option<f64>,
+    /// The prior the estimate was made under.
+    pub prior: Option<Prior>,
+    /// The parameters the data left near their prior, largest tip effect first.
+    pub left_at_prior: Vec<LeftAtPrior>,
+    /// Steps the trust region scaled down.
+    pub limited_steps: usize,
 }
 
 impl IdentifyReport {
@@ -419,12 +534,256 @@ fn unseen(model: &dyn ErrorModel, sys: &LinearSystem, opts: &SolveOptions) -> Ve
     if opts.fix_unseen_motions { gauge::unseen_motions(model.parameters(), sys) } else { Vec::new() }
 }
 
+/// The MAP problem of one linearisation, restricted to the directions the data
+/// can see (the complement of the unseen motions), in column-scaled
+/// coordinates: minimise `‖H_r z + ΔX‖² + σ² (x₀ + W z)ᵀ Λ (x₀ + W z)` over the
+/// step `z`, where `W` spans the seen directions, `x₀` is the total error so far
+/// and `Λ` the prior's precision per scaled coordinate.
+struct MapSystem {
+    /// Orthonormal basis of the seen directions, n × r.
+    w: DMatrix<f64>,
+    hr: DMatrix<f64>,
+    /// `H_rᵀ H_r` and `H_rᵀ ΔX`.
+    g: DMatrix<f64>,
+    b: DVector<f64>,
+    /// Prior precision per scaled coordinate, `1/(sᵢ σ_pᵢ)²`.
+    precision: DVector<f64>,
+    /// `Wᵀ Λ W` and `Wᵀ Λ x₀`.
+    pr: DMatrix<f64>,
+    c: DVector<f64>,
+    /// Degrees of freedom of the rows (equations less eliminated unknowns).
+    rows_dof: f64,
+}
+
+/// An orthonormal basis of the complement of the unseen motions (scaled).
+fn seen_basis(sc: &Scaled) -> DMatrix<f64> {
+    let n = sc.s.len();
+    if sc.gauge.is_empty() {
+        return DMatrix::identity(n, n);
+    }
+    let mut p = DMatrix::identity(n, n);
+    for g in &sc.gauge {
+        p -= g * g.transpose();
+    }
+    let eig = SymmetricEigen::new(p);
+    let keep: Vec<usize> = (0..n).filter(|&k| eig.eigenvalues[k] > 0.5).collect();
+    DMatrix::from_fn(n, keep.len(), |i, j| eig.eigenvectors[(i, keep[j])])
+}
+
+impl MapSystem {
+    fn new(sys: &LinearSystem, sc: &Scaled, set: &ParamSet, prior: &Prior, total: &DVector<f64>, eliminated: usize) -> MapSystem {
+        let w = seen_basis(sc);
+        let hr = &sc.hp * &w;
+        let g = rnn::gram(&hr);
+        let b = hr.tr_mul(&sys.dx);
+        let precision = DVector::from_iterator(set.len(), set.iter().zip(sc.s.iter()).map(|(id, s)| 1.0 / (s * prior.sigma(id)).powi(2)));
+        let mut lw = w.clone();
+        for (i, mut row) in lw.row_iter_mut().enumerate() {
+            row *= precision[i];
+        }
+        let pr = w.tr_mul(&lw);
+        let x0 = total.component_mul(&sc.s);
+        let c = lw.tr_mul(&x0);
+        let rows_dof = sys.dx.len().saturating_sub(eliminated) as f64;
+        MapSystem { w, hr, g, b, precision, pr, c, rows_dof }
+    }
+
+    fn dim(&self) -> usize {
+        self.w.ncols()
+    }
+
+    /// The step, the residual sum of squares it leaves and the effective
+    /// degrees of freedom `tr(A⁻¹ HᵀH)` (the hat matrix's trace), for the noise
+    /// variance `sigma2`.
+    fn solve(&self, dx: &DVector<f64>, sigma2: f64) -> (DVector<f64>, f64, f64) {
+        let r = self.dim();
+        // A floor far below any prior weight keeps A invertible when σ² is
+        // rounding (noise-free data on a rank-deficient set).
+        let floor = 1e-14 * (self.g.trace() / r.max(1) as f64).max(f64::MIN_POSITIVE);
+        let a = &self.g + &self.pr * sigma2 + DMatrix::identity(r, r) * floor;
+        let rhs = -(&self.b + &self.c * sigma2);
+        let (z, inv) = match a.clone().cholesky() {
+            Some(ch) => (ch.solve(&rhs), ch.inverse()),
+            None => {
+                let lu = a.lu();
+                (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), lu.try_inverse().unwrap_or_else(|| DMatrix::zeros(r, r)))
+            }
+        };
+        let rss = (&self.hr * &z + dx).norm_squared();
+        let dof = (&inv * &self.g).trace();
+        (z, rss, dof)
+    }
+
+    /// The noise variance by empirical Bayes, `σ² = RSS / (m − tr hat)`, iterated
+    /// to its fixed point from `start` (or from the least-squares estimate),
+    /// with the step at it.
+    fn empirical_bayes(&self, dx: &DVector<f64>, start: Option<f64>) -> (DVector<f64>, f64, f64) {
+        let mut s2 = match start {
+            Some(v) if v > 0.0 => v,
+            _ => {
+                let (_, rss, dof) = self.solve(dx, 0.0);
+                rss / (self.rows_dof - dof).max(1.0)
+            }
+        };
+        let mut out = self.solve(dx, s2);
+        for _ in 0..100 {
+            let next = out.1 / (self.rows_dof - out.2).max(1.0);
+            let done = (next - s2).abs() <= 1e-6 * s2.max(f64::MIN_POSITIVE);
+            s2 = next.max(f64::MIN_POSITIVE);
+            out = self.solve(dx, s2);
+            if done {
+                break;
+            }
+        }
+        (out.0, s2, out.2)
+    }
+
+    /// The truncated-SVD comparator: the least-squares step over the singular
+    /// directions whose data precision exceeds the prior's, the noise variance
+    /// from the full least-squares residual.
+    fn truncated(&self, dx: &DVector<f64>) -> (DVector<f64>, f64, f64) {
+        let r = self.dim();
+        let (_, rss, dof) = self.solve(dx, 0.0);
+        let s2 = rss / (self.rows_dof - dof).max(1.0);
+        let eig = SymmetricEigen::new(self.g.clone());
+        let mut z = DVector::zeros(r);
+        let mut kept = 0.0;
+        for k in 0..r {
+            let v = eig.eigenvectors.column(k);
+            let lam = eig.eigenvalues[k];
+            if lam > s2 * v.dot(&(&self.pr * v)) && lam > 0.0 {
+                z.axpy(-v.dot(&self.b) / lam, &v, 1.0);
+                kept += 1.0;
+            }
+        }
+        (z, s2, kept)
+    }
+}
+
+/// The same MAP step by the SVD of the augmented system
+/// `[H_r; σ Λ^{1/2} W] z ≈ −[ΔX; σ Λ^{1/2} x₀]` (QR, then the SVD of its small
+/// triangular factor).
+fn augmented_svd_step(ms: &MapSystem, dx: &DVector<f64>, x0: &DVector<f64>, sigma2: f64) -> DVector<f64> {
+    let (m, n, r) = (ms.hr.nrows(), ms.w.nrows(), ms.dim());
+    let sigma = sigma2.sqrt();
+    let mut aug = DMatrix::zeros(m + n, r);
+    aug.rows_mut(0, m).copy_from(&ms.hr);
+    let mut rhs = DVector::zeros(m + n);
+    rhs.rows_mut(0, m).copy_from(dx);
+    for i in 0..n {
+        let root = sigma * ms.precision[i].sqrt();
+        for j in 0..r {
+            aug[(m + i, j)] = root * ms.w[(i, j)];
+        }
+        rhs[m + i] = root * x0[i];
+    }
+    let qr = aug.qr();
+    let mut qtb = rhs;
+    qr.q_tr_mul(&mut qtb);
+    let rr = qr.r();
+    let svd = rr.svd(true, true);
+    let tol = 1e-15 * svd.singular_values.max();
+    -svd.solve(&qtb.rows(0, r).into_owned(), tol).unwrap_or_else(|_| DVector::zeros(r))
+}
+
+/// Scales the physical step `d` so that no touch's tip moves by more than
+/// `bound_mm`; true if it was scaled.
+fn limit_step(sys: &LinearSystem, d: &mut DVector<f64>, bound_mm: f64) -> bool {
+    if !(bound_mm > 0.0) || sys.tips.is_empty() {
+        return false;
+    }
+    let largest = (0..sys.tips.len()).map(|l| (sys.tip_jacobian(l) * &*d).norm()).fold(0.0, f64::max);
+    if largest > bound_mm {
+        *d *= bound_mm / largest;
+        true
+    } else {
+        false
+    }
+}
+
+/// The physical step of one outer iteration of the RNN and SVD solvers, with
+/// the noise variance it was made with (under a prior).
+#[allow(clippy::too_many_arguments)]
+fn linear_step(
+    model: &dyn ErrorModel,
+    sys: &LinearSystem,
+    sc: &Scaled,
+    set: &ParamSet,
+    total: &DVector<f64>,
+    opts: &SolveOptions,
+    sigma2_prev: Option<f64>,
+    first: bool,
+    first_rnn: &mut Option<RnnRun>,
+) -> (DVector<f64>, Option<f64>) {
+    let n = set.len();
+    let mut ro = opts.rnn;
+    ro.trace_samples = if first { opts.trace_samples } else { 0 };
+    // Figures 4.8 and 5.6 plot the states as parameter errors.
+    let keep_run = |mut run: RnnRun, w: Option<&DMatrix<f64>>, slot: &mut Option<RnnRun>| {
+        if first {
+            for sample in &mut run.trace {
+                let x = DVector::from_row_slice(&sample.states);
+                let full = match w {
+                    Some(w) => w * x,
+                    None => x,
+                };
+                sample.states = full.iter().zip(sc.s.iter()).map(|(v, s)| v / s).collect();
+            }
+            *slot = Some(run);
+        }
+    };
+    let Some(prior) = &opts.prior else {
+        let x = match opts.solver {
+            Solver::Svd | Solver::Lm => svd_step(&decompose(sc, opts.rank_tolerance, true), &sys.dx, n),
+            Solver::Rnn => {
+                let run = rnn::run(&sc.hp, &sys.dx, &ro);
+                let x = run.states.clone();
+                keep_run(run, None, first_rnn);
+                x
+            }
+        };
+        return (to_physical(&x, &sc.s), None);
+    };
+    let ms = MapSystem::new(sys, sc, set, prior, total, model.eliminated_unknowns());
+    let (z, sigma2) = match opts.estimator {
+        Estimator::TruncatedSvd => {
+            let (z, s2, _) = ms.truncated(&sys.dx);
+            (z, s2)
+        }
+        Estimator::Map => {
+            let (z, s2, _) = ms.empirical_bayes(&sys.dx, sigma2_prev);
+            match opts.solver {
+                Solver::Rnn => {
+                    // Eq. 5.13 with αᵢ = σ²/σ_pᵢ²: the ridge and the prior's pull.
+                    let ridge = &ms.pr * s2;
+                    let pull = &ms.c * s2;
+                    let run = rnn::run_with_prior(&ms.hr, &sys.dx, &ridge, &pull, &ro);
+                    let z = run.states.clone();
+                    keep_run(run, Some(&ms.w), first_rnn);
+                    (z, s2)
+                }
+                Solver::Svd | Solver::Lm => {
+                    let x0 = total.component_mul(&sc.s);
+                    let _ = z;
+                    (augmented_svd_step(&ms, &sys.dx, &x0, s2), s2)
+                }
+            }
+        }
+    };
+    (to_physical(&(&ms.w * z), &sc.s), Some(sigma2))
+}
+
 /// Identifies the parameter errors of `model` starting from `nominal`.
 pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Result<IdentifyReport, IdentifyError> {
     let set = model.parameters().clone();
     let n = set.len();
     if n == 0 {
         return Err(IdentifyError::ParameterSet { reason: "no parameters to identify".into() });
+    }
+    if let Some(p) = &opts.prior {
+        if !(p.length_mm > 0.0 && p.angle_rad > 0.0 && p.length_mm.is_finite() && p.angle_rad.is_finite()) {
+            return Err(IdentifyError::ParameterSet { reason: format!("the prior's standard deviations must be positive and finite, got {} mm and {} rad", p.length_mm, p.angle_rad) });
+        }
     }
     let sys0 = model.linearise(nominal);
     if !sys0.h.iter().chain(sys0.dx.iter()).all(|v| v.is_finite()) {
@@ -433,15 +792,21 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let motions0 = unseen(model, &sys0, opts);
     let needed = n - motions0.len();
     let m = sys0.dx.len();
-    if m < needed {
+    // Without a prior every determinable parameter needs an equation; with one,
+    // the prior carries what the equations do not, but the noise estimate needs
+    // rows to spare.
+    let needed_rows = if opts.prior.is_some() { model.eliminated_unknowns() + 2 } else { needed };
+    if m < needed_rows {
         return Err(IdentifyError::TooFewTouches {
             detail: format!("the {} model gives {m} equations for {needed} determinable parameters ({n} minus {} unseen motions)", model.name(), motions0.len()),
-            more_needed: needed - m,
+            more_needed: needed_rows - m,
         });
     }
     let sc0 = scale_and_project(&sys0, &motions0);
     let dec0 = decompose(&sc0, opts.rank_tolerance, false);
-    if opts.reject_undetermined && !dec0.v_extra_null.is_empty() {
+    // Under a prior nothing is undetermined: the prior holds what the data do
+    // not see, and the report names it.
+    if opts.reject_undetermined && opts.prior.is_none() && !dec0.v_extra_null.is_empty() {
         let dirs: Vec<String> = dec0.v_extra_null.iter().map(|v| describe_null(v, &sc0.s, &set).describe()).collect();
         return Err(IdentifyError::Undetermined { directions: dirs });
     }
@@ -453,71 +818,100 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let mut first_rnn = None;
     let mut iterations = 0;
     let mut evaluations = 0;
+    let mut limited_steps = 0;
+    let mut sigma2: Option<f64> = None;
     // The last linearisation with its unseen motions and scaled matrix.
     let mut last: Option<(LinearSystem, Vec<UnseenMotion>, Scaled)> = None;
     let tol_l = opts.step_tolerance_mm;
     let tol_a = opts.step_tolerance_mm / 1000.0;
+    let lm = matches!(opts.solver, Solver::Lm) && !(opts.prior.is_some() && opts.estimator == Estimator::TruncatedSvd);
 
-    match opts.solver {
-        Solver::Rnn | Solver::Svd => {
-            for it in 0..opts.max_iterations {
-                let sys = if it == 0 { sys0.clone() } else { model.linearise(&robot) };
-                evaluations += 1;
-                let motions = if it == 0 { motions0.clone() } else { unseen(model, &sys, opts) };
-                let sc = scale_and_project(&sys, &motions);
-                let x = match opts.solver {
-                    Solver::Svd => svd_step(&decompose(&sc, opts.rank_tolerance, true), &sys.dx, n),
-                    _ => {
-                        let mut ro = opts.rnn;
-                        ro.trace_samples = if it == 0 { opts.trace_samples } else { 0 };
-                        let mut run = rnn::run(&sc.hp, &sys.dx, &ro);
-                        let x = run.states.clone();
-                        if it == 0 {
-                            // Figures 4.8 and 5.6 plot the states as parameter errors.
-                            for sample in &mut run.trace {
-                                for (v, s) in sample.states.iter_mut().zip(sc.s.iter()) {
-                                    *v /= s;
-                                }
-                            }
-                            first_rnn = Some(run);
-                        }
-                        x
-                    }
-                };
-                let d = to_physical(&x, &sc.s);
-                let (ml, ma) = max_steps(&set, &d);
-                history.push(IterationRecord { residual_rms: sys.rms(), max_length_step_mm: ml, max_angle_step_rad: ma });
-                robot = robot.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
-                total += &d;
-                iterations = it + 1;
-                if !(ml.is_finite() && ma.is_finite()) {
-                    return Err(IdentifyError::Diverged { detail: format!("iteration {} gave a non-finite step", it + 1) });
-                }
-                if ml <= tol_l && ma <= tol_a {
-                    termination = Termination::Converged;
-                    last = Some((sys, motions, sc));
-                    break;
-                }
+    if !lm {
+        for it in 0..opts.max_iterations {
+            let sys = if it == 0 { sys0.clone() } else { model.linearise(&robot) };
+            evaluations += 1;
+            // Under a prior the unseen motions are those of the nominal model,
+            // held for every iteration: what becomes (nearly) invisible only as
+            // the residual shrinks to the noise, like the uniform scale, the
+            // prior holds, and a set that changed from one iteration to the next
+            // would move the answer with it.
+            let motions = if it == 0 || opts.prior.is_some() { motions0.clone() } else { unseen(model, &sys, opts) };
+            let sc = scale_and_project(&sys, &motions);
+            let (mut d, s2) = linear_step(model, &sys, &sc, &set, &total, opts, sigma2, it == 0, &mut first_rnn);
+            sigma2 = s2;
+            let limited = opts.prior.is_some() && limit_step(&sys, &mut d, opts.trust_region_mm);
+            limited_steps += limited as usize;
+            let (ml, ma) = max_steps(&set, &d);
+            history.push(IterationRecord { residual_rms: sys.rms(), max_length_step_mm: ml, max_angle_step_rad: ma });
+            if !(ml.is_finite() && ma.is_finite()) {
+                return Err(IdentifyError::Diverged { detail: format!("iteration {} gave a non-finite step", it + 1) });
+            }
+            robot = robot.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
+            total += &d;
+            iterations = it + 1;
+            if !limited && ml <= tol_l && ma <= tol_a {
+                termination = Termination::Converged;
+                last = Some((sys, motions, sc));
+                break;
             }
         }
-        Solver::Lm => {
-            // Over the determined directions of the nominal linearisation.
-            let r = dec0.rank;
-            let mut w = DMatrix::zeros(n, r);
-            for k in 0..r {
-                w.set_column(k, &to_physical(&dec0.v_det[k], &sc0.s));
+    } else {
+        // Over the determined directions of the nominal linearisation (without a
+        // prior), or every seen direction with the prior's rows appended.
+        let w = match &opts.prior {
+            None => {
+                let mut w = DMatrix::zeros(n, dec0.rank);
+                for k in 0..dec0.rank {
+                    w.set_column(k, &to_physical(&dec0.v_det[k], &sc0.s));
+                }
+                w
             }
-            let problem = LmProblem { model, start: nominal.clone(), set: set.clone(), w, z: DVector::zeros(r), sys: sys0.clone(), evaluations: 0 };
+            Some(_) => {
+                let mut w = seen_basis(&sc0);
+                for (i, mut row) in w.row_iter_mut().enumerate() {
+                    row /= sc0.s[i];
+                }
+                w
+            }
+        };
+        let r = w.ncols();
+        let prior_rows = opts.prior.map(|p| DVector::from_iterator(n, set.iter().map(|id| 1.0 / p.sigma(id))));
+        let mut z = DVector::zeros(r);
+        let mut report_term = None;
+        // Under a prior: σ² by empirical Bayes at the start, then re-estimated at
+        // the answer until it settles (the prior's weight depends on it).
+        if let Some(p) = &opts.prior {
+            let ms = MapSystem::new(&sys0, &sc0, &set, p, &total, model.eliminated_unknowns());
+            sigma2 = Some(ms.empirical_bayes(&sys0.dx, None).1);
+        }
+        for _pass in 0..4 {
+            let weights = prior_rows.as_ref().map(|p| p * sigma2.unwrap_or(0.0).sqrt());
+            let problem = LmProblem { model, start: nominal.clone(), set: set.clone(), w: w.clone(), z: z.clone(), prior: weights, sys: model.linearise(&nominal.perturbed(&ParamVector::new(set.clone(), (&w * &z).iter().copied().collect())).expect("set checked")), evaluations: 0 };
             let lm = LevenbergMarquardt::new().with_patience(200).with_xtol(1e-12).with_ftol(1e-14);
             let (solved, report) = lm.minimize(problem);
-            let d = &solved.w * &solved.z;
-            robot = nominal.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
-            total = d;
-            evaluations = solved.evaluations;
-            iterations = report.number_of_evaluations;
-            history.push(IterationRecord { residual_rms: sys0.rms(), max_length_step_mm: f64::NAN, max_angle_step_rad: f64::NAN });
-            termination = Termination::Lm { detail: format!("{:?}", report.termination), successful: report.termination.was_successful() };
+            z = solved.z.clone();
+            evaluations += solved.evaluations;
+            iterations += report.number_of_evaluations;
+            report_term = Some(report.termination);
+            let Some(p) = &opts.prior else { break };
+            let d = &w * &z;
+            let here = nominal.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
+            let sys = model.linearise(&here);
+            let sc = scale_and_project(&sys, &motions0);
+            let ms = MapSystem::new(&sys, &sc, &set, p, &d, model.eliminated_unknowns());
+            let s2 = ms.empirical_bayes(&sys.dx, sigma2).1;
+            let settled = sigma2.is_some_and(|old| (s2 / old - 1.0).abs() < 0.05);
+            sigma2 = Some(s2);
+            if settled {
+                break;
+            }
         }
+        let d = &w * &z;
+        robot = nominal.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
+        total = d;
+        history.push(IterationRecord { residual_rms: sys0.rms(), max_length_step_mm: f64::NAN, max_angle_step_rad: f64::NAN });
+        let t = report_term.expect("one pass at least");
+        termination = Termination::Lm { detail: format!("{t:?}"), successful: t.was_successful() };
     }
 
     if !total.iter().all(|v| v.is_finite()) {
@@ -529,7 +923,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         Some(l) if matches!(termination, Termination::Converged) => l,
         _ => {
             let sys = model.linearise(&robot);
-            let motions = unseen(model, &sys, opts);
+            let motions = if opts.prior.is_some() { motions0.clone() } else { unseen(model, &sys, opts) };
             let sc = scale_and_project(&sys, &motions);
             (sys, motions, sc)
         }
@@ -547,16 +941,61 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let dof = sys.dx.len().saturating_sub(dec.rank);
     let var = if dof > 0 { sys.dx.norm_squared() / dof as f64 } else { 0.0 };
     let mut cov = DMatrix::zeros(n, n);
-    for k in 0..dec.rank {
-        let v = &dec.v_det[k];
-        cov += v * v.transpose() * (var / (dec.sigma[k] * dec.sigma[k]));
-    }
-    for i in 0..n {
-        for j in 0..n {
-            cov[(i, j)] /= sc.s[i] * sc.s[j];
+    let mut noise_sigma_mm = None;
+    let mut covariance = None;
+    match &opts.prior {
+        // The posterior P = (HᵀH/σ² + Λ)⁻¹ in scaled coordinates, σ² by
+        // empirical Bayes at the answer; the unseen motions (projected out of
+        // H) keep the prior's variance.
+        Some(p) => {
+            let ms = MapSystem::new(&sys, &sc, &set, p, &total, model.eliminated_unknowns());
+            let s2 = match opts.estimator {
+                Estimator::Map => ms.empirical_bayes(&sys.dx, sigma2).1,
+                Estimator::TruncatedSvd => ms.truncated(&sys.dx).1,
+            };
+            let mut a = rnn::gram(&sc.hp) / s2.max(f64::MIN_POSITIVE);
+            for i in 0..n {
+                a[(i, i)] += ms.precision[i];
+            }
+            let inv = a.clone().cholesky().map(|c| c.inverse()).or_else(|| a.try_inverse()).unwrap_or_else(|| DMatrix::zeros(n, n));
+            for i in 0..n {
+                for j in 0..n {
+                    cov[(i, j)] = inv[(i, j)] / (sc.s[i] * sc.s[j]);
+                }
+            }
+            noise_sigma_mm = Some(s2.sqrt());
+            covariance = Some(cov.clone());
+        }
+        None => {
+            for k in 0..dec.rank {
+                let v = &dec.v_det[k];
+                cov += v * v.transpose() * (var / (dec.sigma[k] * dec.sigma[k]));
+            }
+            for i in 0..n {
+                for j in 0..n {
+                    cov[(i, j)] /= sc.s[i] * sc.s[j];
+                }
+            }
         }
     }
     let std_dev: Vec<(ParamId, f64)> = set.iter().enumerate().map(|(i, id)| (id, cov[(i, i)].max(0.0).sqrt())).collect();
+    let mut left_at_prior: Vec<LeftAtPrior> = match &opts.prior {
+        Some(p) => set
+            .iter()
+            .enumerate()
+            .filter_map(|(i, id)| {
+                let (post, pri) = (std_dev[i].1, p.sigma(id));
+                (post > LEFT_AT_PRIOR * pri).then(|| LeftAtPrior {
+                    param: id,
+                    posterior_sigma: post,
+                    prior_sigma: pri,
+                    tip_effect_mm: (0..sys.tips.len()).map(|l| sys.tip_column(l, i).norm() * post).fold(0.0, f64::max),
+                })
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    left_at_prior.sort_by(|a, b| b.tip_effect_mm.total_cmp(&a.tip_effect_mm));
     // Parameters whose scaled variance is rounding (those the unseen motions
     // consist of) have no meaningful correlation.
     let scaled_var: Vec<f64> = (0..n).map(|i| cov[(i, i)] * sc.s[i] * sc.s[i]).collect();
@@ -566,7 +1005,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     for i in 0..n {
         for j in i + 1..n {
             let d = (cov[(i, i)] * cov[(j, j)]).sqrt();
-            if d > 0.0 && var > 0.0 && meaningful(i) && meaningful(j) {
+            if d > 0.0 && (var > 0.0 || covariance.is_some()) && meaningful(i) && meaningful(j) {
                 let c = cov[(i, j)] / d;
                 if c.abs() >= opts.correlation_threshold {
                     correlated.push(Correlation { a: set.ids()[i], b: set.ids()[j], correlation: c });
@@ -602,8 +1041,11 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         correlated,
         rnn: first_rnn,
         evaluations,
-        covariance: None,
-        noise_sigma_mm: None,
+        covariance,
+        noise_sigma_mm,
+        prior: opts.prior,
+        left_at_prior,
+        limited_steps,
     })
 }
 
@@ -644,6 +1086,9 @@ struct LmProblem<'a> {
     set: ParamSet,
     w: DMatrix<f64>,
     z: DVector<f64>,
+    /// Under a prior, `σ / σ_pᵢ` per parameter: the rows `σ Δρᵢ / σ_pᵢ` appended
+    /// to the residuals make the least-squares objective the MAP one.
+    prior: Option<DVector<f64>>,
     sys: LinearSystem,
     evaluations: usize,
 }
@@ -666,10 +1111,37 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for LmProblem<'_> {
     }
 
     fn residuals(&self) -> Option<DVector<f64>> {
-        self.sys.dx.iter().all(|v| v.is_finite()).then(|| self.sys.dx.clone())
+        if !self.sys.dx.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        Some(match &self.prior {
+            None => self.sys.dx.clone(),
+            Some(p) => {
+                let d = &self.w * &self.z;
+                let m = self.sys.dx.len();
+                let mut r = DVector::zeros(m + p.len());
+                r.rows_mut(0, m).copy_from(&self.sys.dx);
+                r.rows_mut(m, p.len()).copy_from(&d.component_mul(p));
+                r
+            }
+        })
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
-        Some(&self.sys.h * &self.w)
+        let hw = &self.sys.h * &self.w;
+        Some(match &self.prior {
+            None => hw,
+            Some(p) => {
+                let (m, n, r) = (hw.nrows(), p.len(), self.w.ncols());
+                let mut j = DMatrix::zeros(m + n, r);
+                j.rows_mut(0, m).copy_from(&hw);
+                for i in 0..n {
+                    for k in 0..r {
+                        j[(m + i, k)] = p[i] * self.w[(i, k)];
+                    }
+                }
+                j
+            }
+        })
     }
 }

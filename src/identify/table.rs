@@ -104,8 +104,26 @@ pub fn diagnostics(r: &IdentifyReport) -> String {
     for m in &r.unseen_motions {
         let _ = writeln!(s, "left at nominal (the data cannot see it): {} — {} moves the tips by up to {:.4} mm; parameters {}", m.description, m.report_unit, m.max_tip_displacement_mm, m.combination());
     }
+    if let (Some(p), Some(sigma)) = (&r.prior, r.noise_sigma_mm) {
+        let _ = writeln!(s, "MAP under a prior of σ {} mm (lengths), {} rad (angles); noise σ {:.5} mm (from the residuals, empirical Bayes)", p.length_mm, p.angle_rad, sigma);
+    }
+    if r.limited_steps > 0 {
+        let _ = writeln!(s, "the trust region scaled down {} step(s)", r.limited_steps);
+    }
+    for l in &r.left_at_prior {
+        let _ = writeln!(
+            s,
+            "left near nominal (the touches barely see it): {} — posterior σ {:.4} of the prior's {} {}, moves the tips by up to {:.4} mm",
+            l.param,
+            l.posterior_sigma,
+            l.prior_sigma,
+            l.param.unit(),
+            l.tip_effect_mm
+        );
+    }
     for d in &r.undetermined {
-        let _ = writeln!(s, "undetermined by the data, left at nominal: {}", d.describe());
+        let what = if r.prior.is_some() { "undetermined by the data, held by the prior" } else { "undetermined by the data, left at nominal" };
+        let _ = writeln!(s, "{what}: {}", d.describe());
     }
     for c in &r.correlated {
         let _ = writeln!(s, "strongly correlated: {} and {} ({:+.3})", c.a, c.b, c.correlation);
