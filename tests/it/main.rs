@@ -14,6 +14,7 @@ mod kinematics;
 mod identify;
 mod inverse_nn;
 mod link;
+mod map;
 mod listing_limits;
 mod mock_lifetime;
 mod robust;
