@@ -18,6 +18,13 @@
 //!
 //! All work in column-scaled coordinates `x = S Δρ` (each column of `H` of unit
 //! norm) so that millimetres and radians weigh alike.
+//!
+//! Under a prior ([`SolveOptions::prior`], the default) every solver minimises
+//! the same MAP objective `½‖ΔX‖² + ½ σ² Σ (Δρᵢ/σ_pᵢ)²` over the directions the
+//! data can see, with σ² by empirical Bayes (`MapSystem`): the RNN with the
+//! prior as its per-neuron α (Eq. 5.13), the SVD on the augmented system, LM
+//! with the prior's rows appended (its damping on top). The RNN and SVD steps
+//! are limited to [`DEFAULT_TRUST_REGION_MM`] of tip motion.
 
 use super::gauge::{self, UnseenMotion};
 use super::rnn::{self, RnnOptions, RnnRun};
