@@ -263,7 +263,9 @@ pub struct SolveOptions {
     #[serde(default)]
     pub estimator: Estimator,
     /// A step that would move any touch's tip by more than this (mm) is scaled
-    /// down to it (RNN, SVD; LM has its own trust region).
+    /// down to it (RNN, SVD; LM has its own trust region). It is the radius the
+    /// iteration starts with; the radius doubles after a step that lowered the
+    /// residual and shrinks after one that raised it.
     #[serde(default = "default_trust_region")]
     pub trust_region_mm: f64,
 }
@@ -799,10 +801,9 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let motions0 = unseen(model, &sys0, opts);
     let needed = n - motions0.len();
     let m = sys0.dx.len();
-    // Without a prior every determinable parameter needs an equation; with one,
-    // the prior carries what the equations do not, but the noise estimate needs
-    // rows to spare.
-    let needed_rows = if opts.prior.is_some() { model.eliminated_unknowns() + 2 } else { needed };
+    // Every determinable parameter needs an equation, with a prior too: the
+    // noise estimate needs rows to spare over what it fits.
+    let needed_rows = needed;
     if m < needed_rows {
         return Err(IdentifyError::TooFewTouches {
             detail: format!("the {} model gives {m} equations for {needed} determinable parameters ({n} minus {} unseen motions)", model.name(), motions0.len()),
@@ -834,9 +835,19 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let lm = matches!(opts.solver, Solver::Lm) && !(opts.prior.is_some() && opts.estimator == Estimator::TruncatedSvd);
 
     if !lm {
+        // The trust region's radius: the stated bound at first, doubled after a
+        // step that lowered the residual (up to 64 times the bound, so a start
+        // far from the answer is not held to 2 mm an iteration), quartered
+        // after one that raised it (down to a 64th).
+        let mut radius = opts.trust_region_mm;
+        let mut previous_rms = f64::INFINITY;
         for it in 0..opts.max_iterations {
             let sys = if it == 0 { sys0.clone() } else { model.linearise(&robot) };
             evaluations += 1;
+            if it > 0 {
+                radius = if sys.rms() < previous_rms { (2.0 * radius).min(64.0 * opts.trust_region_mm) } else { (radius / 4.0).max(opts.trust_region_mm / 64.0) };
+            }
+            previous_rms = sys.rms();
             // Under a prior the unseen motions are those of the nominal model,
             // held for every iteration: what becomes (nearly) invisible only as
             // the residual shrinks to the noise, like the uniform scale, the
@@ -846,7 +857,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             let sc = scale_and_project(&sys, &motions);
             let (mut d, s2) = linear_step(model, &sys, &sc, &set, &total, opts, sigma2, it == 0, &mut first_rnn);
             sigma2 = s2;
-            let limited = opts.prior.is_some() && limit_step(&sys, &mut d, opts.trust_region_mm);
+            let limited = opts.prior.is_some() && limit_step(&sys, &mut d, radius);
             limited_steps += limited as usize;
             let (ml, ma) = max_steps(&set, &d);
             history.push(IterationRecord { residual_rms: sys.rms(), max_length_step_mm: ml, max_angle_step_rad: ma });
@@ -943,6 +954,10 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         });
     }
 
+    // The report names the motions unseen at the final model: under a prior the
+    // solve held those of the nominal model, and one that becomes invisible only
+    // as the residual vanishes (the uniform scale) the prior held.
+    let motions = if opts.prior.is_some() { unseen(model, &sys, opts) } else { motions };
     // Diagnostics at the final model.
     let dec = decompose(&sc, opts.rank_tolerance, false);
     let dof = sys.dx.len().saturating_sub(dec.rank);

@@ -204,6 +204,10 @@ fn cmm_standard_model_leaves_a_large_residual_and_why() {
         let mut cfg = noise_free(4);
         cfg.solver = solver;
         cfg.standard_max_iterations = iterations;
+        // The plain solvers of Table 4.3: without a prior, which would hold
+        // the metres-long slide along the parallel-axis singularity this test
+        // shows.
+        cfg.solve.prior = None;
         let data = cmm_study::generate_with(&cfg, truth).unwrap();
         cmm_study::run_case(&cfg, &data, "4.3", CmmModel::Standard, [1.0; 6], &data.calibration)
     };

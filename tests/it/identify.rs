@@ -106,7 +106,9 @@ fn standard_dh_singularity_is_reported_and_rnn_stays_bounded() {
     assert!(names.contains(&"d2".to_string()) && names.contains(&"d3".to_string()), "{names:?}");
     let at_nominal = probecal::kinematics::Identifiability::analyse(&p.linearise(&nominal).h, &set, 1e-8);
     assert!(at_nominal.condition_number > 1e12, "{}", at_nominal.condition_number);
-    let opts = SolveOptions { reject_undetermined: true, ..SolveOptions::default() };
+    // Without a prior the solver refuses; under one the prior holds the
+    // singular combination and nothing is refused.
+    let opts = SolveOptions { reject_undetermined: true, prior: None, ..SolveOptions::default() };
     assert!(matches!(solve(&p, &nominal, &opts), Err(IdentifyError::Undetermined { .. })));
     let rnn = solve(&p, &nominal, &SolveOptions::default().with_solver(Solver::Rnn)).unwrap();
     let max = rnn.errors.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -372,7 +374,8 @@ fn singular_values_find_what_plane_data_cannot_see() {
 fn undeterminable_parameters_are_named() {
     let data = study::generate(&StudyConfig::table_5_4(19)).unwrap();
     let set = data.set.with(&["d2".parse().unwrap()]);
-    let opts = SolveOptions { reject_undetermined: true, ..SolveOptions::default() };
+    // The refusal is the plain solver's (without a prior).
+    let opts = SolveOptions { reject_undetermined: true, prior: None, ..SolveOptions::default() };
     let err = identify_touches(&data.nominal, &set, &data.calibration, &PlaneOptions::default(), &opts).unwrap_err();
     let text = err.to_string();
     assert!(text.contains("d2") && text.contains("d3") && text.contains("fix"), "{text}");
@@ -386,7 +389,8 @@ fn undeterminable_parameters_are_named() {
 #[test]
 fn thesis_regularisation_alone_avoids_the_collapse() {
     let data = study::generate(&StudyConfig::table_5_4(15)).unwrap();
-    let mut opts = SolveOptions { fix_unseen_motions: false, ..SolveOptions::default() };
+    // The thesis's α alone: no prior.
+    let mut opts = SolveOptions { fix_unseen_motions: false, prior: None, ..SolveOptions::default() };
     opts.rnn.alpha_relative = 1e-3;
     let r = identify_touches(&data.nominal, &data.set, &data.calibration, &PlaneOptions::default(), &opts).unwrap();
     let m = data.nominal.perturbed(&r.errors).unwrap();
