@@ -28,7 +28,10 @@
 //!
 //! The reader keeps the touches before a damaged line and reports its number; a
 //! last line without its newline that does not parse is a write torn by a crash,
-//! dropped with a warning.
+//! dropped with a warning, while one that parses is a complete record (kept, and
+//! given its newline before a resumed session appends). Each index is accounted
+//! for once, by a touch or a failure: an index used twice is an error naming both
+//! lines, and appending needs the unbroken sequence 0, 1, 2, … (no gap, no jump).
 
 pub use super::header::{LOG_VERSION, LogHeader, SerialLine, Source, StudySource};
 
@@ -105,6 +108,11 @@ pub struct TouchLog<P> {
     /// those before it.
     pub damaged: Option<Damage>,
     pub warnings: Vec<String>,
+    /// The line number of the last line, dropped as torn (a write cut off by a
+    /// crash before it was complete), if there was one.
+    pub torn_line: Option<usize>,
+    /// The line of each record after the header, in file order: (line, index).
+    records: Vec<(usize, u64)>,
 }
 
 impl<P> TouchLog<P> {
@@ -119,6 +127,34 @@ impl<P> TouchLog<P> {
         let touched = self.touches.iter().map(|t| t.index + 1);
         let failed = self.failures.iter().map(|f| f.index + 1);
         touched.chain(failed).max().unwrap_or(0)
+    }
+
+    /// Whether the log's indices are the unbroken sequence a collection writes,
+    /// so that appending after the last one loses no touch and repeats none:
+    /// the records after the header, touches and given-up indices alike, carry
+    /// 0, 1, 2, … in file order. A gap, a jump past indices never collected, an
+    /// index out of order or a first index other than 0 is an error naming the
+    /// lines (duplicates were refused when the log was read).
+    pub fn check_sequence(&self, path: &Path) -> Result<(), LogError> {
+        let mut previous: Option<(usize, u64)> = None;
+        for &(line, index) in &self.records {
+            let expected = previous.map_or(0, |(_, i)| i + 1);
+            if index != expected {
+                let last = self.records.last().is_some_and(|&(l, _)| l == line);
+                let message = match previous {
+                    // index ≠ 0 here, so index − 1 is an index.
+                    None => format!("the first record has index {index}; a collection starts at 0, so {} never collected", missing(0, index - 1)),
+                    Some((pl, pi)) if index > expected => {
+                        let what = if last { "a jump" } else { "a gap" };
+                        format!("index {index} follows index {pi} on line {pl}: {what}, {} never collected", missing(expected, index - 1))
+                    }
+                    Some((pl, pi)) => format!("index {index} follows index {pi} on line {pl}: out of order"),
+                };
+                return Err(LogError::Invalid { path: path.to_path_buf(), line, field: "index".into(), message });
+            }
+            previous = Some((line, index));
+        }
+        Ok(())
     }
 }
 
@@ -143,21 +179,35 @@ impl TouchLogWriter {
     }
 
     /// Opens an existing log to append to (to resume a session). A torn last line
-    /// is cut off first, so the next touch starts on a line of its own.
+    /// is cut off first, and a complete last record that lacks only its newline
+    /// (a crash between the record and its line end) is kept and given its
+    /// newline, so the next touch starts on a line of its own. A log whose
+    /// indices are not the unbroken sequence 0, 1, 2, … is refused
+    /// ([`TouchLog::check_sequence`]): appending to it would hide touches never
+    /// collected.
     pub fn append<P: DeserializeOwned>(path: impl AsRef<Path>) -> Result<(Self, TouchLog<P>), LogError> {
         let path = path.as_ref().to_path_buf();
-        let log = read_log(&path)?;
+        let io = |source| LogError::Io { path: path.clone(), source };
+        // One read: what is checked is what is cut.
+        let text = std::fs::read(&path).map_err(io)?;
+        let log = parse_log::<P>(&path, &text)?;
         if let Some(d) = &log.damaged {
             return Err(LogError::Invalid { path, line: d.line, field: "line".into(), message: format!("damaged ({}); repair the log before appending", d.message) });
         }
-        let io = |source| LogError::Io { path: path.clone(), source };
-        let text = std::fs::read(&path).map_err(io)?;
-        let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-        let file = OpenOptions::new().write(true).open(&path).map_err(io)?;
+        log.check_sequence(&path)?;
+        let after_last_newline = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        let tail_is_blank = text[after_last_newline..].iter().all(u8::is_ascii_whitespace);
+        // Cut only what the reader dropped (a torn line) or nothing at all
+        // (blanks); a record the reader kept stays.
+        let keep = if log.torn_line.is_some() || tail_is_blank { after_last_newline } else { text.len() };
+        let mut file = OpenOptions::new().write(true).open(&path).map_err(io)?;
         file.set_len(keep as u64).map_err(io)?;
-        let mut file = file;
         use std::io::Seek;
         file.seek(io::SeekFrom::End(0)).map_err(io)?;
+        if keep > 0 && text[keep - 1] != b'\n' {
+            file.write_all(b"\n").map_err(io)?;
+            file.sync_data().map_err(io)?;
+        }
         Ok((TouchLogWriter { file, path }, log))
     }
 
@@ -178,6 +228,11 @@ impl TouchLogWriter {
         self.file.write_all(line.as_bytes()).map_err(io)?;
         self.file.sync_data().map_err(|source| LogError::Io { path: self.path.clone(), source })
     }
+}
+
+/// "index 4 was" or "indices 12–24 were".
+fn missing(from: u64, to: u64) -> String {
+    if from == to { format!("index {from} was") } else { format!("indices {from}–{to} were") }
 }
 
 /// Feature names are unique and a sphere's radius is a positive length.
@@ -237,6 +292,18 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
     let mut failures = Vec::new();
     let mut warnings: Vec<String> = header_warnings.into_iter().map(|w| format!("{}: {w}", path.display())).collect();
     let mut damaged = None;
+    let mut torn_line = None;
+    let mut records: Vec<(usize, u64)> = Vec::new();
+    // Every index is used once: by one touch or one given-up index (the
+    // agent never reuses an index). Index → the line that has it.
+    let mut first_line_of: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
+    let mut once = |index: u64, line_no: usize| -> Result<(), LogError> {
+        if let Some(&earlier) = first_line_of.get(&index) {
+            return Err(LogError::Invalid { path: pb(), line: line_no, field: "index".into(), message: format!("index {index} is used twice: on line {earlier} and on line {line_no}") });
+        }
+        first_line_of.insert(index, line_no);
+        Ok(())
+    };
     for (k, raw) in lines.iter().enumerate().skip(1) {
         let line_no = k + 1;
         let line = raw.trim_end_matches('\r');
@@ -252,14 +319,21 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
                 if let Some(j) = t.joints_deg.iter().position(|v| !v.is_finite()) {
                     return Err(LogError::Invalid { path: pb(), line: line_no, field: "joints_deg".into(), message: format!("J{} is not a finite number", j + 1) });
                 }
+                once(t.index, line_no)?;
+                records.push((line_no, t.index));
                 touches.push(t);
             }
-            Ok(Line::Failure(f)) => failures.push(f),
+            Ok(Line::Failure(f)) => {
+                once(f.index, line_no)?;
+                records.push((line_no, f.index));
+                failures.push(f);
+            }
             Ok(Line::Header(_)) => {
                 damaged = Some(Damage { line: line_no, message: "a second header".into() });
                 break;
             }
             Err(e) if last && !ends_with_newline => {
+                torn_line = Some(line_no);
                 warnings.push(format!("{}: line {line_no}: dropped a torn last line (a write cut off by a crash): {e}", path.display()));
             }
             Err(e) => {
@@ -268,7 +342,7 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
             }
         }
     }
-    Ok(TouchLog { header, touches, failures, damaged, warnings })
+    Ok(TouchLog { header, touches, failures, damaged, warnings, torn_line, records })
 }
 
 #[cfg(test)]
@@ -328,6 +402,76 @@ mod tests {
         let log = read_log::<TestPlan>(&path).unwrap();
         assert_eq!(log.touches.len(), 3);
         assert!(log.warnings.is_empty() && log.damaged.is_none());
+    }
+
+    /// A crash between a record and its newline (issue: `head -6 LOG; sed -n 7p
+    /// LOG | tr -d '\n'`): the last touch is complete, so resuming keeps it,
+    /// writes its newline, and goes on at the next index. Before, `append` cut
+    /// the line and the resumed log had no index 5.
+    #[test]
+    fn a_complete_last_record_without_its_newline_is_kept_on_resume() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.jsonl");
+        let whole = text_of(&header(), &(0..6).map(touch).collect::<Vec<_>>());
+        std::fs::write(&path, whole.strip_suffix('\n').unwrap()).unwrap();
+        let (mut w, log) = TouchLogWriter::append::<TestPlan>(&path).unwrap();
+        assert_eq!((log.touches.len(), log.next_index(), log.torn_line), (6, 6, None), "{:?}", log.warnings);
+        w.write_touch(&touch(6)).unwrap();
+        let log = read_log::<TestPlan>(&path).unwrap();
+        assert_eq!(log.touches, (0..7).map(touch).collect::<Vec<_>>());
+        assert!(log.warnings.is_empty() && log.damaged.is_none(), "{:?}", log.warnings);
+        assert!(std::fs::read_to_string(&path).unwrap().ends_with("}\n"));
+        // A header alone without its newline is kept too (it was cut to nothing).
+        let path = dir.path().join("header.jsonl");
+        std::fs::write(&path, text_of(&header(), &[]).trim_end()).unwrap();
+        let (mut w, _) = TouchLogWriter::append::<TestPlan>(&path).unwrap();
+        w.write_touch(&touch(0)).unwrap();
+        let log = read_log::<TestPlan>(&path).unwrap();
+        assert_eq!((log.header, log.touches), (header(), vec![touch(0)]));
+    }
+
+    fn failure(i: u64) -> String {
+        serde_json::to_string(&Written::<()>::Failure(&FailedTouch { index: i, plane: "x".into(), reason: "no contact".into() })).unwrap() + "\n"
+    }
+
+    /// An index accounts for one touch or one given-up index: twice is an
+    /// error naming both lines, whether two touches or a touch and a failure.
+    #[test]
+    fn an_index_used_twice_is_refused_with_both_lines() {
+        let text = text_of(&header(), &[touch(0), touch(1), touch(2), touch(1)]);
+        let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap_err().to_string();
+        assert!(e.contains("t.jsonl: line 5: field `index`") && e.contains("index 1 is used twice: on line 3 and on line 5"), "{e}");
+        let text = text_of(&header(), &[touch(0), touch(1)]) + &failure(0);
+        let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap_err().to_string();
+        assert!(e.contains("line 4") && e.contains("on line 2 and on line 4"), "{e}");
+        // Touches and failures in one sequence read fine.
+        let text = text_of(&header(), &[touch(0)]) + &failure(1) + &serde_json::to_string(&Written::<()>::Touch(&touch(2))).unwrap() + "\n";
+        let log = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap();
+        assert_eq!((log.touches.len(), log.failures.len(), log.next_index()), (2, 1, 3));
+        log.check_sequence(Path::new("t.jsonl")).unwrap();
+    }
+
+    /// Appending needs 0, 1, 2, …: a gap, a jump (last index 25 after 11, the
+    /// issue's case: 12–24 would never be collected) and a first index other
+    /// than 0 are refused with the line; the file is left as it was.
+    #[test]
+    fn appending_refuses_a_gap_a_jump_and_a_late_start() {
+        let dir = tempfile::tempdir().unwrap();
+        let cases: [(Vec<u64>, &str); 3] = [
+            ((0..4).chain(5..8).collect(), "line 6: field `index`: index 5 follows index 3 on line 5: a gap, index 4 was never collected"),
+            ((0..12).chain([25]).collect(), "line 14: field `index`: index 25 follows index 11 on line 13: a jump, indices 12–24 were never collected"),
+            ((3..6).collect(), "line 2: field `index`: the first record has index 3; a collection starts at 0, so indices 0–2 were never collected"),
+        ];
+        for (k, (indices, want)) in cases.into_iter().enumerate() {
+            let path = dir.path().join(format!("{k}.jsonl"));
+            let text = text_of(&header(), &indices.iter().map(|&i| touch(i)).collect::<Vec<_>>());
+            std::fs::write(&path, &text).unwrap();
+            let e = TouchLogWriter::append::<TestPlan>(&path).err().expect("refused").to_string();
+            assert!(e.contains(want), "{indices:?}: {e}");
+            assert_eq!(std::fs::read_to_string(&path).unwrap(), text, "the refused log is untouched");
+            // Reading it (for identify) is fine: the touches are what they are.
+            assert_eq!(read_log::<TestPlan>(&path).unwrap().touches.len(), indices.len());
+        }
     }
 
     #[test]

@@ -125,3 +125,87 @@ fn identify_refuses_a_sphere_it_has_no_error_model_for() {
     assert!(stderr.contains("\"ball\"") && stderr.contains("sphere features have no error model yet"), "{stderr}");
     assert!(!stderr.contains("Some(") && !stderr.contains("String("), "{stderr}");
 }
+
+/// A log of `plan`'s first touches at `indices` (each on the plane the plan
+/// puts that index on), as `probecal collect` writes it.
+fn collected_log(path: &Path, plan: &Plan, indices: impl IntoIterator<Item = u64>) {
+    use probecal::touch::Touch;
+    let mut w = TouchLogWriter::create(path, &probecal::cli::collect::header(plan, Source::Unrecorded)).unwrap();
+    for index in indices {
+        let plane = plan.planes[plan.plane_of(index).unwrap()].name.clone();
+        w.write_touch(&Touch { index, plane, joints_deg: [10.0, -80.0, 95.0, 1.0, 40.0, index as f64], location: [500.0, 100.0, 200.0, 0.0, 90.0, 0.0] }).unwrap();
+    }
+}
+
+fn edge_search_plan() -> Plan {
+    Plan::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/plans/edge-search-three-planes.toml")).unwrap()
+}
+
+/// The case: `(head -6 LOG; sed -n 7p LOG | tr -d '\n')`, then
+/// `collect --resume`. The 7th line is a complete touch (index 5) lacking only
+/// its newline: the resume path keeps it and starts at touch 6, and what it
+/// appends lands on a line of its own. Before, it said "next touch 6", cut the
+/// line, and the finished log had no index 5.
+#[test]
+fn resume_keeps_a_last_touch_that_lacks_only_its_newline() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = edge_search_plan();
+    let full = dir.path().join("full.jsonl");
+    collected_log(&full, &plan, 0..9);
+    let text = std::fs::read_to_string(&full).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let cut = dir.path().join("l.jsonl");
+    std::fs::write(&cut, lines[..6].iter().map(|l| format!("{l}\n")).collect::<String>() + lines[6]).unwrap();
+    let (mut w, next) = probecal::cli::collect::open_log(&cut, &plan, true, Source::Unrecorded).unwrap();
+    assert_eq!(next, 6);
+    // What the resumed collection writes: touches 6, 7, 8 as before.
+    let again = read_log::<Plan>(&full).unwrap();
+    for t in &again.touches[6..] {
+        w.write_touch(t).unwrap();
+    }
+    let after = read_log::<Plan>(&cut).unwrap();
+    assert!(after.warnings.is_empty() && after.damaged.is_none(), "{:?}", after.warnings);
+    assert_eq!(after.touches, again.touches, "every touch once, in order");
+    assert_eq!(std::fs::read_to_string(&cut).unwrap(), text, "byte for byte the uninterrupted log");
+}
+
+/// `--resume` refuses a log whose indices are not 0, 1, 2, …: a jump (the
+/// issue's last index 25 after 11 would leave 12–24 uncollected, exit 0), a
+/// gap and a duplicate, each naming the line (both lines for a duplicate).
+#[test]
+fn resume_refuses_a_jump_a_gap_and_a_duplicate_with_the_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = edge_search_plan();
+    let cases: [(Vec<u64>, &str); 3] = [
+        ((0..12).chain([25]).collect(), "line 14: field `index`: index 25 follows index 11 on line 13: a jump, indices 12–24 were never collected"),
+        ((0..5).chain(7..12).collect(), "line 7: field `index`: index 7 follows index 4 on line 6: a gap, indices 5–6 were never collected"),
+        ((0..12).chain([10]).collect(), "line 14: field `index`: index 10 is used twice: on line 12 and on line 14"),
+    ];
+    for (k, (indices, want)) in cases.into_iter().enumerate() {
+        let path = dir.path().join(format!("{k}.jsonl"));
+        collected_log(&path, &plan, indices.iter().copied());
+        let before = std::fs::read(&path).unwrap();
+        let e = probecal::cli::collect::open_log(&path, &plan, true, Source::Unrecorded).err().expect("refused");
+        let e = format!("{e:#}");
+        assert!(e.contains(&path.display().to_string()) && e.contains(want), "{indices:?}: {e}");
+        assert_eq!(std::fs::read(&path).unwrap(), before, "a refused log is left as it was");
+    }
+}
+
+/// `probecal identify` refuses two touches with index 10 (exit 2, bad input),
+/// naming both lines, instead of identifying from them.
+#[test]
+fn identify_refuses_an_index_used_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture("simulate.jsonl")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    // Line 12 holds index 10 (line 1 is the header).
+    assert!(lines[11].contains("\"index\":10,"), "{}", lines[11]);
+    let path = dir.path().join("twice.jsonl");
+    std::fs::write(&path, format!("{text}{}\n", lines[11])).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("identify").arg(&path).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let last = lines.len() + 1;
+    assert!(stderr.contains(&format!("line {last}: field `index`: index 10 is used twice: on line 12 and on line {last}")), "{stderr}");
+}
