@@ -142,3 +142,154 @@ async fn confirmed_readings_at_1_percent_drop_are_never_spoilt() {
     assert_eq!(wrong, 0);
     assert!(ok >= 390, "{ok}");
 }
+
+/// The fault campaign of the lossy-line defects: the faults a run is made under.
+#[derive(Debug, Clone, Copy)]
+enum LineFaults {
+    Drop(f64),
+    Garble(f64),
+}
+
+impl LineFaults {
+    fn apply(self, s: &mut puma_mock::Scenario) {
+        match self {
+            LineFaults::Drop(r) => s.faults.drop_rate = r,
+            LineFaults::Garble(r) => s.faults.garble_rate = r,
+        }
+    }
+}
+
+/// What one campaign run did, and what it must not have done.
+struct CampaignRun {
+    ended: Ended,
+    /// Touch and given-up indices, in the order recorded.
+    indices: Vec<u64>,
+    touches: usize,
+    /// Touches whose joints, through the controller's own model and TOOL, miss
+    /// their recorded location by more than the print resolution allows: (index, mm).
+    corrupted: Vec<(u64, f64)>,
+    /// Motions the controller executed, and those the link reported done.
+    executed: u64,
+    done: u64,
+    stats: probecal::link::val2::LinkStats,
+    wall: std::time::Duration,
+    simulated_s: f64,
+}
+
+/// How far `t`'s joints put the ball centre from its recorded location, through
+/// the controller's own model (the nominal PUMA 560 and its TOOL), and how far
+/// the print resolution alone may put it: X Y Z print to 0.01 mm (0.005 of
+/// rounding) and each joint to 0.001° (0.0005°), which moves the centre by
+/// what that joint's step moves it (to first order, measured by stepping it).
+fn joints_to_location(mock: &puma_mock::Mock, t: &probecal::touch::Touch) -> (f64, f64) {
+    mock.with_controller(|c| {
+        let at = |q: [f64; 6]| c.nominal_tool_pose(&q.map(f64::to_radians)).translation.vector;
+        let here = at(t.joints_deg);
+        let recorded = nalgebra::Vector3::new(t.location[0], t.location[1], t.location[2]);
+        let slack = 0.005 * 3f64.sqrt()
+            + (0..6)
+                .map(|k| {
+                    let mut q = t.joints_deg;
+                    q[k] += 0.0005;
+                    (at(q) - here).norm()
+                })
+                .sum::<f64>();
+        ((here - recorded).norm(), slack)
+    })
+}
+
+/// One 30-touch run of the edge-search plan on thesis-small, world `seed`
+/// (which seeds the line's faults too), the mock at `time_scale`.
+async fn campaign_run(faults: LineFaults, seed: u64, time_scale: f64) -> CampaignRun {
+    use crate::agent::repo;
+    let started = std::time::Instant::now();
+    let mut scenario = puma_mock::Scenario::load(repo("mocks/scenarios/thesis-small.toml")).unwrap();
+    faults.apply(&mut scenario);
+    let mock = puma_mock::Mock::new(&scenario, seed).unwrap().with_options(puma_mock::ServeOptions { time_scale });
+    let (host, controller) = tokio::io::duplex(1 << 16);
+    let served = mock.clone();
+    tokio::spawn(async move { served.serve(controller).await });
+    let mut link = probecal::link::val2::Link::connect(host, "duplex", Default::default()).await.expect("connect");
+    link.enable_power().await.expect("power");
+    link.calibrate().await.expect("calibrate");
+    let plan = plan("edge-search-three-planes", 10);
+    let mut sink = Memory::default();
+    let report = run(&plan, &mut link, &mut sink).await;
+    assert_eq!(sink.touches, report.touches, "{faults:?} seed {seed}: the sink has exactly the report's touches");
+    let mut indices: Vec<u64> = sink.touches.iter().map(|t| t.index).chain(sink.failures.iter().copied()).collect();
+    indices.sort_unstable();
+    let corrupted = sink
+        .touches
+        .iter()
+        .filter_map(|t| {
+            let (d, slack) = joints_to_location(&mock, t);
+            (d > slack + 1e-6).then_some((t.index, d))
+        })
+        .collect();
+    CampaignRun {
+        ended: report.ended,
+        indices,
+        touches: sink.touches.len(),
+        corrupted,
+        executed: mock.with_controller(|c| c.motions),
+        done: link.stats().motions_done,
+        stats: link.stats(),
+        wall: started.elapsed(),
+        simulated_s: mock.clock().as_secs_f64(),
+    }
+}
+
+/// What is wrong with a run, if anything: not complete, an index lost or
+/// recorded twice, a corrupted reading recorded, a motion executed twice (the
+/// controller ran more motions than the link reported done: each is sent again
+/// only when `WHERE` shows it did not run).
+fn campaign_problems(what: &str, r: &CampaignRun) -> Vec<String> {
+    let mut p = Vec::new();
+    if r.ended != Ended::Complete {
+        p.push(format!("{what}: ended {:?} after {} touches", r.ended, r.touches));
+    } else if r.indices != (0..30).collect::<Vec<u64>>() {
+        p.push(format!("{what}: indices {:?}, not 0–29 once each", r.indices));
+    }
+    if r.executed != r.done {
+        p.push(format!("{what}: the controller executed {} motions, the link reported {} done", r.executed, r.done));
+    }
+    for (index, mm) in &r.corrupted {
+        // Recording a spoilt WHERE is item 1 of the fault campaign (the agent's
+        // redundancy check of joints against location), on the `arm` branch.
+        p.push(format!("{what}: touch {index}'s joints are {mm:.3} mm from its recorded location (a corrupted reading)"));
+    }
+    p
+}
+
+/// The must-show of the fault campaign, the part CI runs: over three worlds
+/// (seeds 5, 52, 53), at 0.5 % and 1 % of the bytes to the host dropped and at
+/// 0.5 % garbled, every 30-touch run completes with every index 0–29 once, no
+/// corrupted reading recorded and no motion executed twice. Paused time with
+/// the mock at time scale 1: deterministic, and the simulated time is a 9600
+/// baud line's. The whole campaign over ten seeds, on a pseudo-terminal at
+/// time scale 0 with wall times, is `scripts/fault-campaign.sh`.
+#[tokio::test(start_paused = true)]
+async fn fault_campaign_every_run_completes_clean() {
+    let mut problems = Vec::new();
+    for faults in [LineFaults::Drop(0.005), LineFaults::Drop(0.01), LineFaults::Garble(0.005)] {
+        for seed in [5u64, 52, 53] {
+            let r = campaign_run(faults, seed, 1.0).await;
+            let what = format!("{faults:?} seed {seed}");
+            println!("{what}: {:?}, {} touches, {:.0} simulated s, {} motions, {:?}", r.ended, r.touches, r.simulated_s, r.executed, r.stats);
+            problems.extend(campaign_problems(&what, &r));
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+/// The 0.5 % drop run in wall time, the mock at time scale 0 (it waits for
+/// nothing, so the wall time is the link's own waiting plus computing): under
+/// 60 s (the issue measured 6–12 minutes before the waits were paced).
+#[tokio::test]
+async fn half_a_percent_dropped_takes_under_a_minute_at_time_scale_0() {
+    let r = campaign_run(LineFaults::Drop(0.005), 5, 0.0).await;
+    println!("drop 0.5 %, seed 5, time scale 0: {:.1} s wall, {:?}, {:?}", r.wall.as_secs_f64(), r.ended, r.stats);
+    let problems = campaign_problems("Drop(0.005) seed 5, time scale 0", &r);
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+    assert!(r.wall < std::time::Duration::from_secs(60), "{:.1} s", r.wall.as_secs_f64());
+}

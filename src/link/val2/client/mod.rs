@@ -7,10 +7,12 @@
 //!
 //! This file is the typed API, one method a command; `recovery` is the
 //! policy that decides what is tried again after a fault on the line (spec
-//! §6), `wire` one attempt of a command line on the bytes, and `error` what
-//! can go wrong.
+//! §6), `wire` one attempt of a command line on the bytes, `pace` how long
+//! to wait on this line (the spec's timeouts scaled to the round trips the
+//! session measures), and `error` what can go wrong.
 
 mod error;
+mod pace;
 mod recovery;
 mod wire;
 
@@ -62,6 +64,12 @@ pub struct LinkConfig {
     /// few print units: a step that moved the arm at all must not look unmoved,
     /// or it would be sent again.
     pub unmoved_tolerance_deg: f64,
+    /// Whether the waits for an echo, a query's reply, the bytes of a reply and
+    /// the end of a resynchronisation are scaled to the round trips measured on
+    /// this session (`pace`), within the spec's timeouts; off, the spec's
+    /// timeouts always. A motion's reply is always waited for as long as the
+    /// spec allows.
+    pub paced: bool,
 }
 
 impl Default for LinkConfig {
@@ -81,6 +89,7 @@ impl Default for LinkConfig {
             angle_tolerance_deg: 0.05,
             joint_tolerance_deg: 0.01,
             unmoved_tolerance_deg: 0.003,
+            paced: true,
         }
     }
 }
@@ -98,6 +107,11 @@ pub struct LinkStats {
     pub motions_resent: u64,
     /// Synchronisations after connecting.
     pub resyncs: u64,
+    /// Attempts given up on by a timeout (a lost echo byte, a lost prompt).
+    pub timeouts: u64,
+    /// Motions the link reported done: each ran once on the controller (a
+    /// motion is only sent again when it is shown not to have run).
+    pub motions_done: u64,
 }
 
 
@@ -117,6 +131,12 @@ pub struct Link<S> {
     /// `WHERE` before every step; it never proves a motion did not happen.
     reckoned: Option<[f64; 6]>,
     stats: LinkStats,
+    /// The line's measured round trips and the waits they give.
+    pace: pace::Pace,
+    /// When the last bytes arrived, and how many reads have brought bytes:
+    /// what `pace` is measured from.
+    rx_at: tokio::time::Instant,
+    fills: u64,
 }
 
 impl Link<tokio_serial::SerialStream> {
@@ -132,8 +152,9 @@ impl<S: Transport> Link<S> {
     /// pending is discarded, and Ctrl-U CR is sent until the prompt comes.
     /// `port` names the line in every error.
     pub async fn connect(io: S, port: impl Into<String>, cfg: LinkConfig) -> Result<Self, LinkError> {
-        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, stats: LinkStats::default() };
-        link.sync(CommandClass::Query.timeouts().first_byte).await?;
+        let pace = pace::Pace::new(cfg.paced);
+        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0 };
+        link.sync(CommandClass::Query).await?;
         info!(port = %link.port, "controller at its prompt");
         Ok(link)
     }
@@ -305,7 +326,7 @@ impl<S: Transport> Link<S> {
         self.rx.clear();
         self.parser.reset();
         self.stats.resyncs += 1;
-        self.sync(CommandClass::Motion.timeouts().first_byte).await
+        self.sync(CommandClass::Motion).await
     }
 
     /// Any command, with the recovery its class allows; an error line is an

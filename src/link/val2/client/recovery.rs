@@ -152,9 +152,14 @@ impl<S: Transport> Link<S> {
         Err(LinkError::ListingUnsteady { port: self.port.clone(), name: name.clone(), listings: seen.len() as u32 })
     }
 
-    /// Waits before attempt `n + 1` after `n` faults in a row.
+    /// Waits before attempt `n + 1` after `n` faults in a row. A single fault
+    /// is retried at once: on a line that loses bytes at random, a second in a
+    /// row is the first sign of a burst worth waiting out.
     pub(super) async fn back_off(&self, n: u32) {
-        let d = self.cfg.backoff.saturating_mul(1u32 << (n - 1).min(16)).min(self.cfg.backoff_max);
+        if n < 2 {
+            return;
+        }
+        let d = self.cfg.backoff.saturating_mul(1u32 << (n - 2).min(16)).min(self.cfg.backoff_max);
         if !d.is_zero() {
             tokio::time::sleep(d).await;
         }
@@ -210,13 +215,13 @@ impl<S: Transport> Link<S> {
             Ok(r) => Ok(Ok(r)),
             Err(AttemptError::Fatal(e)) => Err(e),
             Err(AttemptError::NotExecuted(f)) => {
-                self.sync(CommandClass::Query.timeouts().first_byte).await?;
+                self.sync(CommandClass::Query).await?;
                 Ok(Err(f))
             }
             Err(AttemptError::MaybeExecuted(f)) => {
                 // The controller may still be busy with it (a motion, a
                 // calibration): it answers the synchronisation only when done.
-                self.sync(class.timeouts().first_byte).await?;
+                self.sync(class).await?;
                 Ok(Err(f))
             }
         }
@@ -244,7 +249,10 @@ impl<S: Transport> Link<S> {
                     self.stats.faults += 1;
                     let f = LineFault::Garbled(ReplyError::Malformed { line: 1, text, reason: "unknown error text".into() });
                     match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
-                        None => return Ok(()),
+                        None => {
+                            self.stats.motions_done += 1;
+                            return Ok(());
+                        }
                         Some(f) => last = Some(f),
                     }
                 }
@@ -258,6 +266,7 @@ impl<S: Transport> Link<S> {
                 }
                 Ok(_) => {
                     self.reckoned = reckon(&command, reckoned);
+                    self.stats.motions_done += 1;
                     return Ok(());
                 }
                 Err(AttemptError::Fatal(e)) => return Err(e),
@@ -265,15 +274,18 @@ impl<S: Transport> Link<S> {
                     self.stats.faults += 1;
                     self.stats.resyncs += 1;
                     warn!(port = %self.port, command = %line, fault = %f, "motion line cancelled before execution; sending it again");
-                    self.sync(CommandClass::Query.timeouts().first_byte).await?;
+                    self.sync(CommandClass::Query).await?;
                     last = Some(f);
                 }
                 Err(AttemptError::MaybeExecuted(f)) => {
                     self.stats.faults += 1;
                     self.stats.resyncs += 1;
-                    self.sync(CommandClass::Motion.timeouts().first_byte).await?;
+                    self.sync(CommandClass::Motion).await?;
                     match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
-                        None => return Ok(()),
+                        None => {
+                            self.stats.motions_done += 1;
+                            return Ok(());
+                        }
                         Some(f) => last = Some(f),
                     }
                 }
@@ -322,14 +334,10 @@ impl<S: Transport> Link<S> {
                 }
                 self.pose_close(&now.location, &expected)
             }),
-            Target::Named(name) => match self.listl(std::slice::from_ref(name)).await {
-                Ok(listed) => listed.iter().find(|l| l.name == *name).map(|l| {
-                    if name.is_precision_point() {
-                        max_diff(&now.joints_deg, &l.values) <= self.cfg.joint_tolerance_deg
-                    } else {
-                        self.pose_close(&now.location, &l.values)
-                    }
-                }),
+            // The listing is read until it agrees, like WHERE: a spoilt digit
+            // in it would make a motion that ran look as if it had not.
+            Target::Named(name) => match self.listl_confirmed(name).await {
+                Ok(values) => Some(if name.is_precision_point() { max_diff(&now.joints_deg, &values) <= self.cfg.joint_tolerance_deg } else { self.pose_close(&now.location, &values) }),
                 Err(LinkError::Controller { .. }) => Some(false),
                 Err(e) => return Err(e),
             },

@@ -1,7 +1,8 @@
 //! One attempt of a command line on the bytes (`protocols/val2/spec.md` §1,
 //! §6): the echo checked character by character before the CR that executes
 //! the line, the reply read to the prompt, and synchronisation with the
-//! prompt after a fault.
+//! prompt after a fault. Every wait is `pace`'s, and every attempt that comes
+//! through whole is measured for it.
 
 use std::time::Duration;
 
@@ -10,6 +11,7 @@ use tokio::time::{Instant, timeout_at};
 use tracing::{debug, warn};
 
 use super::super::dialect::{CR, CTRL_U, CommandClass, LF, MAX_REPLY, Progress, Reply};
+use super::pace::Pace;
 use super::recovery::{AttemptError, Expect};
 use super::{LineFault, Link, LinkError};
 use crate::link::transport::Transport;
@@ -32,17 +34,21 @@ impl<S: Transport> Link<S> {
             self.rx.clear();
         }
         let t = class.timeouts();
+        let baud = self.cfg.baud;
         let sent = line.as_bytes();
         debug!(port = %self.port, command = %line, "send");
         self.stats.lines_sent += 1;
         self.write(sent).await?;
-        let waited = t.echo(sent.len(), self.cfg.baud);
-        let deadline = Instant::now() + waited;
+        let waited = self.pace.echo_timeout(&t, sent.len(), baud);
+        let mut echo = Burst::new(self);
+        let deadline = echo.start + waited;
         let mut got = Vec::with_capacity(sent.len());
         for &want in sent {
             let Some(b) = self.next_byte(deadline).await? else {
+                self.timed_out();
                 return Err(AttemptError::NotExecuted(LineFault::EchoTimeout { expected: line.into(), got: lossy(&got), waited }));
             };
+            echo.saw(self);
             got.push(b);
             if b != want {
                 let fault = LineFault::EchoMismatch { expected: line.into(), got: lossy(&got) };
@@ -52,34 +58,68 @@ impl<S: Transport> Link<S> {
             }
         }
         self.write(&[CR]).await?;
-        let waited = t.echo(2, self.cfg.baud);
-        let deadline = Instant::now() + waited;
+        let waited = self.pace.echo_timeout(&t, 2, baud);
+        let mut line_end = Burst::new(self);
+        let deadline = line_end.start + waited;
         for want in [CR, LF] {
             match self.next_byte(deadline).await? {
-                Some(b) if b == want => got.push(b),
+                Some(b) if b == want => {
+                    line_end.saw(self);
+                    got.push(b)
+                }
                 Some(b) => {
                     got.push(b);
                     return Err(AttemptError::MaybeExecuted(LineFault::EchoMismatch { expected: format!("{line}\r\n"), got: lossy(&got) }));
                 }
-                None => return Err(AttemptError::MaybeExecuted(LineFault::EchoTimeout { expected: format!("{line}\r\n"), got: lossy(&got), waited })),
+                None => {
+                    self.timed_out();
+                    return Err(AttemptError::MaybeExecuted(LineFault::EchoTimeout { expected: format!("{line}\r\n"), got: lossy(&got), waited }));
+                }
             }
         }
-        let reply = self.read_reply(t.first_byte, t.idle).await?;
-        match reply {
+        let (first, idle) = (self.pace.first_byte(class, baud), self.pace.idle(class, baud));
+        let (reply, burst) = self.read_reply(first, idle).await?;
+        if let Err(LineFault::ReplyTimeout { .. }) = &reply {
+            self.timed_out();
+        }
+        let r = match reply {
             Err(f) => Err(AttemptError::MaybeExecuted(f)),
             Ok(r) if expect.accepts(&r) => Ok(r),
             Ok(r) => Err(AttemptError::MaybeExecuted(LineFault::UnexpectedReply { expected: expect.name(), got: format!("{r:?}") })),
+        };
+        if r.is_ok() {
+            // Whole: what it took is what this line takes.
+            echo.measure(&mut self.pace, Some(sent.len()));
+            line_end.measure(&mut self.pace, None);
+            // A motion's first byte comes when the arm has stopped: how long
+            // motions take, not the line's turnaround.
+            burst.measure_reply(&mut self.pace, class);
+            self.pace.succeeded();
         }
+        r
     }
 
-    async fn read_reply(&mut self, first: Duration, idle: Duration) -> Result<Result<Reply, LineFault>, LinkError> {
+    /// An attempt met a timeout: counted, and the next waits are longer.
+    fn timed_out(&mut self) {
+        self.stats.timeouts += 1;
+        self.pace.timed_out();
+    }
+
+    async fn read_reply(&mut self, first: Duration, idle: Duration) -> Result<(Result<Reply, LineFault>, Burst), LinkError> {
         self.parser.reset();
         let mut waited = first;
-        let mut deadline = Instant::now() + first;
+        let mut burst = Burst::new(self);
+        if !self.rx.is_empty() {
+            // The reply began in the read that brought the echo's line end.
+            burst.first = Some(burst.start);
+            burst.last = Some(burst.start);
+        }
+        let mut deadline = burst.start + first;
         loop {
             if self.rx.is_empty() && !self.fill(deadline).await? {
-                return Ok(Err(LineFault::ReplyTimeout { got: lossy(self.parser.buffered()), waited }));
+                return Ok((Err(LineFault::ReplyTimeout { got: lossy(self.parser.buffered()), waited }), burst));
             }
+            burst.saw(self);
             deadline = Instant::now() + idle;
             waited = idle;
             let chunk = self.rx.make_contiguous();
@@ -87,7 +127,7 @@ impl<S: Transport> Link<S> {
                 Progress::Incomplete => self.rx.clear(),
                 Progress::Complete { consumed, reply } => {
                     self.rx.drain(..consumed);
-                    return Ok(reply.map_err(LineFault::Garbled));
+                    return Ok((reply.map_err(LineFault::Garbled), burst));
                 }
             }
         }
@@ -97,7 +137,9 @@ impl<S: Transport> Link<S> {
     /// line, CR asks for a prompt, and everything is read until the line is
     /// quiet. `first` is how long to wait for the first byte (a controller busy
     /// with a motion answers when it is done).
-    pub(super) async fn sync(&mut self, first: Duration) -> Result<(), LinkError> {
+    pub(super) async fn sync(&mut self, class: CommandClass) -> Result<(), LinkError> {
+        let first = self.pace.first_byte(class, self.cfg.baud);
+        let settle = self.pace.settle(self.cfg.settle, self.cfg.baud);
         let mut heard = Vec::new();
         let mut anything = false;
         for attempt in 1..=self.cfg.sync_attempts {
@@ -110,7 +152,15 @@ impl<S: Transport> Link<S> {
                 match self.next_byte(deadline).await? {
                     Some(b) => {
                         heard.push(b);
-                        deadline = Instant::now() + self.cfg.settle;
+                        // The whole answer to our Ctrl-U CR (spec §1: each is
+                        // answered CR LF and the prompt, in order, after
+                        // whatever came before): nothing more is owed, so no
+                        // silence need be waited for.
+                        if heard.ends_with(b"\r\n.\r\n.") {
+                            debug!(port = %self.port, attempt, discarded = %lossy(&heard), "synchronised");
+                            return Ok(());
+                        }
+                        deadline = Instant::now() + settle;
                     }
                     None => break,
                 }
@@ -159,6 +209,8 @@ impl<S: Transport> Link<S> {
             Ok(Ok(0)) => Err(LinkError::Closed { port: self.port.clone() }),
             Ok(Ok(n)) => {
                 self.rx.extend(&buf[..n]);
+                self.rx_at = Instant::now();
+                self.fills += 1;
                 Ok(true)
             }
             Ok(Err(e)) => Err(self.io_error(e)),
@@ -173,3 +225,58 @@ impl<S: Transport> Link<S> {
     }
 }
 
+
+/// When the bytes of one burst (an echo, a reply) arrived: the first, the
+/// last, and the longest silence between two reads that brought bytes.
+pub(super) struct Burst {
+    start: Instant,
+    fills: u64,
+    first: Option<Instant>,
+    last: Option<Instant>,
+    max_gap: Duration,
+}
+
+impl Burst {
+    /// A burst expected from now on (bytes already read belong to it only if
+    /// they arrived after now).
+    fn new<S>(link: &Link<S>) -> Burst {
+        Burst { start: Instant::now(), fills: link.fills, first: None, last: None, max_gap: Duration::ZERO }
+    }
+
+    /// Notes a read that brought bytes, if one did since last time.
+    fn saw<S>(&mut self, link: &Link<S>) {
+        if link.fills == self.fills {
+            return;
+        }
+        self.fills = link.fills;
+        let at = link.rx_at.max(self.start);
+        match self.last {
+            None => self.first = Some(at),
+            Some(last) => self.max_gap = self.max_gap.max(at - last),
+        }
+        self.last = Some(at);
+    }
+
+    /// An echo of `len` bytes (or a line end: no per-byte figure): its
+    /// turnaround, its time per byte, its silences.
+    fn measure(&self, pace: &mut Pace, len: Option<usize>) {
+        let (Some(first), Some(last)) = (self.first, self.last) else { return };
+        pace.turnaround(first - self.start);
+        if let Some(len) = len {
+            pace.echo(last - self.start, len);
+        }
+        pace.gap(self.max_gap);
+    }
+
+    /// A reply: its silences, and its first byte's latency: the line's
+    /// turnaround, or for a motion how long it took.
+    fn measure_reply(&self, pace: &mut Pace, class: CommandClass) {
+        let Some(first) = self.first else { return };
+        match class {
+            CommandClass::Query | CommandClass::Setting => pace.turnaround(first - self.start),
+            CommandClass::Motion => pace.motion(first - self.start),
+            CommandClass::Calibration | CommandClass::Delay(_) => {}
+        }
+        pace.gap(self.max_gap);
+    }
+}
