@@ -17,7 +17,7 @@ mod recovery;
 mod wire;
 
 pub use error::{LineFault, LinkError};
-pub use recovery::consensus;
+pub use recovery::{consensus, consensus_of};
 
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -37,9 +37,11 @@ pub struct LinkConfig {
     /// How many times a command is tried again after a fault on the line.
     pub retries: u32,
     /// How many `WHERE` readings [`Link::where_confirmed`] may take (faulty ones
-    /// included) to find two that agree. A reading is about 250 bytes, so on a
-    /// line that drops one byte in 500 four in ten are spoilt: 16 readings leave
-    /// about 1e-5 of a chance that fewer than two are clean.
+    /// included) to find two (three, on a line that has had faults) that
+    /// agree. A reading is about 250 bytes, so on a line that drops or garbles
+    /// one byte in 200 seven in ten fail, and at one in 100 nine in ten: 64
+    /// readings leave well under 1e-4 of a chance that too few come through.
+    /// Each costs a reading's round trip (`pace`), not a fixed timeout.
     pub confirm_readings: u32,
     /// The pause before trying again after a fault on the line, doubled after
     /// each further fault in a row up to `backoff_max`: a burst of noise (a
@@ -76,11 +78,13 @@ impl Default for LinkConfig {
     fn default() -> Self {
         LinkConfig {
             baud: 9600,
-            // An occasional dropped byte (0.2 %) spoils one short query in 20;
-            // seven attempts in a row fail about once in 1e9 queries, while a
-            // line that stays bad is still given up on within seconds.
-            retries: 6,
-            confirm_readings: 16,
+            // At 1 % dropped bytes a 150-byte listing fails four times in five
+            // and a long MOVES line's echo one time in two: 31 attempts fail
+            // together about once in 1e3 listings, 1e9 motions. Each costs the
+            // line's round trip (`pace`), and a line that stays dead is still
+            // given up on by the resynchronisation within seconds.
+            retries: 30,
+            confirm_readings: 64,
             backoff: Duration::from_millis(50),
             backoff_max: Duration::from_secs(1),
             sync_attempts: 5,

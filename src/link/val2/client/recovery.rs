@@ -109,7 +109,12 @@ impl<S: Transport> Link<S> {
                     }
                     seen.push(w);
                     let fields: Vec<[f64; 12]> = seen.iter().map(|w| std::array::from_fn(|k| if k < 6 { w.location[k] } else { w.joints_deg[k - 6] })).collect();
-                    if let Some(v) = consensus(&fields) {
+                    // On a line that has lost or spoilt anything this session,
+                    // two readings spoilt the same way (a lost `2` in -250.00,
+                    // twice) happen: three must agree there. A clean line
+                    // keeps the two.
+                    let agree = if self.stats.faults > 0 { 3 } else { 2 };
+                    if let Some(v) = consensus_of(&fields, agree) {
                         let w = Readings { location: std::array::from_fn(|k| v[k]), joints_deg: std::array::from_fn(|k| v[k + 6]) };
                         self.last_where = Some(w);
                         self.reckoned = Some(w.location);
@@ -348,6 +353,9 @@ impl<S: Transport> Link<S> {
             // it still there proves it did not run (a refusal whose text was
             // spoilt, say).
             Target::Shift(d) if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > 4.0 * self.cfg.position_tolerance_mm => reckoned.map(|r| self.pose_close(&now.location, &r)),
+            // The same for a transformation target far from where the arm
+            // should be (a `*Joint limit*` refusal spoilt on the line).
+            Target::Trans(v) => reckoned.filter(|r| ((0..3).map(|k| (v[k] - r[k]).powi(2)).sum::<f64>()).sqrt() > 4.0 * self.cfg.position_tolerance_mm).map(|r| self.pose_close(&now.location, &r)),
             _ => None,
         });
         // where_confirmed() refreshed last_where; it stays, as it is where the arm is.
@@ -371,6 +379,12 @@ impl<S: Transport> Link<S> {
 /// in it (each fault spoils a different field), and two readings spoilt the
 /// same way are not enough against a clean one.
 pub fn consensus<const N: usize>(readings: &[[f64; N]]) -> Option<[f64; N]> {
+    consensus_of(readings, 2)
+}
+
+/// [`consensus`] with each field's value in at least `agree` readings (and in
+/// two more than any other value).
+pub fn consensus_of<const N: usize>(readings: &[[f64; N]], agree: usize) -> Option<[f64; N]> {
     let mut out = [0.0; N];
     for k in 0..N {
         let mut counts: Vec<(f64, usize)> = Vec::new();
@@ -383,7 +397,7 @@ pub fn consensus<const N: usize>(readings: &[[f64; N]]) -> Option<[f64; N]> {
         counts.sort_by_key(|c| std::cmp::Reverse(c.1));
         let best = counts.first()?;
         let second = counts.get(1).map_or(0, |c| c.1);
-        if best.1 < 2 || best.1 < second + 2 {
+        if best.1 < agree || best.1 < second + 2 {
             return None;
         }
         out[k] = best.0;
