@@ -229,12 +229,9 @@ async fn a_lost_motion_reply_is_settled_by_where_showing_the_target() {
 async fn a_motion_still_running_past_its_timeout_is_waited_for_not_resent() {
     let line = "DO MOVES TRANS(400, 150, -300.5, 0, 90, 0)";
     // The controller holds the host's Ctrl-U CR until the motion ends, then
-    // prints the motion's prompt and answers them.
-    let script = concat(vec![
-        lost_reply(line),
-        vec![Step::Wait(Duration::from_secs(125)), expect([probecal::link::val2::dialect::CTRL_U, CR]), send(".\r\n.\r\n.")],
-        confirmed(&BELOW),
-    ]);
+    // prints the motion's prompt and answers them: the motion's own OK came,
+    // late, so no WHERE is needed to settle it (and it is never sent again).
+    let script = concat(vec![lost_reply(line), vec![Step::Wait(Duration::from_secs(125)), expect([probecal::link::val2::dialect::CTRL_U, CR]), send(".\r\n.\r\n.")]]);
     let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans(BELOW.location)).await).await;
     r.unwrap();
     assert_eq!(t.executed(line), 1);
@@ -303,7 +300,9 @@ async fn a_lost_reply_to_a_named_target_is_checked_against_its_listing() {
         name: probecal::link::val2::LocationName::PrecisionPoint("start".into()),
         values: HOME.joints_deg,
     }]);
-    let script = concat(vec![lost_reply(line), sync(), confirmed(&HOME), exchange("LISTL #start", &listed)]);
+    // The listing is read until two agree, as WHERE is: a spoilt digit in it
+    // must not make a motion that ran look as if it had not.
+    let script = concat(vec![lost_reply(line), sync(), confirmed(&HOME), exchange("LISTL #start", &listed), exchange("LISTL #start", &listed)]);
     let (r, t) = with_fake(script, async |l| l.move_to(Target::Named(probecal::link::val2::LocationName::PrecisionPoint("start".into()))).await).await;
     r.unwrap();
     assert_eq!(t.executed(line), 1);
@@ -318,6 +317,10 @@ async fn an_echo_that_ends_the_line_early_is_treated_as_possibly_executed() {
         vec![expect(line), send("DO MOVE #start\r\n*Undefined location*\r\n.")],
         sync(),
         confirmed(&BELOW),
+        exchange("LISTL #start2", &Reply::Listing(vec![probecal::link::val2::dialect::ListedLocation {
+            name: probecal::link::val2::LocationName::PrecisionPoint("start2".into()),
+            values: HOME.joints_deg,
+        }])),
         exchange("LISTL #start2", &Reply::Listing(vec![probecal::link::val2::dialect::ListedLocation {
             name: probecal::link::val2::LocationName::PrecisionPoint("start2".into()),
             values: HOME.joints_deg,

@@ -132,7 +132,9 @@ impl Pace {
     pub(super) fn first_byte(&self, class: CommandClass, baud: u32) -> Duration {
         let spec = class.timeouts().first_byte;
         match class {
-            CommandClass::Query | CommandClass::Setting => self.scaled(self.turnaround.max(), byte_time(baud), spec),
+            // A controller may send a reply only once it is all printed (the
+            // mock does): a WHERE block's 320 bytes of line time come first.
+            CommandClass::Query | CommandClass::Setting => self.scaled(self.turnaround.max(), byte_time(baud) * 320, spec),
             CommandClass::Motion => self.scaled(self.motion.max(), byte_time(baud), spec),
             // The controller answers when the calibration or the delay is
             // done: rare, and only it knows when.
@@ -171,7 +173,7 @@ mod tests {
         // 40 ms + 2 byte times at 9600 baud (2.08 ms) + 4 × 1 ms.
         let idle = p.idle(q, 9600);
         assert!((idle.as_secs_f64() - 0.04608).abs() < 1e-4, "{idle:?}");
-        assert!((p.first_byte(q, 9600).as_secs_f64() - (0.04 + 0.00104 + 0.012)).abs() < 1e-4);
+        assert!((p.first_byte(q, 9600).as_secs_f64() - (0.04 + 320.0 / 960.0 + 0.012)).abs() < 1e-4);
         assert_eq!(p.first_byte(CommandClass::Motion, 9600), Duration::from_secs(120), "no motion measured yet");
         for _ in 0..WARM {
             p.motion(Duration::from_millis(500));

@@ -109,11 +109,13 @@ impl<S: Transport> Link<S> {
                     }
                     seen.push(w);
                     let fields: Vec<[f64; 12]> = seen.iter().map(|w| std::array::from_fn(|k| if k < 6 { w.location[k] } else { w.joints_deg[k - 6] })).collect();
-                    // On a line that has lost or spoilt anything this session,
-                    // two readings spoilt the same way (a lost `2` in -250.00,
-                    // twice) happen: three must agree there. A clean line
-                    // keeps the two.
-                    let agree = if self.stats.faults > 0 { 3 } else { 2 };
+                    // While the line is spoiling readings (one of this
+                    // confirmation's failed, or two differ), two readings
+                    // spoilt the same way (a lost `2` in -250.00, twice)
+                    // happen: three must agree then. Two clean ones in a row
+                    // are enough.
+                    let spoiling = faults > 0 || seen.iter().any(|r| *r != seen[0]);
+                    let agree = if spoiling { 3 } else { 2 };
                     if let Some(v) = consensus_of(&fields, agree) {
                         let w = Readings { location: std::array::from_fn(|k| v[k]), joints_deg: std::array::from_fn(|k| v[k + 6]) };
                         self.last_where = Some(w);
@@ -283,9 +285,18 @@ impl<S: Transport> Link<S> {
                     last = Some(f);
                 }
                 Err(AttemptError::MaybeExecuted(f)) => {
-                    self.stats.faults += 1;
                     self.stats.resyncs += 1;
-                    self.sync(CommandClass::Motion).await?;
+                    let silent = matches!(&f, LineFault::ReplyTimeout { got, .. } if got.is_empty());
+                    let heard = self.sync_heard(CommandClass::Motion).await?;
+                    if silent && heard == b".\r\n.\r\n." {
+                        // Not lost, only longer than the paced wait (pace.rs):
+                        // the motion's OK, then the answer to our Ctrl-U CR,
+                        // which the controller gives once the arm has stopped.
+                        self.reckoned = reckon(&command, reckoned);
+                        self.stats.motions_done += 1;
+                        return Ok(());
+                    }
+                    self.stats.faults += 1;
                     match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
                         None => {
                             self.stats.motions_done += 1;

@@ -138,6 +138,11 @@ impl<S: Transport> Link<S> {
     /// quiet. `first` is how long to wait for the first byte (a controller busy
     /// with a motion answers when it is done).
     pub(super) async fn sync(&mut self, class: CommandClass) -> Result<(), LinkError> {
+        self.sync_heard(class).await.map(|_| ())
+    }
+
+    /// [`Link::sync`], returning what was heard up to the prompt that ended it.
+    pub(super) async fn sync_heard(&mut self, class: CommandClass) -> Result<Vec<u8>, LinkError> {
         let first = self.pace.first_byte(class, self.cfg.baud);
         let settle = self.pace.settle(self.cfg.settle, self.cfg.baud);
         let mut heard = Vec::new();
@@ -158,7 +163,7 @@ impl<S: Transport> Link<S> {
                         // silence need be waited for.
                         if heard.ends_with(b"\r\n.\r\n.") {
                             debug!(port = %self.port, attempt, discarded = %lossy(&heard), "synchronised");
-                            return Ok(());
+                            return Ok(heard);
                         }
                         deadline = Instant::now() + settle;
                     }
@@ -168,7 +173,7 @@ impl<S: Transport> Link<S> {
             anything |= !heard.is_empty();
             if heard.ends_with(b"\r\n.") {
                 debug!(port = %self.port, attempt, discarded = %lossy(&heard), "synchronised");
-                return Ok(());
+                return Ok(heard);
             }
             debug!(port = %self.port, attempt, heard = %lossy(&heard), "no prompt yet");
         }
