@@ -13,6 +13,11 @@ impl TouchSink for TouchLogWriter {
     }
 
     fn record_failure(&mut self, index: u64, plane: &str, reason: &str) -> io::Result<()> {
-        self.write_failure(&FailedTouch { index, plane: plane.to_string(), reason: reason.to_string() }).map_err(io::Error::other)
+        self.write_failure(&FailedTouch { index, plane: plane.to_string(), reason: reason.to_string(), redraw: None }).map_err(io::Error::other)
+    }
+
+    fn record_redraw(&mut self, index: u64, plane: &str, attempt: u32, reason: &str) -> io::Result<()> {
+        let reason = super::collect::redraw_reason(attempt, reason);
+        self.write_failure(&FailedTouch { index, plane: plane.to_string(), reason, redraw: Some(attempt) }).map_err(io::Error::other)
     }
 }

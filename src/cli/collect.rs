@@ -116,7 +116,7 @@ pub fn open_log(path: &Path, plan: &Plan, resume: bool, source: Source) -> anyho
                 .into());
         }
         let next = log.next_index();
-        eprintln!("resuming {} after {} touches and {} given-up indices: next touch {next}", path.display(), log.touches.len(), log.failures.len());
+        eprintln!("resuming {} after {} touches and {} given-up indices: next touch {next}", path.display(), log.touches.len(), log.failures.iter().filter(|f| f.gives_up()).count());
         Ok((w, next))
     } else {
         if path.exists() {

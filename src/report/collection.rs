@@ -166,11 +166,11 @@ impl CollectionSummary {
             }
         }
         let resolutions = |plane: Option<&str>| -> Vec<f64> { session.map(|s| s.resolutions.iter().filter(|r| plane.is_none_or(|p| r.plane == p)).map(|r| r.resolution_mm).collect()).unwrap_or_default() };
-        // A failure record of an index that was touched afterwards is a redraw
-        // (the attempt failed, a new location was drawn), not an index given
-        // up: an index is given up when it has failure records and no touch.
+        // A redraw record (the attempt failed, a new location was drawn) is
+        // not an index given up; nor, in a log written before redraws were
+        // marked, is a failure record of an index touched afterwards.
         let given_up = |plane: Option<&str>| -> usize {
-            let mut idx: Vec<u64> = log.failures.iter().filter(|f| plane.is_none_or(|p| f.plane == p) && !log.touches.iter().any(|t| t.index == f.index)).map(|f| f.index).collect();
+            let mut idx: Vec<u64> = log.failures.iter().filter(|f| f.gives_up() && plane.is_none_or(|p| f.plane == p) && !log.touches.iter().any(|t| t.index == f.index)).map(|f| f.index).collect();
             idx.sort_unstable();
             idx.dedup();
             idx.len()
@@ -239,7 +239,8 @@ impl CollectionSummary {
             s += &format!("  {}: {}{planned} recorded, {} given up{res}\n", p.plane, p.recorded, p.given_up);
         }
         for f in &self.failures {
-            s += &format!("  given up: touch {} on {}: {}\n", f.index, f.plane, f.reason);
+            let what = if f.gives_up() { "given up" } else { "redrawn" };
+            s += &format!("  {what}: touch {} on {}: {}\n", f.index, f.plane, f.reason);
         }
         if let Some(t) = &self.session {
             s += &format!("  last session: {} touches in {:.1} s of wall time, {:.2} s per touch\n", t.touches, t.wall_time_s, t.wall_s_per_touch);

@@ -109,7 +109,14 @@ impl<S: Transport> Link<S> {
                     }
                     seen.push(w);
                     let fields: Vec<[f64; 12]> = seen.iter().map(|w| std::array::from_fn(|k| if k < 6 { w.location[k] } else { w.joints_deg[k - 6] })).collect();
-                    if let Some(v) = consensus(&fields) {
+                    // While the line is spoiling readings (one of this
+                    // confirmation's failed, or two differ), two readings
+                    // spoilt the same way (a lost `2` in -250.00, twice)
+                    // happen: three must agree then. Two clean ones in a row
+                    // are enough.
+                    let spoiling = faults > 0 || seen.iter().any(|r| *r != seen[0]);
+                    let agree = if spoiling { 3 } else { 2 };
+                    if let Some(v) = consensus_of(&fields, agree) {
                         let w = Readings { location: std::array::from_fn(|k| v[k]), joints_deg: std::array::from_fn(|k| v[k + 6]) };
                         self.last_where = Some(w);
                         self.reckoned = Some(w.location);
@@ -152,9 +159,14 @@ impl<S: Transport> Link<S> {
         Err(LinkError::ListingUnsteady { port: self.port.clone(), name: name.clone(), listings: seen.len() as u32 })
     }
 
-    /// Waits before attempt `n + 1` after `n` faults in a row.
+    /// Waits before attempt `n + 1` after `n` faults in a row. A single fault
+    /// is retried at once: on a line that loses bytes at random, a second in a
+    /// row is the first sign of a burst worth waiting out.
     pub(super) async fn back_off(&self, n: u32) {
-        let d = self.cfg.backoff.saturating_mul(1u32 << (n - 1).min(16)).min(self.cfg.backoff_max);
+        if n < 2 {
+            return;
+        }
+        let d = self.cfg.backoff.saturating_mul(1u32 << (n - 2).min(16)).min(self.cfg.backoff_max);
         if !d.is_zero() {
             tokio::time::sleep(d).await;
         }
@@ -210,13 +222,13 @@ impl<S: Transport> Link<S> {
             Ok(r) => Ok(Ok(r)),
             Err(AttemptError::Fatal(e)) => Err(e),
             Err(AttemptError::NotExecuted(f)) => {
-                self.sync(CommandClass::Query.timeouts().first_byte).await?;
+                self.sync(CommandClass::Query).await?;
                 Ok(Err(f))
             }
             Err(AttemptError::MaybeExecuted(f)) => {
                 // The controller may still be busy with it (a motion, a
                 // calibration): it answers the synchronisation only when done.
-                self.sync(class.timeouts().first_byte).await?;
+                self.sync(class).await?;
                 Ok(Err(f))
             }
         }
@@ -244,7 +256,10 @@ impl<S: Transport> Link<S> {
                     self.stats.faults += 1;
                     let f = LineFault::Garbled(ReplyError::Malformed { line: 1, text, reason: "unknown error text".into() });
                     match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
-                        None => return Ok(()),
+                        None => {
+                            self.stats.motions_done += 1;
+                            return Ok(());
+                        }
                         Some(f) => last = Some(f),
                     }
                 }
@@ -258,6 +273,7 @@ impl<S: Transport> Link<S> {
                 }
                 Ok(_) => {
                     self.reckoned = reckon(&command, reckoned);
+                    self.stats.motions_done += 1;
                     return Ok(());
                 }
                 Err(AttemptError::Fatal(e)) => return Err(e),
@@ -265,15 +281,27 @@ impl<S: Transport> Link<S> {
                     self.stats.faults += 1;
                     self.stats.resyncs += 1;
                     warn!(port = %self.port, command = %line, fault = %f, "motion line cancelled before execution; sending it again");
-                    self.sync(CommandClass::Query.timeouts().first_byte).await?;
+                    self.sync(CommandClass::Query).await?;
                     last = Some(f);
                 }
                 Err(AttemptError::MaybeExecuted(f)) => {
-                    self.stats.faults += 1;
                     self.stats.resyncs += 1;
-                    self.sync(CommandClass::Motion.timeouts().first_byte).await?;
+                    let silent = matches!(&f, LineFault::ReplyTimeout { got, .. } if got.is_empty());
+                    let heard = self.sync_heard(CommandClass::Motion).await?;
+                    if silent && heard == b".\r\n.\r\n." {
+                        // Not lost, only longer than the paced wait (pace.rs):
+                        // the motion's OK, then the answer to our Ctrl-U CR,
+                        // which the controller gives once the arm has stopped.
+                        self.reckoned = reckon(&command, reckoned);
+                        self.stats.motions_done += 1;
+                        return Ok(());
+                    }
+                    self.stats.faults += 1;
                     match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
-                        None => return Ok(()),
+                        None => {
+                            self.stats.motions_done += 1;
+                            return Ok(());
+                        }
                         Some(f) => last = Some(f),
                     }
                 }
@@ -322,14 +350,10 @@ impl<S: Transport> Link<S> {
                 }
                 self.pose_close(&now.location, &expected)
             }),
-            Target::Named(name) => match self.listl(std::slice::from_ref(name)).await {
-                Ok(listed) => listed.iter().find(|l| l.name == *name).map(|l| {
-                    if name.is_precision_point() {
-                        max_diff(&now.joints_deg, &l.values) <= self.cfg.joint_tolerance_deg
-                    } else {
-                        self.pose_close(&now.location, &l.values)
-                    }
-                }),
+            // The listing is read until it agrees, like WHERE: a spoilt digit
+            // in it would make a motion that ran look as if it had not.
+            Target::Named(name) => match self.listl_confirmed(name).await {
+                Ok(values) => Some(if name.is_precision_point() { max_diff(&now.joints_deg, &values) <= self.cfg.joint_tolerance_deg } else { self.pose_close(&now.location, &values) }),
                 Err(LinkError::Controller { .. }) => Some(false),
                 Err(e) => return Err(e),
             },
@@ -340,6 +364,9 @@ impl<S: Transport> Link<S> {
             // it still there proves it did not run (a refusal whose text was
             // spoilt, say).
             Target::Shift(d) if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > 4.0 * self.cfg.position_tolerance_mm => reckoned.map(|r| self.pose_close(&now.location, &r)),
+            // The same for a transformation target far from where the arm
+            // should be (a `*Joint limit*` refusal spoilt on the line).
+            Target::Trans(v) => reckoned.filter(|r| ((0..3).map(|k| (v[k] - r[k]).powi(2)).sum::<f64>()).sqrt() > 4.0 * self.cfg.position_tolerance_mm).map(|r| self.pose_close(&now.location, &r)),
             _ => None,
         });
         // where_confirmed() refreshed last_where; it stays, as it is where the arm is.
@@ -363,6 +390,12 @@ impl<S: Transport> Link<S> {
 /// in it (each fault spoils a different field), and two readings spoilt the
 /// same way are not enough against a clean one.
 pub fn consensus<const N: usize>(readings: &[[f64; N]]) -> Option<[f64; N]> {
+    consensus_of(readings, 2)
+}
+
+/// [`consensus`] with each field's value in at least `agree` readings (and in
+/// two more than any other value).
+pub fn consensus_of<const N: usize>(readings: &[[f64; N]], agree: usize) -> Option<[f64; N]> {
     let mut out = [0.0; N];
     for k in 0..N {
         let mut counts: Vec<(f64, usize)> = Vec::new();
@@ -375,7 +408,7 @@ pub fn consensus<const N: usize>(readings: &[[f64; N]]) -> Option<[f64; N]> {
         counts.sort_by_key(|c| std::cmp::Reverse(c.1));
         let best = counts.first()?;
         let second = counts.get(1).map_or(0, |c| c.1);
-        if best.1 < 2 || best.1 < second + 2 {
+        if best.1 < agree || best.1 < second + 2 {
             return None;
         }
         out[k] = best.0;
