@@ -127,19 +127,30 @@ fn posterior_covariance_predicts_the_error_over_seeds() {
     assert!(outside.len() <= 4 && outside.iter().all(|(_, r)| *r <= 6.0), "RMS error over predicted σ outside [0.5, 2]: {outside:?}; all: {ratios:?}");
 }
 
-/// The default `probecal run --sim` plan and scenario, world seeds 1–3 (their
+/// The default `probecal run --sim` plan and scenario, world seeds 1–10 (their
 /// touch logs recorded by `scripts/calibration-seeds.sh`, in
 /// tests/data/run-sim-seeds), identified as `run` does (fit model, the plan's
 /// hold-out), measured against the true robot near the plates and over the
-/// touches' box after rigid alignment. The figures are the ones the README's
-/// ten-seed table gives for these seeds under the MAP rule (plates 0.272,
-/// 0.268, 0.468 mm; box 0.866, 0.880, 0.875 mm), held within 10 %: where the
-/// estimator changes, they are measured again. Before the MAP rule these seeds
-/// gave 0.75, 0.93, 0.87 mm near the plates. The goal, 0.20 mm near the plates
-/// and 0.50 mm over the box, is not reached by this estimator on these touches.
+/// touches' box after rigid alignment. The figures are the README's ten-seed
+/// table under the MAP rule, held within 10 %: where the estimator changes,
+/// they are measured again. Before the MAP rule these seeds gave 0.16–1.33 mm
+/// near the plates. The goal, 0.20 mm near the plates and 0.50 mm over the box
+/// on every seed, is not reached by this estimator on these touches.
 #[test]
 fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
-    const MEASURED: [(f64, f64); 3] = [(0.272, 0.866), (0.268, 0.880), (0.468, 0.875)];
+    const MEASURED: [(f64, f64); 10] = [
+        (0.272, 0.866),
+        (0.268, 0.880),
+        (0.468, 0.875),
+        (0.161, 0.423),
+        (0.281, 0.684),
+        (0.124, 0.565),
+        (0.385, 0.526),
+        (0.421, 0.657),
+        (0.309, 0.651),
+        (0.481, 1.007),
+    ];
+    const PREDICTED_PLATES: [f64; 10] = [0.419, 0.409, 0.381, 0.419, 0.391, 0.431, 0.385, 0.409, 0.405, 0.408];
     use probecal::agent::plan::Plan;
     use probecal::identify::planes::split_holdout;
     use probecal::kinematics::ParamSet;
@@ -151,7 +162,7 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
     let scenario = root.join("mocks/scenarios/realistic.toml");
     let world = ScenarioWorld::load(&scenario).unwrap();
     let nominal = puma560_probe();
-    for seed in 1..=3u64 {
+    for seed in 1..=10u64 {
         let log = read_log::<Plan>(&root.join(format!("tests/data/run-sim-seeds/seed-{seed}.jsonl"))).unwrap();
         let plan = log.header.plan.clone().unwrap();
         let (cal, _) = split_holdout(&log.touch_set(), plan.holdout_fraction);
@@ -164,5 +175,12 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
         let (plates, cube) = MEASURED[seed as usize - 1];
         assert!((rigid("plates") - plates).abs() <= 0.10 * plates, "seed {seed}: near the plates {} mm, the README says {plates}", rigid("plates"));
         assert!((rigid("box") - cube).abs() <= 0.10 * cube, "seed {seed}: over the box {} mm, the README says {cube}", rigid("box"));
+        // The prediction the verdict reads, near the plates, as `identify`
+        // makes it (the volumes around the identified model's tips).
+        let volume_seed = log.header.seed.unwrap_or(0);
+        let near = probecal::study::volumetric::volumes(&log, &identified, volume_seed).into_iter().find(|v| v.name == "plates").unwrap();
+        let predicted = probecal::identify::predict::predict("plates", &identified, &report.errors.set, report.covariance.as_ref().unwrap(), &near.configurations, volume_seed).unwrap().rms_mm;
+        let quoted = PREDICTED_PLATES[seed as usize - 1];
+        assert!((predicted - quoted).abs() <= 0.10 * quoted, "seed {seed}: predicted near the plates {predicted} mm, the README says {quoted}");
     }
 }
