@@ -9,7 +9,7 @@ use crate::agent::reach::NominalReach;
 use crate::kinematics::presets::puma560_probe;
 use crate::link::val2::{Link, LinkConfig};
 use crate::link::transport::SerialSettings;
-use crate::touch::log::{LogHeader, SerialLine, Source, TouchLogWriter};
+use crate::touch::log::{LogHeader, SerialLine, Source, TouchLogWriter, parse_log};
 use crate::touch::{Facing, FeatureSpec, ReferenceSpec};
 use anyhow::Context;
 use clap::Args;
@@ -120,7 +120,17 @@ pub fn open_log(path: &Path, plan: &Plan, resume: bool, source: Source) -> anyho
         Ok((w, next))
     } else {
         if path.exists() {
-            return Err(CliError::bad_input(anyhow::anyhow!("{} exists; a touch log is never overwritten", path.display())).with_hint("pass --resume to continue it, or choose another --out").into());
+            // A log that holds only its header is what a collection that failed
+            // before its first touch (power off, a port that did not open)
+            // leaves: no touch to protect, so the retry starts it afresh.
+            // Anything else — a touch, a given-up index, or bytes that do not
+            // read as a log — is never overwritten.
+            let empty = std::fs::read(path).ok().and_then(|bytes| parse_log::<Plan>(path, &bytes).ok()).is_some_and(|log| log.touches.is_empty() && log.failures.is_empty() && log.damaged.is_none() && log.torn_line.is_none());
+            if !empty {
+                return Err(CliError::bad_input(anyhow::anyhow!("{} exists; a touch log is never overwritten", path.display())).with_hint("pass --resume to continue it, or choose another --out").into());
+            }
+            eprintln!("{} holds no touch (a collection that stopped before its first): starting it afresh", path.display());
+            std::fs::remove_file(path).map_err(CliError::bad_input).with_context(|| format!("removing {}", path.display()))?;
         }
         Ok((TouchLogWriter::create(path, &header(plan, source)).map_err(CliError::bad_input)?, 0))
     }

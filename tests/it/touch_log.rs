@@ -231,3 +231,33 @@ fn identify_refuses_an_index_used_twice() {
     let last = lines.len() + 1;
     assert!(stderr.contains(&format!("line {last}: field `index`: index 10 is used twice: on line 12 and on line {last}")), "{stderr}");
 }
+
+/// A collection that failed before its first touch (power off, a port that
+/// did not open: the log is created first) leaves a log of its header alone.
+/// The retry without `--resume` starts it afresh instead of refusing it
+/// ("exists; pass --resume"); a log with one touch, or one index given up,
+/// is still never overwritten.
+#[test]
+fn a_log_with_no_touch_does_not_block_the_retry() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = edge_search_plan();
+    let path = dir.path().join("touches.jsonl");
+    collected_log(&path, &plan, 0..0);
+    let (mut w, next) = probecal::cli::collect::open_log(&path, &plan, false, Source::Unrecorded).unwrap();
+    assert_eq!(next, 0);
+    let again = dir.path().join("full.jsonl");
+    collected_log(&again, &plan, 0..1);
+    w.write_touch(&read_log::<Plan>(&again).unwrap().touches[0]).unwrap();
+    let log = read_log::<Plan>(&path).unwrap();
+    assert_eq!(log.touches.len(), 1, "one header, then the retry's touch");
+    assert_eq!(std::fs::read_to_string(&path).unwrap().lines().filter(|l| l.contains("\"kind\":\"header\"")).count(), 1);
+    // Now it holds a touch: never overwritten.
+    let e = probecal::cli::collect::open_log(&path, &plan, false, Source::Unrecorded).err().expect("a log with a touch is refused").to_string();
+    assert!(e.contains("exists; a touch log is never overwritten"), "{e}");
+    assert_eq!(read_log::<Plan>(&path).unwrap().touches.len(), 1);
+    // Bytes that are not a log are not ours to remove either.
+    let other = dir.path().join("notes.jsonl");
+    std::fs::write(&other, "my notes\n").unwrap();
+    assert!(probecal::cli::collect::open_log(&other, &plan, false, Source::Unrecorded).is_err());
+    assert_eq!(std::fs::read_to_string(&other).unwrap(), "my notes\n");
+}
