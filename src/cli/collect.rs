@@ -160,8 +160,15 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     let flag = stop.clone();
     tokio::spawn(async move {
         if tokio::signal::ctrl_c().await.is_ok() {
-            eprintln!("stopping after the current touch's retract (Ctrl-C again to kill; the log stays consistent either way)");
+            eprintln!("stopping after the current touch's retract (Ctrl-C again to quit at once; the log stays consistent either way)");
             flag.store(true, Ordering::SeqCst);
+            // tokio keeps SIGINT caught once it has been: the second Ctrl-C
+            // is honoured here, not by the default action. Every touch so far
+            // is synced; the arm finishes the motion the controller has.
+            if tokio::signal::ctrl_c().await.is_ok() {
+                eprintln!("quitting at once; continue with --resume");
+                std::process::exit(Exit::Interrupted as i32);
+            }
         }
     });
     stop
@@ -187,7 +194,7 @@ pub fn summarise(report: &CollectReport, log: &Path, total: u64) -> Exit {
         }
         Ended::Stopped => {
             eprintln!("stopped at your request after {n} touches; {} holds everything so far — continue with --resume (next touch {} of {total})", log.display(), report.next_index);
-            Exit::Success
+            Exit::Interrupted
         }
         Ended::Aborted { index, reason } => {
             eprintln!("aborted at touch {index} as the plan asks: {reason}; {n} touches are in {}", log.display());
@@ -209,9 +216,12 @@ pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(async {
         let (mut log, first) = open_log(&args.out, &plan, args.resume, Source::Serial { line: args.line.describe(&args.port) })?;
+        // Ctrl-C from here on stops the collection where it is safe: during
+        // power-on and CALIBRATE it is kept, and the collection then stops
+        // before its first motion.
+        let stop = stop_on_ctrl_c();
         let mut link = args.line.open(&args.port).await?;
         prepare(&mut link, &args.line).await?;
-        let stop = stop_on_ctrl_c();
         let started = std::time::Instant::now();
         let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
         // The report's time per touch and probing resolution (crate::report::collection).

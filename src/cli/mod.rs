@@ -9,6 +9,7 @@
 //! | 2 | bad usage or bad input (a file, a field, a value) |
 //! | 3 | the controller or the serial line failed |
 //! | 4 | the job ran, but the result did not pass the user's threshold |
+//! | 130 | stopped at the user's request (Ctrl-C), after the current retract; the log holds every touch so far |
 //!
 //! Colour (the log lines and `error:`) goes to a terminal only, never to a file
 //! or a pipe, and never when `NO_COLOR` is set: the choice clap makes for its
@@ -61,6 +62,8 @@ pub enum Exit {
     BadInput = 2,
     Controller = 3,
     NotPassed = 4,
+    /// 128 + SIGINT, as a shell reports a process Ctrl-C ended.
+    Interrupted = 130,
 }
 
 impl From<Exit> for ExitCode {

@@ -117,9 +117,12 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
             _ => Source::Serial { line },
         };
         let (mut log, first) = open_log(&log_path, &plan, args.resume, source)?;
+        // Ctrl-C from here on stops the collection where it is safe (during
+        // power-on and CALIBRATE it is kept); a stopped run identifies
+        // nothing: the partial log is `identify`'s, or `--resume`'s.
+        let stop = stop_on_ctrl_c();
         let mut link = args.line.open(&port).await?;
         prepare(&mut link, &args.line).await?;
-        let stop = stop_on_ctrl_c();
         let started = std::time::Instant::now();
         let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
         let wall = started.elapsed().as_secs_f64();

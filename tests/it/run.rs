@@ -137,3 +137,59 @@ fn calibrated_model_in(out: &std::path::Path, summary: &serde_json::Value, scrat
         assert!(stdout.lines().any(|l| l.starts_with(t)), "{t} has no row: {stdout}");
     }
 }
+
+/// Ctrl-C during `run --sim`'s power-on and CALIBRATE (sent as soon as the
+/// mock is up, in real time) is not lost: the run stops before it moves the
+/// arm through a touch, says how to continue, exits 130 and identifies
+/// nothing (the partial log is `identify`'s or `--resume`'s).
+#[cfg(unix)]
+#[test]
+fn a_user_stop_ends_run_with_130_and_no_identification() {
+    use std::io::{BufRead, BufReader, Read};
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut run = Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["run", "--sim", "--time-scale", "1", "--out"])
+        .arg(&out)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stderr = BufReader::new(run.stderr.take().unwrap());
+    let mut seen = String::new();
+    let deadline = Instant::now() + Duration::from_secs(600);
+    loop {
+        let mut line = String::new();
+        if stderr.read_line(&mut line).unwrap() == 0 || Instant::now() > deadline {
+            let _ = run.kill();
+            panic!("run --sim ended or stalled before starting its mock: {seen}");
+        }
+        seen += &line;
+        if line.starts_with("simulated PUMA 560") {
+            break;
+        }
+    }
+    // Power-on and CALIBRATE take seconds of the controller's time at time
+    // scale 1: the signal lands in them.
+    std::thread::sleep(Duration::from_millis(200));
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(run.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    let started = Instant::now();
+    let status = loop {
+        if let Some(s) = run.try_wait().unwrap() {
+            break s;
+        }
+        if started.elapsed() > Duration::from_secs(120) {
+            let _ = run.kill();
+            panic!("run did not stop within 120 s of Ctrl-C: {seen}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    stderr.read_to_string(&mut seen).unwrap();
+    assert_eq!(status.code(), Some(130), "{seen}");
+    assert!(seen.contains("stopped at your request after") && seen.contains("continue with --resume"), "{seen}");
+    assert!(!seen.contains("calibration report") && !seen.contains("identified parameters"), "a stopped run identifies nothing: {seen}");
+    assert!(out.join("touches.jsonl").is_file(), "the log is there to resume");
+}
