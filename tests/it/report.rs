@@ -25,6 +25,11 @@ fn touch_log(dir: &Path) -> PathBuf {
     log
 }
 
+/// A pass threshold the test log of [`touch_log`] passes (its predicted
+/// near-plate RMS is about 0.7 mm), for the tests of the page rather than of
+/// the verdict.
+const PASSING_MM: &str = "2";
+
 /// Runs `identify LOG --json --report DIR` plus `extra`; returns the exit code
 /// and the JSON.
 fn identify(log: &Path, report: &Path, extra: &[&str]) -> (Option<i32>, serde_json::Value) {
@@ -66,7 +71,11 @@ fn report_numbers_are_the_json_numbers() {
     let dir = tempfile::tempdir().unwrap();
     let log = touch_log(dir.path());
     let out = dir.path().join("report");
-    let (code, json) = identify(&log, &out, &[]);
+    // The page's numbers are under test, not the verdict: a threshold this
+    // log passes. (Its predicted near-plate error is about 0.7 mm: Table 5.4's
+    // errors, up to 2 mm and 0.02 rad, lie beyond the prior's 1 mm and
+    // 0.01 rad, and no length reference fixes the scale.)
+    let (code, json) = identify(&log, &out, &["--pass-mm", PASSING_MM]);
     assert_eq!(code, Some(0), "{}", json["verdict"]);
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     let tagged = tagged_numbers_match_json(&html, &json);
@@ -176,7 +185,7 @@ fn predicted_accuracy_json_shape_and_terminal_rows() {
 fn a_tiny_plane_deviation_does_not_pass_a_large_predicted_error() {
     let dir = tempfile::tempdir().unwrap();
     let log = touch_log(dir.path());
-    let (code, json) = identify(&log, &dir.path().join("first"), &[]);
+    let (code, json) = identify(&log, &dir.path().join("first"), &["--pass-mm", PASSING_MM]);
     assert_eq!(code, Some(0), "{}", json["verdict"]);
     let held_out = json["verdict"]["after_max_mm"].as_f64().unwrap();
     let predicted = json["verdict"]["predicted_rms_mm"].as_f64().unwrap();
@@ -224,7 +233,7 @@ fn report_renders_in_headless_chromium() {
     let dir = tempfile::tempdir().unwrap();
     let log = touch_log(dir.path());
     let out = dir.path().join("report");
-    let (code, _) = identify(&log, &out, &[]);
+    let (code, _) = identify(&log, &out, &["--pass-mm", PASSING_MM]);
     assert_eq!(code, Some(0));
     let url = format!("file://{}", out.join("report.html").display());
 
