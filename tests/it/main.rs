@@ -23,4 +23,6 @@ mod robust;
 mod touch_log;
 mod report;
 mod run;
+#[cfg(unix)]
+mod sim_host;
 mod val2_convention;

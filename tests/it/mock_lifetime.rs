@@ -7,8 +7,6 @@
 
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The process ids of `pid`'s children (Linux's /proc/PID/task/*/children).
@@ -33,32 +31,9 @@ fn exited(pid: u32) -> bool {
 
 fn mock_dies_with_run(signal: Signal) {
     let dir = tempfile::tempdir().unwrap();
-    // In real time (time scale 1) the default plan's 220 touches take many
-    // minutes: the run is mid-collection when it is killed.
-    let mut run = Command::new(env!("CARGO_BIN_EXE_probecal"))
-        .args(["run", "--sim", "--time-scale", "1", "--out"])
-        .arg(dir.path().join("run"))
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stderr = BufReader::new(run.stderr.take().unwrap());
-    let mut seen = String::new();
-    // The mock is up once the host names its device; building it on a first
-    // run takes a while on a busy machine.
-    let deadline = Instant::now() + Duration::from_secs(600);
-    loop {
-        let mut line = String::new();
-        if stderr.read_line(&mut line).unwrap() == 0 || Instant::now() > deadline {
-            let _ = run.kill();
-            panic!("run --sim ended or stalled before starting its mock: {seen}");
-        }
-        seen += &line;
-        if line.starts_with("simulated PUMA 560") {
-            break;
-        }
-    }
+    // Mid-collection when it is killed (real time: many minutes of touches).
+    // Its standard error stays open (a closed pipe would fail its writes).
+    let crate::sim_host::RunningSim { mut run, stderr: _stderr, .. } = crate::sim_host::start_run_sim(&dir.path().join("run"));
     let mocks: Vec<u32> = children(run.id()).into_iter().filter(|c| std::fs::read_to_string(format!("/proc/{c}/comm")).is_ok_and(|n| n.trim() == "puma-mock")).collect();
     assert_eq!(mocks.len(), 1, "one puma-mock child of run: {mocks:?}");
     let mock = mocks[0];

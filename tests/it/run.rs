@@ -145,33 +145,11 @@ fn calibrated_model_in(out: &std::path::Path, summary: &serde_json::Value, scrat
 #[cfg(unix)]
 #[test]
 fn a_user_stop_ends_run_with_130_and_no_identification() {
-    use std::io::{BufRead, BufReader, Read};
-    use std::process::Stdio;
+    use std::io::Read;
     use std::time::{Duration, Instant};
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let mut run = Command::new(env!("CARGO_BIN_EXE_probecal"))
-        .args(["run", "--sim", "--time-scale", "1", "--out"])
-        .arg(&out)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stderr = BufReader::new(run.stderr.take().unwrap());
-    let mut seen = String::new();
-    let deadline = Instant::now() + Duration::from_secs(600);
-    loop {
-        let mut line = String::new();
-        if stderr.read_line(&mut line).unwrap() == 0 || Instant::now() > deadline {
-            let _ = run.kill();
-            panic!("run --sim ended or stalled before starting its mock: {seen}");
-        }
-        seen += &line;
-        if line.starts_with("simulated PUMA 560") {
-            break;
-        }
-    }
+    let crate::sim_host::RunningSim { mut run, mut stderr, mut seen } = crate::sim_host::start_run_sim(&out);
     // Power-on and CALIBRATE take seconds of the controller's time at time
     // scale 1: the signal lands in them.
     std::thread::sleep(Duration::from_millis(200));
