@@ -263,36 +263,136 @@ fn campaign_problems(what: &str, r: &CampaignRun) -> Vec<String> {
 
 /// The fault campaign, the part CI runs: over three worlds (seeds 5, 52, 53),
 /// at 0.5 % and 1 % of the bytes to the host dropped and at 0.5 % garbled,
-/// no run records a corrupted reading, loses or repeats an index, or executes
-/// a motion twice, and every dropped-byte run completes with every index 0–29
-/// once. Of the garbled runs, seed 5 stops after 6 touches: a garbled echo of
-/// a `MOVES` leaves the link unable to prove whether the motion ran, and it
-/// stops rather than guess (`MotionUnconfirmed`, the safe end). Every run
-/// completing at 0.5 % garble is the goal not yet reached; this test allows
-/// that one clean stop and no other. Paused time with the mock at time scale
-/// 1: deterministic, and the simulated time is a 9600 baud line's. The whole
-/// campaign over ten seeds, on a pseudo-terminal at time scale 0 with wall
-/// times, is `scripts/fault-campaign.sh`.
+/// every run completes with every index 0–29 once, no run records a corrupted
+/// reading, and no motion is executed twice. Until the link sent a motion
+/// that `WHERE` had shown not to have run only once more, garble 0.5 % on
+/// seed 5 stopped after 6 touches (`MotionUnconfirmed` on a `DO MOVES
+/// TRANS(…)` whose echo's LF came back as `.`). Paused time with the mock at
+/// time scale 1: deterministic, and the simulated time is a 9600 baud line's.
+/// The whole campaign over ten seeds, on a pseudo-terminal at time scale 0
+/// with wall times, is `scripts/fault-campaign.sh`.
 #[tokio::test(start_paused = true)]
 async fn fault_campaign_every_run_completes_clean() {
     let mut problems = Vec::new();
-    let mut clean_stops = Vec::new();
     for faults in [LineFaults::Drop(0.005), LineFaults::Drop(0.01), LineFaults::Garble(0.005)] {
         for seed in [5u64, 52, 53] {
             let r = campaign_run(faults, seed, 1.0).await;
             let what = format!("{faults:?} seed {seed}");
             println!("{what}: {:?}, {} touches, {:.0} simulated s, {} motions, {:?}", r.ended, r.touches, r.simulated_s, r.executed, r.stats);
-            let unconfirmed = format!("{:?}", r.ended).contains("MotionUnconfirmed");
-            let recorded_in_order = r.indices == (0..r.indices.len() as u64).collect::<Vec<u64>>();
-            if matches!(faults, LineFaults::Garble(_)) && unconfirmed && recorded_in_order && r.executed == r.done && r.corrupted.is_empty() {
-                clean_stops.push(format!("{what}: stopped cleanly after {} touches", r.touches));
-                continue;
-            }
             problems.extend(campaign_problems(&what, &r));
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
-    assert!(clean_stops.len() <= 1, "more garbled runs stop than the one known: {clean_stops:?}");
+}
+
+/// A stream to the controller that spoils the LF of the echo of one command
+/// line (`…)\r.` for `…)\r\n`, as a garbled byte does) the first `times`
+/// times it comes back: the line was executed, and its reply is lost in the
+/// resynchronisation, so the link must settle the motion by `WHERE`.
+struct SpoilLineEnd<S> {
+    inner: S,
+    echo: Vec<u8>,
+    times: u32,
+    spoilt: std::sync::Arc<std::sync::atomic::AtomicU32>,
+    window: std::collections::VecDeque<u8>,
+}
+
+impl<S: tokio::io::AsyncRead + Unpin> tokio::io::AsyncRead for SpoilLineEnd<S> {
+    fn poll_read(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>, buf: &mut tokio::io::ReadBuf<'_>) -> std::task::Poll<std::io::Result<()>> {
+        let start = buf.filled().len();
+        let this = &mut *self;
+        let r = std::pin::Pin::new(&mut this.inner).poll_read(cx, buf);
+        for b in &mut buf.filled_mut()[start..] {
+            let original = *b;
+            if original == b'\n' && this.spoilt.load(std::sync::atomic::Ordering::SeqCst) < this.times && this.window.iter().copied().eq(this.echo.iter().copied()) {
+                *b = b'.';
+                this.spoilt.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            }
+            this.window.push_back(original);
+            if this.window.len() > this.echo.len() {
+                this.window.pop_front();
+            }
+        }
+        r
+    }
+}
+
+impl<S: tokio::io::AsyncWrite + Unpin> tokio::io::AsyncWrite for SpoilLineEnd<S> {
+    fn poll_write(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>, buf: &[u8]) -> std::task::Poll<std::io::Result<usize>> {
+        std::pin::Pin::new(&mut self.inner).poll_write(cx, buf)
+    }
+    fn poll_flush(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.inner).poll_flush(cx)
+    }
+    fn poll_shutdown(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.inner).poll_shutdown(cx)
+    }
+}
+
+/// A clean thesis-small controller (seed 5) behind a line that spoils the
+/// echo's LF of `command` the first `times` times; the arm powered,
+/// calibrated and moved to the taught clear point `#clear.z`, so that neither
+/// a `WHERE` nor a reckoned location tells where the next motion starts.
+async fn spoiling(command: &probecal::link::val2::Command, times: u32) -> (puma_mock::Mock, probecal::link::val2::Link<SpoilLineEnd<tokio::io::DuplexStream>>, std::sync::Arc<std::sync::atomic::AtomicU32>) {
+    use probecal::link::val2::{Link, LocationName, Target};
+    let scenario = puma_mock::Scenario::load(crate::agent::repo("mocks/scenarios/thesis-small.toml")).unwrap();
+    let mock = puma_mock::Mock::new(&scenario, 5).unwrap();
+    let (host, controller) = tokio::io::duplex(1 << 16);
+    let served = mock.clone();
+    tokio::spawn(async move { served.serve(controller).await });
+    let mut echo = command.encode().unwrap().into_bytes();
+    echo.push(b'\r');
+    let spoilt = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+    let line = SpoilLineEnd { inner: host, echo, times, spoilt: spoilt.clone(), window: Default::default() };
+    let mut link = Link::connect(line, "spoilt", Default::default()).await.expect("connect");
+    link.enable_power().await.unwrap();
+    link.calibrate().await.unwrap();
+    link.move_to(Target::Named(LocationName::parse("#clear.z").unwrap())).await.unwrap();
+    (mock, link, spoilt)
+}
+
+/// The seed-5 garbled stop, made deterministic: a `MOVES` the controller
+/// refuses (out of reach), right after a `MOVE #clear.z`, whose
+/// echo's LF is spoilt twice, so that its refusal is lost twice. `WHERE`
+/// shows the arm still at `#clear.z` (its listing, read back), far from the
+/// target: the motion did not run, and is sent again until its refusal comes
+/// through whole, which the link reports as the controller's. The controller
+/// ran no motion. Before, the link knew no start for a motion after a named
+/// one and stopped with `MotionUnconfirmed`; and it sent a motion shown not
+/// to have run only once more, so a second lost reply stopped it too.
+#[tokio::test(start_paused = true)]
+async fn a_refused_motion_whose_replies_are_lost_is_settled_by_where_the_arm_was() {
+    use probecal::link::val2::{Command, ControllerError, LinkError, Target};
+    // 2000 mm from the base: beyond the PUMA's reach (about 900 mm).
+    let target = [2000.0, 0.0, 0.0, 0.0, 90.0, 0.0];
+    let (mock, mut link, spoilt) = spoiling(&Command::Moves(Target::Trans(target)), 2).await;
+    let before = mock.with_controller(|c| c.motions);
+    let err = link.moves_to(Target::Trans(target)).await.expect_err("the controller refuses it");
+    assert_eq!(spoilt.load(std::sync::atomic::Ordering::SeqCst), 2, "both line ends were spoilt");
+    // The mock refuses a straight line out of reach as `*Joint limit*` (the
+    // inverse fails along its path); either refusal is the controller's own.
+    assert!(matches!(err, LinkError::Controller { error: ControllerError::JointLimit | ControllerError::LocationOutOfRange, .. }), "{err}");
+    assert_eq!(mock.with_controller(|c| c.motions), before, "the controller ran no motion");
+    assert_eq!(link.stats().motions_resent, 2, "{:?}", link.stats());
+}
+
+/// The other side: a `MOVES` that runs, after `MOVE #clear.z`, whose echo's LF
+/// is spoilt: `WHERE` shows the arm at its target, the link takes it as done
+/// and does not send it again (the controller ran it once).
+#[tokio::test(start_paused = true)]
+async fn a_motion_that_ran_whose_reply_is_lost_is_not_sent_again() {
+    use probecal::link::val2::{Command, Target};
+    let (mock, mut link, _) = spoiling(&Command::Where, 0).await;
+    let here = link.where_confirmed().await.unwrap().location;
+    // 20 mm up from the clear point over the z plate, away from every plate.
+    let target = [here[0], here[1], here[2] + 20.0, here[3], here[4], here[5]];
+    let (mock2, mut link2, spoilt) = spoiling(&Command::Moves(Target::Trans(target)), 1).await;
+    drop((mock, link));
+    let before = mock2.with_controller(|c| c.motions);
+    link2.moves_to(Target::Trans(target)).await.expect("it ran");
+    assert_eq!(spoilt.load(std::sync::atomic::Ordering::SeqCst), 1);
+    assert_eq!(mock2.with_controller(|c| c.motions), before + 1, "run once");
+    assert_eq!((link2.stats().motions_confirmed_by_where, link2.stats().motions_resent), (1, 0), "{:?}", link2.stats());
 }
 
 /// The 0.5 % drop run in wall time, the mock at time scale 0 (it waits for

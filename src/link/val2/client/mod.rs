@@ -134,6 +134,11 @@ pub struct Link<S> {
     /// It lets a shift whose reply was lost be confirmed as done without a
     /// `WHERE` before every step; it never proves a motion did not happen.
     reckoned: Option<[f64; 6]>,
+    /// The named location the last completed motion went to, while nothing
+    /// has moved the arm or redefined a location since: after `MOVE #clear.x`
+    /// neither a `WHERE` nor a reckoned location says where the arm is, and
+    /// this does (its listing, read when a lost reply must be settled).
+    at_named: Option<LocationName>,
     stats: LinkStats,
     /// The line's measured round trips and the waits they give.
     pace: pace::Pace,
@@ -157,7 +162,7 @@ impl<S: Transport> Link<S> {
     /// `port` names the line in every error.
     pub async fn connect(io: S, port: impl Into<String>, cfg: LinkConfig) -> Result<Self, LinkError> {
         let pace = pace::Pace::new(cfg.paced);
-        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0 };
+        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, at_named: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0 };
         link.sync(CommandClass::Query).await?;
         info!(port = %link.port, "controller at its prompt");
         Ok(link)
@@ -277,6 +282,7 @@ impl<S: Transport> Link<S> {
     pub async fn disable_power(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
         self.reckoned = None;
+        self.at_named = None;
         self.setting(Command::DisablePower).await
     }
 
@@ -285,6 +291,7 @@ impl<S: Transport> Link<S> {
     pub async fn calibrate(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
         self.reckoned = None;
+        self.at_named = None;
         let line = self.encode(&Command::Calibrate)?;
         match self.attempt_with_sync(&line, CommandClass::Calibration, Expect::Ok).await? {
             Ok(Reply::Error(error)) => Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
@@ -312,6 +319,7 @@ impl<S: Transport> Link<S> {
     pub async fn abort(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
         self.reckoned = None;
+        self.at_named = None;
         self.setting(Command::Abort).await
     }
 
@@ -327,6 +335,7 @@ impl<S: Transport> Link<S> {
     pub async fn resync(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
         self.reckoned = None;
+        self.at_named = None;
         self.rx.clear();
         self.parser.reset();
         self.stats.resyncs += 1;

@@ -184,6 +184,10 @@ impl<S: Transport> Link<S> {
     /// is answered by synchronising and trying again.
     pub(super) async fn run(&mut self, command: &Command, expect: Expect) -> Result<Reply, LinkError> {
         debug_assert!(!command.is_motion(), "motions go through Link::motion");
+        if matches!(command, Command::Point { .. }) {
+            // `POINT to = from` may redefine where the arm was taken to be.
+            self.at_named = None;
+        }
         let line = self.encode(command)?;
         let class = command.class();
         let mut fault = None;
@@ -241,9 +245,7 @@ impl<S: Transport> Link<S> {
     /// a motion may take, then a confirmed `WHERE`) rather than re-sends.
     pub(super) async fn motion(&mut self, command: Command) -> Result<(), LinkError> {
         let line = self.encode(&command)?;
-        let before = self.last_where.take();
-        let reckoned = self.reckoned.take();
-        let mut resent = false;
+        let from = Start { before: self.last_where.take(), reckoned: self.reckoned.take(), named: self.at_named.take() };
         let mut last = None;
         for attempt in 0..=self.cfg.retries {
             if attempt > 0 {
@@ -255,26 +257,23 @@ impl<S: Transport> Link<S> {
                     // (`*Joint limi*`): the motion may or may not have run.
                     self.stats.faults += 1;
                     let f = LineFault::Garbled(ReplyError::Malformed { line: 1, text, reason: "unknown error text".into() });
-                    match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
-                        None => {
-                            self.stats.motions_done += 1;
-                            return Ok(());
-                        }
+                    match self.settle(&command, &line, &from, f).await? {
+                        None => return Ok(self.completed(&command)),
                         Some(f) => last = Some(f),
                     }
                 }
                 Ok(Reply::Error(error)) => {
                     if matches!(error, ControllerError::LocationOutOfRange | ControllerError::JointLimit) {
                         // Refused before it started: the arm is where it was.
-                        self.last_where = before;
-                        self.reckoned = reckoned;
+                        self.last_where = from.before;
+                        self.reckoned = from.reckoned;
+                        self.at_named = from.named;
                     }
                     return Err(LinkError::Controller { command: line, port: self.port.clone(), error });
                 }
                 Ok(_) => {
-                    self.reckoned = reckon(&command, reckoned);
-                    self.stats.motions_done += 1;
-                    return Ok(());
+                    self.reckoned = reckon(&command, from.reckoned);
+                    return Ok(self.completed(&command));
                 }
                 Err(AttemptError::Fatal(e)) => return Err(e),
                 Err(AttemptError::NotExecuted(f)) => {
@@ -292,16 +291,12 @@ impl<S: Transport> Link<S> {
                         // Not lost, only longer than the paced wait (pace.rs):
                         // the motion's OK, then the answer to our Ctrl-U CR,
                         // which the controller gives once the arm has stopped.
-                        self.reckoned = reckon(&command, reckoned);
-                        self.stats.motions_done += 1;
-                        return Ok(());
+                        self.reckoned = reckon(&command, from.reckoned);
+                        return Ok(self.completed(&command));
                     }
                     self.stats.faults += 1;
-                    match self.settle(&command, &line, before.as_ref(), reckoned, f, &mut resent).await? {
-                        None => {
-                            self.stats.motions_done += 1;
-                            return Ok(());
-                        }
+                    match self.settle(&command, &line, &from, f).await? {
+                        None => return Ok(self.completed(&command)),
                         Some(f) => last = Some(f),
                     }
                 }
@@ -311,34 +306,54 @@ impl<S: Transport> Link<S> {
         Err(LinkError::Exhausted { command: line, port: self.port.clone(), attempts: self.cfg.retries + 1, fault })
     }
 
+    /// Notes a motion done (its reckoned location already set, by `reckon` or
+    /// by the confirmed `WHERE` that settled it): which named location it went
+    /// to, if any.
+    fn completed(&mut self, command: &Command) {
+        self.at_named = match command {
+            Command::Move(Target::Named(name)) | Command::Moves(Target::Named(name)) => Some(name.clone()),
+            _ => None,
+        };
+        self.stats.motions_done += 1;
+    }
+
     /// Settles a motion whose reply was lost or spoilt by a confirmed `WHERE`:
-    /// `None` when it ran, `Some(fault)` when it did not and may be sent once
-    /// more, an error when `WHERE` cannot tell.
-    async fn settle(&mut self, command: &Command, line: &str, before: Option<&Readings>, reckoned: Option<[f64; 6]>, f: LineFault, resent: &mut bool) -> Result<Option<LineFault>, LinkError> {
+    /// `None` when it ran, `Some(fault)` when it did not and may be sent again,
+    /// an error when `WHERE` cannot tell.
+    ///
+    /// A motion shown not to have run is sent again as often as the attempts
+    /// allow, not once: each verdict is made afresh against where the arm was
+    /// before the first attempt, so a motion is never run twice however many
+    /// times it is sent. A controller refusing it (`*Joint limit*`) while the
+    /// line spoils the refusal's text is the usual cause, and the refusal
+    /// comes through whole on a later attempt.
+    async fn settle(&mut self, command: &Command, line: &str, from: &Start, f: LineFault) -> Result<Option<LineFault>, LinkError> {
         // One reading could be a spoilt one: confirmed, or no verdict.
         let now = self.where_confirmed().await?;
-        match self.verdict(command, before, reckoned, &now).await? {
+        match self.verdict(command, from, &now).await? {
             Verdict::Reached => {
                 self.stats.motions_confirmed_by_where += 1;
                 info!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm at the target");
                 Ok(None)
             }
-            Verdict::NotMoved if !*resent => {
-                warn!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm did not move; sending it once more");
-                *resent = true;
+            Verdict::NotMoved => {
+                warn!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm did not move; sending it again");
                 self.stats.motions_resent += 1;
-                // `before` proves where the arm is, for the next verdict.
+                // `from` proves where the arm is, for the next verdict.
                 self.last_where = None;
+                self.reckoned = None;
                 Ok(Some(f))
             }
-            _ => Err(LinkError::MotionUnconfirmed { command: line.to_string(), port: self.port.clone(), fault: f, now }),
+            Verdict::Unknown => Err(LinkError::MotionUnconfirmed { command: line.to_string(), port: self.port.clone(), fault: f, now }),
         }
     }
 
-    async fn verdict(&mut self, command: &Command, before: Option<&Readings>, reckoned: Option<[f64; 6]>, now: &Readings) -> Result<Verdict, LinkError> {
+    async fn verdict(&mut self, command: &Command, from: &Start, now: &Readings) -> Result<Verdict, LinkError> {
         let (Command::Move(target) | Command::Moves(target)) = command else {
             return Ok(Verdict::Unknown);
         };
+        let (before, reckoned) = (from.before.as_ref(), from.reckoned);
+        let mut target_values = None;
         let reached = match target {
             Target::Trans(v) => Some(self.pose_close(&now.location, v)),
             // Without a WHERE since the last motion, where the arm should have
@@ -353,12 +368,18 @@ impl<S: Transport> Link<S> {
             // The listing is read until it agrees, like WHERE: a spoilt digit
             // in it would make a motion that ran look as if it had not.
             Target::Named(name) => match self.listl_confirmed(name).await {
-                Ok(values) => Some(if name.is_precision_point() { max_diff(&now.joints_deg, &values) <= self.cfg.joint_tolerance_deg } else { self.pose_close(&now.location, &values) }),
+                Ok(values) => {
+                    target_values = Some(values);
+                    Some(if name.is_precision_point() { max_diff(&now.joints_deg, &values) <= self.cfg.joint_tolerance_deg } else { self.pose_close(&now.location, &values) })
+                }
                 Err(LinkError::Controller { .. }) => Some(false),
                 Err(e) => return Err(e),
             },
         };
-        let unmoved = before.map(|b| max_diff(&b.joints_deg, &now.joints_deg) <= self.cfg.unmoved_tolerance_deg).or_else(|| match target {
+        if reached == Some(true) {
+            return Ok(Verdict::Reached);
+        }
+        let mut unmoved = before.map(|b| max_diff(&b.joints_deg, &now.joints_deg) <= self.cfg.unmoved_tolerance_deg).or_else(|| match target {
             // No WHERE before it, but a shift of many tolerances that would have
             // left the arm far from where the last motions put it: WHERE showing
             // it still there proves it did not run (a refusal whose text was
@@ -366,15 +387,35 @@ impl<S: Transport> Link<S> {
             Target::Shift(d) if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > 4.0 * self.cfg.position_tolerance_mm => reckoned.map(|r| self.pose_close(&now.location, &r)),
             // The same for a transformation target far from where the arm
             // should be (a `*Joint limit*` refusal spoilt on the line).
-            Target::Trans(v) => reckoned.filter(|r| ((0..3).map(|k| (v[k] - r[k]).powi(2)).sum::<f64>()).sqrt() > 4.0 * self.cfg.position_tolerance_mm).map(|r| self.pose_close(&now.location, &r)),
+            Target::Trans(v) => reckoned.filter(|r| distance_mm(v, r) > 4.0 * self.cfg.position_tolerance_mm).map(|r| self.pose_close(&now.location, &r)),
             _ => None,
         });
+        if unmoved.is_none()
+            && let Some(name) = from.named.as_ref().filter(|n| !matches!(target, Target::Named(t) if t == *n))
+        {
+            // After a motion to a named location (`MOVE #clear.x`, then the
+            // `MOVES` to a plate's first approach) neither a `WHERE` nor a
+            // reckoned location says where the arm was; that location's
+            // listing does. The arm still there, with the target many
+            // tolerances away (WHERE is not at it: `reached` is false), means
+            // the motion did not run.
+            let far = match target {
+                Target::Trans(v) => distance_mm(v, &now.location) > 4.0 * self.cfg.position_tolerance_mm,
+                Target::Shift(d) => (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > 4.0 * self.cfg.position_tolerance_mm,
+                // Two precision points many joint tolerances apart; another
+                // pair of names cannot be compared without the arm's model.
+                Target::Named(t) => t.is_precision_point() && name.is_precision_point() && target_values.is_some_and(|v| max_diff(&v, &now.joints_deg) > 4.0 * self.cfg.joint_tolerance_deg),
+            };
+            if far {
+                unmoved = match self.listl_confirmed(name).await {
+                    Ok(values) => Some(if name.is_precision_point() { max_diff(&now.joints_deg, &values) <= self.cfg.joint_tolerance_deg } else { self.pose_close(&now.location, &values) }),
+                    Err(LinkError::Controller { .. }) => None,
+                    Err(e) => return Err(e),
+                };
+            }
+        }
         // where_confirmed() refreshed last_where; it stays, as it is where the arm is.
-        Ok(match (reached, unmoved) {
-            (Some(true), _) => Verdict::Reached,
-            (_, Some(true)) => Verdict::NotMoved,
-            _ => Verdict::Unknown,
-        })
+        Ok(if unmoved == Some(true) { Verdict::NotMoved } else { Verdict::Unknown })
     }
 
     fn pose_close(&self, a: &[f64; 6], b: &[f64; 6]) -> bool {
@@ -414,6 +455,20 @@ pub fn consensus_of<const N: usize>(readings: &[[f64; N]], agree: usize) -> Opti
         out[k] = best.0;
     }
     Some(out)
+}
+
+/// Where the arm was before a motion's first attempt: the `WHERE` read since
+/// the last motion, the location reckoned through the motions since the last
+/// `WHERE`, the named location the last motion went to. Any of them may be
+/// unknown.
+struct Start {
+    before: Option<Readings>,
+    reckoned: Option<[f64; 6]>,
+    named: Option<LocationName>,
+}
+
+fn distance_mm(a: &[f64; 6], b: &[f64; 6]) -> f64 {
+    ((0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>()).sqrt()
 }
 
 /// Where a completed motion leaves the tool point, as far as the link can
