@@ -86,8 +86,19 @@ pub async fn run(plan: &Plan, link: &mut Link<tokio::io::DuplexStream>, sink: &m
 
 /// Both strategies on the thesis's three planes: every touch recorded, the
 /// recorded ball centre within the strategy's edge resolution (plus the print
-/// resolution of 0.01 mm and the probe's 1 µm repeatability) of where the true
-/// robot's ball met the true plate, as the mock's own record of the trigger says.
+/// resolution and the probe's 1 µm repeatability) of where the true robot's
+/// ball met the true plate, as the mock's own record of the trigger says.
+///
+/// The recorded location is the controller's nominal model's, millimetres
+/// from the truth (the induced errors are the point of the calibration); what
+/// the touch says about the true contact is its joints: through the TRUE
+/// robot (no servo noise in thesis-small: the true joints are the readings),
+/// they put the ball centre at most one bracket of the edge (`res`, the
+/// touch's own) back from the nearest true trigger on that plate, plus what
+/// rounding each joint to the 0.001° of its print moves the centre (up to
+/// 0.0005° a joint, measured by stepping it), plus 1 µm of trigger
+/// repeatability: about 0.02 mm for the edge search, against the 0.7 mm a
+/// 0.05° joint bound allowed.
 #[tokio::test(start_paused = true)]
 async fn both_strategies_touch_all_three_planes() {
     for name in ["thesis-three-planes", "edge-search-three-planes"] {
@@ -100,26 +111,36 @@ async fn both_strategies_touch_all_three_planes() {
         println!("{name}: {:.2} simulated s per touch, resolution {:?}", sink.seconds_per_touch(), report.resolutions_mm.iter().cloned().fold(0.0, f64::max));
         let truth = mock.true_touches();
         assert!(truth.len() >= 12, "the mock saw {} triggers", truth.len());
+        assert_eq!(mock.with_world(|w| w.repeatability.joint_sigma_deg), 0.0, "thesis-small's true joints are its readings");
+        let mut worst: f64 = 0.0;
         for (t, res) in sink.touches.iter().zip(&report.resolutions_mm) {
             // The thesis brackets the edge by one back-off step; the edge search by
             // its resolution, widened by half a step where noise flipped the off point.
             let bound = if name.starts_with("thesis") { plan.motion.probe_step_mm * plan.motion.retract_factor } else { plan.motion.edge_resolution_mm * 1.5 };
             assert!(*res <= bound + 1e-9, "{name}: bracket {res} > {bound}");
-            let plane = &plan.planes.iter().find(|p| p.name == t.plane).unwrap();
-            let n = plane.unit_normal();
-            // The nearest true trigger of this plane to the recorded point.
-            let rec = nalgebra::Vector3::new(t.location[0], t.location[1], t.location[2]);
-            let _ = rec;
-            let nearest = truth.iter().filter(|tt| tt.touch.plane == t.plane).map(|tt| {
-                let reading: [f64; 6] = tt.touch.reading;
-                let d: f64 = reading.iter().zip(t.joints_deg.iter()).map(|(a, b)| (a.to_degrees() - b).abs()).fold(0.0, f64::max);
-                (d, tt)
-            }).min_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
-            // The recorded joints are those of the off side of the edge, within a
-            // few thousandths of a degree of the trigger's.
-            assert!(nearest.0 < 0.05, "{name}: touch {} is {:.4}° from any trigger", t.index, nearest.0);
-            let _ = n;
+            let (centre, rounding) = mock.with_world(|w| {
+                let at = |q: [f64; 6]| w.truth.fk(&q.map(f64::to_radians)).translation.vector;
+                let centre = at(t.joints_deg);
+                let rounding: f64 = (0..6)
+                    .map(|k| {
+                        let mut q = t.joints_deg;
+                        q[k] += 0.0005;
+                        (at(q) - centre).norm()
+                    })
+                    .sum();
+                (centre, rounding)
+            });
+            let (d, nearest) = truth
+                .iter()
+                .filter(|tt| tt.touch.plane == t.plane)
+                .map(|tt| ((nalgebra::Vector3::from(tt.touch.centre) - centre).norm(), tt))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .unwrap();
+            let allowed = res + rounding + 0.001;
+            assert!(d <= allowed, "{name}: touch {} puts the true ball centre {:.4} mm from the true trigger at {:?} (allowed {allowed:.4} mm)", t.index, d, nearest.touch.centre);
+            worst = worst.max(d);
         }
+        println!("{name}: worst true ball centre {worst:.4} mm from its trigger");
     }
 }
 
@@ -192,8 +213,12 @@ async fn every_injected_fault_recovers_or_stops_cleanly() {
     use puma_mock::{ProbeFault, scenario::InjectedError};
     let plan = plan("edge-search-three-planes", 3);
     // Byte faults on the line: the link recovers, the collection completes.
+    // A clean line first: the delayed bytes must make the session longer
+    // (tokio's paused clock advances by every wait) without a fault.
+    let mut clean_s = None;
     for (what, change) in [
-        ("dropped bytes", Box::new(|s: &mut Scenario| s.faults.drop_rate = 0.002) as Box<dyn FnOnce(&mut Scenario)>),
+        ("clean line", Box::new(|_: &mut Scenario| {}) as Box<dyn FnOnce(&mut Scenario)>),
+        ("dropped bytes", Box::new(|s: &mut Scenario| s.faults.drop_rate = 0.002)),
         ("garbled bytes", Box::new(|s: &mut Scenario| s.faults.garble_rate = 0.002)),
         ("delayed bytes", Box::new(|s: &mut Scenario| {
             s.faults.delay_rate = 0.01;
@@ -205,12 +230,23 @@ async fn every_injected_fault_recovers_or_stops_cleanly() {
             Err(e) => panic!("{what}: could not even connect: {e}"),
         };
         let mut sink = Memory::default();
+        let started = tokio::time::Instant::now();
         let report = run(&plan, &mut link, &mut sink).await;
-        // A fault the link cannot confirm is a clean stop too; either way nothing is lost.
-        match &report.ended {
-            Ended::Complete => assert_eq!(sink.touches.len() + sink.failures.len(), 9, "{what}: {report:?}"),
-            Ended::Fault(Fault::Line(why)) => println!("{what}: stopped cleanly after {} touches: {why}", sink.touches.len()),
-            other => panic!("{what}: {other:?}"),
+        let took_s = started.elapsed().as_secs_f64();
+        // Every touch is made: a byte fault costs time, never a touch (a
+        // run that stopped, or gave touches up, would pass with none).
+        assert_eq!(report.ended, Ended::Complete, "{what}: {report:?}");
+        assert_eq!(sink.touches.iter().map(|t| t.index).collect::<Vec<_>>(), (0..9).collect::<Vec<u64>>(), "{what}: failures {:?}", report.failures);
+        println!("{what}: {took_s:.1} s, {:?}", link.stats());
+        match what {
+            "clean line" => {
+                assert_eq!(link.stats().faults, 0, "{what}: {:?}", link.stats());
+                clean_s = Some(took_s);
+            }
+            // 1 % of the controller's bytes 200 ms late: paced waits ride
+            // through them, and the session is longer for them.
+            "delayed bytes" => assert!(took_s > clean_s.unwrap() + 1.0, "{what}: {took_s:.1} s against the clean line's {clean_s:?}"),
+            _ => assert!(link.stats().faults > 0, "{what}: the line was meant to be faulty: {:?}", link.stats()),
         }
         assert_eq!(sink.touches, report.touches, "{what}: the sink has exactly the report's touches");
         let mut idx: Vec<u64> = sink.touches.iter().map(|t| t.index).collect();
@@ -247,10 +283,44 @@ async fn every_injected_fault_recovers_or_stops_cleanly() {
     }
 }
 
+/// A stream that counts the bytes written to it: how many bytes the host sent
+/// the controller, which is what the mock's `dead_after_bytes` cuts after.
+struct Counted<S> {
+    inner: S,
+    sent: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl<S: tokio::io::AsyncRead + Unpin> tokio::io::AsyncRead for Counted<S> {
+    fn poll_read(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>, buf: &mut tokio::io::ReadBuf<'_>) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.inner).poll_read(cx, buf)
+    }
+}
+
+impl<S: tokio::io::AsyncWrite + Unpin> tokio::io::AsyncWrite for Counted<S> {
+    fn poll_write(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>, buf: &[u8]) -> std::task::Poll<std::io::Result<usize>> {
+        let r = std::pin::Pin::new(&mut self.inner).poll_write(cx, buf);
+        if let std::task::Poll::Ready(Ok(n)) = &r {
+            self.sent.fetch_add(*n as u64, std::sync::atomic::Ordering::SeqCst);
+        }
+        r
+    }
+    fn poll_flush(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.inner).poll_flush(cx)
+    }
+    fn poll_shutdown(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.inner).poll_shutdown(cx)
+    }
+}
+
 /// Kill and resume at random points: a session cut off after a random number
 /// of bytes (the process dying mid-command), with a torn line at the end of its
 /// log, then resumed on the same controller, gives every touch index of the
 /// plan exactly once, at the locations the uninterrupted session touched.
+/// The cuts are drawn one in each quarter of the bytes the uninterrupted
+/// session sent (counted on its stream), so that cuts after one and after
+/// several touches are among them (asserted: a cut before the first touch
+/// only shows that an empty log resumes), and every touch the cut session
+/// made is in its log when it resumes.
 #[tokio::test(start_paused = true)]
 async fn kill_and_resume_loses_and_repeats_nothing() {
     use probecal::agent::collect::collect;
@@ -260,15 +330,26 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
     let plan = plan("edge-search-three-planes", 3);
     let reach = NominalReach::new(puma_probe(), plan.tool, None);
     let stop = AtomicBool::new(false);
-    // The uninterrupted session.
-    let (_m, mut link) = connect("mocks/scenarios/thesis-small.toml", 5).await;
+    // The uninterrupted session, its bytes to the controller counted.
+    let scenario = Scenario::load(repo("mocks/scenarios/thesis-small.toml")).unwrap();
+    let mock = Mock::new(&scenario, 5).unwrap();
+    let (host, controller) = tokio::io::duplex(1 << 16);
+    let served = mock.clone();
+    tokio::spawn(async move { served.serve(controller).await });
+    let sent = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let mut link = Link::connect(Counted { inner: host, sent: sent.clone() }, "duplex", LinkConfig::default()).await.unwrap();
+    link.enable_power().await.unwrap();
+    link.calibrate().await.unwrap();
     let mut whole = Memory::default();
     let run = Collection::new(&plan, &reach, &stop);
     let full = collect(&run, 0, &mut link, &mut whole).await.unwrap();
     assert_eq!(full.ended, Ended::Complete);
+    let total = sent.load(std::sync::atomic::Ordering::SeqCst);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
-    for trial in 0..4 {
-        let cut = rng.random_range(500..9_000u64);
+    let mut made_before_cut = Vec::new();
+    for trial in 0..4u64 {
+        let quarter = total / 4;
+        let cut = (trial * quarter + rng.random_range(0..quarter)).max(500);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("touches.jsonl");
         let header = probecal::cli::collect::header(&plan, Source::Unrecorded);
@@ -276,6 +357,7 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
         // The same controller for both sessions: the arm is where the first left it.
         let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.dead_after_bytes = Some(cut)).await.unwrap();
         let first = collect(&run, 0, &mut link, &mut log).await.unwrap();
+        assert!(first.ended != Ended::Complete, "trial {trial}: a cut after {cut} of {total} bytes must stop the session");
         drop(log);
         // A kill in the middle of writing the next line.
         std::fs::OpenOptions::new().append(true).open(&path).unwrap().write_all(br#"{"kind":"touch","index":"#).unwrap();
@@ -284,6 +366,7 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
         tokio::spawn(async move { served.serve(controller).await });
         let mut link = Link::connect(host, "duplex", LinkConfig::default()).await.unwrap();
         let (mut log, before) = TouchLogWriter::append::<probecal::agent::Plan>(&path).unwrap();
+        assert_eq!(before.touches, first.touches, "trial {trial}: every touch the cut session made is in its log");
         let next = before.next_index();
         assert_eq!(next, first.next_index.max(before.touches.iter().map(|t| t.index + 1).max().unwrap_or(0)), "trial {trial}");
         let second = collect(&run, next, &mut link, &mut log).await.unwrap();
@@ -304,8 +387,12 @@ async fn kill_and_resume_loses_and_repeats_nothing() {
                 }
             }
         }
-        println!("trial {trial}: cut after {cut} bytes, {} touches before, resumed at {next}", before.touches.len());
+        println!("trial {trial}: cut after {cut} of {total} bytes, {} touches before, resumed at {next}", before.touches.len());
+        made_before_cut.push(before.touches.len());
     }
+    let total_touches = plan.total_touches() as usize;
+    assert!(made_before_cut.iter().any(|&n| n >= 1 && n < total_touches), "no cut fell after a touch and before the end: {made_before_cut:?}");
+    assert!(made_before_cut.iter().filter(|&&n| n >= 1).count() >= 2, "fewer than two cuts after a touch: {made_before_cut:?}");
 }
 
 /// The link's error a fault came from, if it came from the link.
