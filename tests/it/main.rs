@@ -5,6 +5,7 @@ mod answers;
 mod arm;
 mod agent;
 mod cli;
+mod cli_paths;
 mod cmm;
 mod fuzz_bodies;
 mod compensate;
