@@ -54,7 +54,9 @@ lines = [json.loads(l) for l in open(path) if l.strip()]
 plan = lines[0]["plan"]
 tool = plan.get("tool")  # None: the scenario's TOOL, the probe model's
 records = lines[1:]
-indices = [r["index"] for r in records]
+# A failure record with "redraw" is an attempt drawn again, not a use of its
+# index (protocols/touch-log.md): the index's touch or failure follows it.
+indices = [r["index"] for r in records if "redraw" not in r]
 problems = []
 if code != 0:
     problems.append(f"exit {code}")

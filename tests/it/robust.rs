@@ -285,31 +285,31 @@ async fn fault_campaign_every_run_completes_clean() {
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
 
-/// A stream to the controller that spoils the LF of the echo of one command
-/// line (`…)\r.` for `…)\r\n`, as a garbled byte does) the first `times`
-/// times it comes back: the line was executed, and its reply is lost in the
-/// resynchronisation, so the link must settle the motion by `WHERE`.
-struct SpoilLineEnd<S> {
+/// A stream to the controller that spoils one byte it sends back: `byte`
+/// where it follows `after` (the echo of a command line and its CR, for the
+/// LF: `…)\r.` for `…)\r\n`, as a garbled byte does), the first `times` times.
+struct Spoil<S> {
     inner: S,
-    echo: Vec<u8>,
+    after: Vec<u8>,
+    byte: u8,
     times: u32,
     spoilt: std::sync::Arc<std::sync::atomic::AtomicU32>,
     window: std::collections::VecDeque<u8>,
 }
 
-impl<S: tokio::io::AsyncRead + Unpin> tokio::io::AsyncRead for SpoilLineEnd<S> {
+impl<S: tokio::io::AsyncRead + Unpin> tokio::io::AsyncRead for Spoil<S> {
     fn poll_read(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>, buf: &mut tokio::io::ReadBuf<'_>) -> std::task::Poll<std::io::Result<()>> {
         let start = buf.filled().len();
         let this = &mut *self;
         let r = std::pin::Pin::new(&mut this.inner).poll_read(cx, buf);
         for b in &mut buf.filled_mut()[start..] {
             let original = *b;
-            if original == b'\n' && this.spoilt.load(std::sync::atomic::Ordering::SeqCst) < this.times && this.window.iter().copied().eq(this.echo.iter().copied()) {
+            if original == this.byte && this.spoilt.load(std::sync::atomic::Ordering::SeqCst) < this.times && this.window.iter().copied().eq(this.after.iter().copied()) {
                 *b = b'.';
                 this.spoilt.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
             }
             this.window.push_back(original);
-            if this.window.len() > this.echo.len() {
+            if this.window.len() > this.after.len() {
                 this.window.pop_front();
             }
         }
@@ -317,7 +317,7 @@ impl<S: tokio::io::AsyncRead + Unpin> tokio::io::AsyncRead for SpoilLineEnd<S> {
     }
 }
 
-impl<S: tokio::io::AsyncWrite + Unpin> tokio::io::AsyncWrite for SpoilLineEnd<S> {
+impl<S: tokio::io::AsyncWrite + Unpin> tokio::io::AsyncWrite for Spoil<S> {
     fn poll_write(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>, buf: &[u8]) -> std::task::Poll<std::io::Result<usize>> {
         std::pin::Pin::new(&mut self.inner).poll_write(cx, buf)
     }
@@ -329,26 +329,49 @@ impl<S: tokio::io::AsyncWrite + Unpin> tokio::io::AsyncWrite for SpoilLineEnd<S>
     }
 }
 
-/// A clean thesis-small controller (seed 5) behind a line that spoils the
-/// echo's LF of `command` the first `times` times; the arm powered,
-/// calibrated and moved to the taught clear point `#clear.z`, so that neither
-/// a `WHERE` nor a reckoned location tells where the next motion starts.
-async fn spoiling(command: &probecal::link::val2::Command, times: u32) -> (puma_mock::Mock, probecal::link::val2::Link<SpoilLineEnd<tokio::io::DuplexStream>>, std::sync::Arc<std::sync::atomic::AtomicU32>) {
-    use probecal::link::val2::{Link, LocationName, Target};
+type Spoilt = std::sync::Arc<std::sync::atomic::AtomicU32>;
+
+/// A clean thesis-small controller (seed 5) behind a line that spoils `byte`
+/// after `after` the first `times` times, connected.
+async fn spoiling_line(after: &[u8], byte: u8, times: u32) -> (puma_mock::Mock, probecal::link::val2::Link<Spoil<tokio::io::DuplexStream>>, Spoilt) {
     let scenario = puma_mock::Scenario::load(crate::agent::repo("mocks/scenarios/thesis-small.toml")).unwrap();
     let mock = puma_mock::Mock::new(&scenario, 5).unwrap();
     let (host, controller) = tokio::io::duplex(1 << 16);
     let served = mock.clone();
     tokio::spawn(async move { served.serve(controller).await });
+    let spoilt = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
+    let line = Spoil { inner: host, after: after.to_vec(), byte, times, spoilt: spoilt.clone(), window: Default::default() };
+    let link = probecal::link::val2::Link::connect(line, "spoilt", Default::default()).await.expect("connect");
+    (mock, link, spoilt)
+}
+
+/// [`spoiling_line`] spoiling the echo's LF of `command`, with the arm
+/// powered, calibrated and moved to the taught clear point `#clear.z`, so
+/// that neither a `WHERE` nor a reckoned location tells where the next motion
+/// starts.
+async fn spoiling(command: &probecal::link::val2::Command, times: u32) -> (puma_mock::Mock, probecal::link::val2::Link<Spoil<tokio::io::DuplexStream>>, Spoilt) {
+    use probecal::link::val2::{LocationName, Target};
     let mut echo = command.encode().unwrap().into_bytes();
     echo.push(b'\r');
-    let spoilt = std::sync::Arc::new(std::sync::atomic::AtomicU32::new(0));
-    let line = SpoilLineEnd { inner: host, echo, times, spoilt: spoilt.clone(), window: Default::default() };
-    let mut link = Link::connect(line, "spoilt", Default::default()).await.expect("connect");
+    let (mock, mut link, spoilt) = spoiling_line(&echo, b'\n', times).await;
     link.enable_power().await.unwrap();
     link.calibrate().await.unwrap();
     link.move_to(Target::Named(LocationName::parse("#clear.z").unwrap())).await.unwrap();
     (mock, link, spoilt)
+}
+
+/// `CALIBRATE` whose echo loses a byte before its CR (`CALIBRA.E`: cancelled,
+/// never executed; seed 3 at 0.5 % dropped bytes met `CALIBRAE` on the
+/// pseudo-terminal) is sent again once `STATUS` says the arm is not
+/// calibrated, and the session goes on. Before, the link gave up after that
+/// one attempt and the collection ended before its first touch.
+#[tokio::test(start_paused = true)]
+async fn calibrate_is_sent_again_when_its_echo_is_spoilt() {
+    let (mock, mut link, spoilt) = spoiling_line(b"CALIBRA", b'T', 2).await;
+    link.enable_power().await.unwrap();
+    link.calibrate().await.expect("calibrated after the spoilt echoes");
+    assert_eq!(spoilt.load(std::sync::atomic::Ordering::SeqCst), 2, "both echoes were spoilt");
+    assert!(mock.with_controller(|c| c.calibrated));
 }
 
 /// The seed-5 garbled stop, made deterministic: a `MOVES` the controller

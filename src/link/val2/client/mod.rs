@@ -287,24 +287,37 @@ impl<S: Transport> Link<S> {
     }
 
     /// `CALIBRATE`. It moves the joints a little, so a lost reply is not
-    /// answered by sending it again: `STATUS` tells whether it was done.
+    /// answered by sending it again blindly: `STATUS` tells whether it was
+    /// done, and only when it says not is the line sent again (a line whose
+    /// echo was spoilt before its CR was never executed; one whose reply was
+    /// lost was waited out by the resynchronisation, so a calibration that ran
+    /// shows in `STATUS`). Before, one spoilt echo byte (`CALIBRAE`) ended the
+    /// session.
     pub async fn calibrate(&mut self) -> Result<(), LinkError> {
         self.last_where = None;
         self.reckoned = None;
         self.at_named = None;
         let line = self.encode(&Command::Calibrate)?;
-        match self.attempt_with_sync(&line, CommandClass::Calibration, Expect::Ok).await? {
-            Ok(Reply::Error(error)) => Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
-            Ok(_) => Ok(()),
-            Err(fault) => {
-                if self.status().await?.calibrated {
-                    info!(port = %self.port, %fault, "CALIBRATE's reply was lost; STATUS says it was done");
-                    Ok(())
-                } else {
-                    Err(LinkError::Exhausted { command: line, port: self.port.clone(), attempts: 1, fault })
+        let mut last = None;
+        for attempt in 0..=self.cfg.retries {
+            if attempt > 0 {
+                self.back_off(attempt).await;
+            }
+            match self.attempt_with_sync(&line, CommandClass::Calibration, Expect::Ok).await? {
+                Ok(Reply::Error(error)) => return Err(LinkError::Controller { command: line, port: self.port.clone(), error }),
+                Ok(_) => return Ok(()),
+                Err(fault) => {
+                    if self.status().await?.calibrated {
+                        info!(port = %self.port, %fault, "CALIBRATE's reply was lost; STATUS says it was done");
+                        return Ok(());
+                    }
+                    tracing::warn!(port = %self.port, %fault, attempt, "CALIBRATE not done (STATUS); sending it again");
+                    last = Some(fault);
                 }
             }
         }
+        let fault = last.expect("the loop records a fault before it goes round again");
+        Err(LinkError::Exhausted { command: line, port: self.port.clone(), attempts: self.cfg.retries + 1, fault })
     }
 
     /// `STATUS`.
