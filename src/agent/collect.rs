@@ -17,6 +17,7 @@ use super::locations::{Locations, RandomLocations, clearance_of};
 use super::plan::{OnFailedTouch, Plan};
 use super::preflight::{Preflight, check_plan_reach};
 use super::redundancy::Checked;
+use super::route;
 use super::strategy::StopFlag;
 use super::sweep::Guarded;
 use crate::touch::Touch;
@@ -218,6 +219,16 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                     report.ended = Ended::Fault(fault);
                     return Ok(report);
                 }
+            }
+            // The session's first plate: the arm is wherever the controller
+            // had it (parked, or where a restart left it), not at a plate's
+            // clear point the plan's moves start from.
+            if current.is_none()
+                && let Some(check) = &controller.check
+                && let Err(fault) = route::toward_plate(plan, plane_index, &check.clone(), controller).await
+            {
+                report.ended = Ended::Fault(fault);
+                return Ok(report);
             }
             current = Some(plane_index);
             match locate(plan, plane_index, controller, stop).await {

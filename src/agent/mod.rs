@@ -21,6 +21,7 @@ pub mod plan;
 pub mod preflight;
 pub mod reach;
 pub mod redundancy;
+pub mod route;
 pub mod strategy;
 pub mod sweep;
 

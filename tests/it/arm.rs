@@ -173,3 +173,34 @@ async fn an_unreachable_start_is_refused_before_the_first_motion() {
     let report = run(&plan("edge-search-three-planes", 1), &mut link, &mut Memory::default()).await;
     assert_eq!(report.ended, Ended::Complete, "{report:?}");
 }
+
+/// Resume after a controller restart (the campaign: `head -11` of a clean
+/// seed-5 log of 10 touches a plane, a fresh mock, `collect --resume`): the
+/// fresh controller has the arm parked at its power-on joints over the z
+/// plate (the scenarios' `controller.joints_deg`), and the resumed collection
+/// starts at touch 10, the y plate's first. The direct `MOVE #clear.y` from
+/// there sweeps the probe through plate x (RIGHT arm to LEFT); it was refused
+/// by the swept-path check and the collection stopped (exit 3) before. The
+/// agent must find its way through the taught clear points instead, on both
+/// thesis worlds and with both strategies: touches 10–29 all recorded, the
+/// probe never damaged, the direct move never made.
+#[tokio::test(start_paused = true)]
+async fn a_resume_after_a_controller_restart_finds_a_safe_way_to_the_next_plate() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::reach::NominalReach;
+    for scenario in ["mocks/scenarios/thesis-small.toml", "mocks/scenarios/thesis-large.toml"] {
+        for name in ["thesis-three-planes", "edge-search-three-planes"] {
+            let plan = plan(name, 10);
+            assert_eq!(plan.plane_of(10).map(|i| plan.planes[i].name.as_str()), Some("y"), "touch 10 is the y plate's first");
+            let (mock, mut link) = connect_with(scenario, 5, |_| {}).await.unwrap();
+            let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+            let stop = std::sync::atomic::AtomicBool::new(false);
+            let mut sink = Memory::default();
+            let report = collect(&Collection::new(&plan, &reach, &stop), 10, &mut link, &mut sink).await.unwrap();
+            assert_eq!(report.ended, Ended::Complete, "{scenario}, {name}: {report:?}");
+            let indices: Vec<u64> = sink.touches.iter().map(|t| t.index).collect();
+            assert_eq!(indices, (10..30).collect::<Vec<_>>(), "{scenario}, {name}: failures {:?}", report.failures);
+            assert!(mock.with_world(|w| !w.probe_state().damaged), "{scenario}, {name}: the probe was damaged");
+        }
+    }
+}
