@@ -170,7 +170,7 @@ pub trait Controller {
     async fn set_fine(&mut self, fine: bool) -> Result<(), Fault>;
     /// `DELAY s`, on the controller's clock.
     async fn delay(&mut self, seconds: f64) -> Result<(), Fault>;
-    /// Sets the TOOL translation (frame-6 axes, mm).
+    /// Sets the TOOL to a translation (frame-6 axes, mm) with no rotation.
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault>;
     /// The controller's TOOL transformation X Y Z O A T (bare `TOOL`), when it
     /// can say; the model its readings are computed with.

@@ -204,3 +204,29 @@ async fn a_resume_after_a_controller_restart_finds_a_safe_way_to_the_next_plate(
         }
     }
 }
+
+/// The TOOL the agent sets for a plan's `tool` translation is a translation:
+/// in VAL II's O A T convention (`R = Rz(O − 90°)·Ry(A + 90°)·Rz(T)`,
+/// ../shared/reference/val2.md, checked against the thesis's real listing in
+/// `val2_convention.rs`) the identity rotation is O A T = (90, −90, 0), not
+/// (0, 0, 0), which is a rotation of 120° about (1, −1, 1)/√3 that swings
+/// a 302 mm probe's tip by some 520 mm. The controller's TOOL after
+/// `set_tool` must be the identity rotation by that independent formula, and
+/// setting the probe's own offset (the scenarios' default TOOL, Table 5.1's
+/// 5, 0, 302.34 mm) must leave `WHERE` where it was.
+#[tokio::test(start_paused = true)]
+async fn the_tool_the_agent_sets_is_not_rotated() {
+    use probecal::agent::controller::Controller;
+    let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let before = Controller::readings(&mut link).await.unwrap();
+    Controller::set_tool(&mut link, [5.0, 0.0, 302.34]).await.unwrap();
+    let tool = Controller::tool(&mut link).await.unwrap().expect("the controller reports its TOOL");
+    let rotation = crate::val2_convention::val2_rotation(tool[3], tool[4], tool[5]);
+    assert!(rotation.angle().to_degrees() < 1e-9, "TOOL {tool:?} is rotated by {:.1}°", rotation.angle().to_degrees());
+    assert_eq!(&tool[..3], &[5.0, 0.0, 302.34], "the translation is the plan's");
+    let after = Controller::readings(&mut link).await.unwrap();
+    let moved = (0..3).map(|k| (after.location[k] - before.location[k]).powi(2)).sum::<f64>().sqrt();
+    // The print resolution of 0.01 mm per axis.
+    assert!(moved <= 0.02, "the same probe offset moved the reported tool point {moved:.2} mm: {:?} → {:?}", before.location, after.location);
+}
+

@@ -64,7 +64,7 @@ fn appendix5_listing_is_reproduced_with_a_fitted_tool() {
 
 /// The rotation the reference page gives for X Y Z O A T, built with nalgebra
 /// alone (not `Location::to_pose`): Rz(O − 90°)·Ry(A + 90°)·Rz(T).
-fn val2_rotation(o: f64, a: f64, t: f64) -> UnitQuaternion<f64> {
+pub(crate) fn val2_rotation(o: f64, a: f64, t: f64) -> UnitQuaternion<f64> {
     zyz(o - 90.0, a + 90.0, t)
 }
 

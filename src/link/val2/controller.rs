@@ -72,8 +72,12 @@ impl<S: Transport> Controller for Link<S> {
         Ok(Link::delay(self, seconds).await?)
     }
 
+    /// `TOOL TRANS(x, y, z, 90, -90, 0)`: in VAL's O A T convention
+    /// (`R = Rz(O − 90°)·Ry(A + 90°)·Rz(T)`, checked against the thesis's real
+    /// listing) the identity rotation is O A T = (90, −90, 0); (0, 0, 0) would
+    /// turn the tool frame by 120° and swing the probe's tip with it.
     async fn set_tool(&mut self, offset: [f64; 3]) -> Result<(), Fault> {
-        Ok(Link::set_tool(self, [offset[0], offset[1], offset[2], 0.0, 0.0, 0.0]).await?)
+        Ok(Link::set_tool(self, [offset[0], offset[1], offset[2], 90.0, -90.0, 0.0]).await?)
     }
 
     /// Bare `TOOL`, read until two replies in a row agree: it has no checksum
