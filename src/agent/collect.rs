@@ -204,6 +204,9 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     // located plate, then its touches), mm from its declared point: a touch
     // probes no further than half the probe's over-travel past it.
     let mut deepest: Vec<f64> = vec![f64::INFINITY; plan.planes.len()];
+    // How many times in a row each plate's search was refused by the
+    // controller (a joint limit on a step).
+    let mut refused_searches: Vec<u32> = vec![0; plan.planes.len()];
     // The plate the arm is at.
     let mut current: Option<usize> = None;
     for index in first_index..total {
@@ -235,6 +238,36 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                 Ok(l) => {
                     tracing::info!(%plane, ?l, "located the plate");
                     located[plane_index] = Some(l);
+                }
+                // A search motion the controller refused (a joint limit on a
+                // step) did not happen: the arm is where the last step left
+                // it, above or against the plate, and the next locate backs
+                // away along the normal first. This touch fails; the plate is
+                // searched for again at the next one, unless the refusal came
+                // on every attempt the plan allows a touch.
+                Err(Fault::Refused(why)) => {
+                    refused_searches[plane_index] += 1;
+                    let tries = refused_searches[plane_index];
+                    if tries > plan.max_retries {
+                        let start = crate::kinematics::val2::Location::from_values(plan.planes[plane_index].start);
+                        report.ended = Ended::Fault(Fault::Refused(why.context(format!(
+                            "plate {plane:?} could not be located: the controller refused a motion of its search on each of {tries} attempts (touches {}–{index}); its start {start} lies where the arm cannot search from: teach planes[{plane_index}].start elsewhere on the plate, or check the arm's joint limits there",
+                            index + 1 - u64::from(tries)
+                        ))));
+                        return Ok(report);
+                    }
+                    let reason = format!("plate {plane:?} could not be located (attempt {tries}): the controller refused a motion of the search: {why}; it is searched for again at the next touch");
+                    tracing::warn!(index, %plane, %reason, "touch failed");
+                    report.next_index = index + 1;
+                    report.failures.push((index, plane.clone(), reason.clone()));
+                    if let Err(source) = sink.record_failure(index, &plane, &reason) {
+                        return Err(SinkError { index, source, report: Box::new(report) });
+                    }
+                    if plan.on_failed_touch == OnFailedTouch::Abort {
+                        report.ended = Ended::Aborted { index, reason };
+                        return Ok(report);
+                    }
+                    continue;
                 }
                 Err(fault) => {
                     report.ended = Ended::Fault(fault);

@@ -230,3 +230,100 @@ async fn the_tool_the_agent_sets_is_not_rotated() {
     assert!(moved <= 0.02, "the same probe offset moved the reported tool point {moved:.2} mm: {:?} → {:?}", before.location, after.location);
 }
 
+/// The controller behind, with the mock's command number (`commands`, what
+/// the scenario's `error_replies` count) noted around each straight step
+/// along `toward` (a search or probing step toward a plate), and every such
+/// step refused when `refuse_all` is set (a joint limit the arm meets on
+/// every search of that plate).
+struct SearchSteps<'a, C> {
+    inner: &'a mut C,
+    mock: puma_mock::Mock,
+    toward: [f64; 3],
+    steps: Vec<std::ops::RangeInclusive<u64>>,
+    refuse_all: bool,
+}
+
+impl<C: probecal::agent::Controller> probecal::agent::controller::Layer for SearchSteps<'_, C> {
+    type Behind = C;
+    fn behind(&mut self) -> &mut C {
+        self.inner
+    }
+    async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), probecal::agent::Fault> {
+        let along = d.iter().zip(&self.toward).map(|(a, b)| a * b).sum::<f64>();
+        let across = d.iter().zip(&self.toward).map(|(a, b)| (a - along * b).abs()).fold(0.0, f64::max);
+        if along > 0.0 && across < 1e-9 {
+            if self.refuse_all {
+                return Err(probecal::agent::Fault::Refused(probecal::agent::controller::Why::said("*Joint limit*")));
+            }
+            let before = self.mock.with_controller(|c| c.commands);
+            let r = self.inner.move_straight_by(d).await;
+            self.steps.push(before + 1..=self.mock.with_controller(|c| c.commands));
+            return r;
+        }
+        self.inner.move_straight_by(d).await
+    }
+}
+
+/// An injected *Joint limit* on a search step while locating a plate (the
+/// campaign: it stopped the whole collection): that touch fails with a
+/// failure record naming the plate and the refusal, and the plate is searched
+/// for again at the next touch, which is recorded; the collection completes.
+/// The command numbers are those of the second search step toward plate x
+/// (the session's first plate) on a clean run of the same world (seed 5),
+/// found through the layer above, so that they fall on the search whatever
+/// the commands before it; at least one must have been refused (the DO
+/// MOVES), or the test proves nothing.
+#[tokio::test(start_paused = true)]
+async fn a_joint_limit_on_a_search_step_fails_that_touch_only() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::reach::NominalReach;
+    use puma_mock::scenario::InjectedError;
+    let plan = plan("edge-search-three-planes", 3);
+    let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let mut spy = SearchSteps { inner: &mut link, mock: mock.clone(), toward: [-1.0, 0.0, 0.0], steps: Vec::new(), refuse_all: false };
+    let clean = collect(&Collection::new(&plan, &reach, &stop), 0, &mut spy, &mut Memory::default()).await.unwrap();
+    assert_eq!(clean.ended, Ended::Complete, "{clean:?}");
+    let search = spy.steps.get(1).cloned().expect("the search of plate x takes more than one step");
+    let mut refused = 0;
+    for command in search {
+        let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.error_replies = vec![InjectedError { command, text: "Joint limit".into() }]).await.unwrap();
+        let mut sink = Memory::default();
+        let report = collect(&Collection::new(&plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
+        println!("command {command}: {:?}, failures {:?}", report.ended, report.failures);
+        assert_eq!(report.ended, Ended::Complete, "command {command}: a refused search step stopped the collection: {report:?}");
+        if let Some((index, plane, reason)) = report.failures.iter().find(|f| f.2.contains("could not be located")) {
+            refused += 1;
+            assert_eq!((*index, plane.as_str()), (0, "x"), "{reason}");
+            assert!(reason.contains("Joint limit") && reason.contains("searched for again"), "{reason}");
+            let indices: Vec<u64> = sink.touches.iter().map(|t| t.index).collect();
+            assert_eq!(indices, (1..9).collect::<Vec<_>>(), "command {command}: every other touch recorded, plate x's after it found");
+        }
+    }
+    assert!(refused > 0, "no injected command fell on the search step: the layer's numbers are off");
+}
+
+/// The same refusal on every search of plate x: after the plan's
+/// `max_retries` + 1 attempts (4 for the edge-search plan) the collection
+/// stops with a message naming the plate, the attempts and what to change,
+/// the failed touches recorded first, nothing touched on plate x.
+#[tokio::test(start_paused = true)]
+async fn a_joint_limit_on_every_search_of_a_plate_stops_with_a_clear_message() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::reach::NominalReach;
+    let plan = plan("edge-search-three-planes", 6);
+    assert_eq!(plan.max_retries, 3, "the numbers below assume the example plan's");
+    let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let mut spy = SearchSteps { inner: &mut link, mock, toward: [-1.0, 0.0, 0.0], steps: Vec::new(), refuse_all: true };
+    let mut sink = Memory::default();
+    let report = collect(&Collection::new(&plan, &reach, &stop), 0, &mut spy, &mut sink).await.unwrap();
+    let Ended::Fault(fault) = &report.ended else { panic!("expected a stop, got {report:?}") };
+    let said = fault.to_string();
+    assert!(said.contains("plate \"x\" could not be located") && said.contains("each of 4 attempts") && said.contains("planes[0].start"), "{said}");
+    assert_eq!(sink.failures, vec![0, 1, 2], "three touches failed and recorded before the stop");
+    assert!(sink.touches.is_empty(), "{:?}", sink.touches);
+    assert_eq!(report.next_index, 3, "a resume tries the fourth attempt's touch again");
+}
