@@ -177,7 +177,7 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     // Before the first motion: every location the plan names, reachable from
     // where the controller will be.
     if let Some(sweep) = reach.sweep_check(plan) {
-        match check_plan_reach(plan, &sweep.robot, &mut checked).await {
+        match check_plan_reach(plan, locations, first_index, &sweep.robot, &mut checked).await {
             Ok(()) => {}
             Err(Preflight::Unreachable(reason)) => {
                 report.ended = Ended::Unreachable { reason };

@@ -96,28 +96,7 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
     // the arm reaches: shorter retreats are tried when a longer one is
     // refused), since a joint-interpolated move from beside a plate can swing
     // the probe into it.
-    let here = controller.readings().await?;
-    let nearest = (0..plan.planes.len())
-        .map(|i| (i, clearance_of(plan, &plan.planes[i], 0.0, &here.location)))
-        // The arm can perceive a plate tens of millimetres from where it is
-        // declared (Table 5.3): as far behind it as the search would look.
-        .filter(|(_, h)| *h > -m.search_travel_mm && *h < m.via_height_mm)
-        .min_by(|a, b| a.1.total_cmp(&b.1));
-    if let Some((near, h)) = nearest {
-        let n = plan.planes[near].unit_normal();
-        tracing::info!(plane = %plan.planes[near].name, clearance_mm = h, "backing away from the nearest plate before the clear path");
-        for back in [m.via_height_mm - h, m.retract_height_mm.max(m.search_height_mm) - h, m.search_height_mm - h] {
-            if back <= 0.0 {
-                break;
-            }
-            match controller.move_straight_by(scaled(&n, back)).await {
-                Ok(()) => break,
-                Err(Fault::Refused(why)) => tracing::info!(back, %why, "retreat refused; trying a shorter one"),
-                Err(e) => return Err(e),
-            }
-        }
-    }
-    controller.move_straight_by([0.0, 0.0, m.via_height_mm]).await.or_else(|f| if matches!(f, Fault::Refused(_)) { Ok(()) } else { Err(f) })?;
+    back_away(plan, controller).await?;
     if let Some(point) = &plane.via_point {
         match controller.move_to_point(point).await {
             Err(Fault::Refused(why)) => return Err(Fault::Refused(why.context(format!("the clear path to plane {:?} is not reachable at #{point}", plane.name)))),
@@ -171,6 +150,39 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
             Located::Stopped
         }
     })
+}
+
+
+/// Backs straight away from the plate the probe is nearest (when it is
+/// within `motion.via_height_mm` of one, or behind it as far as a search
+/// looks), along that plate's normal, then lifts `via_height_mm` straight up:
+/// straight lines away from the plates, safe from wherever the arm is (shorter
+/// retreats are tried when a longer one is refused; a refused lift is left).
+pub async fn back_away<C: Controller>(plan: &Plan, controller: &mut C) -> Result<(), Fault> {
+    let m = &plan.motion;
+    let here = controller.readings().await?;
+    let nearest = (0..plan.planes.len())
+        .map(|i| (i, clearance_of(plan, &plan.planes[i], 0.0, &here.location)))
+        // The arm can perceive a plate tens of millimetres from where it is
+        // declared (Table 5.3): as far behind it as the search would look.
+        .filter(|(_, h)| *h > -m.search_travel_mm && *h < m.via_height_mm)
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    if let Some((near, h)) = nearest {
+        let n = plan.planes[near].unit_normal();
+        tracing::info!(plane = %plan.planes[near].name, clearance_mm = h, "backing away from the nearest plate before the clear path");
+        for back in [m.via_height_mm - h, m.retract_height_mm.max(m.search_height_mm) - h, m.search_height_mm - h] {
+            if back <= 0.0 {
+                break;
+            }
+            match controller.move_straight_by(scaled(&n, back)).await {
+                Ok(()) => break,
+                Err(Fault::Refused(why)) => tracing::info!(back, %why, "retreat refused; trying a shorter one"),
+                Err(e) => return Err(e),
+            }
+        }
+    }
+    controller.move_straight_by([0.0, 0.0, m.via_height_mm]).await.or_else(|f| if matches!(f, Fault::Refused(_)) { Ok(()) } else { Err(f) })?;
+    Ok(())
 }
 
 /// Leaves a plate the way the arm came: a straight line back above the plate's

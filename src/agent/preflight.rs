@@ -1,7 +1,8 @@
 //! The plan checked against the arm before its first motion: every plate's
-//! taught via point and clear path, its start, and the corners of its random
-//! x, y, z ranges (Appendix 5's `random`: the start plus offsets drawn from
-//! them),
+//! taught via point and clear path, its start, where its search goes, and the
+//! corners of its random x, y, z ranges and every location the plan's
+//! provider gives its touches (Appendix 5's `random`: the start plus offsets
+//! drawn from the ranges),
 //! each with the nominal inverse (thesis Appendix 2) from the joints the
 //! controller will be at when it gets there — VAL keeps the arm's
 //! configuration for a motion to a transformation, and the controller takes
@@ -10,11 +11,18 @@
 //! and the field, with nothing moved, instead of failing four moves in.
 
 use super::controller::{Controller, Fault};
-use super::locations::place;
-use super::plan::Plan;
+use super::locations::{clearance_of, place};
+use super::locations::Locations;
+use super::plan::{OnFailedTouch, Plan};
 use crate::kinematics::inverse::{JointLimits, configuration_of, inverse_nearest};
 use crate::kinematics::val2::Location;
 use crate::kinematics::{Joints, Robot};
+
+/// How far inside its limits a joint must be at the locations where a plate
+/// is searched for and touched, degrees: the nominal inverse is the
+/// controller's model, and the arm's own errors move its joints by up to
+/// Table 5.2's ±0.015 rad (0.86°) from it; rounded up to 1°.
+pub const LIMIT_MARGIN_DEG: f64 = 1.0;
 
 /// Why a plan cannot be run, when it is the plan (not the controller).
 #[derive(Debug, Clone, PartialEq)]
@@ -25,8 +33,9 @@ pub enum Preflight {
 
 /// Checks every plate of `plan` in the order the collection visits them,
 /// from where the arm is now.
-pub async fn check_plan_reach<C: Controller>(plan: &Plan, robot: &Robot, controller: &mut C) -> Result<(), Preflight> {
+pub async fn check_plan_reach<C: Controller>(plan: &Plan, locations: &dyn Locations, first_index: u64, robot: &Robot, controller: &mut C) -> Result<(), Preflight> {
     let limits = JointLimits::PUMA560;
+    let narrowed = JointLimits { min_deg: limits.min_deg.map(|v| v + LIMIT_MARGIN_DEG), max_deg: limits.max_deg.map(|v| v - LIMIT_MARGIN_DEG) };
     let mut at: Joints = controller.readings().await.map_err(Preflight::Fault)?.joints_deg.map(f64::to_radians);
     for (i, plane) in plan.planes.iter().enumerate() {
         let unreachable = |field: String, loc: &[f64; 6], from: &Joints, why: String| {
@@ -48,23 +57,74 @@ pub async fn check_plan_reach<C: Controller>(plan: &Plan, robot: &Robot, control
         let reach = |field: String, loc: [f64; 6], from: &Joints| -> Result<Joints, Preflight> {
             inverse_nearest(robot, &Location::from_values(loc).to_pose(), from, &limits).map_err(|e| unreachable(field, &loc, from, e.to_string()))
         };
+        let reach_within = |field: String, loc: [f64; 6], from: &Joints| -> Result<Joints, Preflight> {
+            inverse_nearest(robot, &Location::from_values(loc).to_pose(), from, &narrowed).map_err(|e| unreachable(field, &loc, from, format!("{e} (the joint limits narrowed by {LIMIT_MARGIN_DEG}° for the arm's model errors)")))
+        };
         for (k, via) in plane.via_path(plan.motion.via_height_mm).into_iter().enumerate() {
             let field = if plane.via.is_some() { format!("via[{k}]") } else { "start (lifted to motion.via_height_mm, the default clear path)".to_string() };
             at = reach(field, via, &at)?;
         }
         at = reach("start".to_string(), plane.start, &at)?;
+        // Where the plate is searched for from (`cycle::locate`): the start at
+        // the search height, and the bottom of the search, the plate's
+        // surface under the start as far as the plan's tolerance of it. A
+        // start beside its plate, or over it where the arm cannot come down,
+        // fails here instead of at the search's first step.
+        let n = plane.unit_normal();
+        let height = clearance_of(plan, plane, 0.0, &plane.start);
+        for (what, along) in [("the search height above it, motion.search_height_mm", plan.motion.search_height_mm - height), ("the plate's surface under it, less motion.plate_tolerance_mm", -height - plan.motion.plate_tolerance_mm)] {
+            let mut loc = plane.start;
+            for k in 0..3 {
+                loc[k] += n[k] * along;
+            }
+            reach_within(format!("start (at {what})"), loc, &at)?;
+        }
         let r = plane.random.as_array();
         // The corners of the x, y, z ranges, at the middle of the O, A, T
-        // ranges: where the plate is touched. The orientation extremes combined
-        // can reach a wrist limit somewhere in the box (the example plans reach
-        // 90 % and more of their draws, `agent::reach`), which fails only those
-        // touches, each checked again before it moves.
+        // ranges: where the plate is touched.
         for corner in 0..8usize {
             let offsets: [f64; 6] = std::array::from_fn(|k| if k < 3 { r[k][(corner >> k) & 1] } else { 0.5 * (r[k][0] + r[k][1]) });
             let loc: [f64; 6] = std::array::from_fn(|k| plane.start[k] + offsets[k]);
             let placed = place(plan, plane, 0.0, &loc);
             let named = ["x", "y", "z", "o", "a", "t"].iter().zip(offsets).map(|(n, v)| format!("{n} = {v}")).collect::<Vec<_>>().join(", ");
             reach(format!("random (the corner {named})"), placed, &at)?;
+        }
+        // The O, A, T ends are not checked as corners: the example plans' own
+        // ranges fail there with one angle at an end (the thesis plan's x
+        // plate at o = −20: J5 −100.5°; the shop floor's x plate at o = +20:
+        // J4 −124°), and the sampler draws all six offsets independently, so
+        // such draws are a few per cent of the touches, each failed or redrawn
+        // by the check before it moves. What is checked instead is the set the
+        // provider actually gives this plan and seed: every location of every
+        // touch still to come on the plate, each attempt. A plate none of whose
+        // locations the arm reaches would collect nothing: the plan is refused
+        // naming the plate and the field.
+        let attempts = match plan.on_failed_touch {
+            OnFailedTouch::Retry => plan.max_retries + 1,
+            OnFailedTouch::Skip | OnFailedTouch::Abort => 1,
+        };
+        let end = plan.first_index(i) + u64::from(plan.touches_on(i));
+        let mut first_why = None;
+        let mut reached = false;
+        let mut given = 0u64;
+        'touches: for index in plan.first_index(i).max(first_index)..end {
+            for attempt in 0..attempts {
+                let Some(loc) = locations.location(plan, i, index, attempt) else { break };
+                given += 1;
+                let placed = place(plan, plane, 0.0, &loc);
+                match inverse_nearest(robot, &Location::from_values(placed).to_pose(), &at, &limits) {
+                    Ok(_) => {
+                        reached = true;
+                        break 'touches;
+                    }
+                    Err(e) => {
+                        first_why.get_or_insert((index, placed, e.to_string()));
+                    }
+                }
+            }
+        }
+        if !reached && let Some((index, loc, why)) = first_why {
+            return Err(unreachable(format!("random (none of the {given} locations the plate's touches are given is reachable; touch {index}'s first)"), &loc, &at, why));
         }
     }
     Ok(())

@@ -13,9 +13,10 @@
 //! ([`super::sweep::SweepCheck`], the nominal model of thesis Eq. 4.1–4.4).
 //! The way is the shortest chain of checked moves, here → taught clear points
 //! → the plate's clear point, counted in the largest joint change of each
-//! move (what a joint-interpolated move's duration follows). When there is
-//! none the agent stops before moving and says where the technician should
-//! jog the arm to.
+//! move (what a joint-interpolated move's duration follows), from where the
+//! arm is or, when no move is safe from there, after it backed straight away
+//! from the nearest plate. When there is none the agent stops before any
+//! joint-interpolated move and says where the technician should jog the arm.
 
 use super::controller::{Controller, Fault};
 use super::plan::Plan;
@@ -80,12 +81,14 @@ pub fn shortest_way(check: &SweepCheck, here: &[f64; 6], points: &[ClearPoint], 
 /// for the plate there is nothing to route to and `locate`'s straight clear
 /// path is left to the swept-path check as before.
 ///
-/// `Err(Fault::Unsafe)` before any motion when no chain of checked moves
-/// exists, naming the points tried and what the technician should do.
+/// `Err(Fault::Unsafe)` when no chain of checked moves exists, before any
+/// joint-interpolated motion (the arm has only backed straight away from the
+/// nearest plate, [`super::cycle::back_away`]), naming the points tried and
+/// what the technician should do.
 pub async fn toward_plate<C: Controller>(plan: &Plan, plane_index: usize, check: &SweepCheck, controller: &mut C) -> Result<(), Fault> {
     let plane = &plan.planes[plane_index];
     let Some(goal) = &plane.via_point else { return Ok(()) };
-    let here = controller.readings().await?.joints_deg;
+    let mut here = controller.readings().await?.joints_deg;
     let mut points: Vec<ClearPoint> = Vec::new();
     for name in plan.planes.iter().filter_map(|p| p.via_point.as_ref()) {
         if points.iter().any(|p| &p.name == name) {
@@ -95,6 +98,14 @@ pub async fn toward_plate<C: Controller>(plan: &Plan, plane_index: usize, check:
         points.push(ClearPoint { name: name.clone(), joints_deg });
     }
     let target = points.iter().position(|p| &p.name == goal).expect("the plate's own point is listed");
+    if check.check(&here, &points[target].joints_deg).is_ok() {
+        return Ok(());
+    }
+    // Next to a plate (a restart mid-touch) no joint-interpolated move may be
+    // safe until the probe has backed away along the plate's normal, which
+    // `locate` does first anyway: the way is found from there.
+    super::cycle::back_away(plan, controller).await?;
+    here = controller.readings().await?.joints_deg;
     let direct = check.check(&here, &points[target].joints_deg);
     let Err(direct_why) = direct else { return Ok(()) };
     match shortest_way(check, &here, &points, target) {
@@ -120,7 +131,7 @@ pub async fn toward_plate<C: Controller>(plan: &Plan, plane_index: usize, check:
             let from = points.iter().enumerate().find(|(i, p)| *i != target && shortest_way(check, &p.joints_deg, &points, target).is_some()).map(|(_, p)| p.name.clone()).unwrap_or_else(|| goal.clone());
             let listed = if tried.is_empty() { String::new() } else { format!("; through the other taught clear points neither: {}", tried.join("; ")) };
             Err(Fault::Unsafe(format!(
-                "no safe way from where the arm is (joints {}) to plate {:?}: `MOVE #{goal}` {direct_why}{listed}. Nothing was moved: jog the arm clear of the plates to #{from} (or near it) with the teach pendant, watching the probe, and resume",
+                "no safe way from where the arm is (joints {}) to plate {:?}: `MOVE #{goal}` {direct_why}{listed}. The arm only backed straight away from the nearest plate: jog it clear of the plates to #{from} (or near it) with the teach pendant, watching the probe, and resume",
                 here.map(|q| format!("{q:.3}")).join(", "),
                 plane.name,
             )))

@@ -223,7 +223,12 @@ pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
         let mut link = args.line.open(&args.port).await?;
         prepare(&mut link, &args.line).await?;
         let started = std::time::Instant::now();
-        let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
+        let mut report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
+        // The plan's fields are named in the plan's own words; the file is
+        // what the technician opens to mend them.
+        if let Ended::Unreachable { reason } = &mut report.ended {
+            *reason = format!("{}: {reason}", args.plan.display());
+        }
         // The report's time per touch and probing resolution (crate::report::collection).
         crate::report::SessionRecord::record(&report, &args.out, started.elapsed().as_secs_f64(), None)?;
         Ok(summarise(&report, &args.out, plan.total_touches()))

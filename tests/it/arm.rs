@@ -327,3 +327,57 @@ async fn a_joint_limit_on_every_search_of_a_plate_stops_with_a_clear_message() {
     assert!(sink.touches.is_empty(), "{:?}", sink.touches);
     assert_eq!(report.next_index, 3, "a resume tries the fourth attempt's touch again");
 }
+
+/// A plate whose random orientation range the arm cannot reach: the x
+/// plate's O range moved to −60…−40° (the example plan's −20° end already
+/// puts J5 at −100.5°, past its −100° limit, in the arm's RIGHT, ABOVE
+/// configuration there). The plan is refused before the first motion naming
+/// the plate and the field; with the plan's own range it runs (the
+/// collection of `an_unreachable_start_is_refused_before_the_first_motion`).
+#[tokio::test(start_paused = true)]
+async fn a_random_range_the_arm_cannot_reach_is_refused_before_the_first_motion() {
+    use probecal::agent::collect::Ended;
+    let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let mut p = plan("edge-search-three-planes", 2);
+    p.planes[0].random.o = [-60.0, -40.0];
+    let before = mock.with_controller(|c| c.motions);
+    let report = run(&p, &mut link, &mut Memory::default()).await;
+    let Ended::Unreachable { reason } = &report.ended else { panic!("expected a refused plan, got {:?}", report.ended) };
+    assert!(reason.contains("planes[0].random") && reason.contains("plate \"x\""), "{reason}");
+    assert_eq!(mock.with_controller(|c| c.motions), before, "the arm moved before the plan was refused");
+}
+
+/// The locations the provider actually gives are checked too: a designed list
+/// whose every location on plate x is turned 50° in O from the plate's start
+/// (out of the wrist's reach there, as above), the plan's ranges unchanged, is
+/// refused before the first motion naming the plate, the field and how many
+/// locations were tried; the same list at the starts runs.
+#[tokio::test(start_paused = true)]
+async fn a_designed_list_the_arm_cannot_reach_on_a_plate_is_refused() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::locations::Listed;
+    use probecal::agent::reach::NominalReach;
+    let p = plan("edge-search-three-planes", 2);
+    let reach = NominalReach::new(puma560_probe(), p.tool, None);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    for turned in [true, false] {
+        let lists = p.planes.iter().enumerate().map(|(i, plane)| {
+            let mut at = plane.start;
+            if i == 0 && turned {
+                at[3] -= 50.0;
+            }
+            vec![at; 2]
+        });
+        let listed = Listed::new(&p, lists.collect()).unwrap();
+        let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+        let before = mock.with_controller(|c| c.motions);
+        let report = collect(&Collection::new(&p, &reach, &stop).with_locations(&listed), 0, &mut link, &mut Memory::default()).await.unwrap();
+        if !turned {
+            assert_eq!(report.ended, Ended::Complete, "{report:?}");
+            continue;
+        }
+        let Ended::Unreachable { reason } = &report.ended else { panic!("expected a refused plan, got {:?}", report.ended) };
+        assert!(reason.contains("planes[0].random") && reason.contains("plate \"x\"") && reason.contains("none of the 2 locations"), "{reason}");
+        assert_eq!(mock.with_controller(|c| c.motions), before, "the arm moved before the plan was refused");
+    }
+}
