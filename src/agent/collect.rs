@@ -17,6 +17,7 @@ use super::locations::{Locations, RandomLocations, clearance_of};
 use super::plan::{OnFailedTouch, Plan};
 use super::preflight::{Preflight, check_plan_reach};
 use super::redundancy::Checked;
+use super::route;
 use super::strategy::StopFlag;
 use super::sweep::Guarded;
 use crate::touch::Touch;
@@ -176,7 +177,7 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     // Before the first motion: every location the plan names, reachable from
     // where the controller will be.
     if let Some(sweep) = reach.sweep_check(plan) {
-        match check_plan_reach(plan, &sweep.robot, &mut checked).await {
+        match check_plan_reach(plan, locations, first_index, &sweep.robot, &mut checked).await {
             Ok(()) => {}
             Err(Preflight::Unreachable(reason)) => {
                 report.ended = Ended::Unreachable { reason };
@@ -203,6 +204,9 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     // located plate, then its touches), mm from its declared point: a touch
     // probes no further than half the probe's over-travel past it.
     let mut deepest: Vec<f64> = vec![f64::INFINITY; plan.planes.len()];
+    // How many times in a row each plate's search was refused by the
+    // controller (a joint limit on a step).
+    let mut refused_searches: Vec<u32> = vec![0; plan.planes.len()];
     // The plate the arm is at.
     let mut current: Option<usize> = None;
     for index in first_index..total {
@@ -219,11 +223,51 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                     return Ok(report);
                 }
             }
+            // The session's first plate: the arm is wherever the controller
+            // had it (parked, or where a restart left it), not at a plate's
+            // clear point the plan's moves start from.
+            if current.is_none()
+                && let Some(check) = &controller.check
+                && let Err(fault) = route::toward_plate(plan, plane_index, &check.clone(), controller).await
+            {
+                report.ended = Ended::Fault(fault);
+                return Ok(report);
+            }
             current = Some(plane_index);
             match locate(plan, plane_index, controller, stop).await {
                 Ok(l) => {
                     tracing::info!(%plane, ?l, "located the plate");
                     located[plane_index] = Some(l);
+                }
+                // A search motion the controller refused (a joint limit on a
+                // step) did not happen: the arm is where the last step left
+                // it, above or against the plate, and the next locate backs
+                // away along the normal first. This touch fails; the plate is
+                // searched for again at the next one, unless the refusal came
+                // on every attempt the plan allows a touch.
+                Err(Fault::Refused(why)) => {
+                    refused_searches[plane_index] += 1;
+                    let tries = refused_searches[plane_index];
+                    if tries > plan.max_retries {
+                        let start = crate::kinematics::val2::Location::from_values(plan.planes[plane_index].start);
+                        report.ended = Ended::Fault(Fault::Refused(why.context(format!(
+                            "plate {plane:?} could not be located: the controller refused a motion of its search on each of {tries} attempts (touches {}–{index}); its start {start} lies where the arm cannot search from: teach planes[{plane_index}].start elsewhere on the plate, or check the arm's joint limits there",
+                            index + 1 - u64::from(tries)
+                        ))));
+                        return Ok(report);
+                    }
+                    let reason = format!("plate {plane:?} could not be located (attempt {tries}): the controller refused a motion of the search: {why}; it is searched for again at the next touch");
+                    tracing::warn!(index, %plane, %reason, "touch failed");
+                    report.next_index = index + 1;
+                    report.failures.push((index, plane.clone(), reason.clone()));
+                    if let Err(source) = sink.record_failure(index, &plane, &reason) {
+                        return Err(SinkError { index, source, report: Box::new(report) });
+                    }
+                    if plan.on_failed_touch == OnFailedTouch::Abort {
+                        report.ended = Ended::Aborted { index, reason };
+                        return Ok(report);
+                    }
+                    continue;
                 }
                 Err(fault) => {
                     report.ended = Ended::Fault(fault);

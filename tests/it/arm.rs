@@ -173,3 +173,211 @@ async fn an_unreachable_start_is_refused_before_the_first_motion() {
     let report = run(&plan("edge-search-three-planes", 1), &mut link, &mut Memory::default()).await;
     assert_eq!(report.ended, Ended::Complete, "{report:?}");
 }
+
+/// Resume after a controller restart (the campaign: `head -11` of a clean
+/// seed-5 log of 10 touches a plane, a fresh mock, `collect --resume`): the
+/// fresh controller has the arm parked at its power-on joints over the z
+/// plate (the scenarios' `controller.joints_deg`), and the resumed collection
+/// starts at touch 10, the y plate's first. The direct `MOVE #clear.y` from
+/// there sweeps the probe through plate x (RIGHT arm to LEFT); it was refused
+/// by the swept-path check and the collection stopped (exit 3) before. The
+/// agent must find its way through the taught clear points instead, on both
+/// thesis worlds and with both strategies: touches 10–29 all recorded, the
+/// probe never damaged, the direct move never made.
+#[tokio::test(start_paused = true)]
+async fn a_resume_after_a_controller_restart_finds_a_safe_way_to_the_next_plate() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::reach::NominalReach;
+    for scenario in ["mocks/scenarios/thesis-small.toml", "mocks/scenarios/thesis-large.toml"] {
+        for name in ["thesis-three-planes", "edge-search-three-planes"] {
+            let plan = plan(name, 10);
+            assert_eq!(plan.plane_of(10).map(|i| plan.planes[i].name.as_str()), Some("y"), "touch 10 is the y plate's first");
+            let (mock, mut link) = connect_with(scenario, 5, |_| {}).await.unwrap();
+            let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+            let stop = std::sync::atomic::AtomicBool::new(false);
+            let mut sink = Memory::default();
+            let report = collect(&Collection::new(&plan, &reach, &stop), 10, &mut link, &mut sink).await.unwrap();
+            assert_eq!(report.ended, Ended::Complete, "{scenario}, {name}: {report:?}");
+            let indices: Vec<u64> = sink.touches.iter().map(|t| t.index).collect();
+            assert_eq!(indices, (10..30).collect::<Vec<_>>(), "{scenario}, {name}: failures {:?}", report.failures);
+            assert!(mock.with_world(|w| !w.probe_state().damaged), "{scenario}, {name}: the probe was damaged");
+        }
+    }
+}
+
+/// The TOOL the agent sets for a plan's `tool` translation is a translation:
+/// in VAL II's O A T convention (`R = Rz(O − 90°)·Ry(A + 90°)·Rz(T)`,
+/// ../shared/reference/val2.md, checked against the thesis's real listing in
+/// `val2_convention.rs`) the identity rotation is O A T = (90, −90, 0), not
+/// (0, 0, 0), which is a rotation of 120° about (1, −1, 1)/√3 that swings
+/// a 302 mm probe's tip by some 520 mm. The controller's TOOL after
+/// `set_tool` must be the identity rotation by that independent formula, and
+/// setting the probe's own offset (the scenarios' default TOOL, Table 5.1's
+/// 5, 0, 302.34 mm) must leave `WHERE` where it was.
+#[tokio::test(start_paused = true)]
+async fn the_tool_the_agent_sets_is_not_rotated() {
+    use probecal::agent::controller::Controller;
+    let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let before = Controller::readings(&mut link).await.unwrap();
+    Controller::set_tool(&mut link, [5.0, 0.0, 302.34]).await.unwrap();
+    let tool = Controller::tool(&mut link).await.unwrap().expect("the controller reports its TOOL");
+    let rotation = crate::val2_convention::val2_rotation(tool[3], tool[4], tool[5]);
+    assert!(rotation.angle().to_degrees() < 1e-9, "TOOL {tool:?} is rotated by {:.1}°", rotation.angle().to_degrees());
+    assert_eq!(&tool[..3], &[5.0, 0.0, 302.34], "the translation is the plan's");
+    let after = Controller::readings(&mut link).await.unwrap();
+    let moved = (0..3).map(|k| (after.location[k] - before.location[k]).powi(2)).sum::<f64>().sqrt();
+    // The print resolution of 0.01 mm per axis.
+    assert!(moved <= 0.02, "the same probe offset moved the reported tool point {moved:.2} mm: {:?} → {:?}", before.location, after.location);
+}
+
+/// The controller behind, with the mock's command number (`commands`, what
+/// the scenario's `error_replies` count) noted around each straight step
+/// along `toward` (a search or probing step toward a plate), and every such
+/// step refused when `refuse_all` is set (a joint limit the arm meets on
+/// every search of that plate).
+struct SearchSteps<'a, C> {
+    inner: &'a mut C,
+    mock: puma_mock::Mock,
+    toward: [f64; 3],
+    steps: Vec<std::ops::RangeInclusive<u64>>,
+    refuse_all: bool,
+}
+
+impl<C: probecal::agent::Controller> probecal::agent::controller::Layer for SearchSteps<'_, C> {
+    type Behind = C;
+    fn behind(&mut self) -> &mut C {
+        self.inner
+    }
+    async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), probecal::agent::Fault> {
+        let along = d.iter().zip(&self.toward).map(|(a, b)| a * b).sum::<f64>();
+        let across = d.iter().zip(&self.toward).map(|(a, b)| (a - along * b).abs()).fold(0.0, f64::max);
+        if along > 0.0 && across < 1e-9 {
+            if self.refuse_all {
+                return Err(probecal::agent::Fault::Refused(probecal::agent::controller::Why::said("*Joint limit*")));
+            }
+            let before = self.mock.with_controller(|c| c.commands);
+            let r = self.inner.move_straight_by(d).await;
+            self.steps.push(before + 1..=self.mock.with_controller(|c| c.commands));
+            return r;
+        }
+        self.inner.move_straight_by(d).await
+    }
+}
+
+/// An injected *Joint limit* on a search step while locating a plate (the
+/// campaign: it stopped the whole collection): that touch fails with a
+/// failure record naming the plate and the refusal, and the plate is searched
+/// for again at the next touch, which is recorded; the collection completes.
+/// The command numbers are those of the second search step toward plate x
+/// (the session's first plate) on a clean run of the same world (seed 5),
+/// found through the layer above, so that they fall on the search whatever
+/// the commands before it; at least one must have been refused (the DO
+/// MOVES), or the test proves nothing.
+#[tokio::test(start_paused = true)]
+async fn a_joint_limit_on_a_search_step_fails_that_touch_only() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::reach::NominalReach;
+    use puma_mock::scenario::InjectedError;
+    let plan = plan("edge-search-three-planes", 3);
+    let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let mut spy = SearchSteps { inner: &mut link, mock: mock.clone(), toward: [-1.0, 0.0, 0.0], steps: Vec::new(), refuse_all: false };
+    let clean = collect(&Collection::new(&plan, &reach, &stop), 0, &mut spy, &mut Memory::default()).await.unwrap();
+    assert_eq!(clean.ended, Ended::Complete, "{clean:?}");
+    let search = spy.steps.get(1).cloned().expect("the search of plate x takes more than one step");
+    let mut refused = 0;
+    for command in search {
+        let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |s| s.faults.error_replies = vec![InjectedError { command, text: "Joint limit".into() }]).await.unwrap();
+        let mut sink = Memory::default();
+        let report = collect(&Collection::new(&plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
+        println!("command {command}: {:?}, failures {:?}", report.ended, report.failures);
+        assert_eq!(report.ended, Ended::Complete, "command {command}: a refused search step stopped the collection: {report:?}");
+        if let Some((index, plane, reason)) = report.failures.iter().find(|f| f.2.contains("could not be located")) {
+            refused += 1;
+            assert_eq!((*index, plane.as_str()), (0, "x"), "{reason}");
+            assert!(reason.contains("Joint limit") && reason.contains("searched for again"), "{reason}");
+            let indices: Vec<u64> = sink.touches.iter().map(|t| t.index).collect();
+            assert_eq!(indices, (1..9).collect::<Vec<_>>(), "command {command}: every other touch recorded, plate x's after it found");
+        }
+    }
+    assert!(refused > 0, "no injected command fell on the search step: the layer's numbers are off");
+}
+
+/// The same refusal on every search of plate x: after the plan's
+/// `max_retries` + 1 attempts (4 for the edge-search plan) the collection
+/// stops with a message naming the plate, the attempts and what to change,
+/// the failed touches recorded first, nothing touched on plate x.
+#[tokio::test(start_paused = true)]
+async fn a_joint_limit_on_every_search_of_a_plate_stops_with_a_clear_message() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::reach::NominalReach;
+    let plan = plan("edge-search-three-planes", 6);
+    assert_eq!(plan.max_retries, 3, "the numbers below assume the example plan's");
+    let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let mut spy = SearchSteps { inner: &mut link, mock, toward: [-1.0, 0.0, 0.0], steps: Vec::new(), refuse_all: true };
+    let mut sink = Memory::default();
+    let report = collect(&Collection::new(&plan, &reach, &stop), 0, &mut spy, &mut sink).await.unwrap();
+    let Ended::Fault(fault) = &report.ended else { panic!("expected a stop, got {report:?}") };
+    let said = fault.to_string();
+    assert!(said.contains("plate \"x\" could not be located") && said.contains("each of 4 attempts") && said.contains("planes[0].start"), "{said}");
+    assert_eq!(sink.failures, vec![0, 1, 2], "three touches failed and recorded before the stop");
+    assert!(sink.touches.is_empty(), "{:?}", sink.touches);
+    assert_eq!(report.next_index, 3, "a resume tries the fourth attempt's touch again");
+}
+
+/// A plate whose random orientation range the arm cannot reach: the x
+/// plate's O range moved to −60…−40° (the example plan's −20° end already
+/// puts J5 at −100.5°, past its −100° limit, in the arm's RIGHT, ABOVE
+/// configuration there). The plan is refused before the first motion naming
+/// the plate and the field; with the plan's own range it runs (the
+/// collection of `an_unreachable_start_is_refused_before_the_first_motion`).
+#[tokio::test(start_paused = true)]
+async fn a_random_range_the_arm_cannot_reach_is_refused_before_the_first_motion() {
+    use probecal::agent::collect::Ended;
+    let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let mut p = plan("edge-search-three-planes", 2);
+    p.planes[0].random.o = [-60.0, -40.0];
+    let before = mock.with_controller(|c| c.motions);
+    let report = run(&p, &mut link, &mut Memory::default()).await;
+    let Ended::Unreachable { reason } = &report.ended else { panic!("expected a refused plan, got {:?}", report.ended) };
+    assert!(reason.contains("planes[0].random") && reason.contains("plate \"x\""), "{reason}");
+    assert_eq!(mock.with_controller(|c| c.motions), before, "the arm moved before the plan was refused");
+}
+
+/// The locations the provider actually gives are checked too: a designed list
+/// whose every location on plate x is turned 50° in O from the plate's start
+/// (out of the wrist's reach there, as above), the plan's ranges unchanged, is
+/// refused before the first motion naming the plate, the field and how many
+/// locations were tried; the same list at the starts runs.
+#[tokio::test(start_paused = true)]
+async fn a_designed_list_the_arm_cannot_reach_on_a_plate_is_refused() {
+    use probecal::agent::collect::{Collection, Ended, collect};
+    use probecal::agent::locations::Listed;
+    use probecal::agent::reach::NominalReach;
+    let p = plan("edge-search-three-planes", 2);
+    let reach = NominalReach::new(puma560_probe(), p.tool, None);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    for turned in [true, false] {
+        let lists = p.planes.iter().enumerate().map(|(i, plane)| {
+            let mut at = plane.start;
+            if i == 0 && turned {
+                at[3] -= 50.0;
+            }
+            vec![at; 2]
+        });
+        let listed = Listed::new(&p, lists.collect()).unwrap();
+        let (mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+        let before = mock.with_controller(|c| c.motions);
+        let report = collect(&Collection::new(&p, &reach, &stop).with_locations(&listed), 0, &mut link, &mut Memory::default()).await.unwrap();
+        if !turned {
+            assert_eq!(report.ended, Ended::Complete, "{report:?}");
+            continue;
+        }
+        let Ended::Unreachable { reason } = &report.ended else { panic!("expected a refused plan, got {:?}", report.ended) };
+        assert!(reason.contains("planes[0].random") && reason.contains("plate \"x\"") && reason.contains("none of the 2 locations"), "{reason}");
+        assert_eq!(mock.with_controller(|c| c.motions), before, "the arm moved before the plan was refused");
+    }
+}
