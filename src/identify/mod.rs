@@ -16,6 +16,8 @@
 //!   5.13–5.17).
 //! * [`solve`]: the outer iteration, the SVD and Levenberg–Marquardt comparators
 //!   and the report.
+//! * [`prior`]: the prior, the MAP system of one linearisation (empirical-Bayes
+//!   noise, truncated SVD, the augmented system) and the posterior covariance.
 //!
 //! The estimation rule (all solvers, all models): MAP under a physical prior on
 //! each error (zero mean, σ 1 mm for lengths and 0.01 rad for angles by
@@ -47,6 +49,7 @@ pub mod gauge;
 pub mod holdout;
 pub mod planes;
 pub mod predict;
+pub mod prior;
 pub mod rnn;
 pub mod solve;
 pub mod table;

@@ -21,19 +21,22 @@
 //!
 //! Under a prior ([`SolveOptions::prior`], the default) every solver minimises
 //! the same MAP objective `½‖ΔX‖² + ½ σ² Σ (Δρᵢ/σ_pᵢ)²` over the directions the
-//! data can see, with σ² by empirical Bayes (`MapSystem`): the RNN with the
+//! data can see, with σ² by empirical Bayes (the MAP system of
+//! [`prior`](super::prior)): the RNN with the
 //! prior as its per-neuron α (Eq. 5.13), the SVD on the augmented system, LM
 //! with the prior's rows appended (its damping on top). The RNN and SVD steps
 //! are limited to [`DEFAULT_TRUST_REGION_MM`] of tip motion.
 
 use super::gauge::{self, UnseenMotion};
+use super::prior::{MapSystem, augmented_svd_step, default_prior, seen_basis};
+pub use super::prior::{Estimator, LEFT_AT_PRIOR, LeftAtPrior, Prior};
 use super::rnn::{self, RnnOptions, RnnRun};
 use super::IdentifyError;
 use crate::kinematics::identifiability::{DEFAULT_RANK_TOLERANCE, UnseenDirection};
 use crate::kinematics::{Identifiability, ParamId, ParamSet, ParamVector, Robot};
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::storage::Owned;
-use nalgebra::{DMatrix, DVector, Dyn, MatrixView, SymmetricEigen, U1, U3, Vector3};
+use nalgebra::{DMatrix, DVector, Dyn, MatrixView, U1, U3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// The linear identification system `H Δρ + ΔX = 0` (Eq. 4.10, 5.9) at one
@@ -164,65 +167,6 @@ impl std::str::FromStr for Solver {
         Solver::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| format!("unknown solver {s:?}: expected rnn, svd or lm"))
     }
 }
-
-/// The physical prior on each kinematic error: zero mean, this standard
-/// deviation by the parameter's kind. The defaults, 1 mm and 0.01 rad (0.57°),
-/// are the size of the errors a PUMA 560 has after manufacture and re-assembly
-/// (thesis Table 5.6's identified errors are all within ±2σ of them).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Prior {
-    pub length_mm: f64,
-    pub angle_rad: f64,
-}
-
-impl Default for Prior {
-    fn default() -> Self {
-        Prior { length_mm: 1.0, angle_rad: 0.01 }
-    }
-}
-
-impl Prior {
-    /// The prior standard deviation of `id` (mm or rad).
-    pub fn sigma(&self, id: ParamId) -> f64 {
-        if id.is_length() { self.length_mm } else { self.angle_rad }
-    }
-}
-
-/// How the estimate keeps out of the directions the data cannot carry (with a
-/// prior).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Estimator {
-    /// MAP under the prior, the noise by empirical Bayes (the recommended rule).
-    #[default]
-    Map,
-    /// Truncated SVD: a singular direction is estimated only where the data's
-    /// precision along it exceeds the prior's (`s_k² > σ² v_kᵀ Λ v_k`), else left
-    /// at nominal. The comparator of the MAP rule; it uses the SVD step whatever
-    /// the solver.
-    TruncatedSvd,
-}
-
-impl Estimator {
-    pub fn name(self) -> &'static str {
-        match self {
-            Estimator::Map => "map",
-            Estimator::TruncatedSvd => "truncated-svd",
-        }
-    }
-}
-
-impl std::str::FromStr for Estimator {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        [Estimator::Map, Estimator::TruncatedSvd].into_iter().find(|e| e.name() == s).ok_or_else(|| format!("unknown estimator {s:?}: expected map or truncated-svd"))
-    }
-}
-
-fn default_prior() -> Option<Prior> {
-    Some(Prior::default())
-}
-
 fn default_trust_region() -> f64 {
     DEFAULT_TRUST_REGION_MM
 }
@@ -319,24 +263,6 @@ pub struct IterationRecord {
     pub max_length_step_mm: f64,
     pub max_angle_step_rad: f64,
 }
-
-/// A parameter the data left (near) its prior: its posterior σ is above
-/// [`LEFT_AT_PRIOR`] of the prior's, so the estimate keeps it close to nominal.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LeftAtPrior {
-    pub param: ParamId,
-    /// Posterior and prior standard deviations, mm or rad.
-    pub posterior_sigma: f64,
-    pub prior_sigma: f64,
-    /// The largest tip displacement over the touches its posterior σ would
-    /// cause, mm: what leaving it near nominal may cost in position.
-    pub tip_effect_mm: f64,
-}
-
-/// Posterior σ over prior σ above which a parameter counts as left at its
-/// prior: the data have then reduced its uncertainty by less than about 30 %.
-pub const LEFT_AT_PRIOR: f64 = 0.7;
-
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Correlation {
     pub a: ParamId,
@@ -416,10 +342,10 @@ impl IdentifyReport {
 
 /// The column scales, the scaled matrix and its restriction to the determined
 /// directions.
-struct Scaled {
-    s: DVector<f64>,
-    hp: DMatrix<f64>,
-    gauge: Vec<DVector<f64>>,
+pub(super) struct Scaled {
+    pub(super) s: DVector<f64>,
+    pub(super) hp: DMatrix<f64>,
+    pub(super) gauge: Vec<DVector<f64>>,
 }
 
 fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion]) -> Scaled {
@@ -546,158 +472,6 @@ fn arm_size(sys: &LinearSystem) -> f64 {
 
 fn unseen(model: &dyn ErrorModel, sys: &LinearSystem, opts: &SolveOptions) -> Vec<UnseenMotion> {
     if opts.fix_unseen_motions { gauge::unseen_motions(model.parameters(), sys) } else { Vec::new() }
-}
-
-/// The MAP problem of one linearisation, restricted to the directions the data
-/// can see (the complement of the unseen motions), in column-scaled
-/// coordinates: minimise `‖H_r z + ΔX‖² + σ² (x₀ + W z)ᵀ Λ (x₀ + W z)` over the
-/// step `z`, where `W` spans the seen directions, `x₀` is the total error so far
-/// and `Λ` the prior's precision per scaled coordinate.
-struct MapSystem {
-    /// Orthonormal basis of the seen directions, n × r.
-    w: DMatrix<f64>,
-    hr: DMatrix<f64>,
-    /// `H_rᵀ H_r` and `H_rᵀ ΔX`.
-    g: DMatrix<f64>,
-    b: DVector<f64>,
-    /// Prior precision per scaled coordinate, `1/(sᵢ σ_pᵢ)²`.
-    precision: DVector<f64>,
-    /// `Wᵀ Λ W` and `Wᵀ Λ x₀`.
-    pr: DMatrix<f64>,
-    c: DVector<f64>,
-    /// Degrees of freedom of the rows (equations less eliminated unknowns).
-    rows_dof: f64,
-}
-
-/// An orthonormal basis of the complement of the unseen motions (scaled).
-fn seen_basis(sc: &Scaled) -> DMatrix<f64> {
-    let n = sc.s.len();
-    if sc.gauge.is_empty() {
-        return DMatrix::identity(n, n);
-    }
-    let mut p = DMatrix::identity(n, n);
-    for g in &sc.gauge {
-        p -= g * g.transpose();
-    }
-    let eig = SymmetricEigen::new(p);
-    let keep: Vec<usize> = (0..n).filter(|&k| eig.eigenvalues[k] > 0.5).collect();
-    DMatrix::from_fn(n, keep.len(), |i, j| eig.eigenvectors[(i, keep[j])])
-}
-
-impl MapSystem {
-    fn new(sys: &LinearSystem, sc: &Scaled, set: &ParamSet, prior: &Prior, total: &DVector<f64>, eliminated: usize) -> MapSystem {
-        let w = seen_basis(sc);
-        let hr = &sc.hp * &w;
-        let g = rnn::gram(&hr);
-        let b = hr.tr_mul(&sys.dx);
-        let precision = DVector::from_iterator(set.len(), set.iter().zip(sc.s.iter()).map(|(id, s)| 1.0 / (s * prior.sigma(id)).powi(2)));
-        let mut lw = w.clone();
-        for (i, mut row) in lw.row_iter_mut().enumerate() {
-            row *= precision[i];
-        }
-        let pr = w.tr_mul(&lw);
-        let x0 = total.component_mul(&sc.s);
-        let c = lw.tr_mul(&x0);
-        let rows_dof = sys.dx.len().saturating_sub(eliminated) as f64;
-        MapSystem { w, hr, g, b, precision, pr, c, rows_dof }
-    }
-
-    fn dim(&self) -> usize {
-        self.w.ncols()
-    }
-
-    /// The step, the residual sum of squares it leaves and the effective
-    /// degrees of freedom `tr(A⁻¹ HᵀH)` (the hat matrix's trace), for the noise
-    /// variance `sigma2`.
-    fn solve(&self, dx: &DVector<f64>, sigma2: f64) -> (DVector<f64>, f64, f64) {
-        let r = self.dim();
-        // A floor far below any prior weight keeps A invertible when σ² is
-        // rounding (noise-free data on a rank-deficient set).
-        let floor = 1e-14 * (self.g.trace() / r.max(1) as f64).max(f64::MIN_POSITIVE);
-        let a = &self.g + &self.pr * sigma2 + DMatrix::identity(r, r) * floor;
-        let rhs = -(&self.b + &self.c * sigma2);
-        let (z, inv) = match a.clone().cholesky() {
-            Some(ch) => (ch.solve(&rhs), ch.inverse()),
-            None => {
-                let lu = a.lu();
-                (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), lu.try_inverse().unwrap_or_else(|| DMatrix::zeros(r, r)))
-            }
-        };
-        let rss = (&self.hr * &z + dx).norm_squared();
-        let dof = (&inv * &self.g).trace();
-        (z, rss, dof)
-    }
-
-    /// The noise variance by empirical Bayes, `σ² = RSS / (m − tr hat)`, iterated
-    /// to its fixed point from `start` (or from the least-squares estimate),
-    /// with the step at it.
-    fn empirical_bayes(&self, dx: &DVector<f64>, start: Option<f64>) -> (DVector<f64>, f64, f64) {
-        let mut s2 = match start {
-            Some(v) if v > 0.0 => v,
-            _ => {
-                let (_, rss, dof) = self.solve(dx, 0.0);
-                rss / (self.rows_dof - dof).max(1.0)
-            }
-        };
-        let mut out = self.solve(dx, s2);
-        for _ in 0..100 {
-            let next = out.1 / (self.rows_dof - out.2).max(1.0);
-            let done = (next - s2).abs() <= 1e-6 * s2.max(f64::MIN_POSITIVE);
-            s2 = next.max(f64::MIN_POSITIVE);
-            out = self.solve(dx, s2);
-            if done {
-                break;
-            }
-        }
-        (out.0, s2, out.2)
-    }
-
-    /// The truncated-SVD comparator: the least-squares step over the singular
-    /// directions whose data precision exceeds the prior's, the noise variance
-    /// from the full least-squares residual.
-    fn truncated(&self, dx: &DVector<f64>) -> (DVector<f64>, f64, f64) {
-        let r = self.dim();
-        let (_, rss, dof) = self.solve(dx, 0.0);
-        let s2 = rss / (self.rows_dof - dof).max(1.0);
-        let eig = SymmetricEigen::new(self.g.clone());
-        let mut z = DVector::zeros(r);
-        let mut kept = 0.0;
-        for k in 0..r {
-            let v = eig.eigenvectors.column(k);
-            let lam = eig.eigenvalues[k];
-            if lam > s2 * v.dot(&(&self.pr * v)) && lam > 0.0 {
-                z.axpy(-v.dot(&self.b) / lam, &v, 1.0);
-                kept += 1.0;
-            }
-        }
-        (z, s2, kept)
-    }
-}
-
-/// The same MAP step by the SVD of the augmented system
-/// `[H_r; σ Λ^{1/2} W] z ≈ −[ΔX; σ Λ^{1/2} x₀]` (QR, then the SVD of its small
-/// triangular factor).
-fn augmented_svd_step(ms: &MapSystem, dx: &DVector<f64>, x0: &DVector<f64>, sigma2: f64) -> DVector<f64> {
-    let (m, n, r) = (ms.hr.nrows(), ms.w.nrows(), ms.dim());
-    let sigma = sigma2.sqrt();
-    let mut aug = DMatrix::zeros(m + n, r);
-    aug.rows_mut(0, m).copy_from(&ms.hr);
-    let mut rhs = DVector::zeros(m + n);
-    rhs.rows_mut(0, m).copy_from(dx);
-    for i in 0..n {
-        let root = sigma * ms.precision[i].sqrt();
-        for j in 0..r {
-            aug[(m + i, j)] = root * ms.w[(i, j)];
-        }
-        rhs[m + i] = root * x0[i];
-    }
-    let qr = aug.qr();
-    let mut qtb = rhs;
-    qr.q_tr_mul(&mut qtb);
-    let rr = qr.r();
-    let svd = rr.svd(true, true);
-    let tol = 1e-15 * svd.singular_values.max();
-    -svd.solve(&qtb.rows(0, r).into_owned(), tol).unwrap_or_else(|_| DVector::zeros(r))
 }
 
 /// Scales the physical step `d` so that no touch's tip moves by more than
@@ -980,16 +754,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
                 Estimator::Map => ms.empirical_bayes(&sys.dx, sigma2).1,
                 Estimator::TruncatedSvd => ms.truncated(&sys.dx).1,
             };
-            let mut a = rnn::gram(&sc.hp) / s2.max(f64::MIN_POSITIVE);
-            for i in 0..n {
-                a[(i, i)] += ms.precision[i];
-            }
-            let inv = a.clone().cholesky().map(|c| c.inverse()).or_else(|| a.try_inverse()).unwrap_or_else(|| DMatrix::zeros(n, n));
-            for i in 0..n {
-                for j in 0..n {
-                    cov[(i, j)] = inv[(i, j)] / (sc.s[i] * sc.s[j]);
-                }
-            }
+            cov = ms.posterior_covariance(&sc, s2);
             noise_sigma_mm = Some(s2.sqrt());
             covariance = Some(cov.clone());
         }
@@ -1006,23 +771,10 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         }
     }
     let std_dev: Vec<(ParamId, f64)> = set.iter().enumerate().map(|(i, id)| (id, cov[(i, i)].max(0.0).sqrt())).collect();
-    let mut left_at_prior: Vec<LeftAtPrior> = match &opts.prior {
-        Some(p) => set
-            .iter()
-            .enumerate()
-            .filter_map(|(i, id)| {
-                let (post, pri) = (std_dev[i].1, p.sigma(id));
-                (post > LEFT_AT_PRIOR * pri).then(|| LeftAtPrior {
-                    param: id,
-                    posterior_sigma: post,
-                    prior_sigma: pri,
-                    tip_effect_mm: (0..sys.tips.len()).map(|l| sys.tip_column(l, i).norm() * post).fold(0.0, f64::max),
-                })
-            })
-            .collect(),
+    let left_at_prior = match &opts.prior {
+        Some(p) => super::prior::left_at_prior(&sys, &set, p, &std_dev),
         None => Vec::new(),
     };
-    left_at_prior.sort_by(|a, b| b.tip_effect_mm.total_cmp(&a.tip_effect_mm));
     // Parameters whose scaled variance is rounding (those the unseen motions
     // consist of) have no meaningful correlation.
     let scaled_var: Vec<f64> = (0..n).map(|i| cov[(i, i)] * sc.s[i] * sc.s[i]).collect();

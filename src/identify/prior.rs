@@ -1,0 +1,280 @@
+//! The prior and the MAP system every solver shares (thesis Eq. 5.13: the α of
+//! the Hopfield network's energy is here `αᵢ = σ²/σ_pᵢ²`, a ridge with a
+//! meaning): the physical prior on each kinematic error, the noise variance by
+//! empirical Bayes, the MAP step of one linearisation (normal equations, and
+//! the SVD of the augmented system), the truncated-SVD comparator and the
+//! posterior covariance `(HᵀH/σ² + Λ)⁻¹` the prediction
+//! ([`predict`](super::predict)) propagates. The outer iteration that uses
+//! them is [`solve`](super::solve).
+
+use super::rnn;
+use super::solve::Scaled;
+use crate::kinematics::{ParamId, ParamSet};
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use serde::{Deserialize, Serialize};
+use super::solve::LinearSystem;
+
+
+/// The physical prior on each kinematic error: zero mean, this standard
+/// deviation by the parameter's kind. The defaults, 1 mm and 0.01 rad (0.57°),
+/// are the size of the errors a PUMA 560 has after manufacture and re-assembly
+/// (thesis Table 5.6's identified errors are all within ±2σ of them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Prior {
+    pub length_mm: f64,
+    pub angle_rad: f64,
+}
+
+impl Default for Prior {
+    fn default() -> Self {
+        Prior { length_mm: 1.0, angle_rad: 0.01 }
+    }
+}
+
+impl Prior {
+    /// The prior standard deviation of `id` (mm or rad).
+    pub fn sigma(&self, id: ParamId) -> f64 {
+        if id.is_length() { self.length_mm } else { self.angle_rad }
+    }
+}
+
+/// How the estimate keeps out of the directions the data cannot carry (with a
+/// prior).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Estimator {
+    /// MAP under the prior, the noise by empirical Bayes (the recommended rule).
+    #[default]
+    Map,
+    /// Truncated SVD: a singular direction is estimated only where the data's
+    /// precision along it exceeds the prior's (`s_k² > σ² v_kᵀ Λ v_k`), else left
+    /// at nominal. The comparator of the MAP rule; it uses the SVD step whatever
+    /// the solver.
+    TruncatedSvd,
+}
+
+impl Estimator {
+    pub fn name(self) -> &'static str {
+        match self {
+            Estimator::Map => "map",
+            Estimator::TruncatedSvd => "truncated-svd",
+        }
+    }
+}
+
+impl std::str::FromStr for Estimator {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [Estimator::Map, Estimator::TruncatedSvd].into_iter().find(|e| e.name() == s).ok_or_else(|| format!("unknown estimator {s:?}: expected map or truncated-svd"))
+    }
+}
+
+pub(super) fn default_prior() -> Option<Prior> {
+    Some(Prior::default())
+}
+
+
+/// A parameter the data left (near) its prior: its posterior σ is above
+/// [`LEFT_AT_PRIOR`] of the prior's, so the estimate keeps it close to nominal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeftAtPrior {
+    pub param: ParamId,
+    /// Posterior and prior standard deviations, mm or rad.
+    pub posterior_sigma: f64,
+    pub prior_sigma: f64,
+    /// The largest tip displacement over the touches its posterior σ would
+    /// cause, mm: what leaving it near nominal may cost in position.
+    pub tip_effect_mm: f64,
+}
+
+/// Posterior σ over prior σ above which a parameter counts as left at its
+/// prior: the data have then reduced its uncertainty by less than about 30 %.
+pub const LEFT_AT_PRIOR: f64 = 0.7;
+
+/// The MAP problem of one linearisation, restricted to the directions the data
+/// can see (the complement of the unseen motions), in column-scaled
+/// coordinates: minimise `‖H_r z + ΔX‖² + σ² (x₀ + W z)ᵀ Λ (x₀ + W z)` over the
+/// step `z`, where `W` spans the seen directions, `x₀` is the total error so far
+/// and `Λ` the prior's precision per scaled coordinate.
+pub(super) struct MapSystem {
+    /// Orthonormal basis of the seen directions, n × r.
+    pub(super) w: DMatrix<f64>,
+    pub(super) hr: DMatrix<f64>,
+    /// `H_rᵀ H_r` and `H_rᵀ ΔX`.
+    g: DMatrix<f64>,
+    b: DVector<f64>,
+    /// Prior precision per scaled coordinate, `1/(sᵢ σ_pᵢ)²`.
+    pub(super) precision: DVector<f64>,
+    /// `Wᵀ Λ W` and `Wᵀ Λ x₀`.
+    pub(super) pr: DMatrix<f64>,
+    pub(super) c: DVector<f64>,
+    /// Degrees of freedom of the rows (equations less eliminated unknowns).
+    rows_dof: f64,
+}
+
+/// An orthonormal basis of the complement of the unseen motions (scaled).
+pub(super) fn seen_basis(sc: &Scaled) -> DMatrix<f64> {
+    let n = sc.s.len();
+    if sc.gauge.is_empty() {
+        return DMatrix::identity(n, n);
+    }
+    let mut p = DMatrix::identity(n, n);
+    for g in &sc.gauge {
+        p -= g * g.transpose();
+    }
+    let eig = SymmetricEigen::new(p);
+    let keep: Vec<usize> = (0..n).filter(|&k| eig.eigenvalues[k] > 0.5).collect();
+    DMatrix::from_fn(n, keep.len(), |i, j| eig.eigenvectors[(i, keep[j])])
+}
+
+impl MapSystem {
+    pub(super) fn new(sys: &LinearSystem, sc: &Scaled, set: &ParamSet, prior: &Prior, total: &DVector<f64>, eliminated: usize) -> MapSystem {
+        let w = seen_basis(sc);
+        let hr = &sc.hp * &w;
+        let g = rnn::gram(&hr);
+        let b = hr.tr_mul(&sys.dx);
+        let precision = DVector::from_iterator(set.len(), set.iter().zip(sc.s.iter()).map(|(id, s)| 1.0 / (s * prior.sigma(id)).powi(2)));
+        let mut lw = w.clone();
+        for (i, mut row) in lw.row_iter_mut().enumerate() {
+            row *= precision[i];
+        }
+        let pr = w.tr_mul(&lw);
+        let x0 = total.component_mul(&sc.s);
+        let c = lw.tr_mul(&x0);
+        let rows_dof = sys.dx.len().saturating_sub(eliminated) as f64;
+        MapSystem { w, hr, g, b, precision, pr, c, rows_dof }
+    }
+
+    pub(super) fn dim(&self) -> usize {
+        self.w.ncols()
+    }
+
+    /// The step, the residual sum of squares it leaves and the effective
+    /// degrees of freedom `tr(A⁻¹ HᵀH)` (the hat matrix's trace), for the noise
+    /// variance `sigma2`.
+    pub(super) fn solve(&self, dx: &DVector<f64>, sigma2: f64) -> (DVector<f64>, f64, f64) {
+        let r = self.dim();
+        // A floor far below any prior weight keeps A invertible when σ² is
+        // rounding (noise-free data on a rank-deficient set).
+        let floor = 1e-14 * (self.g.trace() / r.max(1) as f64).max(f64::MIN_POSITIVE);
+        let a = &self.g + &self.pr * sigma2 + DMatrix::identity(r, r) * floor;
+        let rhs = -(&self.b + &self.c * sigma2);
+        let (z, inv) = match a.clone().cholesky() {
+            Some(ch) => (ch.solve(&rhs), ch.inverse()),
+            None => {
+                let lu = a.lu();
+                (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), lu.try_inverse().unwrap_or_else(|| DMatrix::zeros(r, r)))
+            }
+        };
+        let rss = (&self.hr * &z + dx).norm_squared();
+        let dof = (&inv * &self.g).trace();
+        (z, rss, dof)
+    }
+
+    /// The noise variance by empirical Bayes, `σ² = RSS / (m − tr hat)`, iterated
+    /// to its fixed point from `start` (or from the least-squares estimate),
+    /// with the step at it.
+    pub(super) fn empirical_bayes(&self, dx: &DVector<f64>, start: Option<f64>) -> (DVector<f64>, f64, f64) {
+        let mut s2 = match start {
+            Some(v) if v > 0.0 => v,
+            _ => {
+                let (_, rss, dof) = self.solve(dx, 0.0);
+                rss / (self.rows_dof - dof).max(1.0)
+            }
+        };
+        let mut out = self.solve(dx, s2);
+        for _ in 0..100 {
+            let next = out.1 / (self.rows_dof - out.2).max(1.0);
+            let done = (next - s2).abs() <= 1e-6 * s2.max(f64::MIN_POSITIVE);
+            s2 = next.max(f64::MIN_POSITIVE);
+            out = self.solve(dx, s2);
+            if done {
+                break;
+            }
+        }
+        (out.0, s2, out.2)
+    }
+
+    /// The posterior covariance `P = (HᵀH/σ² + Λ)⁻¹` of the errors in physical
+    /// units (mm, rad, in the set's order), from the scaled system `sc` at the
+    /// answer and the noise variance `sigma2`: the unseen motions, projected out
+    /// of `H`, keep the prior's variance.
+    pub(super) fn posterior_covariance(&self, sc: &Scaled, sigma2: f64) -> DMatrix<f64> {
+        let n = sc.s.len();
+        let mut a = rnn::gram(&sc.hp) / sigma2.max(f64::MIN_POSITIVE);
+        for i in 0..n {
+            a[(i, i)] += self.precision[i];
+        }
+        let inv = a.clone().cholesky().map(|c| c.inverse()).or_else(|| a.try_inverse()).unwrap_or_else(|| DMatrix::zeros(n, n));
+        DMatrix::from_fn(n, n, |i, j| inv[(i, j)] / (sc.s[i] * sc.s[j]))
+    }
+
+    /// The truncated-SVD comparator: the least-squares step over the singular
+    /// directions whose data precision exceeds the prior's, the noise variance
+    /// from the full least-squares residual.
+    pub(super) fn truncated(&self, dx: &DVector<f64>) -> (DVector<f64>, f64, f64) {
+        let r = self.dim();
+        let (_, rss, dof) = self.solve(dx, 0.0);
+        let s2 = rss / (self.rows_dof - dof).max(1.0);
+        let eig = SymmetricEigen::new(self.g.clone());
+        let mut z = DVector::zeros(r);
+        let mut kept = 0.0;
+        for k in 0..r {
+            let v = eig.eigenvectors.column(k);
+            let lam = eig.eigenvalues[k];
+            if lam > s2 * v.dot(&(&self.pr * v)) && lam > 0.0 {
+                z.axpy(-v.dot(&self.b) / lam, &v, 1.0);
+                kept += 1.0;
+            }
+        }
+        (z, s2, kept)
+    }
+}
+
+/// The same MAP step by the SVD of the augmented system
+/// `[H_r; σ Λ^{1/2} W] z ≈ −[ΔX; σ Λ^{1/2} x₀]` (QR, then the SVD of its small
+/// triangular factor).
+pub(super) fn augmented_svd_step(ms: &MapSystem, dx: &DVector<f64>, x0: &DVector<f64>, sigma2: f64) -> DVector<f64> {
+    let (m, n, r) = (ms.hr.nrows(), ms.w.nrows(), ms.dim());
+    let sigma = sigma2.sqrt();
+    let mut aug = DMatrix::zeros(m + n, r);
+    aug.rows_mut(0, m).copy_from(&ms.hr);
+    let mut rhs = DVector::zeros(m + n);
+    rhs.rows_mut(0, m).copy_from(dx);
+    for i in 0..n {
+        let root = sigma * ms.precision[i].sqrt();
+        for j in 0..r {
+            aug[(m + i, j)] = root * ms.w[(i, j)];
+        }
+        rhs[m + i] = root * x0[i];
+    }
+    let qr = aug.qr();
+    let mut qtb = rhs;
+    qr.q_tr_mul(&mut qtb);
+    let rr = qr.r();
+    let svd = rr.svd(true, true);
+    let tol = 1e-15 * svd.singular_values.max();
+    -svd.solve(&qtb.rows(0, r).into_owned(), tol).unwrap_or_else(|_| DVector::zeros(r))
+}
+
+
+/// The parameters whose posterior σ (`std_dev`, the set's order) is above
+/// [`LEFT_AT_PRIOR`] of the prior's, with the largest tip displacement over the
+/// touches that σ would cause, largest first.
+pub(super) fn left_at_prior(sys: &LinearSystem, set: &ParamSet, prior: &Prior, std_dev: &[(ParamId, f64)]) -> Vec<LeftAtPrior> {
+    let mut out: Vec<LeftAtPrior> = set
+        .iter()
+        .enumerate()
+        .filter_map(|(i, id)| {
+            let (post, pri) = (std_dev[i].1, prior.sigma(id));
+            (post > LEFT_AT_PRIOR * pri).then(|| LeftAtPrior {
+                param: id,
+                posterior_sigma: post,
+                prior_sigma: pri,
+                tip_effect_mm: (0..sys.tips.len()).map(|l| sys.tip_column(l, i).norm() * post).fold(0.0, f64::max),
+            })
+        })
+        .collect();
+    out.sort_by(|a, b| b.tip_effect_mm.total_cmp(&a.tip_effect_mm));
+    out
+}
