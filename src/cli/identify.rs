@@ -9,7 +9,7 @@ use crate::agent::plan::Plan;
 use crate::identify::holdout::HeldOut;
 use crate::identify::planes::split_holdout;
 use crate::identify::table::{self, Stats};
-use crate::identify::{Estimator, IdentifyError, PlaneModel, PlaneOptions, Prior, SolveOptions, Solver, identify_touches};
+use crate::identify::{Estimator, IdentifyError, PlaneModel, PlaneOptions, Prior, PriorWidths, SolveOptions, Solver, identify_touches};
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::{ParamId, ParamSet};
 use crate::report::{CalibrationReport, Inputs, SessionRecord};
@@ -103,6 +103,13 @@ pub struct SolveArgs {
     /// map (MAP under the prior, recommended) or truncated-svd (its comparator).
     #[arg(long, default_value = "map")]
     pub estimator: Estimator,
+    /// Where the prior's widths come from: given (--prior-mm and --prior-deg
+    /// as they are), evidence (one width for the lengths and one for the
+    /// angles, estimated from the touches with the noise by type-II maximum
+    /// likelihood, starting from the given ones) or ard (one width per
+    /// parameter, likewise).
+    #[arg(long, default_value = "given", value_name = "RULE")]
+    pub prior_widths: PriorWidths,
 }
 
 // `!(v > 0.0)` also refuses NaN.
@@ -150,6 +157,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         trace_samples: 40,
         prior: Some(Prior { length_mm: args.solve.prior_mm, angle_rad: args.solve.prior_deg.to_radians() }),
         estimator: args.solve.estimator,
+        prior_widths: args.solve.prior_widths,
         ..SolveOptions::default().with_solver(args.solve.solver).with_max_iterations(args.iterations)
     };
     if let Some(v) = args.sigmoid {
@@ -186,19 +194,8 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     // The identifier's held-out check and verdict, the study's truth: the
     // report only lays them out.
     let held_out = HeldOut::measure(&nominal, &identified, &cal, &test, args.solve.model);
-    // Never worse than nominal on its own held-out touches: an answer that is
-    // is refused rather than reported.
-    if let (Some(before), Some(after)) = (rms_of(&held_out.before_mm), rms_of(&held_out.after_mm)) {
-        if after > before {
-            return Err(CliError::bad_input(anyhow::anyhow!(
-                "the identified model places the {} held-out touches worse than the nominal one ({after:.4} mm RMS after, {before:.4} mm before): the {} calibration touches do not carry the errors they were fitted to",
-                held_out.after_mm.len(),
-                cal.touches.len()
-            ))
-            .with_hint("add touches: more per plane, on a plate of another orientation, and with the arm in more varied configurations (elbow, wrist) on each")
-            .into());
-        }
-    }
+    // An answer worse than nominal on its own held-out touches is judged by
+    // the verdict alone (`identify::holdout`): NOT PASSED, saying what to add.
     // The predicted 3-D accuracy over the same volumes the truth is measured
     // over, drawn around the identified model's tips (there is no other
     // model outside simulation); it decides the verdict.
@@ -229,8 +226,10 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     };
     let summary = CalibrationReport::build(inputs, report);
     let report = &summary.report;
-    if args.solve.json {
-        println!("{}", super::json_document("calibration", &summary)?);
+    // The calibration document --json prints and --write-model stores, built once.
+    let document = if args.solve.json || args.write_model.is_some() { Some(super::json_document("calibration", &summary)?) } else { None };
+    if let (true, Some(doc)) = (args.solve.json, &document) {
+        println!("{doc}");
     } else {
         println!("{}", summary.collection.text());
         println!("Identified kinematic errors (Table 5.6 layout); standard deviations in parentheses\n");
@@ -255,8 +254,8 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         let path = summary.write(dir).with_context(|| format!("writing the calibration report into {}", dir.display()))?;
         eprintln!("calibration report: {}", path.display());
     }
-    if let Some(dir) = &args.write_model {
-        write_model(dir, &summary, &identified)?;
+    if let (Some(dir), Some(doc)) = (&args.write_model, &document) {
+        write_model(dir, doc, &summary, &identified)?;
         if !summary.verdict.passed {
             eprintln!("the model in {} did not pass: it is there to study, not to load into the controller", dir.display());
         }
@@ -267,11 +266,12 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     Ok(if summary.verdict.passed { Exit::Success } else { Exit::NotPassed })
 }
 
-/// Writes `params.json`, `calibrated.urdf` and `calibrated.yaml` into `dir`.
-fn write_model(dir: &Path, summary: &CalibrationReport, identified: &crate::kinematics::Robot) -> anyhow::Result<()> {
+/// Writes `params.json` (the calibration document `document`),
+/// `calibrated.urdf` and `calibrated.yaml` into `dir`.
+fn write_model(dir: &Path, document: &str, summary: &CalibrationReport, identified: &crate::kinematics::Robot) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).map_err(CliError::bad_input).with_context(|| format!("creating {}", dir.display()))?;
     let params = dir.join("params.json");
-    std::fs::write(&params, super::json_document("calibration", summary)? + "\n").with_context(|| format!("cannot write {}", params.display()))?;
+    std::fs::write(&params, format!("{document}\n")).with_context(|| format!("cannot write {}", params.display()))?;
     eprintln!("identified parameters: {}", params.display());
     let files = super::export::ModelFiles {
         params: &params,
@@ -280,8 +280,4 @@ fn write_model(dir: &Path, summary: &CalibrationReport, identified: &crate::kine
         robot_name: "puma560_calibrated",
     };
     files.write(identified, &summary.report.errors, super::export::probe_model_description())
-}
-
-fn rms_of(v: &[f64]) -> Option<f64> {
-    (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
 }

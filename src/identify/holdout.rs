@@ -165,7 +165,7 @@ fn verdict(before: &[f64], after: &[f64], converged: bool, repeatability_mm: f64
         (Some(b), Some(a)) => {
             let n = after.len();
             if a > b {
-                (false, format!("the {n} held-out touches lie further from their planes after calibration ({a:.4} mm RMS) than before ({b:.4} mm): the identified model does not describe them"))
+                (false, format!("the {n} held-out touches lie further from their planes after calibration ({a:.4} mm RMS) than before ({b:.4} mm): the identified model does not describe them, and the calibration touches do not carry the errors they were fitted to; add touches: more per plate, on a plate of another orientation, and with the arm in more varied configurations (elbow, wrist) on each"))
             } else {
                 match consistency_limit_mm {
                     Some(limit) if a > limit => (

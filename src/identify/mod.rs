@@ -58,7 +58,7 @@ pub use fullpose::FullPoseProblem;
 pub use gauge::{Motion, UnseenMotion};
 pub use planes::{PlaneModel, PlaneOptions, PlaneProblem};
 pub use rnn::RnnOptions;
-pub use solve::{ErrorModel, Estimator, IdentifyReport, LeftAtPrior, LinearSystem, Prior, SolveOptions, Solver, Termination, solve};
+pub use solve::{ErrorModel, Estimator, IdentifyReport, LeftAtPrior, LinearSystem, Prior, PriorWidths, SolveOptions, Solver, Termination, solve};
 
 use crate::kinematics::{ParamSet, Robot};
 use crate::touch::TouchSet;

@@ -36,6 +36,11 @@ impl Prior {
     pub fn sigma(&self, id: ParamId) -> f64 {
         if id.is_length() { self.length_mm } else { self.angle_rad }
     }
+
+    /// The prior standard deviation of each parameter of `set`, in its order.
+    pub fn widths(&self, set: &ParamSet) -> Vec<f64> {
+        set.iter().map(|id| self.sigma(id)).collect()
+    }
 }
 
 /// How the estimate keeps out of the directions the data cannot carry (with a
@@ -66,6 +71,39 @@ impl std::str::FromStr for Estimator {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         [Estimator::Map, Estimator::TruncatedSvd].into_iter().find(|e| e.name() == s).ok_or_else(|| format!("unknown estimator {s:?}: expected map or truncated-svd"))
+    }
+}
+
+/// Where the prior's widths come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PriorWidths {
+    /// The [`Prior`] as given: one width for every length, one for every angle.
+    #[default]
+    Given,
+    /// One width for the lengths and one for the angles, each estimated from
+    /// the data with the noise σ by type-II maximum likelihood (evidence
+    /// maximisation, EM), starting from the given prior.
+    Evidence,
+    /// One width per parameter by type-II maximum likelihood (automatic
+    /// relevance determination), starting from the given prior.
+    Ard,
+}
+
+impl PriorWidths {
+    pub fn name(self) -> &'static str {
+        match self {
+            PriorWidths::Given => "given",
+            PriorWidths::Evidence => "evidence",
+            PriorWidths::Ard => "ard",
+        }
+    }
+}
+
+impl std::str::FromStr for PriorWidths {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [PriorWidths::Given, PriorWidths::Evidence, PriorWidths::Ard].into_iter().find(|e| e.name() == s).ok_or_else(|| format!("unknown prior widths {s:?}: expected given, evidence or ard"))
     }
 }
 
@@ -128,12 +166,14 @@ pub(super) fn seen_basis(sc: &Scaled) -> DMatrix<f64> {
 }
 
 impl MapSystem {
-    pub(super) fn new(sys: &LinearSystem, sc: &Scaled, set: &ParamSet, prior: &Prior, total: &DVector<f64>, eliminated: usize) -> MapSystem {
+    /// The system at one linearisation for prior standard deviations `widths`
+    /// (physical, the set's order) and the total error so far `total`.
+    pub(super) fn new(sys: &LinearSystem, sc: &Scaled, widths: &[f64], total: &DVector<f64>, eliminated: usize) -> MapSystem {
         let w = seen_basis(sc);
         let hr = &sc.hp * &w;
         let g = rnn::gram(&hr);
         let b = hr.tr_mul(&sys.dx);
-        let precision = DVector::from_iterator(set.len(), set.iter().zip(sc.s.iter()).map(|(id, s)| 1.0 / (s * prior.sigma(id)).powi(2)));
+        let precision = DVector::from_iterator(widths.len(), widths.iter().zip(sc.s.iter()).map(|(w, s)| 1.0 / (s * w).powi(2)));
         let mut lw = w.clone();
         for (i, mut row) in lw.row_iter_mut().enumerate() {
             row *= precision[i];
@@ -261,12 +301,12 @@ pub(super) fn augmented_svd_step(ms: &MapSystem, dx: &DVector<f64>, x0: &DVector
 /// The parameters whose posterior σ (`std_dev`, the set's order) is above
 /// [`LEFT_AT_PRIOR`] of the prior's, with the largest tip displacement over the
 /// touches that σ would cause, largest first.
-pub(super) fn left_at_prior(sys: &LinearSystem, set: &ParamSet, prior: &Prior, std_dev: &[(ParamId, f64)]) -> Vec<LeftAtPrior> {
+pub(super) fn left_at_prior(sys: &LinearSystem, set: &ParamSet, widths: &[f64], std_dev: &[(ParamId, f64)]) -> Vec<LeftAtPrior> {
     let mut out: Vec<LeftAtPrior> = set
         .iter()
         .enumerate()
         .filter_map(|(i, id)| {
-            let (post, pri) = (std_dev[i].1, prior.sigma(id));
+            let (post, pri) = (std_dev[i].1, widths[i]);
             (post > LEFT_AT_PRIOR * pri).then(|| LeftAtPrior {
                 param: id,
                 posterior_sigma: post,
@@ -277,4 +317,51 @@ pub(super) fn left_at_prior(sys: &LinearSystem, set: &ParamSet, prior: &Prior, s
         .collect();
     out.sort_by(|a, b| b.tip_effect_mm.total_cmp(&a.tip_effect_mm));
     out
+}
+
+/// Type-II maximum likelihood of the prior widths with the noise variance, at
+/// one linearisation: the widths `start` (physical, the set's order) are
+/// re-estimated by expectation–maximisation, `σ_g² = mean_{i∈g}(μᵢ² + Pᵢᵢ)`
+/// over each group `g` (lengths and angles for [`PriorWidths::Evidence`], each
+/// parameter for [`PriorWidths::Ard`]) with the posterior mean `μ` and
+/// covariance `P` at the current widths, σ² by empirical Bayes at each; each EM
+/// step raises the marginal likelihood of the touches. Parameters the data
+/// cannot see at all (wholly in an unseen motion) keep their posterior at the
+/// prior and so do not move their group. Returns the widths and σ².
+#[allow(clippy::too_many_arguments)]
+pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled, set: &ParamSet, start: &[f64], total: &DVector<f64>, eliminated: usize, sigma2: Option<f64>, iterations: usize) -> (Vec<f64>, f64) {
+    let n = start.len();
+    let groups: Vec<usize> = match rule {
+        PriorWidths::Ard => (0..n).collect(),
+        _ => set.iter().map(|id| if id.is_length() { 0 } else { 1 }).collect(),
+    };
+    let ngroups = groups.iter().copied().max().map_or(0, |g| g + 1);
+    let mut widths = start.to_vec();
+    let mut s2 = sigma2;
+    let x0 = total.component_mul(&sc.s);
+    for _ in 0..iterations {
+        let ms = MapSystem::new(sys, sc, &widths, total, eliminated);
+        let (z, v, _) = ms.empirical_bayes(&sys.dx, s2);
+        s2 = Some(v);
+        let mean = (&x0 + &ms.w * z).component_div(&sc.s);
+        let post = ms.posterior_covariance(sc, v);
+        let (mut sum, mut count) = (vec![0.0; ngroups], vec![0.0; ngroups]);
+        for i in 0..n {
+            sum[groups[i]] += mean[i] * mean[i] + post[(i, i)].max(0.0);
+            count[groups[i]] += 1.0;
+        }
+        let mut change = 0.0f64;
+        for i in 0..n {
+            // A floor (1e-9 mm or rad) keeps the precision finite.
+            let w = (sum[groups[i]] / count[groups[i]]).sqrt().max(1e-9);
+            change = change.max((w / widths[i] - 1.0).abs());
+            widths[i] = w;
+        }
+        if change < 1e-4 {
+            break;
+        }
+    }
+    let ms = MapSystem::new(sys, sc, &widths, total, eliminated);
+    let v = ms.empirical_bayes(&sys.dx, s2).1;
+    (widths, v)
 }

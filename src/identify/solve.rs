@@ -28,8 +28,8 @@
 //! are limited to [`DEFAULT_TRUST_REGION_MM`] of tip motion.
 
 use super::gauge::{self, UnseenMotion};
-use super::prior::{MapSystem, augmented_svd_step, default_prior, seen_basis};
-pub use super::prior::{Estimator, LEFT_AT_PRIOR, LeftAtPrior, Prior};
+use super::prior::{MapSystem, augmented_svd_step, default_prior, evidence_widths, seen_basis};
+pub use super::prior::{Estimator, LEFT_AT_PRIOR, LeftAtPrior, Prior, PriorWidths};
 use super::rnn::{self, RnnOptions, RnnRun};
 use super::IdentifyError;
 use crate::kinematics::identifiability::{DEFAULT_RANK_TOLERANCE, UnseenDirection};
@@ -177,6 +177,10 @@ fn default_trust_region() -> f64 {
 /// not.
 pub const DEFAULT_TRUST_REGION_MM: f64 = 2.0;
 
+/// EM steps of the prior widths' estimate at each linearisation; the outer
+/// iteration warm-starts each from the last, so they add up to convergence.
+const EVIDENCE_STEPS: usize = 20;
+
 /// Solver settings; `Default` is the recommended configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SolveOptions {
@@ -206,6 +210,10 @@ pub struct SolveOptions {
     pub prior: Option<Prior>,
     #[serde(default)]
     pub estimator: Estimator,
+    /// Whether the prior's widths are taken as given or estimated from the
+    /// touches (type-II maximum likelihood, with the noise σ).
+    #[serde(default)]
+    pub prior_widths: PriorWidths,
     /// A step that would move any touch's tip by more than this (mm) is scaled
     /// down to it (RNN, SVD; LM has its own trust region). It is the radius the
     /// iteration starts with; the radius doubles after a step that lowered the
@@ -228,6 +236,7 @@ impl Default for SolveOptions {
             trace_samples: 0,
             prior: default_prior(),
             estimator: Estimator::Map,
+            prior_widths: PriorWidths::default(),
             trust_region_mm: DEFAULT_TRUST_REGION_MM,
         }
     }
@@ -324,6 +333,11 @@ pub struct IdentifyReport {
     pub noise_sigma_mm: Option<f64>,
     /// The prior the estimate was made under.
     pub prior: Option<Prior>,
+    /// The prior standard deviation of each parameter the estimate was made
+    /// under, mm or rad, in the set's order: the given prior's, or those
+    /// estimated from the touches ([`PriorWidths`]).
+    #[serde(default)]
+    pub prior_sigmas: Option<Vec<f64>>,
     /// The parameters the data left near their prior, largest tip effect first.
     pub left_at_prior: Vec<LeftAtPrior>,
     /// Steps the trust region scaled down.
@@ -500,6 +514,7 @@ fn linear_step(
     total: &DVector<f64>,
     opts: &SolveOptions,
     sigma2_prev: Option<f64>,
+    widths: &mut Vec<f64>,
     first: bool,
     first_rnn: &mut Option<RnnRun>,
 ) -> (DVector<f64>, Option<f64>) {
@@ -520,7 +535,7 @@ fn linear_step(
             *slot = Some(run);
         }
     };
-    let Some(prior) = &opts.prior else {
+    let Some(_) = &opts.prior else {
         let x = match opts.solver {
             Solver::Svd | Solver::Lm => svd_step(&decompose(sc, opts.rank_tolerance, true), &sys.dx, n),
             Solver::Rnn => {
@@ -532,7 +547,13 @@ fn linear_step(
         };
         return (to_physical(&x, &sc.s), None);
     };
-    let ms = MapSystem::new(sys, sc, set, prior, total, model.eliminated_unknowns());
+    let mut sigma2_prev = sigma2_prev;
+    if opts.prior_widths != PriorWidths::Given {
+        let (w, s2) = evidence_widths(opts.prior_widths, sys, sc, set, widths, total, model.eliminated_unknowns(), sigma2_prev, EVIDENCE_STEPS);
+        *widths = w;
+        sigma2_prev = Some(s2);
+    }
+    let ms = MapSystem::new(sys, sc, widths, total, model.eliminated_unknowns());
     let (z, sigma2) = match opts.estimator {
         Estimator::TruncatedSvd => {
             let (z, s2, _) = ms.truncated(&sys.dx);
@@ -607,6 +628,9 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let mut evaluations = 0;
     let mut limited_steps = 0;
     let mut sigma2: Option<f64> = None;
+    // The prior's widths, re-estimated at each linearisation under
+    // `PriorWidths::Evidence` or `Ard` (warm-started from the last).
+    let mut widths: Vec<f64> = opts.prior.map(|p| p.widths(&set)).unwrap_or_default();
     // The last linearisation with its unseen motions and scaled matrix.
     let mut last: Option<(LinearSystem, Vec<UnseenMotion>, Scaled)> = None;
     let tol_l = opts.step_tolerance_mm;
@@ -634,7 +658,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             // would move the answer with it.
             let motions = if it == 0 || opts.prior.is_some() { motions0.clone() } else { unseen(model, &sys, opts) };
             let sc = scale_and_project(&sys, &motions);
-            let (mut d, s2) = linear_step(model, &sys, &sc, &set, &total, opts, sigma2, it == 0, &mut first_rnn);
+            let (mut d, s2) = linear_step(model, &sys, &sc, &set, &total, opts, sigma2, &mut widths, it == 0, &mut first_rnn);
             sigma2 = s2;
             let limited = opts.prior.is_some() && limit_step(&sys, &mut d, radius);
             limited_steps += limited as usize;
@@ -672,17 +696,21 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             }
         };
         let r = w.ncols();
-        let prior_rows = opts.prior.map(|p| DVector::from_iterator(n, set.iter().map(|id| 1.0 / p.sigma(id))));
         let mut z = DVector::zeros(r);
         let mut report_term = None;
         // Under a prior: σ² by empirical Bayes at the start, then re-estimated at
         // the answer until it settles (the prior's weight depends on it).
-        if let Some(p) = &opts.prior {
-            let ms = MapSystem::new(&sys0, &sc0, &set, p, &total, model.eliminated_unknowns());
+        if opts.prior.is_some() {
+            let ms = MapSystem::new(&sys0, &sc0, &widths, &total, model.eliminated_unknowns());
             sigma2 = Some(ms.empirical_bayes(&sys0.dx, None).1);
+            if opts.prior_widths != PriorWidths::Given {
+                let (w, s2) = evidence_widths(opts.prior_widths, &sys0, &sc0, &set, &widths, &total, model.eliminated_unknowns(), sigma2, EVIDENCE_STEPS);
+                widths = w;
+                sigma2 = Some(s2);
+            }
         }
         for _pass in 0..4 {
-            let weights = prior_rows.as_ref().map(|p| p * sigma2.unwrap_or(0.0).sqrt());
+            let weights = opts.prior.map(|_| DVector::from_iterator(n, widths.iter().map(|w| sigma2.unwrap_or(0.0).sqrt() / w)));
             let problem = LmProblem { model, start: nominal.clone(), set: set.clone(), w: w.clone(), z: z.clone(), prior: weights, sys: model.linearise(&nominal.perturbed(&ParamVector::new(set.clone(), (&w * &z).iter().copied().collect())).expect("set checked")), evaluations: 0 };
             let lm = LevenbergMarquardt::new().with_patience(200).with_xtol(1e-12).with_ftol(1e-14);
             let (solved, report) = lm.minimize(problem);
@@ -690,13 +718,20 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             evaluations += solved.evaluations;
             iterations += report.number_of_evaluations;
             report_term = Some(report.termination);
-            let Some(p) = &opts.prior else { break };
+            if opts.prior.is_none() {
+                break;
+            }
             let d = &w * &z;
             let here = nominal.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
             let sys = model.linearise(&here);
             let sc = scale_and_project(&sys, &motions0);
-            let ms = MapSystem::new(&sys, &sc, &set, p, &d, model.eliminated_unknowns());
-            let s2 = ms.empirical_bayes(&sys.dx, sigma2).1;
+            let s2 = if opts.prior_widths != PriorWidths::Given {
+                let (w, s2) = evidence_widths(opts.prior_widths, &sys, &sc, &set, &widths, &d, model.eliminated_unknowns(), sigma2, EVIDENCE_STEPS);
+                widths = w;
+                s2
+            } else {
+                MapSystem::new(&sys, &sc, &widths, &d, model.eliminated_unknowns()).empirical_bayes(&sys.dx, sigma2).1
+            };
             let settled = sigma2.is_some_and(|old| (s2 / old - 1.0).abs() < 0.05);
             sigma2 = Some(s2);
             if settled {
@@ -748,8 +783,8 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         // The posterior P = (HᵀH/σ² + Λ)⁻¹ in scaled coordinates, σ² by
         // empirical Bayes at the answer; the unseen motions (projected out of
         // H) keep the prior's variance.
-        Some(p) => {
-            let ms = MapSystem::new(&sys, &sc, &set, p, &total, model.eliminated_unknowns());
+        Some(_) => {
+            let ms = MapSystem::new(&sys, &sc, &widths, &total, model.eliminated_unknowns());
             let s2 = match opts.estimator {
                 Estimator::Map => ms.empirical_bayes(&sys.dx, sigma2).1,
                 Estimator::TruncatedSvd => ms.truncated(&sys.dx).1,
@@ -772,7 +807,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     }
     let std_dev: Vec<(ParamId, f64)> = set.iter().enumerate().map(|(i, id)| (id, cov[(i, i)].max(0.0).sqrt())).collect();
     let left_at_prior = match &opts.prior {
-        Some(p) => super::prior::left_at_prior(&sys, &set, p, &std_dev),
+        Some(_) => super::prior::left_at_prior(&sys, &set, &widths, &std_dev),
         None => Vec::new(),
     };
     // Parameters whose scaled variance is rounding (those the unseen motions
@@ -828,6 +863,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         covariance,
         noise_sigma_mm,
         prior: opts.prior,
+        prior_sigmas: opts.prior.map(|_| widths.clone()),
         left_at_prior,
         limited_steps,
     })
