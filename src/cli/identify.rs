@@ -106,9 +106,9 @@ pub struct SolveArgs {
     /// Where the prior's widths come from: given (--prior-mm and --prior-deg
     /// as they are), evidence (one width for the lengths and one for the
     /// angles, estimated from the touches with the noise by type-II maximum
-    /// likelihood, starting from the given ones) or ard (one width per
-    /// parameter, likewise).
-    #[arg(long, default_value = "given", value_name = "RULE")]
+    /// likelihood, starting from the given ones; recommended) or ard (one
+    /// width per parameter, likewise; over-confident on the default plan).
+    #[arg(long, default_value = "evidence", value_name = "RULE")]
     pub prior_widths: PriorWidths,
 }
 

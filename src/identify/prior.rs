@@ -79,11 +79,14 @@ impl std::str::FromStr for Estimator {
 #[serde(rename_all = "kebab-case")]
 pub enum PriorWidths {
     /// The [`Prior`] as given: one width for every length, one for every angle.
-    #[default]
     Given,
     /// One width for the lengths and one for the angles, each estimated from
     /// the data with the noise σ by type-II maximum likelihood (evidence
-    /// maximisation, EM), starting from the given prior.
+    /// maximisation, EM), starting from the given prior (the recommended rule:
+    /// on the ten seeds of the default simulated run it took the true
+    /// near-plate error from 0.29/0.48 mm median/worst under the given prior to
+    /// 0.19/0.28, `examples/accuracy_decomposition.rs`).
+    #[default]
     Evidence,
     /// One width per parameter by type-II maximum likelihood (automatic
     /// relevance determination), starting from the given prior.
@@ -173,16 +176,24 @@ impl MapSystem {
         let hr = &sc.hp * &w;
         let g = rnn::gram(&hr);
         let b = hr.tr_mul(&sys.dx);
-        let precision = DVector::from_iterator(widths.len(), widths.iter().zip(sc.s.iter()).map(|(w, s)| 1.0 / (s * w).powi(2)));
-        let mut lw = w.clone();
-        for (i, mut row) in lw.row_iter_mut().enumerate() {
-            row *= precision[i];
-        }
-        let pr = w.tr_mul(&lw);
-        let x0 = total.component_mul(&sc.s);
-        let c = lw.tr_mul(&x0);
         let rows_dof = sys.dx.len().saturating_sub(eliminated) as f64;
-        MapSystem { w, hr, g, b, precision, pr, c, rows_dof }
+        let r = w.ncols();
+        let mut ms = MapSystem { w, hr, g, b, precision: DVector::zeros(widths.len()), pr: DMatrix::zeros(r, r), c: DVector::zeros(r), rows_dof };
+        ms.set_widths(sc, widths, total);
+        ms
+    }
+
+    /// Sets the prior's widths (physical, the set's order) and the total error
+    /// so far: only the prior's terms change, the data's are kept.
+    pub(super) fn set_widths(&mut self, sc: &Scaled, widths: &[f64], total: &DVector<f64>) {
+        self.precision = DVector::from_iterator(widths.len(), widths.iter().zip(sc.s.iter()).map(|(w, s)| 1.0 / (s * w).powi(2)));
+        let mut lw = self.w.clone();
+        for (i, mut row) in lw.row_iter_mut().enumerate() {
+            row *= self.precision[i];
+        }
+        self.pr = self.w.tr_mul(&lw);
+        let x0 = total.component_mul(&sc.s);
+        self.c = lw.tr_mul(&x0);
     }
 
     pub(super) fn dim(&self) -> usize {
@@ -240,8 +251,14 @@ impl MapSystem {
     /// answer and the noise variance `sigma2`: the unseen motions, projected out
     /// of `H`, keep the prior's variance.
     pub(super) fn posterior_covariance(&self, sc: &Scaled, sigma2: f64) -> DMatrix<f64> {
+        self.posterior_covariance_with(&rnn::gram(&sc.hp), sc, sigma2)
+    }
+
+    /// [`posterior_covariance`](Self::posterior_covariance) with `HᵀH` of the
+    /// scaled, projected system given (`gram`).
+    pub(super) fn posterior_covariance_with(&self, gram: &DMatrix<f64>, sc: &Scaled, sigma2: f64) -> DMatrix<f64> {
         let n = sc.s.len();
-        let mut a = rnn::gram(&sc.hp) / sigma2.max(f64::MIN_POSITIVE);
+        let mut a = gram / sigma2.max(f64::MIN_POSITIVE);
         for i in 0..n {
             a[(i, i)] += self.precision[i];
         }
@@ -339,12 +356,14 @@ pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled
     let mut widths = start.to_vec();
     let mut s2 = sigma2;
     let x0 = total.component_mul(&sc.s);
+    let mut ms = MapSystem::new(sys, sc, &widths, total, eliminated);
+    let gram = rnn::gram(&sc.hp);
     for _ in 0..iterations {
-        let ms = MapSystem::new(sys, sc, &widths, total, eliminated);
+        ms.set_widths(sc, &widths, total);
         let (z, v, _) = ms.empirical_bayes(&sys.dx, s2);
         s2 = Some(v);
         let mean = (&x0 + &ms.w * z).component_div(&sc.s);
-        let post = ms.posterior_covariance(sc, v);
+        let post = ms.posterior_covariance_with(&gram, sc, v);
         let (mut sum, mut count) = (vec![0.0; ngroups], vec![0.0; ngroups]);
         for i in 0..n {
             sum[groups[i]] += mean[i] * mean[i] + post[(i, i)].max(0.0);
@@ -361,7 +380,7 @@ pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled
             break;
         }
     }
-    let ms = MapSystem::new(sys, sc, &widths, total, eliminated);
+    ms.set_widths(sc, &widths, total);
     let v = ms.empirical_bayes(&sys.dx, s2).1;
     (widths, v)
 }

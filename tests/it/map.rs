@@ -130,27 +130,32 @@ fn posterior_covariance_predicts_the_error_over_seeds() {
 /// The default `probecal run --sim` plan and scenario, world seeds 1–10 (their
 /// touch logs recorded by `scripts/calibration-seeds.sh`, in
 /// tests/data/run-sim-seeds), identified as `run` does (fit model, the plan's
-/// hold-out), measured against the true robot near the plates and over the
-/// touches' box after rigid alignment. The figures are the README's ten-seed
-/// table under the MAP rule, held within 10 %: where the estimator changes,
-/// they are measured again. Before the MAP rule these seeds gave 0.16–1.33 mm
-/// near the plates. The goal, 0.20 mm near the plates and 0.50 mm over the box
-/// on every seed, is not reached by this estimator on these touches.
+/// hold-out, the prior's widths estimated from the touches), measured against
+/// the true robot near the plates and over the touches' box after rigid
+/// alignment. The figures are the README's ten-seed table, held within 10 %:
+/// where the estimator changes, they are measured again
+/// (`PROBECAL=target/release/probecal OUT=DIR scripts/calibration-seeds.sh 1 10`).
+/// Before the MAP rule these seeds gave 0.16–1.33 mm near the plates; under the
+/// given prior (1 mm, 0.01 rad) 0.12–0.48 near the plates, 0.42–1.01 over the
+/// box, predicted 0.38–0.43. The goal, 0.20 mm near the plates and 0.50 mm over
+/// the box on every seed, is not reached on these touches: one direction the
+/// touches barely see (mostly d3) carries over half the predicted error
+/// (`cargo run --release --example accuracy_decomposition`).
 #[test]
 fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.272, 0.866),
-        (0.268, 0.880),
-        (0.468, 0.875),
-        (0.161, 0.423),
-        (0.281, 0.684),
-        (0.124, 0.565),
-        (0.385, 0.526),
-        (0.421, 0.657),
-        (0.309, 0.651),
-        (0.481, 1.007),
+        (0.184, 0.560),
+        (0.156, 0.404),
+        (0.275, 0.529),
+        (0.177, 0.424),
+        (0.206, 0.669),
+        (0.061, 0.583),
+        (0.276, 0.465),
+        (0.253, 0.457),
+        (0.173, 0.415),
+        (0.238, 0.546),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.419, 0.409, 0.381, 0.419, 0.391, 0.431, 0.385, 0.409, 0.405, 0.408];
+    const PREDICTED_PLATES: [f64; 10] = [0.277, 0.282, 0.269, 0.313, 0.298, 0.318, 0.269, 0.287, 0.276, 0.313];
     use probecal::agent::plan::Plan;
     use probecal::identify::planes::split_holdout;
     use probecal::kinematics::ParamSet;

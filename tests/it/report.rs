@@ -322,10 +322,11 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     for (i, vol) in volumes.iter().enumerate() {
         eprintln!("{} RMS (mm): before raw {:.4} rigid {:.4}; after raw {:.4} rigid {:.4} similarity {:.4}", vol["name"], f(i, "before", "raw"), f(i, "before", "rigid"), f(i, "after", "raw"), f(i, "after", "rigid"), f(i, "after", "similarity"));
     }
-    // Measured on this run (seeds 56 and 11, RMS mm) under the MAP rule: near
-    // the plates before rigid 2.17; after raw 0.70, rigid 0.118. Over the
-    // touches' box with any hand pose: before rigid 5.63, after 0.364 (before
-    // the MAP rule: 0.33 and 0.98). The README quotes 0.12 and 0.36: held
+    // Measured on this run (seeds 56 and 11, RMS mm) under the MAP rule with
+    // the prior's widths from the touches: near the plates before rigid 2.17;
+    // after rigid 0.106. Over the touches' box with any hand pose: before
+    // rigid 5.63, after 0.434 (under the given prior 0.118 and 0.364; before
+    // the MAP rule 0.33 and 0.98). The README quotes 0.11 and 0.43: held
     // within 25 % below.
     //
     // The raw figure after keeps an offset: a shift of every tip along z0 (d1)
@@ -343,14 +344,14 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
         assert!(f(i, "after", "similarity") <= f(i, "after", "rigid") + 1e-9, "a similarity fits at least as well as a rigid motion: {vol}");
     }
     assert!(f(0, "after", "rigid") < 0.6, "{}", volumes[0]);
-    for (i, quoted) in [(0, 0.12), (1, 0.36)] {
+    for (i, quoted) in [(0, 0.11), (1, 0.43)] {
         let after = f(i, "after", "rigid");
         assert!((after - quoted).abs() <= 0.25 * quoted, "{}: {after} mm after, the README quotes {quoted}", volumes[i]["name"]);
     }
-    // The predicted accuracy the verdict reads, near the plates: 0.425 mm RMS
-    // on this run (README: 0.43), conservative against the true 0.118 here.
+    // The predicted accuracy the verdict reads, near the plates: 0.290 mm RMS
+    // on this run (README: 0.29), conservative against the true 0.106 here.
     let predicted = json["predicted_accuracy"][0]["rms_mm"].as_f64().unwrap();
-    assert!((predicted - 0.43).abs() <= 0.25 * 0.43, "predicted {predicted} mm, the README quotes 0.43");
+    assert!((predicted - 0.29).abs() <= 0.25 * 0.29, "predicted {predicted} mm, the README quotes 0.29");
     // The unseen offset: raw after is well above rigid after near the plates.
     assert!(f(0, "after", "raw") > 2.0 * f(0, "after", "rigid"), "{}", volumes[0]);
 
