@@ -344,9 +344,10 @@ pub(super) fn left_at_prior(sys: &LinearSystem, set: &ParamSet, widths: &[f64], 
 /// covariance `P` at the current widths, σ² by empirical Bayes at each; each EM
 /// step raises the marginal likelihood of the touches. Parameters the data
 /// cannot see at all (wholly in an unseen motion) keep their posterior at the
-/// prior and so do not move their group. Returns the widths and σ².
+/// prior and so do not move their group. No width exceeds the given one
+/// (`given`). Returns the widths and σ².
 #[allow(clippy::too_many_arguments)]
-pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled, set: &ParamSet, start: &[f64], total: &DVector<f64>, eliminated: usize, sigma2: Option<f64>, iterations: usize) -> (Vec<f64>, f64) {
+pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled, set: &ParamSet, given: &[f64], start: &[f64], total: &DVector<f64>, eliminated: usize, sigma2: Option<f64>, iterations: usize) -> (Vec<f64>, f64) {
     let n = start.len();
     let groups: Vec<usize> = match rule {
         PriorWidths::Ard => (0..n).collect(),
@@ -355,6 +356,7 @@ pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled
     let ngroups = groups.iter().copied().max().map_or(0, |g| g + 1);
     let mut widths = start.to_vec();
     let mut s2 = sigma2;
+    let bound: Vec<f64> = given.to_vec();
     let x0 = total.component_mul(&sc.s);
     let mut ms = MapSystem::new(sys, sc, &widths, total, eliminated);
     let gram = rnn::gram(&sc.hp);
@@ -371,8 +373,12 @@ pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled
         }
         let mut change = 0.0f64;
         for i in 0..n {
-            // A floor (1e-9 mm or rad) keeps the precision finite.
-            let w = (sum[groups[i]] / count[groups[i]]).sqrt().max(1e-9);
+            // The given prior is the physical bound on a PUMA's errors: the
+            // touches may only narrow it. Left free, a direction the touches
+            // cannot see feeds its own drift back into a wider prior (noise-free
+            // Table 5.4 data without the unseen motions fixed: LM slid 0.7 %
+            // along the scale). A floor (1e-9 mm or rad) keeps the precision finite.
+            let w = (sum[groups[i]] / count[groups[i]]).sqrt().clamp(1e-9, bound[i]);
             change = change.max((w / widths[i] - 1.0).abs());
             widths[i] = w;
         }

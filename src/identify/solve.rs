@@ -549,7 +549,7 @@ fn linear_step(
     };
     let mut sigma2_prev = sigma2_prev;
     if opts.prior_widths != PriorWidths::Given {
-        let (w, s2) = evidence_widths(opts.prior_widths, sys, sc, set, widths, total, model.eliminated_unknowns(), sigma2_prev, EVIDENCE_STEPS);
+        let (w, s2) = evidence_widths(opts.prior_widths, sys, sc, set, &given_widths(opts, set), widths, total, model.eliminated_unknowns(), sigma2_prev, EVIDENCE_STEPS);
         *widths = w;
         sigma2_prev = Some(s2);
     }
@@ -580,6 +580,11 @@ fn linear_step(
         }
     };
     (to_physical(&(&ms.w * z), &sc.s), Some(sigma2))
+}
+
+/// The given prior's widths of `set` (empty without a prior).
+fn given_widths(opts: &SolveOptions, set: &ParamSet) -> Vec<f64> {
+    opts.prior.map(|p| p.widths(set)).unwrap_or_default()
 }
 
 /// Identifies the parameter errors of `model` starting from `nominal`.
@@ -704,7 +709,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             let ms = MapSystem::new(&sys0, &sc0, &widths, &total, model.eliminated_unknowns());
             sigma2 = Some(ms.empirical_bayes(&sys0.dx, None).1);
             if opts.prior_widths != PriorWidths::Given {
-                let (w, s2) = evidence_widths(opts.prior_widths, &sys0, &sc0, &set, &widths, &total, model.eliminated_unknowns(), sigma2, EVIDENCE_STEPS);
+                let (w, s2) = evidence_widths(opts.prior_widths, &sys0, &sc0, &set, &given_widths(opts, &set), &widths, &total, model.eliminated_unknowns(), sigma2, EVIDENCE_STEPS);
                 widths = w;
                 sigma2 = Some(s2);
             }
@@ -726,7 +731,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             let sys = model.linearise(&here);
             let sc = scale_and_project(&sys, &motions0);
             let s2 = if opts.prior_widths != PriorWidths::Given {
-                let (w, s2) = evidence_widths(opts.prior_widths, &sys, &sc, &set, &widths, &d, model.eliminated_unknowns(), sigma2, EVIDENCE_STEPS);
+                let (w, s2) = evidence_widths(opts.prior_widths, &sys, &sc, &set, &given_widths(opts, &set), &widths, &d, model.eliminated_unknowns(), sigma2, EVIDENCE_STEPS);
                 widths = w;
                 s2
             } else {
