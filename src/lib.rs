@@ -22,6 +22,7 @@ pub mod agent;
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod compensate;
+pub mod design;
 pub mod export;
 pub mod fuzz;
 pub mod identify;

@@ -3,7 +3,8 @@
 //! and a clean stop on a fault or a stop request.
 //!
 //! Each touch's location comes from a [`Locations`] provider (the plan's
-//! random draw by default), which the probe cycle then probes.
+//! designed list where it has one, its random draw otherwise), which the
+//! probe cycle then probes.
 //!
 //! A touch is appended to the log only once its readings are in hand, so a
 //! crash at any moment leaves a log whose last complete line is the last
@@ -13,7 +14,7 @@
 
 use super::controller::{Controller, Fault, Memo};
 use super::cycle::{Located, Reachability, TouchAt, TouchOutcome, depart, locate, touch};
-use super::locations::{Locations, RandomLocations, clearance_of};
+use super::locations::{FromPlan, Locations, clearance_of};
 use super::plan::{OnFailedTouch, Plan};
 use super::preflight::{Preflight, check_plan_reach};
 use super::redundancy::Checked;
@@ -131,9 +132,10 @@ pub struct Collection<'a> {
 }
 
 impl<'a> Collection<'a> {
-    /// The plan at its random locations (Appendix 5), with no progress reports.
+    /// The plan at its own locations (its designed lists, else Appendix 5's
+    /// random draws: [`FromPlan`]), with no progress reports.
     pub fn new(plan: &'a Plan, reach: &'a dyn Reachability, stop: &'a dyn StopFlag) -> Self {
-        Collection { plan, locations: &RandomLocations, reach, progress: &Silent, stop }
+        Collection { plan, locations: &FromPlan, reach, progress: &Silent, stop }
     }
 
     /// The same, taking each touch's location from `locations`.

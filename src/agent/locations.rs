@@ -6,9 +6,10 @@
 //!
 //! Thesis §5.4 (footnote 5): the location above the plane "can be done either
 //! on-line using VAL II random generator, given the intervals of Cartesian
-//! coordinates, or through off-line planning". The first is the default,
+//! coordinates, or through off-line planning". The first is
 //! [`RandomLocations`] (Appendix 5's `random`); the second is a designed list,
-//! [`Listed`].
+//! [`Listed`], or the plan's own `locations` ([`FromPlan`], the collection's
+//! default: the list where a plane has one, the random draw elsewhere).
 
 use super::plan::{Plan, PlanePlan};
 use nalgebra::Vector3;
@@ -35,6 +36,24 @@ pub struct RandomLocations;
 impl Locations for RandomLocations {
     fn location(&self, plan: &Plan, plane_index: usize, index: u64, attempt: u32) -> Option<[f64; 6]> {
         Some(draw(plan, &plan.planes[plane_index], index, attempt))
+    }
+}
+
+/// The plan's own choice, plane by plane: its listed `locations` (what
+/// `probecal design` writes) on the first try and none on a retry, or where
+/// a plane lists none, the random draw of [`RandomLocations`] — exactly it, so
+/// a plan without lists touches bit for bit where it always did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FromPlan;
+
+impl Locations for FromPlan {
+    fn location(&self, plan: &Plan, plane_index: usize, index: u64, attempt: u32) -> Option<[f64; 6]> {
+        let plane = &plan.planes[plane_index];
+        match &plane.locations {
+            None => RandomLocations.location(plan, plane_index, index, attempt),
+            Some(_) if attempt > 0 => None,
+            Some(list) => list.get(usize::try_from(index.checked_sub(plan.first_index(plane_index))?).ok()?).copied(),
+        }
     }
 }
 
@@ -168,6 +187,24 @@ mod tests {
             let drawn = RandomLocations.location(&p, 0, index, attempt).unwrap();
             assert_eq!(place(&p, &p.planes[0], offset, &drawn), random_location(&p, &p.planes[0], offset, index, attempt));
         }
+    }
+
+    /// The plan's provider: a plane without a list is the random draw,
+    /// attempt for attempt; a listed plane gives touch k its k-th location
+    /// once.
+    #[test]
+    fn the_plans_provider_is_its_list_or_the_random_draw() {
+        let mut p = plan("edge-search");
+        for (index, attempt) in [(0, 0), (3, 2), (4, 1)] {
+            assert_eq!(FromPlan.location(&p, 0, index, attempt), RandomLocations.location(&p, 0, index, attempt));
+        }
+        let listed: Vec<[f64; 6]> = (0..5).map(|k| [400.0 + 10.0 * f64::from(k), -20.0, -430.0, 0.0, 90.0, 0.0]).collect();
+        p.planes[0].locations = Some(listed.clone());
+        for (k, loc) in listed.iter().enumerate() {
+            assert_eq!(FromPlan.location(&p, 0, k as u64, 0), Some(*loc));
+            assert_eq!(FromPlan.location(&p, 0, k as u64, 1), None);
+        }
+        assert_eq!(FromPlan.location(&p, 0, 5, 0), None);
     }
 
     /// A list gives each touch its own location on the first try and none on

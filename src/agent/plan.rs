@@ -96,6 +96,14 @@ pub struct PlanePlan {
     /// for a motion to a transformation).
     #[serde(default)]
     pub via_point: Option<String>,
+    /// Every touch's location, in touch order, X Y Z O A T (mm, deg) on the
+    /// plate as declared (thesis §5.4, footnote 5: "off-line planning"; what
+    /// `probecal design` writes). When present the plane's touches go there
+    /// instead of to random draws, one location a touch (a failed touch is
+    /// not redrawn). Each must lie within the `random` x, y, z ranges, which
+    /// keep saying where the plate is (the swept-path check's plate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub locations: Option<Vec<[f64; 6]>>,
 }
 
 impl PlanePlan {
@@ -405,6 +413,28 @@ impl Plan {
             }
             if p.touches == Some(0) {
                 return Err(field(&at("touches"), "must be at least 1".into()));
+            }
+            if let Some(list) = &p.locations {
+                let touches = p.touches.unwrap_or(self.touches_per_plane) as usize;
+                if list.len() != touches {
+                    return Err(field(&at("locations"), format!("lists {} locations for the plane's {touches} touches: one a touch", list.len())));
+                }
+                let r = p.random.as_array();
+                for (k, loc) in list.iter().enumerate() {
+                    if let Some(v) = loc.iter().find(|v| !v.is_finite()) {
+                        return Err(field(&at(&format!("locations[{k}]")), format!("{v} is not a finite number")));
+                    }
+                    // Within the x, y, z ranges, which say where the plate is.
+                    for (axis, c) in ["x", "y", "z"].iter().enumerate() {
+                        let off = loc[axis] - p.start[axis];
+                        if off < r[axis][0] - 1e-6 || off > r[axis][1] + 1e-6 {
+                            return Err(field(
+                                &at(&format!("locations[{k}]")),
+                                format!("{c} = {} lies {off:.3} mm from the start, outside random.{c} = {:?}: the random ranges say where the plate is", loc[axis], r[axis]),
+                            ));
+                        }
+                    }
+                }
             }
             // The start must be above the plane, on the side the normal points to.
             let height = n.normalize().dot(&(nalgebra::Vector3::new(p.start[0], p.start[1], p.start[2]) - nalgebra::Vector3::from(p.point)));

@@ -1,7 +1,7 @@
 //! The plan checked against the arm before its first motion: every plate's
 //! taught via point and clear path, its start, and the corners of its random
 //! x, y, z ranges (Appendix 5's `random`: the start plus offsets drawn from
-//! them),
+//! them) or every location of its designed list,
 //! each with the nominal inverse (thesis Appendix 2) from the joints the
 //! controller will be at when it gets there — VAL keeps the arm's
 //! configuration for a motion to a transformation, and the controller takes
@@ -65,6 +65,11 @@ pub async fn check_plan_reach<C: Controller>(plan: &Plan, robot: &Robot, control
             let placed = place(plan, plane, 0.0, &loc);
             let named = ["x", "y", "z", "o", "a", "t"].iter().zip(offsets).map(|(n, v)| format!("{n} = {v}")).collect::<Vec<_>>().join(", ");
             reach(format!("random (the corner {named})"), placed, &at)?;
+        }
+        // A designed list: every location, from the start's joints (the
+        // plate's touches keep its configuration).
+        for (k, loc) in plane.locations.iter().flatten().enumerate() {
+            reach(format!("locations[{k}]"), place(plan, plane, 0.0, loc), &at)?;
         }
     }
     Ok(())

@@ -24,6 +24,7 @@ pub mod compensate;
 pub mod completions;
 pub mod export;
 pub mod fk;
+pub mod design;
 pub mod identify;
 pub mod ik;
 pub mod model;
@@ -130,6 +131,8 @@ pub enum Command {
     Ports(ports::Args),
     /// Print the shell completion script (bash, zsh, fish, elvish, powershell).
     Completions(completions::Args),
+    /// Choose a plan's touch locations before the arm moves, with the 3-D accuracy they predict.
+    Design(design::DesignArgs),
     /// Identify the kinematic errors from a touch log (thesis §5.2–5.3).
     Identify(identify::IdentifyArgs),
     /// Run one of the thesis's simulation studies: planes (§5.5.1, Tables 5.2–5.5), CMM (Chapter 4), accuracy model (Chapter 6), inverse compensation (§7.2.2).
@@ -158,6 +161,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         Command::Export(args) => export::run(args),
         Command::Ports(args) => ports::run(args),
         Command::Completions(args) => completions::run(args),
+        Command::Design(args) => design::run(args),
         Command::Identify(args) => identify::run(args),
         Command::Simulate(args) => match args.protocol {
             simulate::Protocol::Cmm => simulate_cmm::run(&args),

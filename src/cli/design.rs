@@ -1,0 +1,152 @@
+//! `probecal design PLAN -o DESIGNED.toml`: choose the plan's touch locations
+//! before the arm moves ([`crate::design`]), write them into a copy of the
+//! plan, and print the 3-D accuracy they are predicted to give, beside the
+//! plan's random draws'.
+
+use super::{CliError, Exit};
+use crate::agent::plan::Plan;
+use crate::design::{Criterion, DEFAULT_NOISE_MM, Design, DesignOptions, design, taught_points, to_toml};
+use crate::identify::Prior;
+use crate::identify::predict::PredictedAccuracy;
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum CriterionArg {
+    /// Both, keeping the one predicted better near the plates.
+    Best,
+    /// Maximise the determinant of the identification's information matrix.
+    DOptimal,
+    /// Minimise the predicted RMS 3-D error near the plates.
+    Accuracy,
+}
+
+#[derive(Debug, Args)]
+pub struct DesignArgs {
+    /// The plan whose plates, starts and ranges the design works in.
+    pub plan: PathBuf,
+    /// The designed plan to write (TOML; never overwritten).
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// The controller's taught precision points, where the plan's via points
+    /// put the arm (a TOML file with a `[controller.precision_points]` table:
+    /// a puma-mock scenario, or the same table written from the controller's
+    /// listing). Default for the plans beside the realistic scenario:
+    /// mocks/scenarios/realistic.toml.
+    #[arg(long, value_name = "FILE")]
+    pub points: Option<PathBuf>,
+    /// Touches in all (default: the plan's).
+    #[arg(long)]
+    pub touches: Option<usize>,
+    /// Seed of the candidate draws (default: the plan's seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The criterion the touches are chosen by.
+    #[arg(long, value_enum, default_value_t = CriterionArg::Best)]
+    pub criterion: CriterionArg,
+    /// Candidate locations drawn on each plate.
+    #[arg(long, default_value_t = 1500)]
+    pub candidates: usize,
+    /// Roll about the probe axis, degrees either side of each start's.
+    #[arg(long, default_value_t = 170.0)]
+    pub roll_deg: f64,
+    /// Every joint at least this far inside the PUMA 560's limits, degrees.
+    #[arg(long, default_value_t = 5.0)]
+    pub margin_deg: f64,
+    /// The touch noise along the plate normal the prediction assumes, mm (the
+    /// default simulated run's held-out touches lie 0.011 mm from their planes).
+    #[arg(long, default_value_t = DEFAULT_NOISE_MM)]
+    pub noise_mm: f64,
+    /// Also predict the accuracy with each plate, and with the length
+    /// references, left out (what each contributes to the fixture).
+    #[arg(long)]
+    pub advice: bool,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn fig(p: &[PredictedAccuracy]) -> String {
+    p.iter().map(|a| format!("{} {:.3} mm", a.name, a.rms_mm)).collect::<Vec<_>>().join(", ")
+}
+
+pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
+    let plan = Plan::load(&args.plan).map_err(CliError::bad_input)?;
+    if args.out.exists() {
+        return Err(CliError::bad_input(anyhow::anyhow!("{} exists; the design does not overwrite a plan", args.out.display())).with_hint("choose another -o").into());
+    }
+    for (name, v) in [("--roll-deg", args.roll_deg), ("--margin-deg", args.margin_deg), ("--noise-mm", args.noise_mm)] {
+        if !(v.is_finite() && v >= 0.0) || (name == "--noise-mm" && v == 0.0) {
+            return Err(CliError::bad_input(anyhow::anyhow!("{name} must be a positive number, got {v}")).into());
+        }
+    }
+    let touches = args.touches.unwrap_or(plan.total_touches() as usize);
+    let mut opts = DesignOptions::new(touches, args.seed.unwrap_or(plan.seed));
+    opts.candidates_per_plate = args.candidates;
+    opts.roll_deg = args.roll_deg;
+    opts.margin_deg = args.margin_deg;
+    opts.noise_mm = args.noise_mm;
+    opts.prior = Prior::default();
+    opts.criterion = match args.criterion {
+        CriterionArg::Best => None,
+        CriterionArg::DOptimal => Some(Criterion::DOptimal),
+        CriterionArg::Accuracy => Some(Criterion::Accuracy),
+    };
+    let points_file = args.points.clone().or_else(|| plan.planes.iter().any(|p| p.via_point.is_some()).then(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("mocks/scenarios/realistic.toml")));
+    if let Some(f) = &points_file {
+        opts.points = taught_points(f).map_err(CliError::bad_input)?;
+        for plane in &plan.planes {
+            if let Some(p) = plane.via_point.as_ref().filter(|p| !opts.points.contains_key(*p)) {
+                return Err(CliError::bad_input(anyhow::anyhow!("plate {:?} is reached through #{p}, which {} does not list", plane.name, f.display())).with_hint("pass --points with the controller's precision points").into());
+            }
+        }
+    }
+    let started = std::time::Instant::now();
+    let d: Design = design(&plan, &opts).map_err(CliError::bad_input)?;
+    let seconds = started.elapsed().as_secs_f64();
+    let command = format!("probecal design {} -o {} --touches {touches} --seed {}{}", args.plan.display(), args.out.display(), opts.seed, points_file.as_ref().map_or(String::new(), |f| format!(" --points {}", f.display())));
+    let text = to_toml(&d, &command, seconds).map_err(CliError::bad_input)?;
+    std::fs::write(&args.out, text).map_err(CliError::bad_input).with_context(|| format!("writing {}", args.out.display()))?;
+    let mut advice = Vec::new();
+    if args.advice {
+        let single = Some(d.kept);
+        for plane in &plan.planes {
+            let o = DesignOptions { leave_out: vec![plane.name.clone()], criterion: single, ..opts.clone() };
+            advice.push((format!("without plate {:?}", plane.name), design(&plan, &o).map(|x| x.kept_choice().predicted.clone()).map_err(|e| e.to_string())));
+        }
+        if !plan.references.is_empty() {
+            let o = DesignOptions { without_references: true, criterion: single, ..opts.clone() };
+            advice.push(("without the length references".to_string(), design(&plan, &o).map(|x| x.kept_choice().predicted.clone()).map_err(|e| e.to_string())));
+        }
+    }
+    if args.json {
+        let doc = serde_json::json!({
+            "schema_version": 1,
+            "document": "design",
+            "plan": d.plan.name,
+            "out": args.out,
+            "seconds": seconds,
+            "design": d,
+            "advice": advice.iter().map(|(what, r)| match r {
+                Ok(p) => serde_json::json!({"what": what, "predicted_accuracy": p}),
+                Err(e) => serde_json::json!({"what": what, "error": e}),
+            }).collect::<Vec<_>>(),
+        });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        println!("designed {} touches on {} plates in {seconds:.1} s ({} candidates kept: {:?}), written to {}", touches, d.plan.planes.len(), d.candidates.iter().sum::<usize>(), d.candidates, args.out.display());
+        println!("predicted rigid-aligned RMS 3-D error after calibration (touch noise {} mm):", d.noise_mm);
+        for c in &d.choices {
+            println!("  {:<10} {}  touches a plate {:?}{}", c.criterion.name(), fig(&c.predicted), c.per_plate, if c.criterion == d.kept { "  <- kept" } else { "" });
+        }
+        println!("  {:<10} {}  (the plan's random draws)", "random", fig(&d.random_predicted));
+        for (what, r) in &advice {
+            match r {
+                Ok(p) => println!("  {what}: {}", fig(p)),
+                Err(e) => println!("  {what}: no design ({e})"),
+            }
+        }
+    }
+    Ok(Exit::Success)
+}
