@@ -29,9 +29,10 @@
 //!   largest `rᵀ C W C r / (σ² + rᵀ C r)`.
 //!
 //! Both are measured with `identify::predict` on the calibration touches (the
-//! identifier holds out the last `holdout_fraction` of each plate's touches,
-//! so each plate's list is in the order the design chose them: the held-out
-//! ones are the last chosen), and the better is kept.
+//! identifier holds out the last `holdout_fraction` of each plate's touches:
+//! the held-out ones are the last chosen, each part listed in the order of
+//! its roll so that no straight move between touches turns the wrist past
+//! its limits), and the better is kept.
 //!
 //! A candidate is a location inside the plate's random x, y, z ranges, O and
 //! A inside the plan's (so the probe is tilted to the plate no more than the
@@ -159,8 +160,8 @@ pub struct Design {
     /// The kept choice.
     pub kept: Criterion,
     pub choices: Vec<Choice>,
-    /// What the source plan's random draws predict, the same touch count a
-    /// plate and the same noise and prior.
+    /// What the source plan's random draws predict: its split between plates
+    /// scaled to the design's total, the same noise and prior.
     pub random_predicted: Vec<PredictedAccuracy>,
     /// Candidates kept on each plate.
     pub candidates: Vec<usize>,
@@ -566,7 +567,9 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
             }
             let Some((_, q0)) = plate_configuration(plan, plane, &robot, &JointLimits::PUMA560, &opts.points) else { return Vec::new() };
             let first = plan.first_index(i);
-            (0..u64::from(plan.touches_on(i)))
+            // The plan's split between plates, scaled to the design's total.
+            let share = (f64::from(plan.touches_on(i)) * opts.touches as f64 / plan.total_touches() as f64).round() as u64;
+            (0..share)
                 .filter_map(|k| (0..=plan.max_retries).find_map(|a| inverse_nearest(&robot, &Location::from_values(random_location(plan, plane, 0.0, first + k, a)).to_pose(), &q0, &JointLimits::PUMA560).ok()))
                 .collect()
         })
@@ -575,7 +578,7 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
     let mut designed = plan.clone();
     let choice = choices.iter().find(|c| c.criterion == kept).expect("kept");
     for (i, plane) in designed.planes.iter_mut().enumerate() {
-        plane.locations = Some(choice.chosen[i].iter().map(|c| round_location(c.location)).collect());
+        plane.locations = Some(touch_order(&choice.chosen[i], plan.holdout_fraction).iter().map(|c| round_location(c.location)).collect());
         plane.touches = Some(choice.chosen[i].len() as u32);
     }
     designed.planes.retain(|p| p.touches != Some(0));
@@ -611,6 +614,24 @@ pub fn taught_points(path: &std::path::Path) -> Result<std::collections::BTreeMa
     Ok(out)
 }
 
+/// The order a plate's chosen touches are made in: the calibration part (the
+/// first chosen) by increasing roll, then the held-out part by decreasing
+/// roll. From one touch to the next the arm moves in a straight line
+/// (`MOVES`), whose orientation VAL interpolates the short way round: a roll
+/// change of more than 180° would turn the wrist the other way, past its
+/// limits (a design in choice order lost 30 of 220 touches to *Joint limit*
+/// on the approach). The split is the identifier's, so which touches calibrate
+/// is what the design chose.
+fn touch_order(chosen: &[Candidate], fraction: f64) -> Vec<Candidate> {
+    let held = ((chosen.len() as f64) * fraction.clamp(0.0, 0.9)).floor() as usize;
+    let (cal, test) = chosen.split_at(chosen.len() - held);
+    let (mut cal, mut test) = (cal.to_vec(), test.to_vec());
+    cal.sort_by(|a, b| a.location[5].total_cmp(&b.location[5]));
+    test.sort_by(|a, b| b.location[5].total_cmp(&a.location[5]));
+    cal.extend(test);
+    cal
+}
+
 /// Locations are written to a micrometre and a millidegree, as VAL prints
 /// them (the design's figures do not move at that level).
 fn round_location(loc: [f64; 6]) -> [f64; 6] {
@@ -622,7 +643,7 @@ pub fn to_toml(design: &Design, command: &str, seconds: f64) -> Result<String, D
     let body = toml::to_string(&design.plan).map_err(|e| DesignError::Other(format!("cannot write the plan: {e}")))?;
     let mut head = String::new();
     head.push_str(&format!("# Designed by `{command}` in {seconds:.1} s.\n"));
-    head.push_str(&format!("# Touch locations chosen by the {} criterion on the identification Jacobian of the plane-fit model\n# (23 parameters, prior 1 mm / 0.01 rad, touch noise {} mm); each plate's list in the order chosen,\n# so the held-out last {:.0} % of each plate are the last chosen.\n", design.kept.name(), design.noise_mm, 100.0 * design.plan.holdout_fraction));
+    head.push_str(&format!("# Touch locations chosen by the {} criterion on the identification Jacobian of the plane-fit model\n# (23 parameters, prior 1 mm / 0.01 rad, touch noise {} mm); the held-out last {:.0} % of each plate\n# are the last chosen; each part in the order of its roll.\n", design.kept.name(), design.noise_mm, 100.0 * design.plan.holdout_fraction));
     head.push_str("# Predicted rigid-aligned RMS 3-D error after calibration (identify::predict), mm:\n");
     let fig = |p: &[PredictedAccuracy]| p.iter().map(|a| format!("{} {:.3}", a.name, a.rms_mm)).collect::<Vec<_>>().join(", ");
     for c in &design.choices {

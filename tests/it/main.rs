@@ -6,6 +6,7 @@ mod arm;
 mod agent;
 mod cli;
 mod cmm;
+mod design;
 mod fuzz_bodies;
 mod compensate;
 mod conventions;

@@ -1,0 +1,82 @@
+//! `probecal design`: designed touches predict better than the plan's random
+//! draws, every designed location passes the preflight the collection makes,
+//! the written plan reads back as designed, and a collection touches its list.
+
+use crate::agent::{Memory, connect, repo};
+use probecal::agent::collect::{Collection, Ended, collect};
+use probecal::agent::plan::Plan;
+use probecal::agent::preflight::check_plan_reach;
+use probecal::agent::reach::NominalReach;
+use probecal::design::{DesignOptions, design, taught_points, to_toml};
+use probecal::kinematics::presets::puma560_probe;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+fn realistic() -> Plan {
+    Plan::load(Path::new(&repo("scripts/plans/realistic-step-plate.toml"))).unwrap()
+}
+
+/// A smaller design than the README's (60 touches from 200 candidates a
+/// plate, so that the test is quick in a debug build).
+fn small(seed: u64) -> DesignOptions {
+    let mut o = DesignOptions::new(60, seed);
+    o.candidates_per_plate = 200;
+    o.points = taught_points(Path::new(&repo("mocks/scenarios/realistic.toml"))).unwrap();
+    o
+}
+
+/// Over three seeds the designed plan's predicted near-plate RMS (after rigid
+/// alignment, `identify::predict`, from its calibration touches) is below
+/// that of the plan's own random draws (its split between plates scaled to
+/// the same 60 touches), noise and prior (0.58 against 0.71 mm on seed 1,
+/// the README's 220-touch design 0.26 against 0.46 mm). The design
+/// kept the better of its two criteria. Every designed location is reached
+/// by the preflight the collection makes before its first motion, on the
+/// realistic scenario's controller, and the written plan reads back as the
+/// design's.
+#[tokio::test(start_paused = true)]
+async fn designed_touches_predict_better_than_random_and_pass_preflight() {
+    let plan = realistic();
+    for seed in 1..=3 {
+        let d = design(&plan, &small(seed)).unwrap();
+        let kept = d.kept_choice();
+        assert!(d.choices.iter().all(|c| c.predicted[0].rms_mm >= kept.predicted[0].rms_mm), "seed {seed}: the better criterion is kept");
+        let (designed, random) = (kept.predicted[0].rms_mm, d.random_predicted[0].rms_mm);
+        println!("seed {seed}: designed {designed:.3} mm ({}), random {random:.3} mm, per plate {:?}", d.kept.name(), kept.per_plate);
+        assert!(designed < random, "seed {seed}: designed {designed} mm, random {random} mm");
+        assert_eq!(d.plan.total_touches(), 60);
+        let text = to_toml(&d, "test", 0.0).unwrap();
+        assert!(text.contains("# predicted_plates_rms_mm = "), "{text}");
+        let back = Plan::parse(&text, "designed.toml").unwrap();
+        assert_eq!(back, d.plan, "seed {seed}: the TOML reads back as designed");
+        let (_mock, mut link) = connect("mocks/scenarios/realistic.toml", seed).await;
+        check_plan_reach(&back, &puma560_probe(), &mut link).await.unwrap_or_else(|e| panic!("seed {seed}: {e:?}"));
+    }
+}
+
+/// A designed plan collected on the realistic scenario: every listed touch
+/// is made (a listed touch is not redrawn, so a failure would show), each
+/// where its list says across the plate (within the 0.2 mm of the arm's
+/// settling and the print resolution: `agent::a_designed_list_is_touched_where_it_says`).
+#[tokio::test(start_paused = true)]
+async fn a_designed_plan_is_collected_where_it_lists() {
+    let plan = realistic();
+    let mut o = small(4);
+    o.touches = 40;
+    let d = design(&plan, &o).unwrap();
+    let (_mock, mut link) = connect("mocks/scenarios/realistic.toml", 4).await;
+    let reach = NominalReach::new(puma560_probe(), d.plan.tool, None);
+    let stop = AtomicBool::new(false);
+    let mut sink = Memory::default();
+    let report = collect(&Collection::new(&d.plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
+    assert_eq!(report.ended, Ended::Complete, "{report:?}");
+    assert_eq!(sink.touches.len(), 40, "failures {:?}", report.failures);
+    for t in &sink.touches {
+        let i = d.plan.planes.iter().position(|p| p.name == t.plane).unwrap();
+        let want = d.plan.planes[i].locations.as_ref().unwrap()[(t.index - d.plan.first_index(i)) as usize];
+        let n = d.plan.planes[i].unit_normal();
+        for k in (0..3).filter(|&k| n[k].abs() < 0.5) {
+            assert!((t.location[k] - want[k]).abs() < 0.2, "touch {}: recorded {:?}, listed {want:?}", t.index, t.location);
+        }
+    }
+}
