@@ -49,7 +49,7 @@ pub struct DesignArgs {
     #[arg(long, default_value_t = 1500)]
     pub candidates: usize,
     /// Roll about the probe axis, degrees either side of each start's.
-    #[arg(long, default_value_t = 170.0)]
+    #[arg(long, default_value_t = 150.0)]
     pub roll_deg: f64,
     /// Every joint at least this far inside the PUMA 560's limits, degrees.
     #[arg(long, default_value_t = 5.0)]

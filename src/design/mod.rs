@@ -116,7 +116,7 @@ pub const DEFAULT_NOISE_MM: f64 = 0.011;
 
 impl DesignOptions {
     pub fn new(touches: usize, seed: u64) -> Self {
-        DesignOptions { touches, seed, candidates_per_plate: 1500, roll_deg: 170.0, margin_deg: 5.0, noise_mm: DEFAULT_NOISE_MM, prior: Prior::default(), criterion: None, leave_out: Vec::new(), without_references: false, points: Default::default() }
+        DesignOptions { touches, seed, candidates_per_plate: 1500, roll_deg: 150.0, margin_deg: 5.0, noise_mm: DEFAULT_NOISE_MM, prior: Prior::default(), criterion: None, leave_out: Vec::new(), without_references: false, points: Default::default() }
     }
 }
 
