@@ -1,8 +1,8 @@
 //! The plan checked against the arm before its first motion: every plate's
-//! taught via point and clear path, its start, where its search goes, and the
+//! taught via point and clear path, its start, where its search goes, the
 //! corners of its random x, y, z ranges and every location the plan's
 //! provider gives its touches (Appendix 5's `random`: the start plus offsets
-//! drawn from the ranges),
+//! drawn from the ranges), and every location of a designed list,
 //! each with the nominal inverse (thesis Appendix 2) from the joints the
 //! controller will be at when it gets there — VAL keeps the arm's
 //! configuration for a motion to a transformation, and the controller takes
@@ -125,6 +125,12 @@ pub async fn check_plan_reach<C: Controller>(plan: &Plan, locations: &dyn Locati
         }
         if !reached && let Some((index, loc, why)) = first_why {
             return Err(unreachable(format!("random (none of the {given} locations the plate's touches are given is reachable; touch {index}'s first)"), &loc, &at, why));
+        }
+        // A designed list: every location, from the start's joints (the
+        // plate's touches keep its configuration), since a listed touch gets
+        // one try.
+        for (k, loc) in plane.locations.iter().flatten().enumerate() {
+            reach(format!("locations[{k}]"), place(plan, plane, 0.0, loc), &at)?;
         }
     }
     Ok(())

@@ -7,6 +7,7 @@ mod agent;
 mod cli;
 mod cli_paths;
 mod cmm;
+mod design;
 mod fuzz_bodies;
 mod compensate;
 mod conventions;
