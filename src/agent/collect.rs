@@ -292,7 +292,9 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                     // A retry draws a new location: the failure is on disk
                     // first, with its reason.
                     if attempt + 1 < attempts && locations.location(plan, plane_index, index, attempt + 1).is_some() {
-                        tracing::warn!(index, %plane, attempt, %reason, "touch attempt failed; drawing a new location");
+                        // Counted by the front end, recorded in the log: a
+                        // refused approach is routine near the reach's edge.
+                        tracing::info!(index, %plane, attempt, %reason, "touch attempt failed; drawing a new location");
                         report.redraws.push((index, plane.clone(), reason.clone()));
                         if let Err(source) = sink.record_redraw(index, &plane, attempt, &reason) {
                             return Err(SinkError { index, source, report: Box::new(report) });

@@ -8,6 +8,13 @@
 //! the solution nearest its joints ([`inverse_nearest`]) — so that a plan
 //! that asks for a location the arm cannot reach is refused naming the plate
 //! and the field, with nothing moved, instead of failing four moves in.
+//!
+//! Before any of that, every precision point the plan names is listed on the
+//! controller: a plan written for another cell (or a controller whose
+//! points were never taught) is refused with one message naming every point
+//! that is missing and the field that names it, instead of one per retry.
+
+use std::collections::HashMap;
 
 use super::controller::{Controller, Fault};
 use super::locations::place;
@@ -23,10 +30,51 @@ pub enum Preflight {
     Fault(Fault),
 }
 
+/// Lists every precision point the plan names (its plates' via points), once
+/// each; the joints of each, or one refusal naming all that the controller
+/// does not have.
+async fn list_named_points<C: Controller>(plan: &Plan, controller: &mut C) -> Result<HashMap<String, [f64; 6]>, Preflight> {
+    let mut taught = HashMap::new();
+    // Each missing point once, with why and every field that names it.
+    let mut missing: Vec<(String, String, Vec<String>)> = Vec::new();
+    for (i, plane) in plan.planes.iter().enumerate() {
+        let Some(point) = &plane.via_point else { continue };
+        let field = format!("planes[{i}].via_point");
+        if taught.contains_key(point) {
+            continue;
+        }
+        if let Some((_, _, fields)) = missing.iter_mut().find(|(name, _, _)| name == point) {
+            fields.push(field);
+            continue;
+        }
+        match controller.precision_point(point).await {
+            Ok(q) => {
+                taught.insert(point.clone(), q);
+            }
+            // Refused or reported (VAL II's *Undefined location*): the point is
+            // not there. Any other fault (line, power) is the controller's.
+            Err(Fault::Refused(why) | Fault::Controller(why)) => missing.push((point.clone(), why.to_string(), vec![field])),
+            Err(f) => return Err(Preflight::Fault(f)),
+        }
+    }
+    if missing.is_empty() {
+        return Ok(taught);
+    }
+    let list = missing.iter().map(|(name, why, fields)| format!("#{name} (named by {}: {why})", fields.join(", "))).collect::<Vec<_>>().join("; ");
+    Err(Preflight::Unreachable(format!(
+        "plan {:?} names {} precision point{} the controller does not have: {list}. Teach {} on the controller (`HERE #name` with the arm there) or change the plan's via points",
+        plan.name,
+        missing.len(),
+        if missing.len() == 1 { "" } else { "s" },
+        if missing.len() == 1 { "it" } else { "them" },
+    )))
+}
+
 /// Checks every plate of `plan` in the order the collection visits them,
 /// from where the arm is now.
 pub async fn check_plan_reach<C: Controller>(plan: &Plan, robot: &Robot, controller: &mut C) -> Result<(), Preflight> {
     let limits = JointLimits::PUMA560;
+    let taught = list_named_points(plan, controller).await?;
     let mut at: Joints = controller.readings().await.map_err(Preflight::Fault)?.joints_deg.map(f64::to_radians);
     for (i, plane) in plan.planes.iter().enumerate() {
         let unreachable = |field: String, loc: &[f64; 6], from: &Joints, why: String| {
@@ -39,11 +87,7 @@ pub async fn check_plan_reach<C: Controller>(plan: &Plan, robot: &Robot, control
             ))
         };
         if let Some(point) = &plane.via_point {
-            match controller.precision_point(point).await {
-                Ok(q) => at = q.map(f64::to_radians),
-                Err(Fault::Refused(why) | Fault::Controller(why)) => return Err(Preflight::Unreachable(format!("plan {:?}, field `planes[{i}].via_point` (plate {:?}): #{point} cannot be listed: {why}", plan.name, plane.name))),
-                Err(f) => return Err(Preflight::Fault(f)),
-            }
+            at = taught[point].map(f64::to_radians);
         }
         let reach = |field: String, loc: [f64; 6], from: &Joints| -> Result<Joints, Preflight> {
             inverse_nearest(robot, &Location::from_values(loc).to_pose(), from, &limits).map_err(|e| unreachable(field, &loc, from, e.to_string()))

@@ -64,30 +64,45 @@ impl LineArgs {
     }
 }
 
-/// Progress on a terminal: touches done, the plane, the ETA.
-pub struct Bar(indicatif::ProgressBar);
+/// Progress on a terminal: touches done, the plane, the attempts that failed
+/// and were tried again at a new location (counted, not printed: each is in
+/// the touch log as a redraw record with its reason), the ETA.
+pub struct Bar {
+    bar: indicatif::ProgressBar,
+    failed_attempts: std::cell::Cell<u64>,
+}
 
 impl Bar {
     pub fn new(total: u64, done: u64) -> Self {
         let bar = indicatif::ProgressBar::new(total);
         bar.set_style(indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} touches  plane {msg}  ETA {eta}").expect("valid template"));
         bar.set_position(done);
-        Bar(bar)
+        Bar { bar, failed_attempts: std::cell::Cell::new(0) }
     }
 
     pub fn finish(&self) {
-        self.0.finish_and_clear();
+        self.bar.finish_and_clear();
+    }
+}
+
+/// The progress line's message: the plane, and how many attempts failed so
+/// far (a refused approach, a touch before probing; each tried again).
+fn progress_message(plane: &str, failed_attempts: u64) -> String {
+    match failed_attempts {
+        0 => plane.to_string(),
+        1 => format!("{plane}  1 attempt failed, tried again"),
+        n => format!("{plane}  {n} attempts failed, tried again"),
     }
 }
 
 impl Progress for Bar {
     fn touch_done(&self, _index: u64, plane: &str, _total: u64, outcome: &TouchOutcome) {
-        self.0.set_message(plane.to_string());
         match outcome {
-            TouchOutcome::Touched { .. } => self.0.inc(1),
-            TouchOutcome::Failed { reason } => self.0.println(format!("touch failed on plane {plane}: {reason}")),
+            TouchOutcome::Touched { .. } => self.bar.inc(1),
+            TouchOutcome::Failed { .. } => self.failed_attempts.set(self.failed_attempts.get() + 1),
             TouchOutcome::Stopped => {}
         }
+        self.bar.set_message(progress_message(plane, self.failed_attempts.get()));
     }
 }
 
@@ -189,7 +204,12 @@ pub fn summarise(report: &CollectReport, log: &Path, total: u64) -> Exit {
     let n = report.touches.len();
     match &report.ended {
         Ended::Complete => {
-            eprintln!("collected {n} touches ({} indices given up) into {}", report.failures.len(), log.display());
+            eprintln!(
+                "collected {n} touches ({} indices given up, {} attempts tried again at a new location; the reasons are in the log) into {}",
+                report.failures.len(),
+                report.redraws.len(),
+                log.display()
+            );
             Exit::Success
         }
         Ended::Stopped => {

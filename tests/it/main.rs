@@ -10,6 +10,7 @@ mod fuzz_bodies;
 mod compensate;
 mod conventions;
 mod export;
+mod faulty;
 mod ik;
 mod kinematics;
 mod identify;

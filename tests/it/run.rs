@@ -36,6 +36,15 @@ fn run_sim_then_replay() {
     let collected: usize = stderr.split("collected ").nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{stderr}"));
     // 5 plates and faces of 12 touches; a few random locations may be given up.
     assert!(collected >= 55, "{stderr}");
+    // The attempts the controller refused (the x plate's random orientations
+    // reach a wrist limit, *Joint limit*: 32 of the default run's 60 x touches
+    // are tried again) are counted once in the summary, each in the log as a
+    // redraw record with its reason, and not printed one by one.
+    let log = std::fs::read_to_string(out.join("touches.jsonl")).unwrap();
+    let redraws = log.lines().filter(|l| l.contains("\"redraw\":")).count();
+    assert!(redraws > 0, "the plan's x plate is expected to have refused attempts");
+    assert!(stderr.contains(&format!("{redraws} attempts tried again at a new location")), "{stderr}");
+    assert!(!stderr.contains("drawing a new location"), "each redraw printed: {stderr}");
     // The calibration report goes into --out by default.
     assert!(out.join("report.html").is_file() && out.join("deviations.png").is_file(), "no report in {}: {stderr}", out.display());
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));

@@ -237,6 +237,45 @@ async fn a_motion_still_running_past_its_timeout_is_waited_for_not_resent() {
     assert_eq!(t.executed(line), 1);
 }
 
+/// A motion that outlasts more than one of the host's resynchronisation
+/// attempts: the controller holds both Ctrl-U CRs until the arm stops, then
+/// prints the motion's prompt and answers them in turn, the second a little
+/// after the first. The motion counts as done (its OK came), and the next
+/// command goes out only once the second answer is in, so it cannot read
+/// that answer as its echo (the default `run --sim` stopped at its first y
+/// touch on a late answer: "echo mismatch … echoed \r").
+#[tokio::test(start_paused = true)]
+async fn a_motion_outlasting_two_resync_attempts_leaves_no_late_answer_for_the_next_command() {
+    let line = "DO MOVES TRANS(400, 150, -300.5, 0, 90, 0)";
+    let script = concat(vec![
+        lost_reply(line),
+        vec![
+            expect([probecal::link::val2::dialect::CTRL_U, CR]),
+            // Longer than the wait for the first byte after a Ctrl-U CR: the
+            // host writes a second one.
+            Step::Wait(Duration::from_secs(130)),
+            expect([probecal::link::val2::dialect::CTRL_U, CR]),
+            send(".\r\n.\r\n."),
+            Step::Wait(Duration::from_millis(20)),
+            send("\r\n.\r\n."),
+        ],
+        exchange("WHERE", &where_reply(&BELOW)),
+    ]);
+    let (r, t) = with_fake(script, async |l| {
+        l.moves_to(Target::Trans(BELOW.location)).await?;
+        let w = l.where_().await?;
+        Ok::<_, LinkError>((w, l.stats()))
+    })
+    .await;
+    let (w, stats) = r.unwrap();
+    assert_eq!(w.location, BELOW.location);
+    assert_eq!(t.executed(line), 1);
+    // One resynchronisation (the motion's), no fault: the WHERE after it read
+    // its own echo, not the late answer (which it would have taken for a
+    // line end in its echo, and resynchronised again).
+    assert_eq!((stats.resyncs, stats.faults), (1, 0), "{stats:?}");
+}
+
 #[tokio::test(start_paused = true)]
 async fn a_lost_motion_reply_with_the_arm_unmoved_is_sent_once_more() {
     let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";

@@ -288,9 +288,9 @@ impl<S: Transport> Link<S> {
                     self.stats.resyncs += 1;
                     let silent = matches!(&f, LineFault::ReplyTimeout { got, .. } if got.is_empty());
                     let heard = self.sync_heard(CommandClass::Motion).await?;
-                    if silent && heard == b".\r\n.\r\n." {
+                    if silent && late_ok(&heard) {
                         // Not lost, only longer than the paced wait (pace.rs):
-                        // the motion's OK, then the answer to our Ctrl-U CR,
+                        // the motion's OK, then the answers to our Ctrl-U CRs,
                         // which the controller gives once the arm has stopped.
                         self.reckoned = reckon(&command, reckoned);
                         self.stats.motions_done += 1;
@@ -419,6 +419,18 @@ pub fn consensus_of<const N: usize>(readings: &[[f64; N]], agree: usize) -> Opti
 /// Where a completed motion leaves the tool point, as far as the link can
 /// tell without asking: at a transformation target, or a shift away from where
 /// it was; unknown after a motion to a named location.
+/// What a motion that outlasted the wait for its reply leaves on the line
+/// when the host resynchronised while the arm moved: its OK (the prompt
+/// alone, its echo's CR LF having come before) and then the answer to each
+/// Ctrl-U CR the host wrote meanwhile, one or more (spec §1).
+fn late_ok(heard: &[u8]) -> bool {
+    const ANSWER: &[u8] = b"\r\n.\r\n.";
+    match heard.strip_prefix(b".") {
+        Some(rest) => !rest.is_empty() && rest.len() % ANSWER.len() == 0 && rest.chunks(ANSWER.len()).all(|c| c == ANSWER),
+        None => false,
+    }
+}
+
 fn reckon(command: &Command, from: Option<[f64; 6]>) -> Option<[f64; 6]> {
     match command {
         Command::Move(Target::Trans(v)) | Command::Moves(Target::Trans(v)) => Some(*v),

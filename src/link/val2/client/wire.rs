@@ -18,6 +18,17 @@ use crate::link::transport::Transport;
 
 const WRITE_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// One Ctrl-U CR is answered by two prompts, each `CR LF .` on the wire
+/// (spec §1: Ctrl-U is echoed CR LF and answered like an empty line, and so
+/// is the CR after it).
+const SYNC_ANSWER: &[u8] = b"\r\n.\r\n.";
+const PROMPT_LINE: &[u8] = b"\r\n.";
+
+/// Prompts at the start of a line in `bytes` (`CR LF .` cannot overlap itself).
+fn count_prompts(bytes: &[u8]) -> usize {
+    bytes.windows(PROMPT_LINE.len()).filter(|w| *w == PROMPT_LINE).count()
+}
+
 fn lossy(bytes: &[u8]) -> String {
     let s = String::from_utf8_lossy(bytes);
     if s.chars().count() > 200 { format!("{}…", s.chars().take(200).collect::<String>()) } else { s.into_owned() }
@@ -147,21 +158,34 @@ impl<S: Transport> Link<S> {
         let settle = self.pace.settle(self.cfg.settle, self.cfg.baud);
         let mut heard = Vec::new();
         let mut anything = false;
+        // Every Ctrl-U CR written in this synchronisation is answered, even
+        // those written while the controller was busy with a motion: it reads
+        // them when the arm stops and answers each in turn. Until every one is
+        // answered the line is not quiet, and a command sent then would read
+        // a stale answer as its echo.
+        let mut written = 0usize;
+        let mut prompts = 0usize;
         for attempt in 1..=self.cfg.sync_attempts {
             self.write(&[CTRL_U, CR]).await?;
+            written += 1;
             heard.clear();
             heard.extend(self.rx.drain(..));
+            prompts += count_prompts(&heard);
             let mut deadline = Instant::now() + first;
             // Bounded so that a line spewing garbage cannot keep us here.
             while heard.len() < MAX_REPLY {
                 match self.next_byte(deadline).await? {
                     Some(b) => {
                         heard.push(b);
-                        // The whole answer to our Ctrl-U CR (spec §1: each is
+                        // The whole answer to a Ctrl-U CR (spec §1: each is
                         // answered CR LF and the prompt, in order, after
-                        // whatever came before): nothing more is owed, so no
-                        // silence need be waited for.
-                        if heard.ends_with(b"\r\n.\r\n.") {
+                        // whatever came before). When every one written has
+                        // been answered nothing more is owed, so no silence
+                        // need be waited for.
+                        if heard.ends_with(PROMPT_LINE) {
+                            prompts += 1;
+                        }
+                        if heard.ends_with(SYNC_ANSWER) && prompts >= 2 * written {
                             debug!(port = %self.port, attempt, discarded = %lossy(&heard), "synchronised");
                             return Ok(heard);
                         }
