@@ -50,7 +50,7 @@ async fn designed_touches_predict_better_than_random_and_pass_preflight() {
         let back = Plan::parse(&text, "designed.toml").unwrap();
         assert_eq!(back, d.plan, "seed {seed}: the TOML reads back as designed");
         let (_mock, mut link) = connect("mocks/scenarios/realistic.toml", seed).await;
-        check_plan_reach(&back, &puma560_probe(), &mut link).await.unwrap_or_else(|e| panic!("seed {seed}: {e:?}"));
+        check_plan_reach(&back, &probecal::agent::locations::FromPlan, 0, &puma560_probe(), &mut link).await.unwrap_or_else(|e| panic!("seed {seed}: {e:?}"));
     }
 }
 
