@@ -381,3 +381,31 @@ async fn a_designed_list_the_arm_cannot_reach_on_a_plate_is_refused() {
         assert_eq!(mock.with_controller(|c| c.motions), before, "the arm moved before the plan was refused");
     }
 }
+
+/// A start that is not over its plate (the step plate's low face, 40 mm
+/// deep, with the plan's start moved 60 mm past its edge: the table lies
+/// 30 mm lower there): the preflight cannot know where the physical plate
+/// ends, so it passes, and each touch of that face then finds nothing where
+/// the face should be. The search stops half the probe's over-travel past the
+/// declared face (the shop floor's plan declares its plates exactly), every
+/// touch of it fails "no contact" naming the face, the probe is never
+/// damaged, and the other plates are touched as before.
+#[tokio::test(start_paused = true)]
+async fn an_off_plate_start_fails_its_touches_with_no_contact_and_harms_nothing() {
+    use probecal::agent::collect::Ended;
+    let (mock, mut link) = connect_with("mocks/scenarios/realistic.toml", 5, |_| {}).await.unwrap();
+    let mut plan = plan("realistic-step-plate", 2);
+    let low = plan.planes.iter().position(|p| p.name == "step.low").unwrap();
+    plan.planes[low].start[1] -= 60.0;
+    let mut sink = Memory::default();
+    let report = run(&plan, &mut link, &mut sink).await;
+    assert_eq!(report.ended, Ended::Complete, "{report:?}");
+    let on_low: Vec<_> = report.failures.iter().filter(|(_, plane, _)| plane == "step.low").collect();
+    assert_eq!(on_low.len(), 2, "both touches of the off-plate face fail: {report:?}");
+    for (index, _, reason) in on_low {
+        assert!(reason.contains("no contact") && reason.contains("plate \"step.low\""), "touch {index}: {reason}");
+    }
+    assert!(sink.touches.iter().all(|t| t.plane != "step.low"), "a touch recorded off the face");
+    assert!(sink.touches.len() >= 6, "the other plates are touched: {} touches", sink.touches.len());
+    assert!(mock.with_world(|w| !w.probe_state().damaged), "the probe was damaged");
+}
