@@ -150,6 +150,20 @@ impl<'a> Collection<'a> {
     }
 }
 
+/// Gives touch `index` up for `reason`: in the report, then on disk (a
+/// failure record), and, when the plan says abort, as the collection's end.
+/// `Ok(true)`: the collection ends here.
+fn give_up(plan: &Plan, report: &mut CollectReport, sink: &mut dyn TouchSink, index: u64, plane: &str, reason: String) -> std::io::Result<bool> {
+    report.next_index = index + 1;
+    report.failures.push((index, plane.to_string(), reason.clone()));
+    sink.record_failure(index, plane, &reason)?;
+    if plan.on_failed_touch == OnFailedTouch::Abort {
+        report.ended = Ended::Aborted { index, reason };
+        return Ok(true);
+    }
+    Ok(false)
+}
+
 /// Runs the plan from touch `first_index` on.
 pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, controller: &mut C, sink: &mut dyn TouchSink) -> Result<CollectReport, SinkError> {
     let Collection { plan, locations, reach, progress, stop } = *run;
@@ -260,16 +274,11 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                     }
                     let reason = format!("plate {plane:?} could not be located (attempt {tries}): the controller refused a motion of the search: {why}; it is searched for again at the next touch");
                     tracing::warn!(index, %plane, %reason, "touch failed");
-                    report.next_index = index + 1;
-                    report.failures.push((index, plane.clone(), reason.clone()));
-                    if let Err(source) = sink.record_failure(index, &plane, &reason) {
-                        return Err(SinkError { index, source, report: Box::new(report) });
+                    match give_up(plan, &mut report, sink, index, &plane, reason) {
+                        Ok(false) => continue,
+                        Ok(true) => return Ok(report),
+                        Err(source) => return Err(SinkError { index, source, report: Box::new(report) }),
                     }
-                    if plan.on_failed_touch == OnFailedTouch::Abort {
-                        report.ended = Ended::Aborted { index, reason };
-                        return Ok(report);
-                    }
-                    continue;
                 }
                 Err(fault) => {
                     report.ended = Ended::Fault(fault);
@@ -285,16 +294,11 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
             }
             Some(Located::NotFound { past_mm }) => {
                 let reason = format!("no contact: plate {plane:?} not found down to {past_mm:.2} mm past where the plan puts it (its motion.plate_tolerance_mm and half the probe's over-travel): is the plate there, does the probe trigger?");
-                report.next_index = index + 1;
-                report.failures.push((index, plane.clone(), reason.clone()));
-                if let Err(source) = sink.record_failure(index, &plane, &reason) {
-                    return Err(SinkError { index, source, report: Box::new(report) });
+                match give_up(plan, &mut report, sink, index, &plane, reason) {
+                    Ok(false) => continue,
+                    Ok(true) => return Ok(report),
+                    Err(source) => return Err(SinkError { index, source, report: Box::new(report) }),
                 }
-                if plan.on_failed_touch == OnFailedTouch::Abort {
-                    report.ended = Ended::Aborted { index, reason };
-                    return Ok(report);
-                }
-                continue;
             }
             None => unreachable!("located above"),
         };
@@ -358,14 +362,10 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
         }
         if !done {
             tracing::warn!(index, %plane, reason = %last_reason, "touch given up");
-            report.next_index = index + 1;
-            report.failures.push((index, plane.clone(), last_reason.clone()));
-            if let Err(source) = sink.record_failure(index, &plane, &last_reason) {
-                return Err(SinkError { index, source, report: Box::new(report) });
-            }
-            if plan.on_failed_touch == OnFailedTouch::Abort {
-                report.ended = Ended::Aborted { index, reason: last_reason };
-                return Ok(report);
+            match give_up(plan, &mut report, sink, index, &plane, last_reason) {
+                Ok(false) => {}
+                Ok(true) => return Ok(report),
+                Err(source) => return Err(SinkError { index, source, report: Box::new(report) }),
             }
         }
         if stop.stop_requested() {
