@@ -156,6 +156,47 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
         (0.238, 0.546),
     ];
     const PREDICTED_PLATES: [f64; 10] = [0.277, 0.282, 0.269, 0.313, 0.298, 0.318, 0.269, 0.287, 0.276, 0.313];
+    ten_seeds_hold_their_figures("tests/data/run-sim-seeds", &MEASURED, &PREDICTED_PLATES);
+}
+
+/// The designed plan (`scripts/plans/realistic-step-plate-designed.toml`, made
+/// by `probecal design` from the default plan with the same 220 touches) on
+/// the same scenario and world seeds 1–10, its logs recorded by
+/// `PROBECAL_ARGS="--plan scripts/plans/realistic-step-plate-designed.toml"
+/// scripts/calibration-seeds.sh 1 10` into tests/data/run-sim-designed: the
+/// README's table of the designed plan, held within 10 % as above. Measured
+/// beside it, the default plan's random draws collected by today's agent gave
+/// 0.13–0.37 mm near the plates and 0.38–0.62 mm over the box.
+#[test]
+fn designed_plan_seeds_volumetric_accuracy() {
+    const MEASURED: [(f64, f64); 10] = [
+        (0.087, 0.268),
+        (0.108, 0.371),
+        (0.120, 0.295),
+        (0.073, 0.120),
+        (0.125, 0.396),
+        (0.061, 0.239),
+        (0.214, 0.254),
+        (0.182, 0.424),
+        (0.142, 0.484),
+        (0.104, 0.382),
+    ];
+    const PREDICTED_PLATES: [f64; 10] = [0.234, 0.232, 0.213, 0.236, 0.235, 0.250, 0.202, 0.218, 0.216, 0.228];
+    ten_seeds_hold_their_figures("tests/data/run-sim-designed", &MEASURED, &PREDICTED_PLATES);
+    // What the README says of the touches given up: 10 a seed, all on the y
+    // plate (a probing step refused with *Joint limit*).
+    for seed in 1..=10 {
+        let text = std::fs::read_to_string(format!("{}/tests/data/run-sim-designed/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        let given_up: Vec<serde_json::Value> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(given_up.len(), 10, "seed {seed}");
+        assert!(given_up.iter().all(|f| f["plane"] == "y" && f["reason"].as_str().unwrap().contains("Joint limit")), "seed {seed}: {given_up:?}");
+    }
+}
+
+/// Re-identifies the ten logs `dir/seed-N.jsonl` as `run` does and holds the
+/// true near-plate and box figures and the predicted near-plate one to 10 %
+/// of the quoted ones.
+fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicted_plates: &[f64; 10]) {
     use probecal::agent::plan::Plan;
     use probecal::identify::planes::split_holdout;
     use probecal::kinematics::ParamSet;
@@ -168,7 +209,7 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
     let world = ScenarioWorld::load(&scenario).unwrap();
     let nominal = puma560_probe();
     for seed in 1..=10u64 {
-        let log = read_log::<Plan>(&root.join(format!("tests/data/run-sim-seeds/seed-{seed}.jsonl"))).unwrap();
+        let log = read_log::<Plan>(&root.join(format!("{dir}/seed-{seed}.jsonl"))).unwrap();
         let plan = log.header.plan.clone().unwrap();
         let (cal, _) = split_holdout(&log.touch_set(), plan.holdout_fraction);
         let report = identify_touches(&nominal, &ParamSet::probe_position(), &cal, &PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm }, &SolveOptions::default()).unwrap();
@@ -177,7 +218,7 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
         let truth = Truth { robot, scenario: scenario.clone(), seed };
         let v = VolumetricAccuracy::measure(&truth, &nominal, &identified, &log, log.header.seed.unwrap_or(0)).unwrap();
         let rigid = |name: &str| v.volumes.iter().find(|x| x.name == name).unwrap().after.rigid.rms;
-        let (plates, cube) = MEASURED[seed as usize - 1];
+        let (plates, cube) = measured[seed as usize - 1];
         assert!((rigid("plates") - plates).abs() <= 0.10 * plates, "seed {seed}: near the plates {} mm, the README says {plates}", rigid("plates"));
         assert!((rigid("box") - cube).abs() <= 0.10 * cube, "seed {seed}: over the box {} mm, the README says {cube}", rigid("box"));
         // The prediction the verdict reads, near the plates, as `identify`
@@ -185,7 +226,7 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
         let volume_seed = log.header.seed.unwrap_or(0);
         let near = probecal::study::volumetric::volumes(&log, &identified, volume_seed).into_iter().find(|v| v.name == "plates").unwrap();
         let predicted = probecal::identify::predict::predict("plates", &identified, &report.errors.set, report.covariance.as_ref().unwrap(), &near.configurations, volume_seed).unwrap().rms_mm;
-        let quoted = PREDICTED_PLATES[seed as usize - 1];
+        let quoted = predicted_plates[seed as usize - 1];
         assert!((predicted - quoted).abs() <= 0.10 * quoted, "seed {seed}: predicted near the plates {predicted} mm, the README says {quoted}");
     }
 }
