@@ -190,12 +190,17 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
 }
 
 /// Runs the plan on an open link into an open log.
-pub async fn collect_on<S: crate::link::transport::Transport>(plan: &Plan, first: u64, link: &mut Link<S>, log: &mut TouchLogWriter, stop: &AtomicBool) -> anyhow::Result<CollectReport> {
+pub async fn collect_on<S: crate::link::transport::Transport>(plan: &Plan, plan_path: &Path, first: u64, link: &mut Link<S>, log: &mut TouchLogWriter, stop: &AtomicBool) -> anyhow::Result<CollectReport> {
     let reach = NominalReach::new(puma560_probe(), plan.tool, None);
     let bar = Bar::new(plan.total_touches(), first);
     let result = collect(&Collection::new(plan, &reach, stop).with_progress(&bar), first, link, log).await;
     bar.finish();
-    let report = result.map_err(|e| anyhow::anyhow!("{e}; {} touches are in the log", e.report.touches.len()))?;
+    let mut report = result.map_err(|e| anyhow::anyhow!("{e}; {} touches are in the log", e.report.touches.len()))?;
+    // The plan's fields are named in the plan's own words; the file is what
+    // the technician opens to mend them.
+    if let Ended::Unreachable { reason } = &mut report.ended {
+        *reason = format!("{}: {reason}", plan_path.display());
+    }
     Ok(report)
 }
 
@@ -243,12 +248,7 @@ pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
         let mut link = args.line.open(&args.port).await?;
         prepare(&mut link, &args.line).await?;
         let started = std::time::Instant::now();
-        let mut report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
-        // The plan's fields are named in the plan's own words; the file is
-        // what the technician opens to mend them.
-        if let Ended::Unreachable { reason } = &mut report.ended {
-            *reason = format!("{}: {reason}", args.plan.display());
-        }
+        let report = collect_on(&plan, &args.plan, first, &mut link, &mut log, &stop).await?;
         // The report's time per touch and probing resolution (crate::report::collection).
         crate::report::SessionRecord::record(&report, &args.out, started.elapsed().as_secs_f64(), None)?;
         Ok(summarise(&report, &args.out, plan.total_touches()))

@@ -124,7 +124,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         let mut link = args.line.open(&port).await?;
         prepare(&mut link, &args.line).await?;
         let started = std::time::Instant::now();
-        let report = collect_on(&plan, first, &mut link, &mut log, &stop).await?;
+        let report = collect_on(&plan, &plan_path, first, &mut link, &mut log, &stop).await?;
         let wall = started.elapsed().as_secs_f64();
         eprintln!("collection took {wall:.1} s of wall time");
         // What the report shows of this session besides the log (time per

@@ -82,6 +82,23 @@ fn run_sim_then_replay() {
     assert!(stdout.contains("identified parameters identical"), "{stdout}");
 }
 
+/// A plan whose start the arm cannot reach (the x plate's start moved 1.5 m
+/// along the plate, beyond the PUMA's reach of about 1.2 m with the probe) is
+/// refused after power-on and before the first motion, naming the plan file,
+/// the field and the plate (exit code 2, bad input); nothing is touched.
+#[test]
+fn run_refuses_an_unreachable_start_naming_the_plan_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = small_plan(dir.path());
+    let text = std::fs::read_to_string(&plan).unwrap().replace("start = [-639.0, -500.0, -150.0, -90.0, 0.0, 0.0]", "start = [-639.0, -2000.0, -150.0, -90.0, 0.0, 0.0]");
+    assert!(text.contains("-2000.0"), "the x start moved");
+    std::fs::write(&plan, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--plan"]).arg(&plan).arg("--out").arg(dir.path().join("run")).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains(&format!("{}:", plan.display())) && stderr.contains("planes[0]") && stderr.contains("plate \"x\"") && stderr.contains("nothing was moved"), "{stderr}");
+}
+
 /// A plan with a bad field is refused before anything moves, naming the field
 /// (exit code 2, bad input).
 #[test]
