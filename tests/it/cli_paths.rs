@@ -135,47 +135,16 @@ fn collect_without_power_on_refuses_and_moves_nothing() {
 #[cfg(unix)]
 #[test]
 fn run_resumes_after_a_user_stop() {
-    use std::io::Read;
-    use std::time::{Duration, Instant};
     let dir = tempfile::tempdir().unwrap();
     let plan = edge_plan(dir.path(), "plan.toml", 7, 10);
     let out = dir.path().join("run");
-    let mut run = probecal()
-        .args(["run", "--sim", "--scenario", concat!(env!("CARGO_MANIFEST_DIR"), "/mocks/scenarios/thesis-small.toml"), "--time-scale", "1", "--plan"])
-        .arg(&plan)
-        .arg("--out")
-        .arg(&out)
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = std::io::BufReader::new(run.stderr.take().unwrap());
-    let mut seen = String::new();
-    loop {
-        let mut line = String::new();
-        if std::io::BufRead::read_line(&mut err, &mut line).unwrap() == 0 {
-            panic!("run ended before its mock was up: {seen}");
-        }
-        seen += &line;
-        if line.starts_with("simulated PUMA 560") {
-            break;
-        }
-    }
-    std::thread::sleep(Duration::from_millis(200));
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(run.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
-    let started = Instant::now();
-    let status = loop {
-        if let Some(s) = run.try_wait().unwrap() {
-            break s;
-        }
-        assert!(started.elapsed() < Duration::from_secs(120), "run did not stop within 120 s of Ctrl-C: {seen}");
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    err.read_to_string(&mut seen).unwrap();
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/mocks/scenarios/thesis-small.toml");
+    let mut sim = crate::sim_host::start_run_sim_with(&out, &["--scenario".as_ref(), scenario.as_ref(), "--plan".as_ref(), plan.as_os_str()]);
+    let status = crate::sim_host::interrupt_and_wait(&mut sim);
+    let seen = sim.seen;
     assert_eq!(status.code(), Some(130), "{seen}");
     let o = probecal()
-        .args(["run", "--sim", "--scenario", concat!(env!("CARGO_MANIFEST_DIR"), "/mocks/scenarios/thesis-small.toml"), "--resume", "--plan"])
+        .args(["run", "--sim", "--scenario", scenario, "--resume", "--plan"])
         .arg(&plan)
         .arg("--out")
         .arg(&out)

@@ -171,27 +171,11 @@ fn calibrated_model_in(out: &std::path::Path, summary: &serde_json::Value, scrat
 #[cfg(unix)]
 #[test]
 fn a_user_stop_ends_run_with_130_and_no_identification() {
-    use std::io::Read;
-    use std::time::{Duration, Instant};
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let crate::sim_host::RunningSim { mut run, mut stderr, mut seen } = crate::sim_host::start_run_sim(&out);
-    // Power-on and CALIBRATE take seconds of the controller's time at time
-    // scale 1: the signal lands in them.
-    std::thread::sleep(Duration::from_millis(200));
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(run.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
-    let started = Instant::now();
-    let status = loop {
-        if let Some(s) = run.try_wait().unwrap() {
-            break s;
-        }
-        if started.elapsed() > Duration::from_secs(120) {
-            let _ = run.kill();
-            panic!("run did not stop within 120 s of Ctrl-C: {seen}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    stderr.read_to_string(&mut seen).unwrap();
+    let mut sim = crate::sim_host::start_run_sim(&out);
+    let status = crate::sim_host::interrupt_and_wait(&mut sim);
+    let seen = sim.seen;
     assert_eq!(status.code(), Some(130), "{seen}");
     assert!(seen.contains("stopped at your request after") && seen.contains("continue with --resume"), "{seen}");
     assert!(!seen.contains("calibration report") && !seen.contains("identified parameters"), "a stopped run identifies nothing: {seen}");

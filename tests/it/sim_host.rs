@@ -19,9 +19,15 @@ pub struct RunningSim {
 /// host names its mock's device. Building the mock on a first run takes a
 /// while on a busy machine: 600 s at most.
 pub fn start_run_sim(out: &Path) -> RunningSim {
+    start_run_sim_with(out, &[])
+}
+
+/// The same with `args` added (a scenario, a plan).
+pub fn start_run_sim_with(out: &Path, args: &[&std::ffi::OsStr]) -> RunningSim {
     let mut run = Command::new(env!("CARGO_BIN_EXE_probecal"))
         .args(["run", "--sim", "--time-scale", "1", "--out"])
         .arg(out)
+        .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -41,4 +47,27 @@ pub fn start_run_sim(out: &Path) -> RunningSim {
             return RunningSim { run, stderr, seen };
         }
     }
+}
+
+/// Ctrl-C 200 ms after the mock is up (power-on and CALIBRATE take seconds
+/// of the controller's time at time scale 1: the signal lands in them), then
+/// waits for the run to end (at most 120 s) and reads the rest of its
+/// standard error into `seen`. Returns its exit status.
+pub fn interrupt_and_wait(sim: &mut RunningSim) -> std::process::ExitStatus {
+    use std::io::Read;
+    std::thread::sleep(Duration::from_millis(200));
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(sim.run.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    let started = Instant::now();
+    let status = loop {
+        if let Some(s) = sim.run.try_wait().unwrap() {
+            break s;
+        }
+        if started.elapsed() > Duration::from_secs(120) {
+            let _ = sim.run.kill();
+            panic!("run did not stop within 120 s of Ctrl-C: {}", sim.seen);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    sim.stderr.read_to_string(&mut sim.seen).unwrap();
+    status
 }
