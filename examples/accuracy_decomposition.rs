@@ -15,38 +15,16 @@
 //! `--evidence` identifies with the prior widths estimated from the data
 //! (type-II maximum likelihood per parameter group).
 
-use nalgebra::{DMatrix, DVector, Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use probecal::agent::plan::Plan;
 use probecal::identify::planes::split_holdout;
-use probecal::identify::predict::tip_jacobian;
+use probecal::identify::predict::aligned_tip_jacobian;
 use probecal::identify::{PlaneModel, PlaneOptions, PlaneProblem, SolveOptions, identify_touches};
 use probecal::kinematics::presets::puma560_probe;
-use probecal::kinematics::{ParamSet, Robot};
+use probecal::kinematics::ParamSet;
 use probecal::sim::ScenarioWorld;
 use probecal::study::volumetric::volumes;
 use probecal::touch::log::read_log;
-
-/// Rigid-aligned position Jacobian over the configurations: `Π G` (3N × n).
-fn aligned_jacobian(robot: &Robot, set: &ParamSet, q: &[probecal::kinematics::Joints]) -> DMatrix<f64> {
-    let n = set.len();
-    let big = q.len();
-    let mut g = DMatrix::zeros(3 * big, n);
-    let mut tips = Vec::new();
-    for (k, qk) in q.iter().enumerate() {
-        g.view_mut((3 * k, 0), (3, n)).copy_from(&tip_jacobian(robot, set, qk).unwrap());
-        tips.push(robot.fk(qk).translation.vector);
-    }
-    let c = tips.iter().sum::<Vector3<f64>>() / big as f64;
-    let mut a = DMatrix::zeros(3 * big, 6);
-    for (k, p) in tips.iter().enumerate() {
-        a.fixed_view_mut::<3, 3>(3 * k, 0).copy_from(&Matrix3::identity());
-        a.fixed_view_mut::<3, 3>(3 * k, 3).copy_from(&-(p - c).cross_matrix());
-    }
-    let ata = a.transpose() * &a;
-    let inv = ata.clone().pseudo_inverse(1e-12 * ata.norm()).unwrap();
-    let fit = &a * (inv * (a.transpose() * &g));
-    g - fit
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -92,7 +70,7 @@ fn main() {
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
         let near = volumes(&log, &identified, log.header.seed.unwrap_or(0)).into_iter().find(|v| v.name == "plates").unwrap();
-        let pg = aligned_jacobian(&identified, &set, &near.configurations);
+        let pg = aligned_tip_jacobian(&identified, &set, &near.configurations).unwrap();
         let big = near.configurations.len() as f64;
         let u_err = err.component_div(&ls);
         let u_true = truth.component_div(&ls);

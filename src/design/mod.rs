@@ -56,7 +56,7 @@ use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::val2::Location;
 use crate::kinematics::{Joints, ParamSet, Robot};
 use crate::study::volumetric::{VOLUME_CONFIGURATIONS, calibration_volume};
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -393,33 +393,12 @@ impl Model {
 
 /// `W = (Π G)ᵀ (Π G) / N` over `volume` (the mean square tip error after
 /// rigid alignment is `tr(W P)`), padded with zeros for the offsets: the
-/// projection of [`crate::identify::predict`], written out here because the
-/// greedy step needs the matrix, not a figure (a test checks `tr(W P)`
-/// against `predict`'s RMS).
+/// greedy step needs the matrix, not a figure, so it takes `predict`'s
+/// aligned Jacobian itself (a test checks `tr(W P)` against `predict`'s RMS).
 fn rigid_weight(model: &Model, volume: &[Joints]) -> DMatrix<f64> {
     let n = model.set.len();
-    let chain = model.robot.chain();
-    let columns = chain.columns(&model.set).expect("the probe set names no link 0");
-    let big_n = volume.len();
-    let mut g = DMatrix::zeros(3 * big_n, n);
-    let mut tips = Vec::with_capacity(big_n);
-    for (k, q) in volume.iter().enumerate() {
-        let f = chain.frames(q);
-        tips.push(f.tip());
-        for (c, col) in columns.iter().enumerate() {
-            g.fixed_view_mut::<3, 1>(3 * k, c).copy_from(&f.position_column(*col));
-        }
-    }
-    let centroid = tips.iter().sum::<Vector3<f64>>() / big_n as f64;
-    let mut a = DMatrix::zeros(3 * big_n, 6);
-    for (k, p) in tips.iter().enumerate() {
-        a.fixed_view_mut::<3, 3>(3 * k, 0).copy_from(&Matrix3::identity());
-        a.fixed_view_mut::<3, 3>(3 * k, 3).copy_from(&-(p - centroid).cross_matrix());
-    }
-    let ata = a.transpose() * &a;
-    let ata_inv = ata.clone().pseudo_inverse(1e-12 * ata.norm()).expect("tolerance is non-negative");
-    let pg = &g - &a * (ata_inv * (a.transpose() * &g));
-    let w = pg.transpose() * pg / big_n as f64;
+    let pg = crate::identify::predict::aligned_tip_jacobian(&model.robot, &model.set, volume).expect("a volume of configurations and a probe set that names no link 0");
+    let w = pg.transpose() * &pg / volume.len() as f64;
     let mut full = DMatrix::zeros(model.dim(), model.dim());
     full.view_mut((0, 0), (n, n)).copy_from(&w);
     full

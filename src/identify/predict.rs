@@ -105,6 +105,46 @@ fn factor(p: &DMatrix<f64>) -> DMatrix<f64> {
     l
 }
 
+/// The tips' position Jacobian over `configurations` after the best rigid
+/// alignment, `Π G` (3N × n, columns in the order of `set`; rows 3k..3k+3
+/// are configuration k's): `G` stacks [`tip_jacobian`]'s rows, and `Π`
+/// removes what a translation and a rotation about the tips' centroid can
+/// explain, as study::volumetric aligns the truth. Because `Π` is linear,
+/// the tip errors of parameter errors `L w` after alignment are `Π G L w`.
+pub fn aligned_tip_jacobian(robot: &Robot, set: &ParamSet, configurations: &[Joints]) -> Result<DMatrix<f64>, PredictError> {
+    if configurations.is_empty() {
+        return Err(PredictError::Empty);
+    }
+    let chain = robot.chain();
+    let columns = chain.columns(set).ok_or(PredictError::Link0)?;
+    let big_n = configurations.len();
+    let mut g = DMatrix::zeros(3 * big_n, set.len());
+    let mut tips = Vec::with_capacity(big_n);
+    for (k, q) in configurations.iter().enumerate() {
+        let f = chain.frames(q);
+        tips.push(f.tip());
+        for (c, col) in columns.iter().enumerate() {
+            g.fixed_view_mut::<3, 1>(3 * k, c).copy_from(&f.position_column(*col));
+        }
+    }
+    // The rigid alignment's six motions at each tip: translation, and
+    // rotation about the centroid (ω × r = −[r]× ω).
+    let centroid = tips.iter().sum::<Vector3<f64>>() / big_n as f64;
+    let mut a = DMatrix::zeros(3 * big_n, 6);
+    for (k, p) in tips.iter().enumerate() {
+        let r = p - centroid;
+        a.fixed_view_mut::<3, 3>(3 * k, 0).copy_from(&Matrix3::identity());
+        a.fixed_view_mut::<3, 3>(3 * k, 3).copy_from(&-r.cross_matrix());
+    }
+    // Π G = G − A (AᵀA)⁺ Aᵀ G; AᵀA is singular only for collinear tips, where
+    // the rotation about their line is not defined and the pseudo-inverse
+    // leaves it out.
+    let ata = a.transpose() * &a;
+    let ata_inv = ata.clone().pseudo_inverse(1e-12 * ata.norm()).expect("tolerance is non-negative");
+    let fit = &a * (ata_inv * (a.transpose() * &g));
+    Ok(g - fit)
+}
+
 /// The tip errors over a volume after rigid alignment, as independent
 /// unit-variance components: `e = M w`, `w ~ N(0, I)`, with `M = Π G L`
 /// (3N × r; rows 3k..3k+3 are configuration k's).
@@ -129,36 +169,8 @@ impl RigidTipSpread {
         if configurations.is_empty() {
             return Err(PredictError::Empty);
         }
-        let chain = robot.chain();
-        let columns = chain.columns(set).ok_or(PredictError::Link0)?;
-        let big_n = configurations.len();
-        let mut g = DMatrix::zeros(3 * big_n, n);
-        let mut tips = Vec::with_capacity(big_n);
-        for (k, q) in configurations.iter().enumerate() {
-            let f = chain.frames(q);
-            tips.push(f.tip());
-            for (c, col) in columns.iter().enumerate() {
-                g.fixed_view_mut::<3, 1>(3 * k, c).copy_from(&f.position_column(*col));
-            }
-        }
-        let mut m = g * factor(covariance);
-        // The rigid alignment's six motions at each tip: translation, and
-        // rotation about the centroid (ω × r = −[r]× ω).
-        let centroid = tips.iter().sum::<Vector3<f64>>() / big_n as f64;
-        let mut a = DMatrix::zeros(3 * big_n, 6);
-        for (k, p) in tips.iter().enumerate() {
-            let r = p - centroid;
-            a.fixed_view_mut::<3, 3>(3 * k, 0).copy_from(&Matrix3::identity());
-            a.fixed_view_mut::<3, 3>(3 * k, 3).copy_from(&-r.cross_matrix());
-        }
-        // Π M = M − A (AᵀA)⁺ Aᵀ M; AᵀA is singular only for collinear tips,
-        // where the rotation about their line is not defined and the
-        // pseudo-inverse leaves it out.
-        let ata = a.transpose() * &a;
-        let ata_inv = ata.clone().pseudo_inverse(1e-12 * ata.norm()).expect("tolerance is non-negative");
-        let fit = &a * (ata_inv * (a.transpose() * &m));
-        m -= fit;
-        Ok(RigidTipSpread { m, points: big_n })
+        let m = aligned_tip_jacobian(robot, set, configurations)? * factor(covariance);
+        Ok(RigidTipSpread { m, points: configurations.len() })
     }
 
     /// The expected mean square tip error over the volume, mm²: `tr(M Mᵀ) / N`.
