@@ -17,6 +17,7 @@ use super::cycle::{Located, Reachability, TouchAt, TouchOutcome, depart, locate,
 use super::locations::{FromPlan, Locations, clearance_of};
 use super::plan::{OnFailedTouch, Plan};
 use super::preflight::{Preflight, check_plan_reach};
+use super::reach::Reckoned;
 use super::redundancy::Checked;
 use super::route;
 use super::strategy::StopFlag;
@@ -207,7 +208,10 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     }
     // Every joint-interpolated move is checked against the plates first, when
     // the reach check knows the robot to check it with.
-    let mut guarded = Guarded { inner: &mut checked, check: reach.sweep_check(plan) };
+    // The joints reckoned as the arm moves, for the check before each
+    // approach (`reach::Reckoned`), when the reach check knows the robot.
+    let mut reckoned = Reckoned::new(&mut checked, reach.sweep_check(plan).map(|s| s.robot));
+    let mut guarded = Guarded { inner: &mut reckoned, check: reach.sweep_check(plan) };
     let controller = &mut guarded;
     let attempts = match plan.on_failed_touch {
         OnFailedTouch::Retry => plan.max_retries + 1,

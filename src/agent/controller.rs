@@ -177,6 +177,12 @@ pub trait Controller {
     async fn tool(&mut self) -> Result<Option<[f64; 6]>, Fault> {
         Ok(None)
     }
+    /// The joints (degrees) the arm is at, when a layer has reckoned them
+    /// from the last reading and the motions since, without asking the
+    /// controller ([`super::reach::Reckoned`]); `None`: not known, read them.
+    fn joints_reckoned(&mut self) -> Option<[f64; 6]> {
+        None
+    }
 }
 
 /// A controller in front of another that changes a few of its operations:
@@ -224,6 +230,9 @@ pub trait Layer {
     async fn tool(&mut self) -> Result<Option<[f64; 6]>, Fault> {
         self.behind().tool().await
     }
+    fn joints_reckoned(&mut self) -> Option<[f64; 6]> {
+        self.behind().joints_reckoned()
+    }
 }
 
 impl<L: Layer> Controller for L {
@@ -262,6 +271,9 @@ impl<L: Layer> Controller for L {
     }
     async fn tool(&mut self) -> Result<Option<[f64; 6]>, Fault> {
         Layer::tool(self).await
+    }
+    fn joints_reckoned(&mut self) -> Option<[f64; 6]> {
+        Layer::joints_reckoned(self)
     }
 }
 

@@ -14,8 +14,10 @@
 //!   over-travel (the plan is checked for it, and the strategies never exceed the
 //!   plan's steps): a VAL motion completes even after the trigger comes on, so
 //!   the deflection is at most one step;
-//! * a touch's location is checked for reach and joint limits with the nominal
-//!   inverse before the robot moves, and the approach never ends inside the
+//! * a touch's straight lines, from the arm's joints to the bottom of its
+//!   search, are checked against the joint limits with the nominal inverse
+//!   the way the controller follows them ([`super::reach`]) before the robot
+//!   moves, and the approach never ends inside the
 //!   clearance above the plane's declared position;
 //! * every exit from a touch that had the probe near the plane backs away along
 //!   the normal first, which is always a safe direction.
@@ -24,6 +26,7 @@ use super::controller::{Controller, Fault, Readings};
 use super::locations::{clearance_of, place};
 use super::plan::{Motion, Plan, STEP_OVERTRAVEL_FRACTION, Strategy};
 use super::strategy::{EdgeSearch, Probe, Probing, ProbingStrategy, StopFlag, Thesis, scaled};
+use super::reach::{along_normal, search_depth_mm};
 use super::redundancy::ReadingCheck;
 use super::sweep::SweepCheck;
 use crate::kinematics::val2::Location;
@@ -32,6 +35,18 @@ use crate::kinematics::val2::Location;
 pub trait Reachability {
     /// `Err` says why the location X Y Z O A T (mm, deg) cannot be reached.
     fn check(&self, location: &[f64; 6]) -> Result<(), String>;
+    /// Whether [`check_from`](Reachability::check_from) follows the motions
+    /// from the joints the arm is at, which the cycle then reads (`WHERE`)
+    /// before each approach.
+    fn follows_joints(&self) -> bool {
+        false
+    }
+    /// Checks a touch's straight lines as the controller will make them:
+    /// from the joints `from_deg` (degrees) where the arm is, through each
+    /// location of `path` in turn. By default each location alone.
+    fn check_from(&self, _from_deg: &[f64; 6], path: &[[f64; 6]]) -> Result<(), String> {
+        path.iter().try_for_each(|l| self.check(l))
+    }
     /// The check of joint-interpolated moves against the plan's plates, when
     /// the model to make it with is known.
     fn sweep_check(&self, _plan: &Plan) -> Option<SweepCheck> {
@@ -243,22 +258,41 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
     // `place` guarantees the clearance; this guards the invariant.
     debug_assert!(clearance_of(plan, plane, at.offset_mm, &target) >= plan.motion.approach_clearance_mm - 1e-9);
     let shown = Location::from_values(target);
-    if let Err(why) = reach.check(&target) {
+    // The probe goes no further than half its over-travel past the deepest the
+    // plate has been found (and the plan's tolerance of how the arm perceives
+    // it across the plate): the plate should be there, and a signal that has
+    // not come by then is not coming.
+    let surface = clearance_of(plan, plane, at.deepest_mm.min(at.offset_mm), &target);
+    let motion = Motion { max_probe_travel_mm: search_depth_mm(plan, plane, at.deepest_mm.min(at.offset_mm), &target), ..plan.motion };
+    let m = &motion;
+    let normal = plane.unit_normal();
+    let start = along_normal(plane, &plane.start, at.offset_mm);
+    // Before anything moves, the touch's straight lines as the controller
+    // will make them (`reach`): Appendix 5's strategy goes back to the start
+    // first (`Thesis::before_approach`), then the approach, then the search
+    // down the normal as deep as it may go. A location that fails is redrawn
+    // with the arm where it is.
+    let bottom = along_normal(plane, &target, -m.max_probe_travel_mm);
+    let path = match plan.strategy {
+        Strategy::Thesis => vec![start, target, bottom],
+        Strategy::EdgeSearch => vec![target, bottom],
+    };
+    let reachable = if reach.follows_joints() {
+        let from = match controller.joints_reckoned() {
+            Some(q) => q,
+            None => controller.readings().await?.joints_deg,
+        };
+        reach.check_from(&from, &path)
+    } else {
+        reach.check(&target)
+    };
+    if let Err(why) = reachable {
         return Ok(TouchOutcome::Failed { reason: format!("location {shown} is not reachable: {why}") });
     }
     if stop.stop_requested() {
         return Ok(TouchOutcome::Stopped);
     }
-    // The probe goes no further than half its over-travel past the deepest the
-    // plate has been found (and the plan's tolerance of how the arm perceives
-    // it across the plate): the plate should be there, and a signal that has
-    // not come by then is not coming.
-    let past = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
-    let surface = clearance_of(plan, plane, at.deepest_mm.min(at.offset_mm), &target);
-    let depth = surface + plan.motion.plate_tolerance_mm + past;
-    let motion = Motion { max_probe_travel_mm: plan.motion.max_probe_travel_mm.min(depth), ..plan.motion };
-    let m = &motion;
-    let mut p = Probing { controller, normal: plane.unit_normal(), motion: m, stop, motions: 0 };
+    let mut p = Probing { controller, normal, motion: m, stop, motions: 0 };
     p.controller.set_speed(m.speed).await?;
     // A failed attempt may have left the probe against the plate: never move
     // sideways while it is deflected.
@@ -267,10 +301,6 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
         if p.controller.trigger().await? {
             return Err(Fault::Controller(format!("the probe trigger stays on after lifting {:.0} mm off plane {:?}: the signal is stuck on", m.retract_height_mm, plane.name).into()));
         }
-    }
-    let mut start = plane.start;
-    for (s, n) in start.iter_mut().zip(p.normal.iter()) {
-        *s += n * at.offset_mm;
     }
     strategy.before_approach(&mut p, start).await?;
     match p.controller.move_straight_to(target).await {

@@ -21,6 +21,7 @@ use super::controller::{Controller, Fault};
 use super::locations::{clearance_of, place};
 use super::locations::Locations;
 use super::plan::{OnFailedTouch, Plan};
+use super::reach::{along_normal, follow_straight, narrowed, search_depth_mm};
 use crate::kinematics::inverse::{JointLimits, configuration_of, inverse_nearest};
 use crate::kinematics::val2::Location;
 use crate::kinematics::{Joints, Robot};
@@ -82,7 +83,7 @@ async fn list_named_points<C: Controller>(plan: &Plan, controller: &mut C) -> Re
 /// from where the arm is now.
 pub async fn check_plan_reach<C: Controller>(plan: &Plan, locations: &dyn Locations, first_index: u64, robot: &Robot, controller: &mut C) -> Result<(), Preflight> {
     let limits = JointLimits::PUMA560;
-    let narrowed = JointLimits { min_deg: limits.min_deg.map(|v| v + LIMIT_MARGIN_DEG), max_deg: limits.max_deg.map(|v| v - LIMIT_MARGIN_DEG) };
+    let narrowed = narrowed(&limits);
     let taught = list_named_points(plan, controller).await?;
     let mut at: Joints = controller.readings().await.map_err(Preflight::Fault)?.joints_deg.map(f64::to_radians);
     for (i, plane) in plan.planes.iter().enumerate() {
@@ -142,7 +143,8 @@ pub async fn check_plan_reach<C: Controller>(plan: &Plan, locations: &dyn Locati
         // provider actually gives this plan and seed: every location of every
         // touch still to come on the plate, each attempt. A plate none of whose
         // locations the arm reaches would collect nothing: the plan is refused
-        // naming the plate and the field.
+        // naming the plate and the field. Each is checked as the cycle checks
+        // it before its approach ([`super::reach`]), from the start's joints.
         let attempts = match plan.on_failed_touch {
             OnFailedTouch::Retry => plan.max_retries + 1,
             OnFailedTouch::Skip | OnFailedTouch::Abort => 1,
@@ -155,14 +157,18 @@ pub async fn check_plan_reach<C: Controller>(plan: &Plan, locations: &dyn Locati
             for attempt in 0..attempts {
                 let Some(loc) = locations.location(plan, i, index, attempt) else { break };
                 given += 1;
+                // As the cycle checks it before the approach (`reach`): the
+                // straight line from the start's joints and the search below
+                // it, within the narrowed limits.
                 let placed = place(plan, plane, 0.0, &loc);
-                match inverse_nearest(robot, &Location::from_values(placed).to_pose(), &at, &limits) {
+                let bottom = along_normal(plane, &placed, -search_depth_mm(plan, plane, 0.0, &placed));
+                match follow_straight(robot, &narrowed, &at, &[placed, bottom]) {
                     Ok(_) => {
                         reached = true;
                         break 'touches;
                     }
                     Err(e) => {
-                        first_why.get_or_insert((index, placed, e.to_string()));
+                        first_why.get_or_insert((index, placed, e));
                     }
                 }
             }

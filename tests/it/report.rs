@@ -323,11 +323,14 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
         eprintln!("{} RMS (mm): before raw {:.4} rigid {:.4}; after raw {:.4} rigid {:.4} similarity {:.4}", vol["name"], f(i, "before", "raw"), f(i, "before", "rigid"), f(i, "after", "raw"), f(i, "after", "rigid"), f(i, "after", "similarity"));
     }
     // Measured on this run (seeds 56 and 11, RMS mm) under the MAP rule with
-    // the prior's widths from the touches: near the plates before rigid 2.17;
-    // after rigid 0.106. Over the touches' box with any hand pose: before
-    // rigid 5.63, after 0.434 (under the given prior 0.118 and 0.364; before
-    // the MAP rule 0.33 and 0.98). The README quotes 0.11 and 0.43: held
-    // within 25 % below.
+    // the prior's widths from the touches, the touches where the agent's
+    // check before each approach lets them go: near the plates before rigid
+    // 2.17; after rigid 0.242. Over the touches' box with any hand pose:
+    // before rigid 5.63, after 0.422. (With the touches of the check that
+    // let the controller refuse approaches: 0.106 and 0.434; under the given
+    // prior 0.118 and 0.364; before the MAP rule 0.33 and 0.98: each one
+    // draw of the noise, see the README's ten-seed table.) The README quotes
+    // 0.24 and 0.42: held within 25 % below.
     //
     // The raw figure after keeps an offset: a shift of every tip along z0 (d1)
     // is among what plate touches cannot see (the report lists it), and the
@@ -335,7 +338,7 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     // only beat raw before. The rigid alignment takes out such a base offset
     // and is the fair figure: it must drop to well below before — a third or
     // less (measured: a sixth near the plates, a sixth over the box) — and
-    // near the plates below 0.6 mm (measured 0.33; what remains is the arm's
+    // near the plates below 0.6 mm (measured 0.24; what remains is the arm's
     // 0.002° joint noise, which 220 touches do not average out: 0.05 mm
     // without it, 0.10 mm with 440 touches, scripts/plans/realistic-thorough.toml).
     for (i, vol) in volumes.iter().enumerate() {
@@ -344,14 +347,14 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
         assert!(f(i, "after", "similarity") <= f(i, "after", "rigid") + 1e-9, "a similarity fits at least as well as a rigid motion: {vol}");
     }
     assert!(f(0, "after", "rigid") < 0.6, "{}", volumes[0]);
-    for (i, quoted) in [(0, 0.11), (1, 0.43)] {
+    for (i, quoted) in [(0, 0.24), (1, 0.42)] {
         let after = f(i, "after", "rigid");
         assert!((after - quoted).abs() <= 0.25 * quoted, "{}: {after} mm after, the README quotes {quoted}", volumes[i]["name"]);
     }
-    // The predicted accuracy the verdict reads, near the plates: 0.290 mm RMS
-    // on this run (README: 0.29), conservative against the true 0.106 here.
+    // The predicted accuracy the verdict reads, near the plates: 0.329 mm RMS
+    // on this run (README: 0.33), conservative against the true 0.242 here.
     let predicted = json["predicted_accuracy"][0]["rms_mm"].as_f64().unwrap();
-    assert!((predicted - 0.29).abs() <= 0.25 * 0.29, "predicted {predicted} mm, the README quotes 0.29");
+    assert!((predicted - 0.33).abs() <= 0.25 * 0.33, "predicted {predicted} mm, the README quotes 0.33");
     // The unseen offset: raw after is well above rigid after near the plates.
     assert!(f(0, "after", "raw") > 2.0 * f(0, "after", "rigid"), "{}", volumes[0]);
 
@@ -378,6 +381,21 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     let given: std::collections::BTreeSet<u64> =
         c["failures"].as_array().unwrap().iter().filter(|f| !f["reason"].as_str().unwrap().contains("a new location is drawn")).map(|f| f["index"].as_u64().unwrap()).collect();
     assert_eq!(given.len() as u64, c["given_up"].as_u64().unwrap(), "{c}");
+    // Before each approach the agent follows the touch's straight lines as
+    // the controller will (from the arm's joints, the wrist solution nearest
+    // them, down to the deepest the search may go, 1° inside the limits), and
+    // redraws a location that fails without moving: the controller itself
+    // refuses (almost) nothing. Measured from this run's log (failure
+    // records whose reason is the controller's *Joint limit*): before that
+    // check 40 attempts, 38 of the 42 redraws and both indices given up (35
+    // approaches, 5 search steps; 34 on the x plate); with it 0 of the 52
+    // redraws and 2 given up, every one the check's own.
+    let log = std::fs::read_to_string(out.join("touches.jsonl")).unwrap();
+    let reasons: Vec<&str> = log.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
+    let refused = reasons.iter().filter(|l| l.contains("*Joint limit*")).count();
+    let checked = reasons.iter().filter(|l| l.contains("is not reachable: the straight line")).count();
+    assert!(refused <= 2, "{refused} attempts refused by the controller with *Joint limit* (measured 0): {reasons:#?}");
+    assert!(checked > 0, "no location failed the agent's check, so the check is not what kept the controller from refusing: {reasons:#?}");
     let session = &c["session"];
     assert!(session["wall_s_per_touch"].as_f64().unwrap() > 0.0, "{c}");
     assert!(shown("/collection/session/wall_s_per_touch") && shown("/collection/plates/0/resolution_median_mm"));
