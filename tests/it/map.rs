@@ -135,28 +135,41 @@ fn posterior_covariance_predicts_the_error_over_seeds() {
 /// alignment. The figures are the README's ten-seed table, held within 10 %:
 /// where the estimator changes, they are measured again
 /// (`PROBECAL=target/release/probecal OUT=DIR scripts/calibration-seeds.sh 1 10`).
-/// Before the MAP rule these seeds gave 0.16–1.33 mm near the plates; under the
-/// given prior (1 mm, 0.01 rad) 0.12–0.48 near the plates, 0.42–1.01 over the
-/// box, predicted 0.38–0.43. The goal, 0.20 mm near the plates and 0.50 mm over
-/// the box on every seed, is not reached on these touches: one direction the
-/// touches barely see (mostly d3) carries over half the predicted error
+/// The logs are today's agent's, which checks each touch's straight lines as
+/// the controller will make them before the approach (no attempt refused by
+/// the controller on any seed; 52 redrawn by the check, 2 given up, 218
+/// touches a seed). On the logs of the agent before that check (its touches
+/// partly elsewhere) the same rule gave 0.06–0.28 mm near the plates and
+/// 0.40–0.67 over the box; before the MAP rule those seeds gave 0.16–1.33 mm
+/// near the plates. The goal, 0.20 mm near the plates and 0.50 mm over the box
+/// on every seed, is not reached on these touches: one direction the touches
+/// barely see (mostly d3) carries over half the predicted error
 /// (`cargo run --release --example accuracy_decomposition`).
 #[test]
 fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.184, 0.560),
-        (0.156, 0.404),
-        (0.275, 0.529),
-        (0.177, 0.424),
-        (0.206, 0.669),
-        (0.061, 0.583),
-        (0.276, 0.465),
-        (0.253, 0.457),
-        (0.173, 0.415),
-        (0.238, 0.546),
+        (0.323, 0.706),
+        (0.192, 0.336),
+        (0.247, 0.673),
+        (0.129, 0.640),
+        (0.147, 0.390),
+        (0.141, 0.482),
+        (0.126, 0.452),
+        (0.225, 0.540),
+        (0.157, 0.355),
+        (0.177, 0.747),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.277, 0.282, 0.269, 0.313, 0.298, 0.318, 0.269, 0.287, 0.276, 0.313];
+    const PREDICTED_PLATES: [f64; 10] = [0.323, 0.314, 0.282, 0.317, 0.301, 0.358, 0.312, 0.312, 0.298, 0.328];
     ten_seeds_hold_their_figures("tests/data/run-sim-seeds", &MEASURED, &PREDICTED_PLATES);
+    // What the logs say of the collection: the agent's check before each
+    // approach redraws, the controller refuses none (the agent before the
+    // check had about 40 *Joint limit* refusals a run).
+    for seed in 1..=10 {
+        let text = std::fs::read_to_string(format!("{}/tests/data/run-sim-seeds/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        let failures: Vec<&str> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
+        assert!(failures.iter().all(|l| !l.contains("Joint limit")), "seed {seed}: {failures:#?}");
+        assert!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"")).count() >= 215, "seed {seed}");
+    }
 }
 
 /// The designed plan (`scripts/plans/realistic-step-plate-designed.toml`, made
