@@ -204,3 +204,17 @@ pub fn render(r: &StudyResult) -> String {
     let _ = writeln!(s, "(similarity scale − 1 after calibration: {:.3e})", r.volumetric_after.similarity_scale_minus_one);
     s
 }
+
+/// A progress bar over the networks' training epochs, on standard error when
+/// it is a terminal (hidden otherwise: a log or a pipe gets no bar), in the
+/// style of `collect`'s: `total` epochs at most, the study's name beside it.
+pub fn training_bar(total: u64, what: &str) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} training epochs  {msg}  ETA {eta}").expect("valid template"));
+    bar.set_message(what.to_string());
+    bar
+}

@@ -25,7 +25,10 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
         cfg.backprop.epochs = e;
     }
     let data = accuracy_model::generate(&cfg).map_err(CliError::bad_input)?;
-    let result = accuracy_model::run(&cfg, &data).map_err(CliError::bad_input)?;
+    let bar = super::simulate::training_bar(accuracy_model::training_epochs(&cfg), "Tables 6.1, 6.2");
+    let result = accuracy_model::run_observed(&cfg, &data, &|n| bar.inc(n));
+    bar.finish_and_clear();
+    let result = result.map_err(CliError::bad_input)?;
     if args.json {
         println!("{}", super::json_document("simulate-accuracy-model", &result)?);
     } else {

@@ -21,7 +21,10 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     if cfg.cmm.cmm_accuracy_mm.is_nan() || cfg.cmm.cmm_accuracy_mm < 0.0 {
         return Err(CliError::bad_input(anyhow::anyhow!("--cmm-accuracy-mm must be ≥ 0")).into());
     }
-    let result = inverse_nn::run(&cfg).map_err(CliError::bad_input)?;
+    let bar = super::simulate::training_bar(inverse_nn::training_epochs(&cfg), "Table 7.1");
+    let result = inverse_nn::run_observed(&cfg, &|n| bar.inc(n));
+    bar.finish_and_clear();
+    let result = result.map_err(CliError::bad_input)?;
     if args.json {
         println!("{}", super::json_document("simulate-inverse-compensation", &result)?);
     } else {

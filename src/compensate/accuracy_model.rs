@@ -98,6 +98,12 @@ pub struct PiSigmaAccuracyModel {
 impl PiSigmaAccuracyModel {
     /// Trains on `(q, inaccuracy)` pairs.
     pub fn train(samples: &[(Joints, Vector6<f64>)], order: usize, cosine: bool, opts: &Training) -> (Self, Vec<TrainReport>) {
+        Self::train_observed(samples, order, cosine, opts, &|_| {})
+    }
+
+    /// [`PiSigmaAccuracyModel::train`], telling `advance` of every epoch of
+    /// its six networks (`6 × opts.epochs` in all).
+    pub fn train_observed(samples: &[(Joints, Vector6<f64>)], order: usize, cosine: bool, opts: &Training, advance: &dyn Fn(u64)) -> (Self, Vec<TrainReport>) {
         let encoding = SineEncoding::fit(&samples.iter().map(|s| s.0).collect::<Vec<_>>(), cosine);
         let scales = target_scales(&samples.iter().map(|s| s.1).collect::<Vec<_>>());
         let xs: Vec<Vec<f64>> = samples.iter().map(|s| encoding.encode(&s.0)).collect();
@@ -106,7 +112,7 @@ impl PiSigmaAccuracyModel {
         for c in 0..6 {
             let ts: Vec<f64> = samples.iter().map(|s| s.1[c] / scales[c]).collect();
             let mut net = PiSigma::new(encoding.inputs(), order);
-            reports.push(net.train(&xs, &ts, opts));
+            reports.push(net.train_observed(&xs, &ts, opts, advance));
             nets.push(net);
         }
         (PiSigmaAccuracyModel { encoding, scales, nets }, reports)
@@ -134,6 +140,12 @@ pub struct BackpropAccuracyModel {
 
 impl BackpropAccuracyModel {
     pub fn train(samples: &[(Joints, Vector6<f64>)], hidden: usize, cosine: bool, opts: &BackpropTraining, seed: u64) -> (Self, [BackpropReport; 2]) {
+        Self::train_observed(samples, hidden, cosine, opts, seed, &|_| {})
+    }
+
+    /// [`BackpropAccuracyModel::train`], telling `advance` of every epoch of
+    /// its two networks (`2 × opts.epochs` in all).
+    pub fn train_observed(samples: &[(Joints, Vector6<f64>)], hidden: usize, cosine: bool, opts: &BackpropTraining, seed: u64, advance: &dyn Fn(u64)) -> (Self, [BackpropReport; 2]) {
         let encoding = SineEncoding::fit(&samples.iter().map(|s| s.0).collect::<Vec<_>>(), cosine);
         let scales = target_scales(&samples.iter().map(|s| s.1).collect::<Vec<_>>());
         let xs: Vec<Vec<f64>> = samples.iter().map(|s| encoding.encode(&s.0)).collect();
@@ -141,8 +153,8 @@ impl BackpropAccuracyModel {
         let n = encoding.inputs();
         let mut position = Mlp::nguyen_widrow(n, hidden, 3, seed);
         let mut orientation = Mlp::nguyen_widrow(n, hidden, 3, seed ^ 0x0_6_2);
-        let rp = position.train(&xs, &part(0), opts);
-        let ro = orientation.train(&xs, &part(3), opts);
+        let rp = position.train_observed(&xs, &part(0), opts, advance);
+        let ro = orientation.train_observed(&xs, &part(3), opts, advance);
         (BackpropAccuracyModel { encoding, scales, position, orientation }, [rp, ro])
     }
 

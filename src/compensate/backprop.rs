@@ -105,6 +105,13 @@ impl Mlp {
 
     /// Batch training on patterns `xs` → `ts`.
     pub fn train(&mut self, xs: &[Vec<f64>], ts: &[Vec<f64>], opts: &BackpropTraining) -> BackpropReport {
+        self.train_observed(xs, ts, opts, &|_| {})
+    }
+
+    /// [`Mlp::train`], telling `advance` of every epoch done (1 each, and the
+    /// epochs left unused when the goal is reached early, so that a progress
+    /// bar of `opts.epochs` ends full).
+    pub fn train_observed(&mut self, xs: &[Vec<f64>], ts: &[Vec<f64>], opts: &BackpropTraining, advance: &dyn Fn(u64)) -> BackpropReport {
         let p = xs.len();
         let x = DMatrix::from_fn(self.w1.ncols(), p, |i, k| xs[k][i]);
         let t = DMatrix::from_fn(self.w2.nrows(), p, |i, k| ts[k][i]);
@@ -147,7 +154,9 @@ impl Mlp {
                 }
                 sse = new;
             }
+            advance(1);
         }
+        advance(opts.epochs.saturating_sub(epochs) as u64);
         BackpropReport { epochs, rms: (sse / count).sqrt() }
     }
 
@@ -182,6 +191,37 @@ impl Mlp {
         let mut it = v.iter().copied();
         for w in self.w1.iter_mut().chain(self.b1.iter_mut()).chain(self.w2.iter_mut()).chain(self.b2.iter_mut()) {
             *w = it.next().expect("as many values as weights");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The training a progress bar watches is the training (the same weights
+    /// and report, bit for bit), told of every epoch: with no goal, once for
+    /// each of `opts.epochs`; with a goal met early, the unused epochs at the
+    /// end, so a bar of `opts.epochs` ends full. The patterns: y = sin x and
+    /// cos x at 20 points of [−1, 1], a 1 × 4 × 2 network.
+    #[test]
+    fn observed_training_tells_every_epoch_and_changes_nothing() {
+        let xs: Vec<Vec<f64>> = (0..20).map(|k| vec![-1.0 + 2.0 * f64::from(k) / 19.0]).collect();
+        let ts: Vec<Vec<f64>> = xs.iter().map(|x| vec![x[0].sin(), x[0].cos()]).collect();
+        for opts in [BackpropTraining { epochs: 200, ..BackpropTraining::default() }, BackpropTraining { epochs: 5000, goal_rms: 0.05, ..BackpropTraining::default() }] {
+            let (mut plain, mut watched) = (Mlp::nguyen_widrow(1, 4, 2, 7), Mlp::nguyen_widrow(1, 4, 2, 7));
+            let r = plain.train(&xs, &ts, &opts);
+            let (told, calls) = (std::cell::Cell::new(0u64), std::cell::Cell::new(0u64));
+            let w = watched.train_observed(&xs, &ts, &opts, &|n| {
+                told.set(told.get() + n);
+                calls.set(calls.get() + 1);
+            });
+            assert_eq!((r, &plain), (w, &watched));
+            assert_eq!(told.get(), opts.epochs as u64, "{r:?}");
+            assert!(calls.get() >= r.epochs as u64, "once an epoch: {} calls for {r:?}", calls.get());
+            if opts.goal_rms > 0.0 {
+                assert!(r.epochs < opts.epochs, "the goal is reached early: {r:?}");
+            }
         }
     }
 }

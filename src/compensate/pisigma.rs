@@ -118,6 +118,13 @@ impl PiSigma {
     /// arithmetic, and so the result, is that of recomputing all of them; it is
     /// K times less work).
     pub fn train(&mut self, xs: &[Vec<f64>], ts: &[f64], opts: &Training) -> TrainReport {
+        self.train_observed(xs, ts, opts, &|_| {})
+    }
+
+    /// [`PiSigma::train`], telling `advance` of every epoch done (1 each,
+    /// and the epochs left unused when the goal is reached early, so that a
+    /// progress bar of `opts.epochs` ends full).
+    pub fn train_observed(&mut self, xs: &[Vec<f64>], ts: &[f64], opts: &Training, advance: &dyn Fn(u64)) -> TrainReport {
         let q = xs.len() as f64;
         let mut rate = opts.initial_rate;
         let mut hs: Vec<Vec<f64>> = xs.iter().map(|x| self.hidden(x)).collect();
@@ -157,7 +164,9 @@ impl PiSigma {
                 }
                 rate *= opts.decrease;
             }
+            advance(1);
         }
+        advance(opts.epochs.saturating_sub(epochs) as u64);
         TrainReport { epochs, rms: (sse / q).sqrt() }
     }
 }
@@ -208,6 +217,35 @@ mod tests {
         let want = [(c0 + css, 0.0), (cc, 0.30), (cs, -0.2), (csc, 0.05), (ccc - css, 0.0)];
         for (got, w) in want {
             assert!((got - w).abs() < 1e-4, "{:?}", expand_second_order(&net));
+        }
+    }
+
+    /// The training a progress bar watches is the training: the same weights
+    /// and report, bit for bit, and it is told of every epoch — those run
+    /// (2282 here, the test above) and those the goal left unused — so that a
+    /// bar of `opts.epochs` ends full; with no goal, exactly the epochs run.
+    #[test]
+    fn observed_training_tells_every_epoch_and_changes_nothing() {
+        let thetas: Vec<f64> = (0..25).map(|k| -FRAC_PI_2 + std::f64::consts::PI * k as f64 / 24.0).collect();
+        let xs: Vec<Vec<f64>> = thetas.iter().map(|&t| encode(t)).collect();
+        let ts: Vec<f64> = thetas.iter().map(|&t| eq_6_14(t)).collect();
+        for opts in [Training { epochs: 5000, ..Training::default() }, Training { epochs: 300, goal_rms: 0.0, ..Training::default() }] {
+            let (mut plain, mut watched) = (PiSigma::new(2, 2), PiSigma::new(2, 2));
+            let r = plain.train(&xs, &ts, &opts);
+            let told = std::cell::Cell::new(0u64);
+            let calls = std::cell::Cell::new(0u64);
+            let w = watched.train_observed(&xs, &ts, &opts, &|n| {
+                told.set(told.get() + n);
+                calls.set(calls.get() + 1);
+            });
+            assert_eq!((r, &plain.weights), (w, &watched.weights));
+            assert_eq!(told.get(), opts.epochs as u64, "{r:?}");
+            assert!(calls.get() >= r.epochs as u64, "once an epoch: {} calls for {r:?}", calls.get());
+            if opts.goal_rms == 0.0 {
+                assert_eq!(r.epochs, opts.epochs);
+            } else {
+                assert!(r.epochs < opts.epochs, "the goal is reached early: {r:?}");
+            }
         }
     }
 }

@@ -261,8 +261,13 @@ fn summarise(data: &CmmData, name: String, weights: usize, seconds: f64, epochs:
 
 /// Trains and evaluates the Pi-sigma model.
 pub fn run_pisigma(config: &AccuracyModelConfig, data: &CmmData, cosine: bool) -> (PiSigmaAccuracyModel, ModelSummary) {
+    run_pisigma_observed(config, data, cosine, &|_| {})
+}
+
+/// [`run_pisigma`], telling `advance` of every training epoch.
+pub fn run_pisigma_observed(config: &AccuracyModelConfig, data: &CmmData, cosine: bool, advance: &dyn Fn(u64)) -> (PiSigmaAccuracyModel, ModelSummary) {
     let start = Instant::now();
-    let (m, r) = PiSigmaAccuracyModel::train(&samples(data, &data.calibration), config.pisigma_order, cosine, &config.pisigma);
+    let (m, r) = PiSigmaAccuracyModel::train_observed(&samples(data, &data.calibration), config.pisigma_order, cosine, &config.pisigma, advance);
     let seconds = start.elapsed().as_secs_f64();
     let name = format!("Pi-sigma, 6 networks of {} summing units over {}", config.pisigma_order, if cosine { "sin θ, cos θ" } else { "sin θ (Table 6.1)" });
     let s = summarise(data, name, m.weight_count(), seconds, r.iter().map(|r| r.epochs).collect(), r.iter().map(|r| r.rms).collect(), &|q| m.predict(q));
@@ -271,8 +276,13 @@ pub fn run_pisigma(config: &AccuracyModelConfig, data: &CmmData, cosine: bool) -
 
 /// Trains and evaluates the back-propagation model.
 pub fn run_backprop(config: &AccuracyModelConfig, data: &CmmData, cosine: bool) -> (BackpropAccuracyModel, ModelSummary) {
+    run_backprop_observed(config, data, cosine, &|_| {})
+}
+
+/// [`run_backprop`], telling `advance` of every training epoch.
+pub fn run_backprop_observed(config: &AccuracyModelConfig, data: &CmmData, cosine: bool, advance: &dyn Fn(u64)) -> (BackpropAccuracyModel, ModelSummary) {
     let start = Instant::now();
-    let (m, r) = BackpropAccuracyModel::train(&samples(data, &data.calibration), config.backprop_hidden, cosine, &config.backprop, config.backprop_seed);
+    let (m, r) = BackpropAccuracyModel::train_observed(&samples(data, &data.calibration), config.backprop_hidden, cosine, &config.backprop, config.backprop_seed, advance);
     let seconds = start.elapsed().as_secs_f64();
     let n = if cosine { 12 } else { 6 };
     let name = format!("back-propagation, 2 networks {n} × {} × 3 over {}", config.backprop_hidden, if cosine { "sin θ, cos θ" } else { "sin θ (Table 6.2)" });
@@ -308,11 +318,23 @@ pub fn run_kinematic(config: &AccuracyModelConfig, data: &CmmData) -> Result<(Mo
 
 /// Runs the comparison on generated data.
 pub fn run(config: &AccuracyModelConfig, data: &CmmData) -> Result<AccuracyModelResult, IdentifyError> {
+    run_observed(config, data, &|_| {})
+}
+
+/// The training epochs [`run`] goes through: each encoding's six Pi-sigma
+/// networks and two back-propagation networks, at their most.
+pub fn training_epochs(config: &AccuracyModelConfig) -> u64 {
+    2 * (6 * config.pisigma.epochs + 2 * config.backprop.epochs) as u64
+}
+
+/// [`run`], telling `advance` of every training epoch ([`training_epochs`]
+/// in all), for a front end's progress bar.
+pub fn run_observed(config: &AccuracyModelConfig, data: &CmmData, advance: &dyn Fn(u64)) -> Result<AccuracyModelResult, IdentifyError> {
     let (kinematic, uncompensated) = run_kinematic(config, data)?;
-    let pisigma = run_pisigma(config, data, false).1;
-    let backprop = run_backprop(config, data, false).1;
-    let pisigma_sin_cos = run_pisigma(config, data, true).1;
-    let backprop_sin_cos = run_backprop(config, data, true).1;
+    let pisigma = run_pisigma_observed(config, data, false, advance).1;
+    let backprop = run_backprop_observed(config, data, false, advance).1;
+    let pisigma_sin_cos = run_pisigma_observed(config, data, true, advance).1;
+    let backprop_sin_cos = run_backprop_observed(config, data, true, advance).1;
     let mut largest = [0.0f64; 6];
     let mut range = [(f64::INFINITY, f64::NEG_INFINITY); 6];
     for p in &data.poses {

@@ -229,6 +229,17 @@ fn split(seed: u64, n: usize, training: usize, test: usize) -> Result<(Vec<usize
 /// Runs §7.2.2: simulate and identify (Chapter 4), optimise (Eq. 7.3), train
 /// (Eq. 6.8–6.11), evaluate (Table 7.1).
 pub fn run(config: &InverseCompConfig) -> Result<InverseCompResult, IdentifyError> {
+    run_observed(config, &|_| {})
+}
+
+/// The training epochs [`run`] goes through at its most: six networks, one a joint.
+pub fn training_epochs(config: &InverseCompConfig) -> u64 {
+    6 * config.epochs as u64
+}
+
+/// [`run`], telling `advance` of every training epoch ([`training_epochs`]
+/// in all), for a front end's progress bar.
+pub fn run_observed(config: &InverseCompConfig, advance: &dyn Fn(u64)) -> Result<InverseCompResult, IdentifyError> {
     if config.order < 1 {
         return Err(IdentifyError::Declaration { what: "a Pi-sigma network needs at least one summing unit".into() });
     }
@@ -261,7 +272,7 @@ pub fn run(config: &InverseCompConfig) -> Result<InverseCompResult, IdentifyErro
         scale_rad[j] = s;
         let ts: Vec<f64> = dq.iter().map(|v| v / s).collect();
         let mut net = linear_start(&xs, &ts, config.order);
-        let TrainReport { epochs, rms } = net.train(&xs, &ts, &config.training(s));
+        let TrainReport { epochs, rms } = net.train_observed(&xs, &ts, &config.training(s), advance);
         let rms_of = |v: &mut dyn Iterator<Item = f64>, n: usize| (v.map(|e| e * e).sum::<f64>() / n as f64).sqrt().to_degrees();
         let test_rms_deg = rms_of(&mut test_points.iter().zip(&test_xs).map(|(p, x)| p.correction()[j] - s * net.output(x)), test.len());
         let target_rms_deg = rms_of(&mut dq.iter().copied(), dq.len());

@@ -191,6 +191,8 @@ fn backprop_gradient_matches_finite_differences() {
 }
 
 /// The CLI prints the comparison as JSON; with few epochs, to keep it quick.
+/// Its standard error is a pipe here, not a terminal: no training progress
+/// bar is drawn into it.
 #[test]
 fn cli_prints_the_comparison_as_json() {
     let out = Command::new(env!("CARGO_BIN_EXE_probecal"))
@@ -198,6 +200,8 @@ fn cli_prints_the_comparison_as_json() {
         .output()
         .expect("run probecal");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("epochs") && !stderr.contains('\u{1b}'), "a progress bar on a pipe: {stderr}");
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     assert_eq!(v["pisigma"]["adjustable_parameters"], 252);
     assert_eq!(v["backprop"]["adjustable_parameters"], 606);

@@ -92,6 +92,9 @@ fn simulate_inverse_compensation_prints_table_7_1() {
     let o = run(&[]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(0), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    // Standard error is a pipe here: no training progress bar in it.
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!stderr.contains("epochs") && !stderr.contains('\u{1b}'), "a progress bar on a pipe: {stderr}");
     assert!(text.contains("Table 7.1") && text.contains("Optim. Compensation") && text.contains("NN Compensation"), "{text}");
     let o = run(&["--json"]);
     let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
