@@ -403,3 +403,56 @@ fn from_link(f: &probecal::agent::controller::Fault) -> Option<&LinkError> {
 fn puma_probe() -> probecal::kinematics::Robot {
     puma560_probe()
 }
+
+/// The joints the agent reckons between readings (`reach::Reckoned`: the last
+/// reading, then each accepted motion followed with the nominal inverse as
+/// the controller makes it) are where the controller has the arm: a whole
+/// collection of the edge-search plan, every reading compared with the
+/// reckoning just before it. The reach check before each approach starts from
+/// the reckoning, so an error in it would let the controller refuse what the
+/// check passed, or redraw what it would take; the check's margin is 1°.
+#[tokio::test(start_paused = true)]
+async fn reckoned_joints_are_where_the_controller_has_the_arm() {
+    use probecal::agent::controller::{Controller, Fault, Layer, Readings};
+    use probecal::agent::reach::Reckoned;
+    use std::cell::Cell;
+    /// Compares each reading with the reckoning below it.
+    struct Watch<'a, 'b, C> {
+        inner: &'a mut Reckoned<'b, C>,
+        compared: Cell<u32>,
+        worst_deg: Cell<f64>,
+    }
+    impl<'b, C: Controller> Layer for Watch<'_, 'b, C> {
+        type Behind = Reckoned<'b, C>;
+        fn behind(&mut self) -> &mut Reckoned<'b, C> {
+            self.inner
+        }
+        async fn readings(&mut self) -> Result<Readings, Fault> {
+            let before = Controller::joints_reckoned(self.inner);
+            let r = Controller::readings(self.inner).await?;
+            if let Some(q) = before {
+                let d = q.iter().zip(r.joints_deg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                self.compared.set(self.compared.get() + 1);
+                self.worst_deg.set(self.worst_deg.get().max(d));
+            }
+            Ok(r)
+        }
+    }
+    let plan = plan("edge-search-three-planes", 4);
+    let reach = NominalReach::new(puma_probe(), plan.tool, None);
+    let (_mock, mut link) = connect_with("mocks/scenarios/thesis-small.toml", 5, |_| {}).await.unwrap();
+    let robot = probecal::agent::cycle::Reachability::sweep_check(&reach, &plan).unwrap().robot;
+    let mut reckoned = Reckoned::new(&mut link, Some(robot));
+    let mut watch = Watch { inner: &mut reckoned, compared: Cell::new(0), worst_deg: Cell::new(0.0) };
+    let stop = AtomicBool::new(false);
+    let mut sink = Memory::default();
+    let report = collect(&Collection::new(&plan, &reach, &stop), 0, &mut watch, &mut sink).await.unwrap();
+    assert_eq!(report.ended, Ended::Complete, "{report:?}");
+    let (compared, worst) = (watch.compared.get(), watch.worst_deg.get());
+    eprintln!("{compared} readings compared with the reckoning, worst joint difference {worst:.4}°");
+    assert!(compared >= 12, "only {compared} readings followed a reckoning");
+    // Measured: 19 readings, worst 0.0005° — the reading's print resolution
+    // (0.001°, `../shared/reference/val2.md`) and the servo's noise; held to
+    // a hundredth of the check's 1° margin.
+    assert!(worst <= 0.01, "the reckoning is {worst}° from a reading");
+}
