@@ -51,8 +51,10 @@ pub struct DesignArgs {
     /// Roll about the probe axis, degrees either side of each start's.
     #[arg(long, default_value_t = 150.0)]
     pub roll_deg: f64,
-    /// Every joint at least this far inside the PUMA 560's limits, degrees.
-    #[arg(long, default_value_t = 5.0)]
+    /// Every joint at least this far inside the PUMA 560's limits over every
+    /// motion of every touch's probe cycle, degrees (default: the margin the
+    /// collection's preflight checks with).
+    #[arg(long, default_value_t = crate::agent::preflight::LIMIT_MARGIN_DEG)]
     pub margin_deg: f64,
     /// The touch noise along the plate normal the prediction assumes, mm (the
     /// default simulated run's held-out touches lie 0.011 mm from their planes).
@@ -139,6 +141,9 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
         println!("predicted rigid-aligned RMS 3-D error after calibration (touch noise {} mm):", d.noise_mm);
         for c in &d.choices {
             println!("  {:<10} {}  touches a plate {:?}{}", c.criterion.name(), fig(&c.predicted), c.per_plate, if c.criterion == d.kept { "  <- kept" } else { "" });
+            if c.refused > 0 {
+                println!("             {} chosen touches whose probe cycle, made in order, the controller would refuse were replaced ({} rounds)", c.refused, c.rounds);
+            }
         }
         println!("  {:<10} {}  (the plan's random draws)", "random", fig(&d.random_predicted));
         for (what, r) in &advice {

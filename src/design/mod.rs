@@ -42,11 +42,20 @@
 //! inverse reaches it (lifted out of the approach clearance, as the cycle
 //! does) in the configuration of the plate's start, from the start's joints
 //! (as the controller does: VAL keeps the configuration), with every joint
-//! `margin_deg` inside the PUMA 560's limits, and the probe's shaft keeps the
-//! swept-path check's margin from every plate not parallel to its own.
+//! `margin_deg` inside the PUMA 560's limits (by default the preflight's
+//! `LIMIT_MARGIN_DEG`), the probe's shaft keeps the swept-path check's margin
+//! from every plate not parallel to its own, and the probing steps down to
+//! the deepest the search may go and the retract there stay inside the same
+//! narrowed limits ([`cycle`]). Once chosen, each plate's touches are
+//! checked in the order they will be made, approaches included, from where
+//! the plate's search leaves the arm; a touch the controller would refuse
+//! anywhere is taken out of the candidates and the choice made again.
+
+pub mod cycle;
 
 use crate::agent::locations::{place, random_location};
 use crate::agent::plan::{Plan, PlanePlan};
+use crate::agent::preflight::LIMIT_MARGIN_DEG;
 use crate::agent::reach::NominalReach;
 use crate::agent::sweep::SweepCheck;
 use crate::identify::Prior;
@@ -60,6 +69,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+pub use cycle::{CycleCheck, PERCEIVED_OFFSET_MM};
 
 /// The criterion a design is chosen by.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -116,7 +126,7 @@ pub const DEFAULT_NOISE_MM: f64 = 0.011;
 
 impl DesignOptions {
     pub fn new(touches: usize, seed: u64) -> Self {
-        DesignOptions { touches, seed, candidates_per_plate: 1500, roll_deg: 150.0, margin_deg: 5.0, noise_mm: DEFAULT_NOISE_MM, prior: Prior::default(), criterion: None, leave_out: Vec::new(), without_references: false, points: Default::default() }
+        DesignOptions { touches, seed, candidates_per_plate: 1500, roll_deg: 150.0, margin_deg: LIMIT_MARGIN_DEG, noise_mm: DEFAULT_NOISE_MM, prior: Prior::default(), criterion: None, leave_out: Vec::new(), without_references: false, points: Default::default() }
     }
 }
 
@@ -147,8 +157,49 @@ pub struct Choice {
     pub predicted: Vec<PredictedAccuracy>,
     /// Touches on each plate, in the plan's order.
     pub per_plate: Vec<usize>,
+    /// In touch order, each at the joints the controller will touch it in.
     #[serde(skip)]
     pub chosen: Vec<Vec<Candidate>>,
+    /// Chosen candidates whose probe cycle, made in order, the controller
+    /// would refuse, and which were replaced (over all rounds).
+    pub refused: usize,
+    /// Rounds of choosing until none was refused.
+    pub rounds: usize,
+}
+
+/// Rounds of choosing again without the refused candidates before the design
+/// gives up (each round takes at least one candidate out; the realistic plan
+/// needs four).
+const MAX_ROUNDS: usize = 40;
+
+/// A choice in touch order ([`touch_order`], the locations as written), each
+/// plate's cycle made in that order ([`CycleCheck::sequence`]) from where its
+/// search leaves the arm: the touches the controller would make, at the
+/// joints it makes them in, and those it would refuse (plate, location).
+#[allow(clippy::type_complexity)]
+fn in_touch_order(cycle: &CycleCheck, plan: &Plan, starts: &[Option<Joints>], chosen: &[Vec<Candidate>]) -> Result<(Vec<Vec<Candidate>>, Vec<(usize, [f64; 6])>), String> {
+    let mut out = Vec::new();
+    let mut refused = Vec::new();
+    for (p, on) in chosen.iter().enumerate() {
+        let ordered: Vec<Candidate> = touch_order(on, plan.holdout_fraction).into_iter().map(|c| Candidate { location: round_location(c.location), ..c }).collect();
+        if ordered.is_empty() {
+            out.push(ordered);
+            continue;
+        }
+        let plane = &plan.planes[p];
+        let q0 = starts[p].ok_or_else(|| format!("plate {:?}: its start is out of reach", plane.name))?;
+        let locations: Vec<[f64; 6]> = ordered.iter().map(|c| c.location).collect();
+        let made = cycle.sequence(plane, &locations, &q0).map_err(|e| format!("plate {:?}: where its search leaves the arm: {e}", plane.name))?;
+        let mut kept = Vec::new();
+        for (c, m) in ordered.into_iter().zip(made) {
+            match m {
+                Ok(q) => kept.push(Candidate { joints: q, ..c }),
+                Err(_) => refused.push((p, c.location)),
+            }
+        }
+        out.push(kept);
+    }
+    Ok((out, refused))
 }
 
 /// A finished design.
@@ -179,7 +230,8 @@ pub fn nominal_robot(plan: &Plan) -> Robot {
     NominalReach::new(puma560_probe(), plan.tool, None).robot
 }
 
-fn narrowed(margin_deg: f64) -> JointLimits {
+/// The PUMA 560's joint limits narrowed by `margin_deg` on every side.
+pub fn narrowed(margin_deg: f64) -> JointLimits {
     let l = JointLimits::PUMA560;
     JointLimits { min_deg: l.min_deg.map(|v| v + margin_deg), max_deg: l.max_deg.map(|v| v - margin_deg) }
 }
@@ -249,6 +301,7 @@ pub fn candidates(plan: &Plan, opts: &DesignOptions) -> Result<Vec<Vec<Candidate
     let robot = nominal_robot(plan);
     let limits = narrowed(opts.margin_deg);
     let sweep = SweepCheck::new(robot.clone(), plan);
+    let cycle = CycleCheck { plan, robot: &robot, limits: limits.clone() };
     let mut out = Vec::new();
     for (i, plane) in plan.planes.iter().enumerate() {
         let mut kept = Vec::new();
@@ -289,7 +342,10 @@ pub fn candidates(plan: &Plan, opts: &DesignOptions) -> Result<Vec<Vec<Candidate
                 let other = plan.planes.iter().find(|p| p.name == c.plate).map_or(Vector3::zeros(), PlanePlan::unit_normal);
                 c.plate == plane.name || other.dot(&n).abs() > 0.99 || c.clearance_mm >= sweep.margin_mm
             });
-            if clear {
+            // The probing steps and the retract there, as the controller
+            // will move them (the approach depends on the touch before, and is
+            // checked once the order is known: `design`).
+            if clear && cycle.probing(plane, &loc, &q).is_ok() {
                 kept.push(Candidate { plane: i, location: loc, joints: q });
             }
         }
@@ -525,17 +581,40 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
         Some(c) => vec![c],
         None => vec![Criterion::DOptimal, Criterion::Accuracy],
     };
+    let robot = nominal_robot(plan);
+    let limits = narrowed(opts.margin_deg);
+    let cycle = CycleCheck { plan, robot: &robot, limits };
+    let starts: Vec<Option<Joints>> = plan.planes.iter().map(|p| plate_configuration(plan, p, &robot, &limits, &opts.points).map(|(_, q)| q)).collect();
     let mut choices = Vec::new();
     for criterion in criteria {
-        let chosen = greedy(&model, &cands, &w, criterion, opts.touches, min_per_plate);
+        // The approaches depend on the order of the touches: a choice whose
+        // made-in-order cycle the controller would refuse somewhere loses
+        // those candidates and is chosen again.
+        let mut pool = cands.clone();
+        let mut refused_total = 0;
+        let mut round = 0;
+        let chosen = loop {
+            let chosen = greedy(&model, &pool, &w, criterion, opts.touches, min_per_plate);
+            let (ordered, refused) = in_touch_order(&cycle, plan, &starts, &chosen).map_err(DesignError::Other)?;
+            refused_total += refused.len();
+            round += 1;
+            if refused.is_empty() {
+                break ordered;
+            }
+            if round == MAX_ROUNDS {
+                return Err(DesignError::Other(format!("the {} criterion: after {round} rounds of choosing again, {} chosen touches are still refused by the controller in the order they are made ({refused_total} in all): more candidates (--candidates) may help", criterion.name(), refused.len())));
+            }
+            for (p, loc) in refused {
+                pool[p].retain(|c| round_location(c.location) != loc);
+            }
+        };
         let joints: Vec<Vec<Joints>> = chosen.iter().map(|on| on.iter().map(|c| c.joints).collect()).collect();
         let predicted = predicted(plan, &model, &joints, &plates, opts.seed);
-        choices.push(Choice { criterion, predicted, per_plate: chosen.iter().map(Vec::len).collect(), chosen });
+        choices.push(Choice { criterion, predicted, per_plate: chosen.iter().map(Vec::len).collect(), chosen, refused: refused_total, rounds: round });
     }
     let kept = choices.iter().min_by(|a, b| a.predicted[0].rms_mm.total_cmp(&b.predicted[0].rms_mm)).expect("at least one criterion").criterion;
     // The source plan's own random draws, as many a plate as the design
     // gives it, for comparison.
-    let robot = nominal_robot(plan);
     let random: Vec<Vec<Joints>> = plan
         .planes
         .iter()
@@ -557,7 +636,7 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
     let mut designed = plan.clone();
     let choice = choices.iter().find(|c| c.criterion == kept).expect("kept");
     for (i, plane) in designed.planes.iter_mut().enumerate() {
-        plane.locations = Some(touch_order(&choice.chosen[i], plan.holdout_fraction).iter().map(|c| round_location(c.location)).collect());
+        plane.locations = Some(choice.chosen[i].iter().map(|c| c.location).collect());
         plane.touches = Some(choice.chosen[i].len() as u32);
     }
     designed.planes.retain(|p| p.touches != Some(0));

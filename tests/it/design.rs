@@ -1,13 +1,16 @@
 //! `probecal design`: designed touches predict better than the plan's random
 //! draws, every designed location passes the preflight the collection makes,
-//! the written plan reads back as designed, and a collection touches its list.
+//! the written plan reads back as designed, a collection touches its list and
+//! loses none of it, and the probe-cycle check refuses the touches a design
+//! made without it lost.
 
 use crate::agent::{Memory, connect, repo};
 use probecal::agent::collect::{Collection, Ended, collect};
 use probecal::agent::plan::Plan;
 use probecal::agent::preflight::check_plan_reach;
 use probecal::agent::reach::NominalReach;
-use probecal::design::{DesignOptions, design, taught_points, to_toml};
+use probecal::design::{CycleCheck, DesignOptions, design, narrowed, nominal_robot, plate_configuration, taught_points, to_toml};
+use probecal::agent::preflight::LIMIT_MARGIN_DEG;
 use probecal::kinematics::presets::puma560_probe;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -55,7 +58,7 @@ async fn designed_touches_predict_better_than_random_and_pass_preflight() {
 }
 
 /// A designed plan collected on the realistic scenario: every listed touch
-/// is made or given up (a listed touch is not redrawn), each made one where
+/// is made (a listed touch gets one try, so none may be refused), each where
 /// its list says across the plate (within the 0.2 mm of the arm's
 /// settling and the print resolution: `agent::a_designed_list_is_touched_where_it_says`).
 #[tokio::test(start_paused = true)]
@@ -70,14 +73,11 @@ async fn a_designed_plan_is_collected_where_it_lists() {
     let mut sink = Memory::default();
     let report = collect(&Collection::new(&d.plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
     assert_eq!(report.ended, Ended::Complete, "{report:?}");
-    // No listed touch is redrawn: each is made or given up.
-    assert_eq!(sink.touches.len() + report.failures.len(), 40, "{report:?}");
-    // Known gap: on the y plate (LEFT arm) some straight approaches between
-    // designed touches are refused at a joint limit (the full design loses
-    // 10 of its 102 there, none elsewhere); every other plate's touches are made.
-    for (index, plane, reason) in &report.failures {
-        assert!(plane == "y" && reason.contains("refused"), "touch {index} on {plane}: {reason}");
-    }
+    // Every listed touch is made: the design checked each one's probe cycle,
+    // in the order it is made, against the controller's limits (before that
+    // check a design lost touches on the y plate to *Joint limit*).
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    assert_eq!(sink.touches.len(), 40, "{report:?}");
     for t in &sink.touches {
         let i = d.plan.planes.iter().position(|p| p.name == t.plane).unwrap();
         let want = d.plan.planes[i].locations.as_ref().unwrap()[(t.index - d.plan.first_index(i)) as usize];
@@ -86,4 +86,37 @@ async fn a_designed_plan_is_collected_where_it_lists() {
             assert!((t.location[k] - want[k]).abs() < 0.2, "touch {}: recorded {:?}, listed {want:?}", t.index, t.location);
         }
     }
+}
+
+/// The touches a design made without the probe-cycle check lost, on every
+/// world seed the same ten of the y plate's 102 (touch indices 124, 135, 141,
+/// 146, 168, 177, 178, 188, 190 and 194 of `tests/data/run-sim-designed` as
+/// recorded with that plan, each a probing step `SHIFT(HERE BY 0, 3, 0)`
+/// refused with *Joint limit*), are each refused by the check, made in that
+/// plan's order with the preflight's margin; and the README's designed plan
+/// passes it everywhere.
+#[test]
+fn the_cycle_check_refuses_the_touches_an_unchecked_design_lost() {
+    const LOST: [u64; 10] = [124, 135, 141, 146, 168, 177, 178, 188, 190, 194];
+    let points = taught_points(Path::new(&repo("mocks/scenarios/realistic.toml"))).unwrap();
+    let refused = |plan: &Plan| -> Vec<u64> {
+        let robot = nominal_robot(plan);
+        let limits = narrowed(LIMIT_MARGIN_DEG);
+        let cycle = CycleCheck { plan, robot: &robot, limits };
+        let mut out = Vec::new();
+        for (i, plane) in plan.planes.iter().enumerate() {
+            let (_, q0) = plate_configuration(plan, plane, &robot, &limits, &points).unwrap();
+            let made = cycle.sequence(plane, plane.locations.as_ref().unwrap(), &q0).unwrap();
+            out.extend(made.iter().enumerate().filter(|(_, m)| m.is_err()).map(|(k, _)| plan.first_index(i) + k as u64));
+        }
+        out
+    };
+    let before = Plan::load(Path::new(&repo("tests/data/design/designed-before-cycle-check.toml"))).unwrap();
+    let flagged = refused(&before);
+    println!("refused in the unchecked design: {flagged:?}");
+    for lost in LOST {
+        assert!(flagged.contains(&lost), "touch {lost} was lost on every seed but passes the check: {flagged:?}");
+    }
+    let now = Plan::load(Path::new(&repo("scripts/plans/realistic-step-plate-designed.toml"))).unwrap();
+    assert_eq!(refused(&now), Vec::<u64>::new());
 }
