@@ -5,7 +5,7 @@
 
 use super::{CliError, Exit};
 use crate::agent::plan::Plan;
-use crate::design::{Criterion, DEFAULT_NOISE_MM, Design, DesignOptions, design, taught_points, to_toml};
+use crate::design::{Criterion, Design, DesignOptions, design, pilot_widths, taught_points, to_toml};
 use crate::identify::Prior;
 use crate::identify::predict::PredictedAccuracy;
 use anyhow::Context;
@@ -56,10 +56,25 @@ pub struct DesignArgs {
     /// collection's preflight checks with).
     #[arg(long, default_value_t = crate::agent::preflight::LIMIT_MARGIN_DEG)]
     pub margin_deg: f64,
-    /// The touch noise along the plate normal the prediction assumes, mm (the
-    /// default simulated run's held-out touches lie 0.011 mm from their planes).
-    #[arg(long, default_value_t = DEFAULT_NOISE_MM)]
-    pub noise_mm: f64,
+    /// The touch noise along the plate normal the prediction assumes, mm
+    /// (default: the pilot's σ̂, or without one 0.011 mm, where the default
+    /// simulated run's held-out touches lie from their planes).
+    #[arg(long)]
+    pub noise_mm: Option<f64>,
+    /// A pilot log (a short collection on the same cell, e.g. `run --sim` of
+    /// the random plan): the prior widths and the touch noise its
+    /// identification estimates, as the run's will (`--prior-widths
+    /// evidence`), are what the design chooses and predicts under. Without
+    /// one: thesis Table 5.6's RMS, 0.444 mm and 0.0064 rad.
+    #[arg(long, value_name = "LOG")]
+    pub pilot: Option<PathBuf>,
+    /// Prior widths given outright, mm and rad (both, instead of a pilot or
+    /// Table 5.6's; `--prior-mm 1 --prior-rad 0.01` is the identifier's
+    /// given prior).
+    #[arg(long, requires = "prior_rad", conflicts_with = "pilot")]
+    pub prior_mm: Option<f64>,
+    #[arg(long, requires = "prior_mm")]
+    pub prior_rad: Option<f64>,
     /// Also predict the accuracy with each plate, and with the length
     /// references, left out (what each contributes to the fixture).
     #[arg(long)]
@@ -78,8 +93,9 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
     if args.out.exists() {
         return Err(CliError::bad_input(anyhow::anyhow!("{} exists; the design does not overwrite a plan", args.out.display())).with_hint("choose another -o").into());
     }
-    for (name, v) in [("--roll-deg", args.roll_deg), ("--margin-deg", args.margin_deg), ("--noise-mm", args.noise_mm)] {
-        if !(v.is_finite() && v >= 0.0) || (name == "--noise-mm" && v == 0.0) {
+    for (name, v) in [("--roll-deg", Some(args.roll_deg)), ("--margin-deg", Some(args.margin_deg)), ("--noise-mm", args.noise_mm), ("--prior-mm", args.prior_mm), ("--prior-rad", args.prior_rad)] {
+        let Some(v) = v else { continue };
+        if !(v.is_finite() && v >= 0.0) || (matches!(name, "--noise-mm" | "--prior-mm" | "--prior-rad") && v == 0.0) {
             return Err(CliError::bad_input(anyhow::anyhow!("{name} must be a positive number, got {v}")).into());
         }
     }
@@ -88,8 +104,19 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
     opts.candidates_per_plate = args.candidates;
     opts.roll_deg = args.roll_deg;
     opts.margin_deg = args.margin_deg;
-    opts.noise_mm = args.noise_mm;
-    opts.prior = Prior::default();
+    if let Some(log) = &args.pilot {
+        let (prior, noise) = pilot_widths(log).map_err(CliError::bad_input)?;
+        opts.prior = prior;
+        opts.noise_mm = noise;
+        opts.prior_source = format!("estimated from the pilot log {}", log.display());
+    }
+    if let (Some(length_mm), Some(angle_rad)) = (args.prior_mm, args.prior_rad) {
+        opts.prior = Prior { length_mm, angle_rad };
+        opts.prior_source = "given".to_string();
+    }
+    if let Some(v) = args.noise_mm {
+        opts.noise_mm = v;
+    }
     opts.criterion = match args.criterion {
         CriterionArg::Best => None,
         CriterionArg::DOptimal => Some(Criterion::DOptimal),
@@ -107,7 +134,13 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
     let started = std::time::Instant::now();
     let d: Design = design(&plan, &opts).map_err(CliError::bad_input)?;
     let seconds = started.elapsed().as_secs_f64();
-    let command = format!("probecal design {} -o {} --touches {touches} --seed {}{}", args.plan.display(), args.out.display(), opts.seed, points_file.as_ref().map_or(String::new(), |f| format!(" --points {}", f.display())));
+    let mut command = format!("probecal design {} -o {} --touches {touches} --seed {}{}", args.plan.display(), args.out.display(), opts.seed, points_file.as_ref().map_or(String::new(), |f| format!(" --points {}", f.display())));
+    if let Some(log) = &args.pilot {
+        command.push_str(&format!(" --pilot {}", log.display()));
+    }
+    if let (Some(mm), Some(rad)) = (args.prior_mm, args.prior_rad) {
+        command.push_str(&format!(" --prior-mm {mm} --prior-rad {rad}"));
+    }
     let text = to_toml(&d, &command, seconds).map_err(CliError::bad_input)?;
     std::fs::write(&args.out, text).map_err(CliError::bad_input).with_context(|| format!("writing {}", args.out.display()))?;
     let mut advice = Vec::new();
@@ -138,7 +171,7 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!("designed {} touches on {} plates in {seconds:.1} s ({} candidates kept: {:?}), written to {}", touches, d.plan.planes.len(), d.candidates.iter().sum::<usize>(), d.candidates, args.out.display());
-        println!("predicted rigid-aligned RMS 3-D error after calibration (touch noise {} mm):", d.noise_mm);
+        println!("predicted rigid-aligned RMS 3-D error after calibration (prior widths {:.3} mm / {:.4} rad, touch noise {:.4} mm: {}):", d.prior.length_mm, d.prior.angle_rad, d.noise_mm, d.prior_source);
         for c in &d.choices {
             println!("  {:<10} {}  touches a plate {:?}{}", c.criterion.name(), fig(&c.predicted), c.per_plate, if c.criterion == d.kept { "  <- kept" } else { "" });
             if c.refused > 0 {

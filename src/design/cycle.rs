@@ -27,8 +27,14 @@
 //!
 //! The plate is where the arm perceives it, which the search finds before the
 //! first touch and the targets follow: up to [`PERCEIVED_OFFSET_MM`] either
-//! way from where the plan declares it, so the line along n is checked that
-//! much deeper and higher than the declared plate gives.
+//! way from where the plan declares it, so every plate's sequence is checked
+//! with the plate there and at either end ([`OFFSETS_MM`]). Where the cycle
+//! falls back on another motion (a refused retract), the fallback must be the
+//! same one within the narrowed limits as within the controller's full ones:
+//! otherwise the design would not know where the next approach starts (a
+//! design that modelled the retract only within the margin lost one touch
+//! in 220 on every seed, its approach from a retract that went higher than
+//! the model's).
 
 use crate::agent::locations::{clearance_of, place};
 use crate::agent::plan::{Plan, PlanePlan, STEP_OVERTRAVEL_FRACTION};
@@ -48,8 +54,15 @@ pub const PERCEIVED_OFFSET_MM: f64 = 5.0;
 const LINE_STEP_MM: f64 = 2.0;
 const LINE_STEP_DEG: f64 = 0.5;
 
-/// The probe cycle's motions on one plan, checked with the controller's model
-/// and the narrowed limits.
+/// The perceived offsets the cycle is checked at: the plate where the plan
+/// declares it, and [`PERCEIVED_OFFSET_MM`] either way.
+pub const OFFSETS_MM: [f64; 3] = [-PERCEIVED_OFFSET_MM, 0.0, PERCEIVED_OFFSET_MM];
+
+/// The probe cycle's motions on one plan, checked with the controller's model:
+/// every motion within `limits` (the PUMA 560's narrowed by the design's
+/// margin), and where the cycle falls back on another motion when one is
+/// refused (the retract), the same choice made under the full limits, so that
+/// the design knows where the controller will leave the arm.
 pub struct CycleCheck<'a> {
     pub plan: &'a Plan,
     pub robot: &'a Robot,
@@ -66,12 +79,17 @@ fn along(plane: &PlanePlan, loc: &[f64; 6], mm: f64) -> [f64; 6] {
     out
 }
 
+/// Where a retract leaves the arm: which of the cycle's motions was made
+/// (0 the full straight lift, 1 joint-interpolated to the same place, then
+/// the halved straight lifts; the last: none), the location and the joints.
+type Retract = (usize, [f64; 6], Joints);
+
 impl CycleCheck<'_> {
     /// A straight line from `from` (the arm there at joints `q`) to `to`, as
-    /// the controller makes it; the joints at its end.
-    pub fn line(&self, from: &[f64; 6], to: &[f64; 6], q: &Joints) -> Result<Joints, String> {
+    /// the controller makes it, within `limits`; the joints at its end.
+    fn line_within(&self, from: &[f64; 6], to: &[f64; 6], q: &Joints, limits: &JointLimits) -> Result<Joints, String> {
         let (a, b) = (Location::from_values(*from).to_pose(), Location::from_values(*to).to_pose());
-        let path = JointPath::cartesian_line(&a, &b, *q, LINE_STEP_MM, LINE_STEP_DEG.to_radians(), |p, near| inverse_nearest(self.robot, p, near, &self.limits))
+        let path = JointPath::cartesian_line(&a, &b, *q, LINE_STEP_MM, LINE_STEP_DEG.to_radians(), |p, near| inverse_nearest(self.robot, p, near, limits))
             .map_err(|e| format!("the straight line from {} to {}: {e}", Location::from_values(*from), Location::from_values(*to)))?;
         Ok(match path {
             JointPath::Polyline(points) => *points.last().expect("the start at least"),
@@ -79,88 +97,131 @@ impl CycleCheck<'_> {
         })
     }
 
+    /// The same within the narrowed limits.
+    pub fn line(&self, from: &[f64; 6], to: &[f64; 6], q: &Joints) -> Result<Joints, String> {
+        self.line_within(from, to, q, &self.limits)
+    }
+
     /// The deepest a touch approached at `target` may be probed, as a
-    /// clearance above the plate as declared: half the probe's smallest
-    /// over-travel and the plan's tolerance past the plate, or the plan's
-    /// maximum travel, whichever is less, and [`PERCEIVED_OFFSET_MM`] deeper.
-    pub fn deepest(&self, plane: &PlanePlan, target: &[f64; 6]) -> f64 {
+    /// clearance above the plate perceived `offset_mm` from where it is
+    /// declared: half the probe's smallest over-travel and the plan's
+    /// tolerance past the plate, or the plan's maximum travel, whichever is
+    /// less.
+    pub fn deepest(&self, plane: &PlanePlan, offset_mm: f64, target: &[f64; 6]) -> f64 {
         let m = &self.plan.motion;
-        let approach = clearance_of(self.plan, plane, 0.0, target);
+        let approach = clearance_of(self.plan, plane, offset_mm, target);
         let past = STEP_OVERTRAVEL_FRACTION * self.plan.probe.min_overtravel_mm();
-        (approach - m.max_probe_travel_mm).max(-(m.plate_tolerance_mm + past)) - PERCEIVED_OFFSET_MM
+        (approach - m.max_probe_travel_mm).max(-(m.plate_tolerance_mm + past))
+    }
+
+    /// The retract from the readings at `readings` (joints `q`) as the cycle
+    /// makes it (`agent::cycle::retract`), each motion tried within `limits`.
+    fn retract_within(&self, plane: &PlanePlan, offset_mm: f64, readings: &[f64; 6], q: &Joints, limits: &JointLimits) -> Retract {
+        let m = &self.plan.motion;
+        let h = clearance_of(self.plan, plane, offset_mm, readings);
+        let lifted = |lift: f64| along(plane, readings, lift - h);
+        let mut lift = m.retract_height_mm;
+        if let Ok(q) = self.line_within(readings, &lifted(lift), q, limits) {
+            return (0, lifted(lift), q);
+        }
+        // Joint-interpolated: the nearest solution there; a joint-interpolated
+        // move between two sets of joints inside the limits stays inside them.
+        if let Ok(q) = inverse_nearest(self.robot, &Location::from_values(lifted(lift)).to_pose(), q, limits) {
+            return (1, lifted(lift), q);
+        }
+        let mut stage = 2;
+        lift *= 0.5;
+        while lift >= m.approach_clearance_mm {
+            if let Ok(q) = self.line_within(readings, &lifted(lift), q, limits) {
+                return (stage, lifted(lift), q);
+            }
+            lift *= 0.5;
+            stage += 1;
+        }
+        (stage, *readings, *q)
     }
 
     /// The probing and the retract of a touch at `location` (on the plate as
-    /// declared), the arm at `q` at its approach point: the straight line
+    /// declared), with the plate perceived `offset_mm` from where it is
+    /// declared and the arm at `q` at its approach point: the straight line
     /// from there down to the deepest the search may go, then the retract as
-    /// the cycle makes it (`agent::cycle::retract`): `retract_height_mm`
-    /// straight up from the readings, or joint-interpolated to the same place
-    /// (the nearest solution there: a joint-interpolated move between two
-    /// sets of joints inside the limits stays inside them), or straight up by
+    /// the cycle makes it — `retract_height_mm` straight up from the
+    /// readings, or joint-interpolated to the same place, or straight up by
     /// half as much, halving down to the approach clearance, or none (the
-    /// readings are kept and the arm stays at the plate). Each lift is
-    /// checked [`PERCEIVED_OFFSET_MM`] higher than the plate as declared
-    /// gives. Returns where the retract leaves the arm and the joints there:
-    /// where the next approach starts.
-    pub fn probing(&self, plane: &PlanePlan, location: &[f64; 6], q: &Joints) -> Result<([f64; 6], Joints), String> {
-        let m = &self.plan.motion;
-        let target = place(self.plan, plane, 0.0, location);
-        let low = self.deepest(plane, &target);
-        let approach = clearance_of(self.plan, plane, 0.0, &target);
+    /// readings are kept and the arm stays at the plate). The retract must
+    /// make the same choice within the narrowed limits as within the full
+    /// ones (else where it leaves the arm is not known). Returns where it
+    /// leaves the arm and the joints there: where the next approach starts.
+    pub fn probing_at(&self, plane: &PlanePlan, offset_mm: f64, location: &[f64; 6], q: &Joints) -> Result<Retract, String> {
+        let target = place(self.plan, plane, offset_mm, location);
+        let approach = clearance_of(self.plan, plane, offset_mm, &target);
+        let low = self.deepest(plane, offset_mm, &target);
         self.line(&target, &along(plane, &target, low - approach), q).map_err(|e| format!("probing toward the plate: {e}"))?;
-        let pose = |loc: [f64; 6]| Location::from_values(loc).to_pose();
         let readings = along(plane, &target, -approach);
-        let at_plate = inverse_nearest(self.robot, &pose(readings), q, &self.limits).map_err(|e| format!("the readings at the plate: {e}"))?;
-        let lifted = |lift: f64| along(plane, &target, lift - approach);
-        let mut lift = m.retract_height_mm;
-        // Straight, then joint-interpolated, at the full height.
-        if let Ok(q) = self.line(&readings, &lifted(lift + PERCEIVED_OFFSET_MM), &at_plate) {
-            return Ok((lifted(lift), q));
+        let at_plate = inverse_nearest(self.robot, &Location::from_values(readings).to_pose(), q, &self.limits).map_err(|e| format!("the readings at the plate: {e}"))?;
+        let narrow = self.retract_within(plane, offset_mm, &readings, &at_plate, &self.limits);
+        let full = self.retract_within(plane, offset_mm, &readings, &at_plate, &JointLimits::PUMA560);
+        if narrow.0 != full.0 {
+            return Err(format!("the retract: the controller would make its motion {} where {} is checked within the margin", full.0, narrow.0));
         }
-        if let Ok(q) = inverse_nearest(self.robot, &pose(lifted(lift + PERCEIVED_OFFSET_MM)), &at_plate, &self.limits) {
-            return Ok((lifted(lift), q));
-        }
-        lift *= 0.5;
-        while lift >= m.approach_clearance_mm {
-            if let Ok(q) = self.line(&readings, &lifted(lift + PERCEIVED_OFFSET_MM), &at_plate) {
-                return Ok((lifted(lift), q));
+        Ok(narrow)
+    }
+
+    /// [`probing_at`](Self::probing_at) at every one of [`OFFSETS_MM`], the
+    /// arm at `q` at the approach point of the plate as declared; where the
+    /// retract leaves the arm with the plate as declared.
+    pub fn probing(&self, plane: &PlanePlan, location: &[f64; 6], q: &Joints) -> Result<([f64; 6], Joints), String> {
+        let mut at_declared = None;
+        for offset in OFFSETS_MM {
+            let target = place(self.plan, plane, offset, location);
+            let q = inverse_nearest(self.robot, &Location::from_values(target).to_pose(), q, &self.limits).map_err(|e| format!("the approach point, the plate {offset} mm from where it is declared: {e}"))?;
+            let (_, top, qt) = self.probing_at(plane, offset, location, &q).map_err(|e| format!("the plate {offset} mm from where it is declared: {e}"))?;
+            if offset == 0.0 {
+                at_declared = Some((top, qt));
             }
-            lift *= 0.5;
         }
-        Ok((readings, at_plate))
+        Ok(at_declared.expect("0 is one of the offsets"))
     }
 
     /// Where a plate's search leaves the arm before its first touch
-    /// (`agent::cycle::locate`): from the start's joints `q_start`, the start
-    /// lifted to the search height, then the retract from the plate found
-    /// under it. The location and the joints there.
-    pub fn after_search(&self, plane: &PlanePlan, q_start: &Joints) -> Result<([f64; 6], Joints), String> {
+    /// (`agent::cycle::locate`), the plate perceived `offset_mm` from where
+    /// it is declared: from the start's joints `q_start`, the start lifted to
+    /// the search height, then the retract from the plate found under it.
+    /// The location and the joints there.
+    pub fn after_search(&self, plane: &PlanePlan, offset_mm: f64, q_start: &Joints) -> Result<([f64; 6], Joints), String> {
         let m = &self.plan.motion;
         let h = clearance_of(self.plan, plane, 0.0, &plane.start);
         let above = along(plane, &plane.start, m.search_height_mm - h);
         let q = inverse_nearest(self.robot, &Location::from_values(above).to_pose(), q_start, &self.limits).map_err(|e| format!("the search height above the start: {e}"))?;
-        let top = along(plane, &plane.start, m.retract_height_mm - h);
+        let top = along(plane, &plane.start, offset_mm + m.retract_height_mm - h);
         Ok((top, self.line(&above, &top, &q)?))
     }
 
     /// A plate's touches in the order they are made, from where its search
-    /// left the arm: for each, the joints at its approach point, or why the
-    /// controller would refuse one of its motions. A refused touch is given
-    /// up where it is refused; the next approach starts where the arm was.
+    /// left the arm, with the plate perceived at each of [`OFFSETS_MM`]: for
+    /// each touch the joints at its approach point (the plate as declared),
+    /// or why the controller would refuse one of its motions at one of the
+    /// offsets. A refused touch is given up where it is refused; the next
+    /// approach starts where the arm was.
     pub fn sequence(&self, plane: &PlanePlan, locations: &[[f64; 6]], q_start: &Joints) -> Result<Vec<Result<Joints, String>>, String> {
-        let (mut here, mut q) = self.after_search(plane, q_start)?;
-        Ok(locations
-            .iter()
-            .map(|loc| {
-                let target = place(self.plan, plane, 0.0, loc);
-                let at = self.line(&here, &target, &q).map_err(|e| format!("the approach: {e}"))?;
-                let (top, q_top) = self.probing(plane, loc, &at)?;
-                // The checked lift ends a little above where the retract
-                // leaves the arm: the joints there, nearest the lift's.
-                q = inverse_nearest(self.robot, &Location::from_values(top).to_pose(), &q_top, &self.limits).map_err(|e| format!("the retract: {e}"))?;
-                here = top;
-                Ok(at)
-            })
-            .collect())
+        let mut out: Vec<Result<Joints, String>> = vec![Ok([0.0; 6]); locations.len()];
+        for offset in OFFSETS_MM {
+            let (mut here, mut q) = self.after_search(plane, offset, q_start)?;
+            for (k, loc) in locations.iter().enumerate() {
+                let target = place(self.plan, plane, offset, loc);
+                let made = self.line(&here, &target, &q).map_err(|e| format!("the approach: {e}")).and_then(|at| self.probing_at(plane, offset, loc, &at).map(|r| (at, r)));
+                match made {
+                    Ok((at, (_, top, qt))) => {
+                        here = top;
+                        q = qt;
+                        if offset == 0.0 && out[k].is_ok() {
+                            out[k] = Ok(at);
+                        }
+                    }
+                    Err(e) => out[k] = Err(format!("the plate {offset} mm from where it is declared: {e}")),
+                }
+            }
+        }
+        Ok(out)
     }
 }

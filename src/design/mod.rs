@@ -105,7 +105,11 @@ pub struct DesignOptions {
     pub margin_deg: f64,
     /// The touch noise σ along the plate normal, mm.
     pub noise_mm: f64,
+    /// The prior widths the prediction and the choice are made under: those
+    /// the run's identification will use ([`THESIS_WIDTHS`], or a pilot's).
     pub prior: Prior,
+    /// Where `prior` and `noise_mm` come from, for the designed plan's header.
+    pub prior_source: String,
     /// `None`: both criteria, the better kept.
     pub criterion: Option<Criterion>,
     /// Plates left out of the design (by name): the fixture advice.
@@ -118,15 +122,50 @@ pub struct DesignOptions {
     pub points: std::collections::BTreeMap<String, [f64; 6]>,
 }
 
+/// The prior widths the design assumes without a pilot log: the RMS of thesis
+/// Table 5.6's identified errors of a real PUMA 560 over its non-zero
+/// entries (the eleven lengths Δa₁…Δa₆, Δd₁, Δd₃…Δd₆: 0.444 mm; the twelve
+/// angles Δα₁…Δα₅, Δθ₁…Δθ₆, Δβ₂: 0.0064 rad). The run's identification
+/// estimates its two widths from the touches (`--prior-widths evidence`);
+/// on the designed plan's ten simulated seeds they came out at 0.47–0.53 mm
+/// and 0.0063–0.0065 rad, so the design's prediction is made under the
+/// widths the run will use, not under the identifier's given 1 mm / 0.01 rad.
+pub const THESIS_WIDTHS: Prior = Prior { length_mm: 0.444, angle_rad: 0.0064 };
+
+/// The prior widths and touch noise of a pilot log: the log identified as
+/// `run` identifies (its plan's hold-out, the plane-fit model, the default
+/// solve: evidence widths), and the two widths and the noise σ̂ it estimated.
+pub fn pilot_widths(path: &std::path::Path) -> Result<(Prior, f64), DesignError> {
+    use crate::identify::planes::split_holdout;
+    use crate::identify::{PlaneModel, PlaneOptions, SolveOptions, identify_touches};
+    let shown = path.display();
+    let log = crate::touch::log::read_log::<Plan>(path).map_err(|e| DesignError::Other(format!("pilot log {shown}: {e}")))?;
+    let fraction = log.header.plan.as_ref().map_or(0.0, |p| p.holdout_fraction);
+    let mut all = log.touch_set();
+    all.without_untouched_references();
+    let (cal, _) = split_holdout(&all, fraction);
+    let set = ParamSet::probe_position();
+    let report = identify_touches(&puma560_probe(), &set, &cal, &PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm }, &SolveOptions::default()).map_err(|e| DesignError::Other(format!("pilot log {shown}: {e}")))?;
+    let widths = report.prior_sigmas.as_ref().ok_or_else(|| DesignError::Other(format!("pilot log {shown}: the identification estimated no prior widths")))?;
+    let of = |length: bool| set.iter().zip(widths).find(|(id, _)| id.is_length() == length).map(|(_, w)| *w);
+    let (Some(length_mm), Some(angle_rad), Some(noise)) = (of(true), of(false), report.noise_sigma_mm) else {
+        return Err(DesignError::Other(format!("pilot log {shown}: too few touches to estimate the noise and the prior widths from")));
+    };
+    Ok((Prior { length_mm, angle_rad }, noise))
+}
+
 /// The touch noise the design assumes by default, mm: the held-out touches of
 /// the default simulated run lie 0.011 mm RMS from their planes (the servo's
 /// 0.002° a joint and the probe's 0.001 mm, scenario `realistic`), which is
 /// the σ̂ the identifier's empirical Bayes then uses.
 pub const DEFAULT_NOISE_MM: f64 = 0.011;
 
+/// How the designed plan's header names [`THESIS_WIDTHS`] and the default noise.
+pub const THESIS_SOURCE: &str = "thesis Table 5.6's RMS, touch noise of the default simulated run";
+
 impl DesignOptions {
     pub fn new(touches: usize, seed: u64) -> Self {
-        DesignOptions { touches, seed, candidates_per_plate: 1500, roll_deg: 150.0, margin_deg: LIMIT_MARGIN_DEG, noise_mm: DEFAULT_NOISE_MM, prior: Prior::default(), criterion: None, leave_out: Vec::new(), without_references: false, points: Default::default() }
+        DesignOptions { touches, seed, candidates_per_plate: 1500, roll_deg: 150.0, margin_deg: LIMIT_MARGIN_DEG, noise_mm: DEFAULT_NOISE_MM, prior: THESIS_WIDTHS, prior_source: THESIS_SOURCE.to_string(), criterion: None, leave_out: Vec::new(), without_references: false, points: Default::default() }
     }
 }
 
@@ -217,6 +256,9 @@ pub struct Design {
     /// Candidates kept on each plate.
     pub candidates: Vec<usize>,
     pub noise_mm: f64,
+    pub prior: Prior,
+    pub prior_source: String,
+    pub margin_deg: f64,
 }
 
 impl Design {
@@ -646,7 +688,7 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
     designed.references.retain(|r| r.planes.iter().all(|n| designed.planes.iter().any(|p| &p.name == n)));
     designed.name = format!("{}-designed", plan.name);
     designed.validate("the designed plan").map_err(|e| DesignError::Other(e.to_string()))?;
-    Ok(Design { plan: designed, kept, choices, random_predicted, candidates: cands.iter().map(Vec::len).collect(), noise_mm: opts.noise_mm })
+    Ok(Design { plan: designed, kept, choices, random_predicted, candidates: cands.iter().map(Vec::len).collect(), noise_mm: opts.noise_mm, prior: opts.prior, prior_source: opts.prior_source.clone(), margin_deg: opts.margin_deg })
 }
 
 /// The precision points a controller has taught, from a TOML file's
@@ -701,7 +743,16 @@ pub fn to_toml(design: &Design, command: &str, seconds: f64) -> Result<String, D
     let body = toml::to_string(&design.plan).map_err(|e| DesignError::Other(format!("cannot write the plan: {e}")))?;
     let mut head = String::new();
     head.push_str(&format!("# Designed by `{command}` in {seconds:.1} s.\n"));
-    head.push_str(&format!("# Touch locations chosen by the {} criterion on the identification Jacobian of the plane-fit model\n# (23 parameters, prior 1 mm / 0.01 rad, touch noise {} mm); the held-out last {:.0} % of each plate\n# are the last chosen; each part in the order of its roll.\n", design.kept.name(), design.noise_mm, 100.0 * design.plan.holdout_fraction));
+    head.push_str(&format!(
+        "# Touch locations chosen by the {} criterion on the identification Jacobian of the plane-fit model\n# (23 parameters, prior widths {:.3} mm / {:.4} rad, touch noise {:.4} mm: {}); the held-out last {:.0} %\n# of each plate are the last chosen; each part in the order of its roll. Every touch's probe cycle, in\n# that order, stays {}° inside the joint limits.\n",
+        design.kept.name(),
+        design.prior.length_mm,
+        design.prior.angle_rad,
+        design.noise_mm,
+        design.prior_source,
+        100.0 * design.plan.holdout_fraction,
+        design.margin_deg,
+    ));
     head.push_str("# Predicted rigid-aligned RMS 3-D error after calibration (identify::predict), mm:\n");
     let fig = |p: &[PredictedAccuracy]| p.iter().map(|a| format!("{} {:.3}", a.name, a.rms_mm)).collect::<Vec<_>>().join(", ");
     for c in &design.choices {
