@@ -160,36 +160,44 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
 }
 
 /// The designed plan (`scripts/plans/realistic-step-plate-designed.toml`, made
-/// by `probecal design` from the default plan with the same 220 touches) on
-/// the same scenario and world seeds 1–10, its logs recorded by
-/// `PROBECAL_ARGS="--plan scripts/plans/realistic-step-plate-designed.toml"
-/// scripts/calibration-seeds.sh 1 10` into tests/data/run-sim-designed: the
-/// README's table of the designed plan, held within 10 % as above. Measured
-/// beside it, the default plan's random draws collected by today's agent gave
-/// 0.13–0.37 mm near the plates and 0.38–0.62 mm over the box.
+/// by `probecal design` from the default plan with the same 220 touches, under
+/// thesis Table 5.6's prior widths, every touch's probe cycle checked 1°
+/// inside the joint limits) on the same scenario and world seeds 1–10, its
+/// logs recorded by `PROBECAL_ARGS="--plan
+/// scripts/plans/realistic-step-plate-designed.toml" scripts/calibration-seeds.sh
+/// 1 10` into tests/data/run-sim-designed: the README's table of the designed
+/// plan, held within 10 % as above. Every seed collects all 220 touches (the
+/// design before the cycle check gave up 10 a seed on the y plate, a probing
+/// step refused with *Joint limit*). The prediction the design states in the
+/// plan's header is within 15 % of the one each run makes from its own
+/// touches (the design's under the identifier's given 1 mm / 0.01 rad said
+/// 0.256 mm, 1.27 times the runs' lowest).
 #[test]
 fn designed_plan_seeds_volumetric_accuracy() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.087, 0.268),
-        (0.108, 0.371),
-        (0.120, 0.295),
-        (0.073, 0.120),
-        (0.125, 0.396),
-        (0.061, 0.239),
-        (0.214, 0.254),
-        (0.182, 0.424),
-        (0.142, 0.484),
-        (0.104, 0.382),
+        (0.086, 0.248),
+        (0.230, 0.516),
+        (0.112, 0.357),
+        (0.282, 0.348),
+        (0.092, 0.173),
+        (0.113, 0.417),
+        (0.069, 0.227),
+        (0.083, 0.275),
+        (0.136, 0.288),
+        (0.079, 0.270),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.234, 0.232, 0.213, 0.236, 0.235, 0.250, 0.202, 0.218, 0.216, 0.228];
+    const PREDICTED_PLATES: [f64; 10] = [0.209, 0.198, 0.211, 0.216, 0.231, 0.211, 0.217, 0.208, 0.192, 0.228];
     ten_seeds_hold_their_figures("tests/data/run-sim-designed", &MEASURED, &PREDICTED_PLATES);
-    // What the README says of the touches given up: 10 a seed, all on the y
-    // plate (a probing step refused with *Joint limit*).
     for seed in 1..=10 {
         let text = std::fs::read_to_string(format!("{}/tests/data/run-sim-designed/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
-        let given_up: Vec<serde_json::Value> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).map(|l| serde_json::from_str(l).unwrap()).collect();
-        assert_eq!(given_up.len(), 10, "seed {seed}");
-        assert!(given_up.iter().all(|f| f["plane"] == "y" && f["reason"].as_str().unwrap().contains("Joint limit")), "seed {seed}: {given_up:?}");
+        let given_up: Vec<&str> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
+        assert!(given_up.is_empty(), "seed {seed}: {given_up:?}");
+        assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"")).count(), 220, "seed {seed}");
+    }
+    let plan = std::fs::read_to_string(format!("{}/scripts/plans/realistic-step-plate-designed.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let stated: f64 = plan.lines().find_map(|l| l.strip_prefix("# predicted_plates_rms_mm = ")).unwrap().trim().parse().unwrap();
+    for (seed, run) in PREDICTED_PLATES.iter().enumerate() {
+        assert!((stated / run - 1.0).abs() <= 0.15, "seed {}: the design states {stated} mm, the run predicts {run}", seed + 1);
     }
 }
 
