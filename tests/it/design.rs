@@ -120,3 +120,33 @@ fn the_cycle_check_refuses_the_touches_an_unchecked_design_lost() {
     let now = Plan::load(Path::new(&repo("scripts/plans/realistic-step-plate-designed.toml"))).unwrap();
     assert_eq!(refused(&now), Vec::<u64>::new());
 }
+
+/// A pilot log gives the design the widths and the noise the run's
+/// identification estimates: on the random plan's stored seed-1 log
+/// (tests/data/run-sim-seeds) the evidence widths lie in the range the ten
+/// stored seeds gave (0.48–0.61 mm, 0.0057–0.0065 rad, measured with
+/// `scripts/calibration-seeds.sh` on those logs) and the noise near the
+/// default's 0.011 mm; a design made with them states them, and predicts
+/// under them (its prediction differs from the one under Table 5.6's).
+#[test]
+fn a_pilot_log_gives_the_design_its_widths() {
+    use probecal::design::{THESIS_WIDTHS, pilot_widths};
+    let (prior, noise) = pilot_widths(Path::new(&repo("tests/data/run-sim-seeds/seed-1.jsonl"))).unwrap();
+    println!("pilot: {prior:?}, noise {noise} mm");
+    // The quoted range is to two digits: 0.475 rounds to its 0.48.
+    assert!((0.475..=0.615).contains(&prior.length_mm), "{prior:?}");
+    assert!((0.00565..=0.00655).contains(&prior.angle_rad), "{prior:?}");
+    assert!((0.008..=0.014).contains(&noise), "{noise}");
+    let plan = realistic();
+    let thesis = design(&plan, &small(1)).unwrap();
+    assert_eq!(thesis.prior, THESIS_WIDTHS);
+    let mut o = small(1);
+    o.prior = prior;
+    o.noise_mm = noise;
+    let piloted = design(&plan, &o).unwrap();
+    assert_eq!(piloted.prior, prior);
+    assert_ne!(piloted.kept_choice().predicted[0].rms_mm, thesis.kept_choice().predicted[0].rms_mm);
+    // A log that is not one is refused naming it.
+    let err = pilot_widths(Path::new(&repo("README.md"))).unwrap_err().to_string();
+    assert!(err.contains("README.md"), "{err}");
+}
