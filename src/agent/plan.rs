@@ -284,6 +284,26 @@ pub struct Plan {
     pub planes: Vec<PlanePlan>,
     #[serde(default)]
     pub references: Vec<LengthReference>,
+    /// What `probecal design` predicted for the listed locations, when it
+    /// wrote them (the report shows it beside what the run measured).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub design: Option<DesignNote>,
+}
+
+/// The prediction a designed plan states (`probecal design`,
+/// [`crate::design`]): the rigid-aligned RMS 3-D error after calibration it
+/// expects near the plates and over the touches' box, and the prior widths
+/// and touch noise it expected them under.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignNote {
+    pub criterion: String,
+    pub predicted_plates_rms_mm: f64,
+    #[serde(default)]
+    pub predicted_box_rms_mm: Option<f64>,
+    pub prior_length_mm: f64,
+    pub prior_angle_rad: f64,
+    pub noise_mm: f64,
 }
 
 fn default_retries() -> u32 {

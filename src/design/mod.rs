@@ -687,6 +687,14 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
     }
     designed.references.retain(|r| r.planes.iter().all(|n| designed.planes.iter().any(|p| &p.name == n)));
     designed.name = format!("{}-designed", plan.name);
+    designed.design = Some(crate::agent::plan::DesignNote {
+        criterion: kept.name().to_string(),
+        predicted_plates_rms_mm: round_to(choice.predicted[0].rms_mm, 4),
+        predicted_box_rms_mm: choice.predicted.get(1).map(|b| round_to(b.rms_mm, 4)),
+        prior_length_mm: round_to(opts.prior.length_mm, 4),
+        prior_angle_rad: round_to(opts.prior.angle_rad, 6),
+        noise_mm: round_to(opts.noise_mm, 5),
+    });
     designed.validate("the designed plan").map_err(|e| DesignError::Other(e.to_string()))?;
     Ok(Design { plan: designed, kept, choices, random_predicted, candidates: cands.iter().map(Vec::len).collect(), noise_mm: opts.noise_mm, prior: opts.prior, prior_source: opts.prior_source.clone(), margin_deg: opts.margin_deg })
 }
@@ -730,6 +738,12 @@ fn touch_order(chosen: &[Candidate], fraction: f64) -> Vec<Candidate> {
     test.sort_by(|a, b| b.location[5].total_cmp(&a.location[5]));
     cal.extend(test);
     cal
+}
+
+/// `v` to `digits` decimals, as the plan states its prediction.
+fn round_to(v: f64, digits: i32) -> f64 {
+    let f = 10f64.powi(digits);
+    (v * f).round() / f
 }
 
 /// Locations are written to a micrometre and a millidegree, as VAL prints

@@ -159,6 +159,7 @@ pub fn page(r: &CalibrationReport, figures: &[Figure]) -> String {
     }
 
     volumetric(&mut s, r);
+    super::designed::section(&mut s, r);
 
     let _ = writeln!(s, "<h2>Figures</h2>");
     if figures.is_empty() {

@@ -25,6 +25,7 @@
 //! page, [`plots`] draws the figures.
 
 pub mod collection;
+pub mod designed;
 pub mod html;
 pub mod plots;
 pub mod verdict;
@@ -108,6 +109,10 @@ pub struct CalibrationReport {
     pub collection: CollectionSummary,
     /// The true volumetric accuracy, when the true robot is known (simulation).
     pub volumetric: Option<VolumetricAccuracy>,
+    /// The plan's designed locations and the prediction it stated, when it
+    /// lists them ([`designed`]).
+    #[serde(default)]
+    pub designed: Option<designed::DesignedTouches>,
 }
 
 /// What [`CalibrationReport::build`] lays out besides the identification:
@@ -174,6 +179,7 @@ impl CalibrationReport {
             rnn_figure,
             collection: CollectionSummary::of(inp.log, inp.session),
             volumetric: inp.volumetric,
+            designed: designed::DesignedTouches::of(inp.log),
         }
     }
 

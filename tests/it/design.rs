@@ -150,3 +150,31 @@ fn a_pilot_log_gives_the_design_its_widths() {
     let err = pilot_widths(Path::new(&repo("README.md"))).unwrap_err().to_string();
     assert!(err.contains("README.md"), "{err}");
 }
+
+/// The report of a designed plan's run shows each plate's listed and touched
+/// locations and the design's stated prediction beside the run's and the
+/// truth: on the stored seed-1 log of the README's designed plan, the plan's
+/// header note (0.211 mm near the plates) and the run's own 0.209 mm
+/// (`map::designed_plan_seeds_volumetric_accuracy`'s figure).
+#[test]
+fn the_report_shows_the_designed_touches_and_the_stated_prediction() {
+    let dir = std::env::temp_dir().join(format!("probecal-design-report-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["identify", &repo("tests/data/run-sim-designed/seed-1.jsonl"), "--holdout", "0.3333333333333333", "--report"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(dir.join("report.html").exists(), "{}", String::from_utf8_lossy(&out.stderr));
+    let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    let at = html.find("<h2>Designed touches</h2>").expect("the section");
+    let section = &html[at..html[at..].find("<h2>Figures").map_or(html.len(), |e| at + e)];
+    let plan = Plan::load(Path::new(&repo("scripts/plans/realistic-step-plate-designed.toml"))).unwrap();
+    for p in &plan.planes {
+        let n = p.locations.as_ref().unwrap().len();
+        assert!(section.contains(&format!("<td class=\"l\">{}</td><td>{n}</td><td>{n}</td>", p.name)), "plate {}: {section}", p.name);
+    }
+    let note = plan.design.as_ref().unwrap();
+    assert!(section.contains(&format!("<td class=\"l\">plates</td><td>{:.3}</td><td>0.209</td>", note.predicted_plates_rms_mm)), "{section}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
