@@ -73,6 +73,7 @@ pub struct DesignArgs {
     /// given prior).
     #[arg(long, requires = "prior_rad", conflicts_with = "pilot")]
     pub prior_mm: Option<f64>,
+    /// The angle width with `--prior-mm`, rad.
     #[arg(long, requires = "prior_mm")]
     pub prior_rad: Option<f64>,
     /// Also predict the accuracy with each plate, and with the length
