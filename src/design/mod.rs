@@ -42,11 +42,20 @@
 //! inverse reaches it (lifted out of the approach clearance, as the cycle
 //! does) in the configuration of the plate's start, from the start's joints
 //! (as the controller does: VAL keeps the configuration), with every joint
-//! `margin_deg` inside the PUMA 560's limits, and the probe's shaft keeps the
-//! swept-path check's margin from every plate not parallel to its own.
+//! `margin_deg` inside the PUMA 560's limits (by default the preflight's
+//! `LIMIT_MARGIN_DEG`), the probe's shaft keeps the swept-path check's margin
+//! from every plate not parallel to its own, and the probing steps down to
+//! the deepest the search may go and the retract there stay inside the same
+//! narrowed limits ([`cycle`]). Once chosen, each plate's touches are
+//! checked in the order they will be made, approaches included, from where
+//! the plate's search leaves the arm; a touch the controller would refuse
+//! anywhere is taken out of the candidates and the choice made again.
+
+pub mod cycle;
 
 use crate::agent::locations::{place, random_location};
 use crate::agent::plan::{Plan, PlanePlan};
+use crate::agent::preflight::LIMIT_MARGIN_DEG;
 use crate::agent::reach::NominalReach;
 use crate::agent::sweep::SweepCheck;
 use crate::identify::Prior;
@@ -60,6 +69,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+pub use cycle::{CycleCheck, PERCEIVED_OFFSET_MM};
 
 /// The criterion a design is chosen by.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -95,7 +105,11 @@ pub struct DesignOptions {
     pub margin_deg: f64,
     /// The touch noise σ along the plate normal, mm.
     pub noise_mm: f64,
+    /// The prior widths the prediction and the choice are made under: those
+    /// the run's identification will use ([`THESIS_WIDTHS`], or a pilot's).
     pub prior: Prior,
+    /// Where `prior` and `noise_mm` come from, for the designed plan's header.
+    pub prior_source: String,
     /// `None`: both criteria, the better kept.
     pub criterion: Option<Criterion>,
     /// Plates left out of the design (by name): the fixture advice.
@@ -108,15 +122,50 @@ pub struct DesignOptions {
     pub points: std::collections::BTreeMap<String, [f64; 6]>,
 }
 
+/// The prior widths the design assumes without a pilot log: the RMS of thesis
+/// Table 5.6's identified errors of a real PUMA 560 over its non-zero
+/// entries (the eleven lengths Δa₁…Δa₆, Δd₁, Δd₃…Δd₆: 0.444 mm; the twelve
+/// angles Δα₁…Δα₅, Δθ₁…Δθ₆, Δβ₂: 0.0064 rad). The run's identification
+/// estimates its two widths from the touches (`--prior-widths evidence`);
+/// on the designed plan's ten simulated seeds they came out at 0.47–0.53 mm
+/// and 0.0063–0.0065 rad, so the design's prediction is made under the
+/// widths the run will use, not under the identifier's given 1 mm / 0.01 rad.
+pub const THESIS_WIDTHS: Prior = Prior { length_mm: 0.444, angle_rad: 0.0064 };
+
+/// The prior widths and touch noise of a pilot log: the log identified as
+/// `run` identifies (its plan's hold-out, the plane-fit model, the default
+/// solve: evidence widths), and the two widths and the noise σ̂ it estimated.
+pub fn pilot_widths(path: &std::path::Path) -> Result<(Prior, f64), DesignError> {
+    use crate::identify::planes::split_holdout;
+    use crate::identify::{PlaneModel, PlaneOptions, SolveOptions, identify_touches};
+    let shown = path.display();
+    let log = crate::touch::log::read_log::<Plan>(path).map_err(|e| DesignError::Other(format!("pilot log {shown}: {e}")))?;
+    let fraction = log.header.plan.as_ref().map_or(0.0, |p| p.holdout_fraction);
+    let mut all = log.touch_set();
+    all.without_untouched_references();
+    let (cal, _) = split_holdout(&all, fraction);
+    let set = ParamSet::probe_position();
+    let report = identify_touches(&puma560_probe(), &set, &cal, &PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm }, &SolveOptions::default()).map_err(|e| DesignError::Other(format!("pilot log {shown}: {e}")))?;
+    let widths = report.prior_sigmas.as_ref().ok_or_else(|| DesignError::Other(format!("pilot log {shown}: the identification estimated no prior widths")))?;
+    let of = |length: bool| set.iter().zip(widths).find(|(id, _)| id.is_length() == length).map(|(_, w)| *w);
+    let (Some(length_mm), Some(angle_rad), Some(noise)) = (of(true), of(false), report.noise_sigma_mm) else {
+        return Err(DesignError::Other(format!("pilot log {shown}: too few touches to estimate the noise and the prior widths from")));
+    };
+    Ok((Prior { length_mm, angle_rad }, noise))
+}
+
 /// The touch noise the design assumes by default, mm: the held-out touches of
 /// the default simulated run lie 0.011 mm RMS from their planes (the servo's
 /// 0.002° a joint and the probe's 0.001 mm, scenario `realistic`), which is
 /// the σ̂ the identifier's empirical Bayes then uses.
 pub const DEFAULT_NOISE_MM: f64 = 0.011;
 
+/// How the designed plan's header names [`THESIS_WIDTHS`] and the default noise.
+pub const THESIS_SOURCE: &str = "thesis Table 5.6's RMS, touch noise of the default simulated run";
+
 impl DesignOptions {
     pub fn new(touches: usize, seed: u64) -> Self {
-        DesignOptions { touches, seed, candidates_per_plate: 1500, roll_deg: 150.0, margin_deg: 5.0, noise_mm: DEFAULT_NOISE_MM, prior: Prior::default(), criterion: None, leave_out: Vec::new(), without_references: false, points: Default::default() }
+        DesignOptions { touches, seed, candidates_per_plate: 1500, roll_deg: 150.0, margin_deg: LIMIT_MARGIN_DEG, noise_mm: DEFAULT_NOISE_MM, prior: THESIS_WIDTHS, prior_source: THESIS_SOURCE.to_string(), criterion: None, leave_out: Vec::new(), without_references: false, points: Default::default() }
     }
 }
 
@@ -147,8 +196,49 @@ pub struct Choice {
     pub predicted: Vec<PredictedAccuracy>,
     /// Touches on each plate, in the plan's order.
     pub per_plate: Vec<usize>,
+    /// In touch order, each at the joints the controller will touch it in.
     #[serde(skip)]
     pub chosen: Vec<Vec<Candidate>>,
+    /// Chosen candidates whose probe cycle, made in order, the controller
+    /// would refuse, and which were replaced (over all rounds).
+    pub refused: usize,
+    /// Rounds of choosing until none was refused.
+    pub rounds: usize,
+}
+
+/// Rounds of choosing again without the refused candidates before the design
+/// gives up (each round takes at least one candidate out; the realistic plan
+/// needs four).
+const MAX_ROUNDS: usize = 40;
+
+/// A choice in touch order ([`touch_order`], the locations as written), each
+/// plate's cycle made in that order ([`CycleCheck::sequence`]) from where its
+/// search leaves the arm: the touches the controller would make, at the
+/// joints it makes them in, and those it would refuse (plate, location).
+#[allow(clippy::type_complexity)]
+fn in_touch_order(cycle: &CycleCheck, plan: &Plan, starts: &[Option<Joints>], chosen: &[Vec<Candidate>]) -> Result<(Vec<Vec<Candidate>>, Vec<(usize, [f64; 6])>), String> {
+    let mut out = Vec::new();
+    let mut refused = Vec::new();
+    for (p, on) in chosen.iter().enumerate() {
+        let ordered: Vec<Candidate> = touch_order(on, plan.holdout_fraction).into_iter().map(|c| Candidate { location: round_location(c.location), ..c }).collect();
+        if ordered.is_empty() {
+            out.push(ordered);
+            continue;
+        }
+        let plane = &plan.planes[p];
+        let q0 = starts[p].ok_or_else(|| format!("plate {:?}: its start is out of reach", plane.name))?;
+        let locations: Vec<[f64; 6]> = ordered.iter().map(|c| c.location).collect();
+        let made = cycle.sequence(plane, &locations, &q0).map_err(|e| format!("plate {:?}: where its search leaves the arm: {e}", plane.name))?;
+        let mut kept = Vec::new();
+        for (c, m) in ordered.into_iter().zip(made) {
+            match m {
+                Ok(q) => kept.push(Candidate { joints: q, ..c }),
+                Err(_) => refused.push((p, c.location)),
+            }
+        }
+        out.push(kept);
+    }
+    Ok((out, refused))
 }
 
 /// A finished design.
@@ -166,6 +256,9 @@ pub struct Design {
     /// Candidates kept on each plate.
     pub candidates: Vec<usize>,
     pub noise_mm: f64,
+    pub prior: Prior,
+    pub prior_source: String,
+    pub margin_deg: f64,
 }
 
 impl Design {
@@ -179,7 +272,8 @@ pub fn nominal_robot(plan: &Plan) -> Robot {
     NominalReach::new(puma560_probe(), plan.tool, None).robot
 }
 
-fn narrowed(margin_deg: f64) -> JointLimits {
+/// The PUMA 560's joint limits narrowed by `margin_deg` on every side.
+pub fn narrowed(margin_deg: f64) -> JointLimits {
     let l = JointLimits::PUMA560;
     JointLimits { min_deg: l.min_deg.map(|v| v + margin_deg), max_deg: l.max_deg.map(|v| v - margin_deg) }
 }
@@ -249,6 +343,7 @@ pub fn candidates(plan: &Plan, opts: &DesignOptions) -> Result<Vec<Vec<Candidate
     let robot = nominal_robot(plan);
     let limits = narrowed(opts.margin_deg);
     let sweep = SweepCheck::new(robot.clone(), plan);
+    let cycle = CycleCheck { plan, robot: &robot, limits: limits.clone() };
     let mut out = Vec::new();
     for (i, plane) in plan.planes.iter().enumerate() {
         let mut kept = Vec::new();
@@ -289,7 +384,10 @@ pub fn candidates(plan: &Plan, opts: &DesignOptions) -> Result<Vec<Vec<Candidate
                 let other = plan.planes.iter().find(|p| p.name == c.plate).map_or(Vector3::zeros(), PlanePlan::unit_normal);
                 c.plate == plane.name || other.dot(&n).abs() > 0.99 || c.clearance_mm >= sweep.margin_mm
             });
-            if clear {
+            // The probing steps and the retract there, as the controller
+            // will move them (the approach depends on the touch before, and is
+            // checked once the order is known: `design`).
+            if clear && cycle.probing(plane, &loc, &q).is_ok() {
                 kept.push(Candidate { plane: i, location: loc, joints: q });
             }
         }
@@ -525,17 +623,40 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
         Some(c) => vec![c],
         None => vec![Criterion::DOptimal, Criterion::Accuracy],
     };
+    let robot = nominal_robot(plan);
+    let limits = narrowed(opts.margin_deg);
+    let cycle = CycleCheck { plan, robot: &robot, limits };
+    let starts: Vec<Option<Joints>> = plan.planes.iter().map(|p| plate_configuration(plan, p, &robot, &limits, &opts.points).map(|(_, q)| q)).collect();
     let mut choices = Vec::new();
     for criterion in criteria {
-        let chosen = greedy(&model, &cands, &w, criterion, opts.touches, min_per_plate);
+        // The approaches depend on the order of the touches: a choice whose
+        // made-in-order cycle the controller would refuse somewhere loses
+        // those candidates and is chosen again.
+        let mut pool = cands.clone();
+        let mut refused_total = 0;
+        let mut round = 0;
+        let chosen = loop {
+            let chosen = greedy(&model, &pool, &w, criterion, opts.touches, min_per_plate);
+            let (ordered, refused) = in_touch_order(&cycle, plan, &starts, &chosen).map_err(DesignError::Other)?;
+            refused_total += refused.len();
+            round += 1;
+            if refused.is_empty() {
+                break ordered;
+            }
+            if round == MAX_ROUNDS {
+                return Err(DesignError::Other(format!("the {} criterion: after {round} rounds of choosing again, {} chosen touches are still refused by the controller in the order they are made ({refused_total} in all): more candidates (--candidates) may help", criterion.name(), refused.len())));
+            }
+            for (p, loc) in refused {
+                pool[p].retain(|c| round_location(c.location) != loc);
+            }
+        };
         let joints: Vec<Vec<Joints>> = chosen.iter().map(|on| on.iter().map(|c| c.joints).collect()).collect();
         let predicted = predicted(plan, &model, &joints, &plates, opts.seed);
-        choices.push(Choice { criterion, predicted, per_plate: chosen.iter().map(Vec::len).collect(), chosen });
+        choices.push(Choice { criterion, predicted, per_plate: chosen.iter().map(Vec::len).collect(), chosen, refused: refused_total, rounds: round });
     }
     let kept = choices.iter().min_by(|a, b| a.predicted[0].rms_mm.total_cmp(&b.predicted[0].rms_mm)).expect("at least one criterion").criterion;
     // The source plan's own random draws, as many a plate as the design
     // gives it, for comparison.
-    let robot = nominal_robot(plan);
     let random: Vec<Vec<Joints>> = plan
         .planes
         .iter()
@@ -557,7 +678,7 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
     let mut designed = plan.clone();
     let choice = choices.iter().find(|c| c.criterion == kept).expect("kept");
     for (i, plane) in designed.planes.iter_mut().enumerate() {
-        plane.locations = Some(touch_order(&choice.chosen[i], plan.holdout_fraction).iter().map(|c| round_location(c.location)).collect());
+        plane.locations = Some(choice.chosen[i].iter().map(|c| c.location).collect());
         plane.touches = Some(choice.chosen[i].len() as u32);
     }
     designed.planes.retain(|p| p.touches != Some(0));
@@ -566,8 +687,16 @@ pub fn design(plan: &Plan, opts: &DesignOptions) -> Result<Design, DesignError> 
     }
     designed.references.retain(|r| r.planes.iter().all(|n| designed.planes.iter().any(|p| &p.name == n)));
     designed.name = format!("{}-designed", plan.name);
+    designed.design = Some(crate::agent::plan::DesignNote {
+        criterion: kept.name().to_string(),
+        predicted_plates_rms_mm: round_to(choice.predicted[0].rms_mm, 4),
+        predicted_box_rms_mm: choice.predicted.get(1).map(|b| round_to(b.rms_mm, 4)),
+        prior_length_mm: round_to(opts.prior.length_mm, 4),
+        prior_angle_rad: round_to(opts.prior.angle_rad, 6),
+        noise_mm: round_to(opts.noise_mm, 5),
+    });
     designed.validate("the designed plan").map_err(|e| DesignError::Other(e.to_string()))?;
-    Ok(Design { plan: designed, kept, choices, random_predicted, candidates: cands.iter().map(Vec::len).collect(), noise_mm: opts.noise_mm })
+    Ok(Design { plan: designed, kept, choices, random_predicted, candidates: cands.iter().map(Vec::len).collect(), noise_mm: opts.noise_mm, prior: opts.prior, prior_source: opts.prior_source.clone(), margin_deg: opts.margin_deg })
 }
 
 /// The precision points a controller has taught, from a TOML file's
@@ -611,6 +740,12 @@ fn touch_order(chosen: &[Candidate], fraction: f64) -> Vec<Candidate> {
     cal
 }
 
+/// `v` to `digits` decimals, as the plan states its prediction.
+fn round_to(v: f64, digits: i32) -> f64 {
+    let f = 10f64.powi(digits);
+    (v * f).round() / f
+}
+
 /// Locations are written to a micrometre and a millidegree, as VAL prints
 /// them (the design's figures do not move at that level).
 fn round_location(loc: [f64; 6]) -> [f64; 6] {
@@ -622,7 +757,16 @@ pub fn to_toml(design: &Design, command: &str, seconds: f64) -> Result<String, D
     let body = toml::to_string(&design.plan).map_err(|e| DesignError::Other(format!("cannot write the plan: {e}")))?;
     let mut head = String::new();
     head.push_str(&format!("# Designed by `{command}` in {seconds:.1} s.\n"));
-    head.push_str(&format!("# Touch locations chosen by the {} criterion on the identification Jacobian of the plane-fit model\n# (23 parameters, prior 1 mm / 0.01 rad, touch noise {} mm); the held-out last {:.0} % of each plate\n# are the last chosen; each part in the order of its roll.\n", design.kept.name(), design.noise_mm, 100.0 * design.plan.holdout_fraction));
+    head.push_str(&format!(
+        "# Touch locations chosen by the {} criterion on the identification Jacobian of the plane-fit model\n# (23 parameters, prior widths {:.3} mm / {:.4} rad, touch noise {:.4} mm: {}); the held-out last {:.0} %\n# of each plate are the last chosen; each part in the order of its roll. Every touch's probe cycle, in\n# that order, stays {}° inside the joint limits.\n",
+        design.kept.name(),
+        design.prior.length_mm,
+        design.prior.angle_rad,
+        design.noise_mm,
+        design.prior_source,
+        100.0 * design.plan.holdout_fraction,
+        design.margin_deg,
+    ));
     head.push_str("# Predicted rigid-aligned RMS 3-D error after calibration (identify::predict), mm:\n");
     let fig = |p: &[PredictedAccuracy]| p.iter().map(|a| format!("{} {:.3}", a.name, a.rms_mm)).collect::<Vec<_>>().join(", ");
     for c in &design.choices {

@@ -1,13 +1,16 @@
 //! `probecal design`: designed touches predict better than the plan's random
 //! draws, every designed location passes the preflight the collection makes,
-//! the written plan reads back as designed, and a collection touches its list.
+//! the written plan reads back as designed, a collection touches its list and
+//! loses none of it, and the probe-cycle check refuses the touches a design
+//! made without it lost.
 
 use crate::agent::{Memory, connect, repo};
 use probecal::agent::collect::{Collection, Ended, collect};
 use probecal::agent::plan::Plan;
 use probecal::agent::preflight::check_plan_reach;
 use probecal::agent::reach::NominalReach;
-use probecal::design::{DesignOptions, design, taught_points, to_toml};
+use probecal::design::{CycleCheck, DesignOptions, design, narrowed, nominal_robot, plate_configuration, taught_points, to_toml};
+use probecal::agent::preflight::LIMIT_MARGIN_DEG;
 use probecal::kinematics::presets::puma560_probe;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -55,7 +58,7 @@ async fn designed_touches_predict_better_than_random_and_pass_preflight() {
 }
 
 /// A designed plan collected on the realistic scenario: every listed touch
-/// is made or given up (a listed touch is not redrawn), each made one where
+/// is made (a listed touch gets one try, so none may be refused), each where
 /// its list says across the plate (within the 0.2 mm of the arm's
 /// settling and the print resolution: `agent::a_designed_list_is_touched_where_it_says`).
 #[tokio::test(start_paused = true)]
@@ -70,14 +73,11 @@ async fn a_designed_plan_is_collected_where_it_lists() {
     let mut sink = Memory::default();
     let report = collect(&Collection::new(&d.plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
     assert_eq!(report.ended, Ended::Complete, "{report:?}");
-    // No listed touch is redrawn: each is made or given up.
-    assert_eq!(sink.touches.len() + report.failures.len(), 40, "{report:?}");
-    // Known gap: on the y plate (LEFT arm) some straight approaches between
-    // designed touches are refused at a joint limit (the full design loses
-    // 10 of its 102 there, none elsewhere); every other plate's touches are made.
-    for (index, plane, reason) in &report.failures {
-        assert!(plane == "y" && reason.contains("refused"), "touch {index} on {plane}: {reason}");
-    }
+    // Every listed touch is made: the design checked each one's probe cycle,
+    // in the order it is made, against the controller's limits (before that
+    // check a design lost touches on the y plate to *Joint limit*).
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    assert_eq!(sink.touches.len(), 40, "{report:?}");
     for t in &sink.touches {
         let i = d.plan.planes.iter().position(|p| p.name == t.plane).unwrap();
         let want = d.plan.planes[i].locations.as_ref().unwrap()[(t.index - d.plan.first_index(i)) as usize];
@@ -86,4 +86,95 @@ async fn a_designed_plan_is_collected_where_it_lists() {
             assert!((t.location[k] - want[k]).abs() < 0.2, "touch {}: recorded {:?}, listed {want:?}", t.index, t.location);
         }
     }
+}
+
+/// The touches a design made without the probe-cycle check lost, on every
+/// world seed the same ten of the y plate's 102 (touch indices 124, 135, 141,
+/// 146, 168, 177, 178, 188, 190 and 194 of `tests/data/run-sim-designed` as
+/// recorded with that plan, each a probing step `SHIFT(HERE BY 0, 3, 0)`
+/// refused with *Joint limit*), are each refused by the check, made in that
+/// plan's order with the preflight's margin; and the README's designed plan
+/// passes it everywhere.
+#[test]
+fn the_cycle_check_refuses_the_touches_an_unchecked_design_lost() {
+    const LOST: [u64; 10] = [124, 135, 141, 146, 168, 177, 178, 188, 190, 194];
+    let points = taught_points(Path::new(&repo("mocks/scenarios/realistic.toml"))).unwrap();
+    let refused = |plan: &Plan| -> Vec<u64> {
+        let robot = nominal_robot(plan);
+        let limits = narrowed(LIMIT_MARGIN_DEG);
+        let cycle = CycleCheck { plan, robot: &robot, limits };
+        let mut out = Vec::new();
+        for (i, plane) in plan.planes.iter().enumerate() {
+            let (_, q0) = plate_configuration(plan, plane, &robot, &limits, &points).unwrap();
+            let made = cycle.sequence(plane, plane.locations.as_ref().unwrap(), &q0).unwrap();
+            out.extend(made.iter().enumerate().filter(|(_, m)| m.is_err()).map(|(k, _)| plan.first_index(i) + k as u64));
+        }
+        out
+    };
+    let before = Plan::load(Path::new(&repo("tests/data/design/designed-before-cycle-check.toml"))).unwrap();
+    let flagged = refused(&before);
+    println!("refused in the unchecked design: {flagged:?}");
+    for lost in LOST {
+        assert!(flagged.contains(&lost), "touch {lost} was lost on every seed but passes the check: {flagged:?}");
+    }
+    let now = Plan::load(Path::new(&repo("scripts/plans/realistic-step-plate-designed.toml"))).unwrap();
+    assert_eq!(refused(&now), Vec::<u64>::new());
+}
+
+/// A pilot log gives the design the widths and the noise the run's
+/// identification estimates: on the random plan's stored seed-1 log
+/// (tests/data/run-sim-seeds) the evidence widths lie in the range the ten
+/// stored seeds gave (0.48–0.61 mm, 0.0057–0.0065 rad, measured with
+/// `scripts/calibration-seeds.sh` on those logs) and the noise near the
+/// default's 0.011 mm; a design made with them states them, and predicts
+/// under them (its prediction differs from the one under Table 5.6's).
+#[test]
+fn a_pilot_log_gives_the_design_its_widths() {
+    use probecal::design::{THESIS_WIDTHS, pilot_widths};
+    let (prior, noise) = pilot_widths(Path::new(&repo("tests/data/run-sim-seeds/seed-1.jsonl"))).unwrap();
+    println!("pilot: {prior:?}, noise {noise} mm");
+    // The quoted range is to two digits: 0.475 rounds to its 0.48.
+    assert!((0.475..=0.615).contains(&prior.length_mm), "{prior:?}");
+    assert!((0.00565..=0.00655).contains(&prior.angle_rad), "{prior:?}");
+    assert!((0.008..=0.014).contains(&noise), "{noise}");
+    let plan = realistic();
+    let thesis = design(&plan, &small(1)).unwrap();
+    assert_eq!(thesis.prior, THESIS_WIDTHS);
+    let mut o = small(1);
+    o.prior = prior;
+    o.noise_mm = noise;
+    let piloted = design(&plan, &o).unwrap();
+    assert_eq!(piloted.prior, prior);
+    assert_ne!(piloted.kept_choice().predicted[0].rms_mm, thesis.kept_choice().predicted[0].rms_mm);
+    // A log that is not one is refused naming it.
+    let err = pilot_widths(Path::new(&repo("README.md"))).unwrap_err().to_string();
+    assert!(err.contains("README.md"), "{err}");
+}
+
+/// The report of a designed plan's run shows each plate's listed and touched
+/// locations and the design's stated prediction beside the run's and the
+/// truth: on the stored seed-1 log of the README's designed plan, the plan's
+/// header note (0.211 mm near the plates) and the run's own 0.209 mm
+/// (`map::designed_plan_seeds_volumetric_accuracy`'s figure).
+#[test]
+fn the_report_shows_the_designed_touches_and_the_stated_prediction() {
+    let dir = std::env::temp_dir().join(format!("probecal-design-report-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["identify", &repo("tests/data/run-sim-designed/seed-1.jsonl"), "--holdout", "0.3333333333333333", "--report"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(dir.join("report.html").exists(), "{}", String::from_utf8_lossy(&out.stderr));
+    let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    let at = html.find("<h2>Designed touches</h2>").expect("the section");
+    let section = &html[at..html[at..].find("<h2>Figures").map_or(html.len(), |e| at + e)];
+    let plan = Plan::load(Path::new(&repo("scripts/plans/realistic-step-plate-designed.toml"))).unwrap();
+    for p in &plan.planes {
+        let n = p.locations.as_ref().unwrap().len();
+        assert!(section.contains(&format!("<td class=\"l\">{}</td><td>{n}</td><td>{n}</td>", p.name)), "plate {}: {section}", p.name);
+    }
+    let note = plan.design.as_ref().unwrap();
+    assert!(section.contains(&format!("<td class=\"l\">plates</td><td>{:.3}</td><td>0.209</td>", note.predicted_plates_rms_mm)), "{section}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
