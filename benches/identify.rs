@@ -8,13 +8,26 @@ fn main() {
     // `PROBECAL_PROFILE=rnn|svd|lm` runs one solve of the aligned difference model
     // instead of the benchmarks, for a profiler (callgrind counts instructions,
     // repeatable on a shared machine):
+    //   PROBECAL_PROFILE=rnn PROBECAL_PROFILE_REPEAT=1000 perf record target/release/deps/identify-…
     //   PROBECAL_PROFILE=rnn valgrind --tool=callgrind \
     //     --toggle-collect='probecal::identify::solve::solve' target/release/deps/identify-…
     if let Ok(solver) = std::env::var("PROBECAL_PROFILE") {
         let solver: Solver = solver.parse().expect("PROBECAL_PROFILE names a solver");
+        // `PROBECAL_PROFILE_REPEAT=N` solves N times (for a sampling profiler:
+        // `perf record`).
+        let repeat: usize = std::env::var("PROBECAL_PROFILE_REPEAT").ok().map_or(1, |v| v.parse().expect("PROBECAL_PROFILE_REPEAT is a count"));
         let (data, p) = problem(PlaneModel::Difference);
-        let r = solve(&p, &data.nominal, &SolveOptions::default().with_solver(solver)).expect("solve");
-        println!("{solver}: {:?} after {} iterations, {} evaluations", r.termination, r.iterations, r.evaluations);
+        let opts = SolveOptions::default().with_solver(solver);
+        let start = std::time::Instant::now();
+        let mut r = solve(&p, &data.nominal, &opts).expect("solve");
+        for _ in 1..repeat {
+            r = solve(divan::black_box(&p), &data.nominal, &opts).expect("solve");
+        }
+        let each = start.elapsed().as_secs_f64() / repeat as f64;
+        println!("{solver}: {:?} after {} iterations, {} evaluations; {:.3} ms a solve over {repeat}", r.termination, r.iterations, r.evaluations, each * 1e3);
+        for (k, h) in r.history.iter().enumerate() {
+            println!("  iteration {}: residual RMS {:.6e} mm, step {:.3e} mm, {:.3e} rad", k + 1, h.residual_rms, h.max_length_step_mm, h.max_angle_step_rad);
+        }
         return;
     }
     divan::main();

@@ -47,11 +47,14 @@ pub mod cube;
 pub mod fullpose;
 pub mod gauge;
 pub mod holdout;
+mod linear;
+mod lm;
 pub mod planes;
 pub mod predict;
 pub mod prior;
 pub mod rnn;
 pub mod solve;
+pub mod system;
 pub mod table;
 
 pub use fullpose::FullPoseProblem;
