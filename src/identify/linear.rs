@@ -5,7 +5,7 @@
 //! bounds a step's tip motion. The outer loop is [`solve`](super::solve).
 
 use super::gauge::{self, UnseenMotion};
-use super::prior::{MapSystem, augmented_svd_step, evidence_widths};
+use super::prior::{MapSystem, augmented_svd_step, evidence_widths_system};
 use super::prior::{Estimator, PriorWidths};
 use super::rnn::{self, RnnRun};
 use super::solve::{EVIDENCE_STEPS, SolveOptions, Solver};
@@ -208,12 +208,16 @@ pub(super) fn linear_step(
         return (to_physical(&x, &sc.s), None);
     };
     let mut sigma2_prev = sigma2_prev;
-    if opts.prior_widths != PriorWidths::Given {
-        let (w, s2) = evidence_widths(opts.prior_widths, sys, sc, set, &given_widths(opts, set), widths, total, model.eliminated_unknowns(), sigma2_prev, EVIDENCE_STEPS);
+    // The evidence leaves the MAP system at the widths it found: the step is
+    // made on it rather than on a second one built alike.
+    let ms = if opts.prior_widths != PriorWidths::Given {
+        let (w, s2, ms) = evidence_widths_system(opts.prior_widths, sys, sc, set, &given_widths(opts, set), widths, total, model.eliminated_unknowns(), sigma2_prev, EVIDENCE_STEPS);
         *widths = w;
         sigma2_prev = Some(s2);
-    }
-    let ms = MapSystem::new(sys, sc, widths, total, model.eliminated_unknowns());
+        ms
+    } else {
+        MapSystem::new(sys, sc, widths, total, model.eliminated_unknowns())
+    };
     let (z, sigma2) = match opts.estimator {
         Estimator::TruncatedSvd => {
             let (z, s2, _) = ms.truncated(&sys.dx);
@@ -226,7 +230,7 @@ pub(super) fn linear_step(
                     // Eq. 5.13 with αᵢ = σ²/σ_pᵢ²: the ridge and the prior's pull.
                     let ridge = &ms.pr * s2;
                     let pull = &ms.c * s2;
-                    let run = rnn::run_with_prior(&ms.hr, &sys.dx, &ridge, &pull, &ro);
+                    let run = rnn::run_with_prior_gram(&ms.hr, &ms.g, &sys.dx, &ridge, &pull, &ro);
                     let z = run.states.clone();
                     keep_run(run, Some(&ms.w), first_rnn);
                     (z, s2)

@@ -142,7 +142,7 @@ pub(super) struct MapSystem {
     pub(super) w: DMatrix<f64>,
     pub(super) hr: DMatrix<f64>,
     /// `H_rᵀ H_r` and `H_rᵀ ΔX`.
-    g: DMatrix<f64>,
+    pub(super) g: DMatrix<f64>,
     b: DVector<f64>,
     /// Prior precision per scaled coordinate, `1/(sᵢ σ_pᵢ)²`.
     pub(super) precision: DVector<f64>,
@@ -210,15 +210,20 @@ impl MapSystem {
         let floor = 1e-14 * (self.g.trace() / r.max(1) as f64).max(f64::MIN_POSITIVE);
         let a = &self.g + &self.pr * sigma2 + DMatrix::identity(r, r) * floor;
         let rhs = -(&self.b + &self.c * sigma2);
-        let (z, inv) = match a.clone().cholesky() {
-            Some(ch) => (ch.solve(&rhs), ch.inverse()),
+        // tr(A⁻¹ G) from the factor A = L Lᵀ: with Y = L⁻¹ it is tr(Y G Yᵀ),
+        // a third of the products of forming A⁻¹ and then A⁻¹ G.
+        let (z, dof) = match a.clone().cholesky() {
+            Some(ch) => {
+                let y = lower_inverse(ch.l_dirty());
+                (ch.solve(&rhs), trace_congruence(&y, &self.g))
+            }
             None => {
                 let lu = a.lu();
-                (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), lu.try_inverse().unwrap_or_else(|| DMatrix::zeros(r, r)))
+                let inv = lu.try_inverse().unwrap_or_else(|| DMatrix::zeros(r, r));
+                (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), (&inv * &self.g).trace())
             }
         };
         let rss = (&self.hr * &z + dx).norm_squared();
-        let dof = (&inv * &self.g).trace();
         (z, rss, dof)
     }
 
@@ -258,12 +263,37 @@ impl MapSystem {
     /// scaled, projected system given (`gram`).
     pub(super) fn posterior_covariance_with(&self, gram: &DMatrix<f64>, sc: &Scaled, sigma2: f64) -> DMatrix<f64> {
         let n = sc.s.len();
-        let mut a = gram / sigma2.max(f64::MIN_POSITIVE);
-        for i in 0..n {
-            a[(i, i)] += self.precision[i];
-        }
+        let a = self.posterior_precision(gram, sigma2);
         let inv = a.clone().cholesky().map(|c| c.inverse()).or_else(|| a.try_inverse()).unwrap_or_else(|| DMatrix::zeros(n, n));
         DMatrix::from_fn(n, n, |i, j| inv[(i, j)] / (sc.s[i] * sc.s[j]))
+    }
+
+    /// `HᵀH/σ² + Λ` in scaled coordinates.
+    fn posterior_precision(&self, gram: &DMatrix<f64>, sigma2: f64) -> DMatrix<f64> {
+        let mut a = gram / sigma2.max(f64::MIN_POSITIVE);
+        for i in 0..a.nrows() {
+            a[(i, i)] += self.precision[i];
+        }
+        a
+    }
+
+    /// The diagonal of [`posterior_covariance_with`](Self::posterior_covariance_with)
+    /// (the variances, physical units), without forming the rest: with
+    /// `A = L Lᵀ`, `(A⁻¹)ᵢᵢ` is the squared norm of column `i` of `L⁻¹`.
+    pub(super) fn posterior_variances_with(&self, gram: &DMatrix<f64>, sc: &Scaled, sigma2: f64) -> Vec<f64> {
+        let n = sc.s.len();
+        let a = self.posterior_precision(gram, sigma2);
+        let diag: Vec<f64> = match a.clone().cholesky() {
+            Some(ch) => {
+                let y = lower_inverse(ch.l_dirty());
+                (0..n).map(|i| y.view_range(i.., i).norm_squared()).collect()
+            }
+            None => {
+                let inv = a.try_inverse().unwrap_or_else(|| DMatrix::zeros(n, n));
+                (0..n).map(|i| inv[(i, i)]).collect()
+            }
+        };
+        diag.iter().zip(sc.s.iter()).map(|(d, s)| d / (s * s)).collect()
     }
 
     /// The truncated-SVD comparator: the least-squares step over the singular
@@ -348,6 +378,14 @@ pub(super) fn left_at_prior(sys: &LinearSystem, set: &ParamSet, widths: &[f64], 
 /// (`given`). Returns the widths and σ².
 #[allow(clippy::too_many_arguments)]
 pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled, set: &ParamSet, given: &[f64], start: &[f64], total: &DVector<f64>, eliminated: usize, sigma2: Option<f64>, iterations: usize) -> (Vec<f64>, f64) {
+    let (widths, v, _) = evidence_widths_system(rule, sys, sc, set, given, start, total, eliminated, sigma2, iterations);
+    (widths, v)
+}
+
+/// [`evidence_widths`], with the MAP system at the widths it returns (what
+/// `MapSystem::new` would build from them, without building it again).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn evidence_widths_system(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled, set: &ParamSet, given: &[f64], start: &[f64], total: &DVector<f64>, eliminated: usize, sigma2: Option<f64>, iterations: usize) -> (Vec<f64>, f64, MapSystem) {
     let n = start.len();
     let groups: Vec<usize> = match rule {
         PriorWidths::Ard => (0..n).collect(),
@@ -365,10 +403,10 @@ pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled
         let (z, v, _) = ms.empirical_bayes(&sys.dx, s2);
         s2 = Some(v);
         let mean = (&x0 + &ms.w * z).component_div(&sc.s);
-        let post = ms.posterior_covariance_with(&gram, sc, v);
+        let post = ms.posterior_variances_with(&gram, sc, v);
         let (mut sum, mut count) = (vec![0.0; ngroups], vec![0.0; ngroups]);
         for i in 0..n {
-            sum[groups[i]] += mean[i] * mean[i] + post[(i, i)].max(0.0);
+            sum[groups[i]] += mean[i] * mean[i] + post[i].max(0.0);
             count[groups[i]] += 1.0;
         }
         let mut change = 0.0f64;
@@ -388,5 +426,47 @@ pub(super) fn evidence_widths(rule: PriorWidths, sys: &LinearSystem, sc: &Scaled
     }
     ms.set_widths(sc, &widths, total);
     let v = ms.empirical_bayes(&sys.dx, s2).1;
-    (widths, v)
+    (widths, v, ms)
+}
+
+/// `L⁻¹` of the lower-triangular `l` (its upper triangle is not read), by
+/// forward substitution on each column of the identity, skipping the zeros
+/// above the diagonal (columns are contiguous: column-major storage).
+fn lower_inverse(l: &DMatrix<f64>) -> DMatrix<f64> {
+    let r = l.nrows();
+    let mut y = DMatrix::zeros(r, r);
+    let ls = l.as_slice();
+    for (j, col) in y.as_mut_slice().chunks_exact_mut(r).enumerate() {
+        col[j] = 1.0;
+        for k in j..r {
+            let lk = &ls[k * r..(k + 1) * r];
+            let v = col[k] / lk[k];
+            col[k] = v;
+            for (yi, li) in col[k + 1..].iter_mut().zip(&lk[k + 1..]) {
+                *yi -= v * li;
+            }
+        }
+    }
+    y
+}
+
+/// `tr(Yᵀ Y G)` for a lower-triangular `Y` and a symmetric `G`:
+/// `Σᵢⱼ (yᵢ · yⱼ) Gᵢⱼ` over the columns `yᵢ` of `Y`, which for `i < j` overlap
+/// only from row `j` on.
+fn trace_congruence(y: &DMatrix<f64>, g: &DMatrix<f64>) -> f64 {
+    let r = y.nrows();
+    let ys = y.as_slice();
+    let col = |i: usize| &ys[i * r..(i + 1) * r];
+    let mut t = 0.0;
+    for j in 0..r {
+        let yj = &col(j)[j..];
+        let mut off = 0.0;
+        for i in 0..j {
+            let d: f64 = col(i)[j..].iter().zip(yj).map(|(a, b)| a * b).sum();
+            off += d * g[(i, j)];
+        }
+        let dd: f64 = yj.iter().map(|v| v * v).sum();
+        t += dd * g[(j, j)] + 2.0 * off;
+    }
+    t
 }

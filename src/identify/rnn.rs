@@ -115,7 +115,7 @@ fn energy(h: &DMatrix<f64>, dx: &DVector<f64>, alpha: f64, prior: &PriorTerms<'_
 
 /// Runs the network for `H x + ΔX = 0` (`h` already column-scaled).
 pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
-    run_inner(h, dx, &PriorTerms { ridge: None, pull: None }, opts)
+    run_inner(h, None, dx, &PriorTerms { ridge: None, pull: None }, opts)
 }
 
 /// Runs the network for `H x + ΔX = 0` under a prior: the ridge `R` (symmetric,
@@ -123,12 +123,21 @@ pub fn run(h: &DMatrix<f64>, dx: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
 /// coordinates) and the pull `p` (the prior's gradient at a zero step), so that
 /// the equilibrium is `(HᵀH + αI + R) x = −HᵀΔX − p`.
 pub fn run_with_prior(h: &DMatrix<f64>, dx: &DVector<f64>, ridge: &DMatrix<f64>, pull: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
-    run_inner(h, dx, &PriorTerms { ridge: Some(ridge), pull: Some(pull) }, opts)
+    run_inner(h, None, dx, &PriorTerms { ridge: Some(ridge), pull: Some(pull) }, opts)
 }
 
-fn run_inner(h: &DMatrix<f64>, dx: &DVector<f64>, prior: &PriorTerms<'_>, opts: &RnnOptions) -> RnnRun {
+/// [`run_with_prior`] with `HᵀH` given (`gram`, as [`gram`] forms it), when the
+/// caller has it already.
+pub fn run_with_prior_gram(h: &DMatrix<f64>, hth: &DMatrix<f64>, dx: &DVector<f64>, ridge: &DMatrix<f64>, pull: &DVector<f64>, opts: &RnnOptions) -> RnnRun {
+    run_inner(h, Some(hth), dx, &PriorTerms { ridge: Some(ridge), pull: Some(pull) }, opts)
+}
+
+fn run_inner(h: &DMatrix<f64>, hth: Option<&DMatrix<f64>>, dx: &DVector<f64>, prior: &PriorTerms<'_>, opts: &RnnOptions) -> RnnRun {
     let n = h.ncols();
-    let mut a = gram(h);
+    let mut a = match hth {
+        Some(g) => g.clone(),
+        None => gram(h),
+    };
     if let Some(r) = prior.ridge {
         a += r;
     }
