@@ -84,7 +84,9 @@ struct LinkStep {
 
 impl LinkStep {
     fn new(link: &Link) -> Self {
-        let (sin_alpha, cos_alpha) = link.alpha.sin_cos();
+        // A zero twist (two of the PUMA's six) needs no sine: sin ±0 = ±0 and
+        // cos 0 = 1 exactly, what `sin_cos` returns.
+        let (sin_alpha, cos_alpha) = if link.alpha == 0.0 { (link.alpha, 1.0) } else { link.alpha.sin_cos() };
         let beta = (link.beta != 0.0).then(|| {
             let (s, c) = link.beta.sin_cos();
             (c, s)
@@ -175,11 +177,19 @@ impl Chain {
             None => (None, Axes::from_pose(&robot.boff)),
         };
         let (sy, cy) = robot.tool.yaw.sin_cos();
+        let t = &robot.tool;
+        // A TOOL without rotation (the probe's offset) is its translation: the
+        // product of the primitives gives exactly the identity axes then.
+        let tool = if t.roll == 0.0 && t.pitch == 0.0 && t.yaw == 0.0 {
+            Axes { origin: Vector3::new(t.x, t.y, t.z), ..Axes::identity() }
+        } else {
+            Axes::from_pose(&t.transform())
+        };
         Chain {
             base,
             frame0,
             links: robot.links.map(|l| LinkStep::new(&l)),
-            tool: Axes::from_pose(&robot.tool.transform()),
+            tool,
             pitch_axis: Vector3::new(-sy, cy, 0.0),
         }
     }

@@ -25,6 +25,7 @@ use super::params::{LinkParam, ParamId, ParamSet, ParamVector, ToolParam};
 use super::transform::{Pose, rot_x, rot_y, rot_z, trans};
 use nalgebra::{Matrix6, Matrix6xX};
 use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
 
 /// Joint readings of the six joints, in rad.
 pub type Joints = [f64; 6];
@@ -120,9 +121,30 @@ impl Robot {
         Chain::new(self)
     }
 
+    /// Runs `f` on this robot's prepared chain. The per-call methods below
+    /// (forward kinematics, the Jacobians) are called many times on one robot
+    /// (a simulation, a sweep, the inverse's refinement), so the chain last
+    /// prepared on this thread is kept with the robot it came from and reused
+    /// while the robot compares equal: the same chain, so the same numbers.
+    fn with_chain<R>(&self, f: impl FnOnce(&Chain) -> R) -> R {
+        thread_local! {
+            static LAST: RefCell<Option<(Robot, Chain)>> = const { RefCell::new(None) };
+        }
+        LAST.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut slot) => {
+                if !matches!(&*slot, Some((robot, _)) if robot == self) {
+                    *slot = Some((self.clone(), Chain::new(self)));
+                }
+                f(&slot.as_ref().expect("just filled").1)
+            }
+            // Called from inside `f` (not done today): prepare afresh.
+            Err(_) => f(&Chain::new(self)),
+        })
+    }
+
     /// Forward kinematics: the TOOL frame in the world frame.
     pub fn fk(&self, q: &Joints) -> Pose {
-        self.chain().tool_frame(q).to_pose()
+        self.with_chain(|c| c.tool_frame(q).to_pose())
     }
 
     /// D-H frame 0 in the world frame: `A0 · BOFF`.
@@ -135,12 +157,12 @@ impl Robot {
 
     /// Frame 6 (the flange, before the TOOL) in the world frame.
     pub fn flange(&self, q: &Joints) -> Pose {
-        self.chain().flange(q).to_pose()
+        self.with_chain(|c| c.flange(q).to_pose())
     }
 
     /// The flange and TOOL frames at `q`.
     pub fn frames(&self, q: &Joints) -> Frames {
-        let f = self.chain().frames(q);
+        let f = self.with_chain(|c| c.frames(q));
         Frames { flange: f.flange.to_pose(), tool: f.tool.to_pose() }
     }
 
@@ -149,19 +171,20 @@ impl Robot {
     ///
     /// Returns `None` if the set names link 0 on a robot that has none.
     pub fn special_jacobian(&self, q: &Joints, set: &ParamSet) -> Option<Matrix6xX<f64>> {
-        let chain = self.chain();
-        let f = chain.frames(q);
-        let mut j = Matrix6xX::zeros(set.len());
-        for (k, id) in set.iter().enumerate() {
-            j.set_column(k, &f.column(chain.column(id)?));
-        }
-        Some(j)
+        self.with_chain(|chain| {
+            let f = chain.frames(q);
+            let mut j = Matrix6xX::zeros(set.len());
+            for (k, id) in set.iter().enumerate() {
+                j.set_column(k, &f.column(chain.column(id)?));
+            }
+            Some(j)
+        })
     }
 
     /// The ordinary Jacobian `J_θ` (Appendix 3): columns for the six joints,
     /// mapping joint rates to `[v; ω]` of the TOOL frame in world axes.
     pub fn jacobian(&self, q: &Joints) -> Matrix6<f64> {
-        self.chain().jacobian(q)
+        self.with_chain(|c| c.jacobian(q))
     }
 
     /// The value of one parameter, or `None` for link 0 on a robot without it.

@@ -168,3 +168,34 @@ fn forward_kinematics_is_the_product_of_the_link_transforms() {
         })
         .unwrap();
 }
+
+/// The `Robot` methods reuse the chain last prepared on the thread while the
+/// robot compares equal: a robot changed in place, or another robot, must get
+/// its own chain — the same numbers as one prepared afresh, bit for bit.
+#[test]
+fn robot_methods_follow_the_robot_they_are_called_on() {
+    let q: Joints = [0.4, -0.9, 2.6, 0.3, 0.7, -1.2];
+    let set = ParamSet::probe_position();
+    let mut robot = puma560_probe();
+    let before = robot.fk(&q);
+    assert_eq!(before, robot.chain().tool_frame(&q).to_pose());
+    // A change of 1 µm in a2 moves the tip: a stale chain would not.
+    robot.links[1].a += 1e-3;
+    let after = robot.fk(&q);
+    assert_eq!(after, robot.chain().tool_frame(&q).to_pose(), "fk after an in-place change is the fresh chain's");
+    assert!((after.translation.vector - before.translation.vector).norm() > 5e-4, "the change moved the tip");
+    // Alternating between two robots (what a finite difference does).
+    let other = puma560_standard();
+    for _ in 0..3 {
+        assert_eq!(robot.fk(&q), after);
+        assert_eq!(other.fk(&q), other.chain().tool_frame(&q).to_pose());
+        let fresh = {
+            let chain = robot.chain();
+            let f = chain.frames(&q);
+            let cols = chain.columns(&set).unwrap();
+            nalgebra::Matrix6xX::from_columns(&cols.iter().map(|c| f.column(*c)).collect::<Vec<_>>())
+        };
+        assert_eq!(robot.special_jacobian(&q, &set).unwrap(), fresh);
+        assert_eq!(robot.jacobian(&q), robot.chain().jacobian(&q));
+    }
+}
