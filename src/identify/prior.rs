@@ -151,6 +151,11 @@ pub(super) struct MapSystem {
     pub(super) c: DVector<f64>,
     /// Degrees of freedom of the rows (equations less eliminated unknowns).
     rows_dof: f64,
+    /// `ΔX` and the triangular factor `R` of `[H_r ΔX] = Q R` (when there are
+    /// more rows than columns): `‖H_r z + ΔX‖ = ‖R [z; 1]‖`, so the residual
+    /// of each trial step costs `r²`, not a pass over the rows.
+    dx: DVector<f64>,
+    residual_factor: Option<DMatrix<f64>>,
 }
 
 /// An orthonormal basis of the complement of the unseen motions (scaled).
@@ -178,7 +183,14 @@ impl MapSystem {
         let b = hr.tr_mul(&sys.dx);
         let rows_dof = sys.dx.len().saturating_sub(eliminated) as f64;
         let r = w.ncols();
-        let mut ms = MapSystem { w, hr, g, b, precision: DVector::zeros(widths.len()), pr: DMatrix::zeros(r, r), c: DVector::zeros(r), rows_dof };
+        let m = hr.nrows();
+        let residual_factor = (m > r + 1).then(|| {
+            let mut a = DMatrix::zeros(m, r + 1);
+            a.columns_mut(0, r).copy_from(&hr);
+            a.set_column(r, &sys.dx);
+            a.qr().r()
+        });
+        let mut ms = MapSystem { w, hr, g, b, precision: DVector::zeros(widths.len()), pr: DMatrix::zeros(r, r), c: DVector::zeros(r), rows_dof, dx: sys.dx.clone(), residual_factor };
         ms.set_widths(sc, widths, total);
         ms
     }
@@ -223,8 +235,22 @@ impl MapSystem {
                 (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), (&inv * &self.g).trace())
             }
         };
-        let rss = (&self.hr * &z + dx).norm_squared();
+        let rss = self.residual_sum_of_squares(&z, dx);
         (z, rss, dof)
+    }
+
+    /// `‖H_r z + ΔX‖²`, from the triangular factor for the system's own `ΔX`.
+    fn residual_sum_of_squares(&self, z: &DVector<f64>, dx: &DVector<f64>) -> f64 {
+        match &self.residual_factor {
+            Some(rf) if dx == &self.dx => {
+                let r = z.len();
+                (0..=r).map(|i| {
+                    let v: f64 = (i..r).map(|j| rf[(i, j)] * z[j]).sum::<f64>() + rf[(i, r)];
+                    v * v
+                }).sum()
+            }
+            _ => (&self.hr * z + dx).norm_squared(),
+        }
     }
 
     /// The noise variance by empirical Bayes, `σ² = RSS / (m − tr hat)`, iterated
