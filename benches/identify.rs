@@ -35,7 +35,8 @@ fn main() {
 
 /// The 180 touches: drawn as `probecal simulate --per-plane 61 --calibration 60`
 /// draws them, or, with `PROBECAL_BENCH_LOG=FILE`, the first 60 touches of each
-/// plane of that touch log (what `scripts/bench/scipy_lm.py` times scipy on).
+/// plane of that touch log (what `scripts/bench-scipy.sh`, through
+/// `scripts/bench/scipy_lm.py`, times scipy on).
 fn problem(model: PlaneModel) -> (study::StudyData, PlaneProblem) {
     let cfg = StudyConfig { per_plane: 61, calibration_per_plane: 60, volume_points: 1, ..StudyConfig::table_5_4(1) };
     let mut data = study::generate(&cfg).expect("study data");
