@@ -339,8 +339,12 @@ impl PlaneProblem {
                 (GroupKind::Aligned(axis), false) => {
                     // Eq. 5.10–5.12.
                     let a = axis.index();
-                    for c in 0..n {
-                        for t in 1..len {
+                    // Touch by touch, so that the tips' Jacobians are read in
+                    // the order they are stored (column by column would sweep
+                    // the whole buffer once per parameter: tens of megabytes
+                    // for tens of thousands of touches).
+                    for t in 1..len {
+                        for c in 0..n {
                             h[(i + t - 1, c)] = column3(j, s + t, c)[a] - column3(j, s + t - 1, c)[a];
                         }
                     }
@@ -369,10 +373,20 @@ impl PlaneProblem {
                     let a = axis.index();
                     let mf = len as f64;
                     let mean_p = p.iter().map(|p| p[a]).sum::<f64>() / mf;
-                    for c in 0..n {
-                        let mean_j = (0..len).fold(0.0, |acc, t| acc + column3(j, s + t, c)[a]) / mf;
-                        for t in 0..len {
-                            h[(i + t, c)] = column3(j, s + t, c)[a] - mean_j;
+                    // Touch by touch, in storage order (see above); each mean
+                    // sums its touches in the same order as before.
+                    let mut mean_j = vec![0.0; n];
+                    for t in 0..len {
+                        for (c, m) in mean_j.iter_mut().enumerate() {
+                            *m += column3(j, s + t, c)[a];
+                        }
+                    }
+                    for m in &mut mean_j {
+                        *m /= mf;
+                    }
+                    for t in 0..len {
+                        for c in 0..n {
+                            h[(i + t, c)] = column3(j, s + t, c)[a] - mean_j[c];
                         }
                     }
                     for t in 0..len {
