@@ -1,17 +1,27 @@
-//! Simulated robot seconds per touch and edge resolution of the two probing
-//! strategies on the same scenario: the thesis's cycle (Appendix 5)
-//! and the edge search, each driving `puma-mock` through the real link over an
-//! in-memory line, under tokio's paused clock so that the simulated duration
-//! is what is measured. Run with `cargo bench --bench strategies`.
+//! Simulated controller seconds per touch and probing resolution of the
+//! probing strategies on identical worlds: the realistic plan's plates
+//! (`scripts/plans/realistic-step-plate.toml` on `mocks/scenarios/realistic`,
+//! Table 5.6's errors, servo and probe noise), each strategy driving
+//! `puma-mock` through the real link over an in-memory line, under tokio's
+//! paused clock so that the simulated duration is what is measured. The same
+//! world seeds for every strategy. Run with `cargo bench --bench strategies`.
 //!
-//! Seconds per touch are the median interval between consecutive touches on
-//! the same plate (locating each plate and moving between plates excluded);
-//! the resolution is the width of the bracket the trigger edge was known to
-//! lie in when the readings were taken (thesis: one back-off step).
+//! Per run (one strategy, one world seed):
+//! * s/touch: the median interval of the mock's clock between consecutive
+//!   touches on the same plate (locating each plate and moving between plates
+//!   excluded: the cycle itself); "session" is the whole collection's clock
+//!   over its touches;
+//! * bracket: the width the strategy knew the trigger edge to when it took the
+//!   readings (thesis: one back-off step);
+//! * edge: how far the TRUE ball was from the true trigger edge when the
+//!   recorded `WHERE` was answered (the mock's own record), |mm|: what the
+//!   identifier is told is a contact.
+//!
+//! Each figure is then given as the median and the worst over the seeds.
 
 use probecal::agent::collect::{Collection, MemorySink, Progress, collect};
 use probecal::agent::cycle::TouchOutcome;
-use probecal::agent::plan::Plan;
+use probecal::agent::plan::{Plan, Strategy};
 use probecal::agent::reach::NominalReach;
 use probecal::kinematics::presets::puma560_probe;
 use probecal::link::val2::{Link, LinkConfig};
@@ -21,7 +31,8 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-const TOUCHES_PER_PLANE: u32 = 20;
+const TOUCHES_PER_PLANE: u32 = 12;
+const SEEDS: std::ops::RangeInclusive<u64> = 1..=10;
 
 /// Records the mock's clock at every completed touch.
 struct Clock {
@@ -37,39 +48,92 @@ impl Progress for Clock {
     }
 }
 
-async fn measure(plan_name: &str) -> (f64, f64, f64, usize) {
-    let scenario = Scenario::load(format!("{ROOT}/mocks/scenarios/thesis-small.toml")).unwrap();
-    let mock = Mock::new(&scenario, 5).unwrap();
+/// One run's figures.
+struct Run {
+    s_per_touch: f64,
+    session_s_per_touch: f64,
+    bracket_max: f64,
+    edge_median: f64,
+    edge_max: f64,
+    touches: usize,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+async fn measure(strategy: Strategy, seed: u64) -> Run {
+    let scenario = Scenario::load(format!("{ROOT}/mocks/scenarios/realistic.toml")).unwrap();
+    let mock = Mock::new(&scenario, seed).unwrap();
     let (host, controller) = tokio::io::duplex(1 << 16);
     let served = mock.clone();
     tokio::spawn(async move { served.serve(controller).await });
     let mut link = Link::connect(host, "duplex", LinkConfig::default()).await.unwrap();
     link.enable_power().await.unwrap();
     link.calibrate().await.unwrap();
-    let mut plan = Plan::load(Path::new(&format!("{ROOT}/scripts/plans/{plan_name}.toml"))).unwrap();
+    let mut plan = Plan::load(Path::new(&format!("{ROOT}/scripts/plans/realistic-step-plate.toml"))).unwrap();
+    plan.strategy = strategy;
     plan.touches_per_plane = TOUCHES_PER_PLANE;
+    for p in &mut plan.planes {
+        p.touches = p.touches.map(|n| n.min(TOUCHES_PER_PLANE));
+    }
     let reach = NominalReach::new(puma560_probe(), plan.tool, None);
     let clock = Clock { mock: mock.clone(), at: RefCell::new(Vec::new()) };
     let mut sink = MemorySink::default();
     let stop = AtomicBool::new(false);
+    let started = mock.clock().as_secs_f64();
     let report = collect(&Collection::new(&plan, &reach, &stop).with_progress(&clock), 0, &mut link, &mut sink).await.unwrap();
+    let session = mock.clock().as_secs_f64() - started;
     let at = clock.at.borrow();
     let mut cycle: Vec<f64> = at.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| w[1].1 - w[0].1).collect();
-    cycle.sort_by(f64::total_cmp);
-    let mut res = report.resolutions_mm.clone();
-    res.sort_by(f64::total_cmp);
-    (cycle[cycle.len() / 2], res[res.len() / 2], *res.last().unwrap(), report.touches.len())
+    let truth = mock.true_readings();
+    let mut edge: Vec<f64> = report
+        .touches
+        .iter()
+        .map(|t| {
+            let r = truth.iter().rev().find(|r| r.location == t.location).expect("every recorded location was a WHERE");
+            r.edge_gap_mm.expect("a recorded touch is at a surface").abs()
+        })
+        .collect();
+    let n = report.touches.len();
+    Run {
+        s_per_touch: median(&mut cycle),
+        session_s_per_touch: session / n.max(1) as f64,
+        bracket_max: report.resolutions_mm.iter().copied().fold(0.0, f64::max),
+        edge_max: edge.iter().copied().fold(0.0, f64::max),
+        edge_median: median(&mut edge),
+        touches: n,
+    }
 }
 
 fn main() {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().start_paused(true).build().unwrap();
-    println!("scenario thesis-small (seed 5), {TOUCHES_PER_PLANE} touches on each of 3 plates, SPEED 100 between touches, 50 probing, 9600 baud");
-    println!("{:<28} {:>16} {:>20} {:>18} {:>8}", "strategy", "s/touch (sim)", "resolution median", "resolution max", "touches");
-    let mut rows = Vec::new();
-    for plan in ["thesis-three-planes", "edge-search-three-planes"] {
-        let (s, med, max, n) = rt.block_on(measure(plan));
-        println!("{plan:<28} {s:>16.2} {med:>17.4} mm {max:>15.4} mm {n:>8}");
-        rows.push((s, med));
+    println!(
+        "realistic-step-plate on mocks/scenarios/realistic, world seeds {}–{}, {TOUCHES_PER_PLANE} touches a plate (5 plates), 9600 baud; median and worst over the seeds",
+        SEEDS.start(),
+        SEEDS.end()
+    );
+    println!("{:<12} {:>18} {:>18} {:>14} {:>18} {:>16} {:>8}", "strategy", "s/touch med/worst", "session s/touch", "bracket worst", "edge |mm| med", "edge |mm| worst", "touches");
+    let mut cycles = Vec::new();
+    for (name, strategy) in [("thesis", Strategy::Thesis), ("edge-search", Strategy::EdgeSearch)] {
+        let runs: Vec<Run> = SEEDS.map(|seed| rt.block_on(measure(strategy, seed))).collect();
+        let col = |f: &dyn Fn(&Run) -> f64| {
+            let mut v: Vec<f64> = runs.iter().map(f).collect();
+            let worst = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (median(&mut v), worst)
+        };
+        let (s, s_w) = col(&|r| r.s_per_touch);
+        let (ss, ss_w) = col(&|r| r.session_s_per_touch);
+        let (_, b_w) = col(&|r| r.bracket_max);
+        let (e, _) = col(&|r| r.edge_median);
+        let (_, e_w) = col(&|r| r.edge_max);
+        let touches: usize = runs.iter().map(|r| r.touches).min().unwrap_or(0);
+        println!("{name:<12} {:>18} {:>18} {:>11.4} mm {:>15.4} mm {:>13.4} mm {:>8}", format!("{s:.2} / {s_w:.2}"), format!("{ss:.2} / {ss_w:.2}"), b_w, e, e_w, touches);
+        cycles.push((name, s));
     }
-    println!("edge search: {:.1}× faster per touch at {:.0}× finer median resolution", rows[0].0 / rows[1].0, rows[0].1 / rows[1].1);
+    let thesis = cycles[0].1;
+    for (name, s) in &cycles[1..] {
+        println!("{name}: {:.2}× faster per touch than the thesis cycle (median s/touch)", thesis / s);
+    }
 }

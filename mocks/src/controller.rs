@@ -27,6 +27,20 @@ pub struct TimedTouch {
     pub touch: TrueTouch,
 }
 
+/// A `WHERE` as the truth saw it: what was printed, and how far the TRUE
+/// ball was from switching the probe's signal at that moment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrueReading {
+    pub at: Duration,
+    /// The location as printed (X Y Z O A T).
+    pub location: [f64; 6],
+    /// The true ball's clearance from the trigger edge of the surface it is
+    /// nearest, mm, along that surface's normal: positive off the surface
+    /// (the distance still to go before the signal comes on), negative
+    /// pressed past the edge; `None` with no surface in reach.
+    pub edge_gap_mm: Option<f64>,
+}
+
 /// Why a motion stops before its end.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
@@ -105,6 +119,8 @@ pub struct Controller {
     /// The part of `clock` spent on bytes on the line.
     pub line_clock: Duration,
     pub touches: Vec<TimedTouch>,
+    /// Every `WHERE` answered, with the truth beside it.
+    pub readings: Vec<TrueReading>,
 }
 
 fn map_ik(e: IkError) -> ControllerError {
@@ -148,6 +164,7 @@ impl Controller {
             clock: Duration::ZERO,
             line_clock: Duration::ZERO,
             touches: Vec::new(),
+            readings: Vec::new(),
         })
     }
 
@@ -210,7 +227,13 @@ impl Controller {
         let here = self.world.reading();
         match cmd {
             Command::Blank => Step::Reply(Reply::Ok),
-            Command::Where => Step::Reply(Reply::Where { location: printed(self.location_values(&here), 2), joints: printed(here.map(f64::to_degrees), 3) }),
+            Command::Where => {
+                let location = printed(self.location_values(&here), 2);
+                let st = self.world.scene().state(&self.world.true_joints());
+                let edge_gap_mm = st.surface.map(|_| self.world.probe_state().threshold_mm - st.penetration_mm);
+                self.readings.push(TrueReading { at: self.clock, location, edge_gap_mm });
+                Step::Reply(Reply::Where { location, joints: printed(here.map(f64::to_degrees), 3) })
+            }
             Command::Here(LocationName::Transformation(n)) => {
                 let v = self.location_values(&here);
                 self.locations.insert(n, v);
@@ -309,6 +332,10 @@ impl Controller {
                 tool: self.tool_values,
                 probe: self.probe_state(),
                 last_error: self.last_error.clone(),
+                // The simulated controller's clock (spec §5.4): what a host
+                // measures a cycle in, where the wall clock runs at
+                // `--time-scale`.
+                clock_s: Some(self.clock.as_secs_f64()),
             })),
             Command::Abort => {
                 // Clears a latched fault other than a damaged probe.

@@ -24,7 +24,7 @@ pub mod pty;
 pub mod scenario;
 pub mod timing;
 
-pub use controller::{Controller, MotionPlan, Step, TimedTouch};
+pub use controller::{Controller, MotionPlan, Step, TimedTouch, TrueReading};
 pub use pty::spawn_pty;
 pub use scenario::{Faults, ProbeFault, Scenario, ScenarioError};
 
@@ -99,6 +99,12 @@ impl Mock {
     /// joint readings, and the simulated time.
     pub fn true_touches(&self) -> Vec<TimedTouch> {
         self.lock().touches.clone()
+    }
+
+    /// Every `WHERE` answered so far, with the true ball's distance from the
+    /// trigger edge at that moment.
+    pub fn true_readings(&self) -> Vec<TrueReading> {
+        self.lock().readings.clone()
     }
 
     /// A look at the world (true robot, planes, probe state).

@@ -204,6 +204,25 @@ pub async fn collect_on<S: crate::link::transport::Transport>(plan: &Plan, plan_
     Ok(report)
 }
 
+/// The controller's own clock, s, when its `STATUS` reports one (the
+/// simulated controller does, spec §5.4; VAL II does not). A controller that
+/// cannot answer now leaves the timing unknown; the collection is not its
+/// business.
+pub async fn controller_clock<S: crate::link::transport::Transport>(link: &mut Link<S>) -> Option<f64> {
+    link.status().await.ok().and_then(|s| s.clock_s)
+}
+
+/// The controller's seconds since `before` (a [`controller_clock`] reading)
+/// for the session `report` ended; not asked after a fault (a dead line would
+/// only make the host wait out its retries for a figure).
+pub async fn session_clock<S: crate::link::transport::Transport>(before: Option<f64>, report: &CollectReport, link: &mut Link<S>) -> Option<f64> {
+    let before = before?;
+    if matches!(report.ended, Ended::Fault(_)) {
+        return None;
+    }
+    controller_clock(link).await.map(|after| after - before).filter(|d| *d >= 0.0)
+}
+
 /// One line a human reads about how a collection ended, and its exit code.
 pub fn summarise(report: &CollectReport, log: &Path, total: u64) -> Exit {
     let n = report.touches.len();
@@ -248,9 +267,11 @@ pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
         let mut link = args.line.open(&args.port).await?;
         prepare(&mut link, &args.line).await?;
         let started = std::time::Instant::now();
+        let clock = controller_clock(&mut link).await;
         let report = collect_on(&plan, &args.plan, first, &mut link, &mut log, &stop).await?;
+        let sim_s = session_clock(clock, &report, &mut link).await;
         // The report's time per touch and probing resolution (crate::report::collection).
-        crate::report::SessionRecord::record(&report, &args.out, started.elapsed().as_secs_f64(), None)?;
+        crate::report::SessionRecord::record(&report, &args.out, started.elapsed().as_secs_f64(), None, sim_s)?;
         Ok(summarise(&report, &args.out, plan.total_touches()))
     })
 }

@@ -4,7 +4,7 @@
 //! its own process on a pseudo-terminal and driven through the same serial code
 //! a real robot uses.
 
-use super::collect::{LineArgs, collect_on, open_log, prepare, stop_on_ctrl_c, summarise};
+use super::collect::{LineArgs, collect_on, controller_clock, open_log, prepare, session_clock, stop_on_ctrl_c, summarise};
 use super::identify::{IdentifyArgs, SolveArgs};
 use super::{CliError, Exit};
 use crate::agent::plan::Plan;
@@ -124,12 +124,17 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         let mut link = args.line.open(&port).await?;
         prepare(&mut link, &args.line).await?;
         let started = std::time::Instant::now();
+        let clock = controller_clock(&mut link).await;
         let report = collect_on(&plan, &plan_path, first, &mut link, &mut log, &stop).await?;
         let wall = started.elapsed().as_secs_f64();
-        eprintln!("collection took {wall:.1} s of wall time");
+        let sim_s = session_clock(clock, &report, &mut link).await;
+        match sim_s {
+            Some(c) => eprintln!("collection took {wall:.1} s of wall time, {c:.1} s on the controller's clock ({:.2} s per touch)", c / report.touches.len().max(1) as f64),
+            None => eprintln!("collection took {wall:.1} s of wall time"),
+        }
         // What the report shows of this session besides the log (time per
         // touch, probing resolution); the log's own lines stay as they are.
-        SessionRecord::record(&report, &log_path, wall, args.sim.then_some(args.time_scale))?;
+        SessionRecord::record(&report, &log_path, wall, args.sim.then_some(args.time_scale), sim_s)?;
         drop(link);
         if let Some(mut child) = mock {
             let _ = child.kill().await;

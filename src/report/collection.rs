@@ -34,6 +34,11 @@ pub struct SessionRecord {
     /// `Some` for the simulated controller: real seconds per simulated second
     /// (0 = motions take no real time, so the wall time is the host's alone).
     pub sim_time_scale: Option<f64>,
+    /// The controller's own clock over the session, s, when it reports one
+    /// (the simulated controller's `STATUS` does, spec §5.4): the time the
+    /// robot spent, which the wall time of a `--time-scale 0` run is not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim_s: Option<f64>,
     /// The edge bracket width of each touch of the session, mm.
     pub resolutions: Vec<TouchResolution>,
 }
@@ -46,7 +51,7 @@ pub struct TouchResolution {
 }
 
 impl SessionRecord {
-    pub fn new(report: &CollectReport, log_touches: usize, wall_time_s: f64, sim_time_scale: Option<f64>) -> SessionRecord {
+    pub fn new(report: &CollectReport, log_touches: usize, wall_time_s: f64, sim_time_scale: Option<f64>, sim_s: Option<f64>) -> SessionRecord {
         SessionRecord {
             log_touches,
             touches: report.touches.len(),
@@ -54,6 +59,7 @@ impl SessionRecord {
             motions: report.motions,
             wall_time_s,
             sim_time_scale,
+            sim_s,
             resolutions: report.touches.iter().zip(&report.resolutions_mm).map(|(t, r)| TouchResolution { index: t.index, plane: t.plane.clone(), resolution_mm: *r }).collect(),
         }
     }
@@ -64,10 +70,11 @@ impl SessionRecord {
     }
 
     /// Records a finished session of `report` beside `log` (which holds the
-    /// session's touches by now); returns the record's path.
-    pub fn record(report: &CollectReport, log: &Path, wall_time_s: f64, sim_time_scale: Option<f64>) -> anyhow::Result<PathBuf> {
+    /// session's touches by now), with the controller's clock over it when
+    /// it reports one; returns the record's path.
+    pub fn record(report: &CollectReport, log: &Path, wall_time_s: f64, sim_time_scale: Option<f64>, sim_s: Option<f64>) -> anyhow::Result<PathBuf> {
         let in_log = read_log::<Plan>(log).map(|l| l.touches.len()).unwrap_or(report.touches.len());
-        SessionRecord::new(report, in_log, wall_time_s, sim_time_scale).write_beside(log)
+        SessionRecord::new(report, in_log, wall_time_s, sim_time_scale, sim_s).write_beside(log)
     }
 
     pub fn write_beside(&self, log: &Path) -> anyhow::Result<PathBuf> {
@@ -131,6 +138,10 @@ pub struct SessionTiming {
     /// Wall time per recorded touch, s.
     pub wall_s_per_touch: f64,
     pub sim_time_scale: Option<f64>,
+    /// The controller's seconds per recorded touch over the session (locating
+    /// the plates and moving between them included), when the controller
+    /// reports its clock: the simulated controller's time.
+    pub sim_s_per_touch: Option<f64>,
     /// Median and largest edge bracket width over the session, mm.
     pub resolution_median_mm: Option<f64>,
     pub resolution_max_mm: Option<f64>,
@@ -197,6 +208,7 @@ impl CollectionSummary {
                 wall_time_s: s.wall_time_s,
                 wall_s_per_touch: s.wall_time_s / s.touches.max(1) as f64,
                 sim_time_scale: s.sim_time_scale,
+                sim_s_per_touch: s.sim_s.map(|t| t / s.touches.max(1) as f64),
                 resolution_max_mm: max(&r),
                 resolution_median_mm: median(&mut r),
             }
@@ -244,6 +256,9 @@ impl CollectionSummary {
         }
         if let Some(t) = &self.session {
             s += &format!("  last session: {} touches in {:.1} s of wall time, {:.2} s per touch\n", t.touches, t.wall_time_s, t.wall_s_per_touch);
+            if let Some(c) = t.sim_s_per_touch {
+                s += &format!("  the controller's clock: {c:.2} s per touch\n");
+            }
         }
         s
     }
@@ -261,7 +276,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let log = dir.path().join("touches.jsonl");
         assert_eq!(SessionRecord::read_beside(&log, 3), Ok(None));
-        let r = SessionRecord { log_touches: 5, touches: 5, given_up: 0, motions: 40, wall_time_s: 2.5, sim_time_scale: None, resolutions: vec![] };
+        let r = SessionRecord { log_touches: 5, touches: 5, given_up: 0, motions: 40, wall_time_s: 2.5, sim_time_scale: None, sim_s: Some(12.0), resolutions: vec![] };
         let path = r.write_beside(&log).unwrap();
         assert_eq!(path, dir.path().join("touches.collection.json"));
         assert_eq!(SessionRecord::read_beside(&log, 5), Ok(Some(r)));

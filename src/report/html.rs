@@ -216,6 +216,9 @@ fn collection(s: &mut String, r: &CalibrationReport) {
                 num("/collection/session/wall_s_per_touch", t.wall_s_per_touch, 2),
                 t.motions
             );
+            if let Some(c) = t.sim_s_per_touch {
+                let _ = writeln!(s, "<p>On the controller's own clock: {} s per touch (locating the plates and moving between them included).</p>", num("/collection/session/sim_s_per_touch", c, 2));
+            }
         }
         None => {
             let _ = writeln!(s, "<p>No session record (LOG.collection.json) beside the log: time per touch and probing resolution are not known.</p>");

@@ -380,7 +380,14 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     assert_eq!(given.len() as u64, c["given_up"].as_u64().unwrap(), "{c}");
     let session = &c["session"];
     assert!(session["wall_s_per_touch"].as_f64().unwrap() > 0.0, "{c}");
-    assert!(shown("/collection/session/wall_s_per_touch") && shown("/collection/plates/0/resolution_median_mm"));
+    // The simulated controller's own clock over the session, per touch: above
+    // the 2 s a touch cannot go below (an approach, one descent, a retract and
+    // one reading, spec §7.1's costs) and below the thesis cycle's 11 s a
+    // touch (`cargo bench --bench strategies`: 10.0 s the cycle, 11.0 with
+    // locating the plates, for Appendix 5 on this plan).
+    let sim = session["sim_s_per_touch"].as_f64().unwrap_or_else(|| panic!("no controller clock in {session}"));
+    assert!(sim > 2.0 && sim < 11.0, "{sim} simulated s per touch");
+    assert!(shown("/collection/session/wall_s_per_touch") && shown("/collection/session/sim_s_per_touch") && shown("/collection/plates/0/resolution_median_mm"));
     assert!(html.contains("<table id=\"collection\">") && html.contains("<table id=\"volumetric\">"));
 
     // The terminal's version of the same, from `identify` on the run's log.

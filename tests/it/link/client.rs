@@ -65,6 +65,7 @@ async fn the_typed_api_speaks_the_spec() {
         tool: [0.0, 0.0, 302.34, 0.0, 0.0, 0.0],
         probe: probecal::link::val2::dialect::ProbeState::Off,
         last_error: None,
+        clock_s: None,
     };
     let script = concat(vec![
         exchange("ENABLE POWER", &Reply::Ok),

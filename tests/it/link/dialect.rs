@@ -83,8 +83,8 @@ fn reply() -> impl Strategy<Value = Reply> {
         any::<bool>().prop_map(Reply::Signal),
         prop::collection::vec((location_name(), tr(), jt()), 0..6)
             .prop_map(|v| Reply::Listing(v.into_iter().map(|(name, t, j)| ListedLocation { values: if name.is_precision_point() { j } else { t }, name }).collect())),
-        (any::<bool>(), any::<bool>(), (1i64..=10000).prop_map(|k| k as f64 / 100.0), any::<bool>(), tr(), 0..3usize, prop::option::of(0..15usize)).prop_map(
-            |(power, calibrated, speed, fine, tool, probe, err)| Reply::Status(Status {
+        (any::<bool>(), any::<bool>(), (1i64..=10000).prop_map(|k| k as f64 / 100.0), any::<bool>(), tr(), 0..3usize, prop::option::of(0..15usize), prop::option::of((0i64..10_000_000).prop_map(|k| k as f64 / 1000.0))).prop_map(
+            |(power, calibrated, speed, fine, tool, probe, err, clock_s)| Reply::Status(Status {
                 power,
                 calibrated,
                 speed,
@@ -92,6 +92,7 @@ fn reply() -> impl Strategy<Value = Reply> {
                 tool,
                 probe: [ProbeState::Off, ProbeState::On, ProbeState::Damaged][probe],
                 last_error: err.map(|k| ControllerError::all().nth(k).unwrap()),
+                clock_s,
             })
         ),
     ]

@@ -42,6 +42,10 @@ pub struct Status {
     pub tool: [f64; 6],
     pub probe: ProbeState,
     pub last_error: Option<ControllerError>,
+    /// `Clock: s`: the controller's own clock, seconds since it started
+    /// (spec §5.4). The simulated controller prints it (its simulated time);
+    /// VAL II does not, and then it is `None`.
+    pub clock_s: Option<f64>,
 }
 
 /// What the controller answers, between the echo and the prompt.
@@ -134,7 +138,10 @@ impl Reply {
                     ProbeState::Damaged => "DAMAGED",
                 }),
                 format!("Last error: {}", s.last_error.as_ref().map(ToString::to_string).unwrap_or_else(|| "none".into())),
-            ],
+            ]
+            .into_iter()
+            .chain(s.clock_s.map(|c| format!("Clock: {}", trimmed(c, 3))))
+            .collect(),
         };
         let mut out = String::new();
         for l in lines {
@@ -355,6 +362,7 @@ fn parse_status(lines: &[(usize, String)]) -> Result<Status, ReplyError> {
     let mut tool = None;
     let mut probe = None;
     let mut last_error = None;
+    let mut clock_s = None;
     for (n, text) in lines {
         let Some((key, value)) = text.split_once(':') else {
             return Err(malformed(*n, text, "a STATUS line is `Key: value`"));
@@ -388,6 +396,7 @@ fn parse_status(lines: &[(usize, String)]) -> Result<Status, ReplyError> {
             "last error" => {
                 last_error = Some(if upper == "NONE" { None } else { Some(ControllerError::from_line(value).ok_or_else(|| bad("last error"))?) });
             }
+            "clock" => clock_s = Some(reply_number(value).filter(|c| *c >= 0.0).ok_or_else(|| bad("clock"))?),
             // Forward compatible: a controller may report more.
             _ => {}
         }
@@ -401,6 +410,7 @@ fn parse_status(lines: &[(usize, String)]) -> Result<Status, ReplyError> {
         tool: tool.ok_or_else(|| missing("Tool"))?,
         probe: probe.ok_or_else(|| missing("Probe"))?,
         last_error: last_error.ok_or_else(|| missing("Last error"))?,
+        clock_s,
     })
 }
 
