@@ -116,7 +116,7 @@ fn main() {
     );
     println!("{:<12} {:>18} {:>18} {:>14} {:>18} {:>16} {:>8}", "strategy", "s/touch med/worst", "session s/touch", "bracket worst", "edge |mm| med", "edge |mm| worst", "touches");
     let mut cycles = Vec::new();
-    for (name, strategy) in [("thesis", Strategy::Thesis), ("edge-search", Strategy::EdgeSearch)] {
+    for (name, strategy) in [("thesis", Strategy::Thesis), ("edge-search", Strategy::EdgeSearch), ("guarded", Strategy::Guarded)] {
         let runs: Vec<Run> = SEEDS.map(|seed| rt.block_on(measure(strategy, seed))).collect();
         let col = |f: &dyn Fn(&Run) -> f64| {
             let mut v: Vec<f64> = runs.iter().map(f).collect();

@@ -7,7 +7,11 @@
 //! closed-form inverse (`inverse_nearest`, keeping the arm's configuration) and
 //! reports locations with the nominal forward kinematics, while the world moves
 //! the TRUE robot along the same joint path. A motion does not stop on the probe
-//! signal; it stops only for an abort, a power failure, or a damaged probe
+//! signal unless a reaction is armed for it (`DO REACTI`, spec §3.1): the stop
+//! then starts a trigger latency after the TRUE trigger and brakes from the
+//! speed the arm had, so the arm ends past the trigger edge by what the
+//! latency and the braking carry it (a reading after the stop is that wrong).
+//! Otherwise it stops only for an abort, a power failure, or a damaged probe
 //! (spec §4: "the arm stopped").
 
 use crate::scenario::{ProbeFault, Scenario};
@@ -17,6 +21,8 @@ use probecal::kinematics::val2::Location;
 use probecal::kinematics::{IkError, JointLimits, Joints, Pose, Robot, inverse_nearest};
 use probecal::link::val2::dialect::{Accuracy, Command, ControllerError, ListedLocation, LocationName, ProbeState, Reply, Status, Target, ToolSource};
 use probecal::sim::{JointPath, SweepEvent, TrueTouch, World};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -47,6 +53,8 @@ pub enum StopReason {
     PowerLoss,
     ProbeDamage,
     Abort,
+    /// The armed reaction saw its signal: the arm braked to a stop.
+    Reaction,
 }
 
 /// A motion that has been checked and planned, not yet run.
@@ -60,6 +68,9 @@ pub struct MotionPlan {
     /// A stop the world or a fault already decides: at this time into the
     /// motion (from its start, planning included), s.
     pub stop: Option<(f64, StopReason)>,
+    /// Where a reaction's stop leaves the arm, as a fraction of the path (a
+    /// braked stop ends further on than the profile at the time it ends).
+    pub reaction_fraction: Option<f64>,
 }
 
 impl MotionPlan {
@@ -121,6 +132,10 @@ pub struct Controller {
     pub touches: Vec<TimedTouch>,
     /// Every `WHERE` answered, with the truth beside it.
     pub readings: Vec<TrueReading>,
+    /// The reaction armed for the next motion (`DO REACTI n`).
+    pub reaction: Option<i32>,
+    /// Draws the trigger latency of each reaction.
+    rng: ChaCha8Rng,
 }
 
 fn map_ik(e: IkError) -> ControllerError {
@@ -165,6 +180,10 @@ impl Controller {
             line_clock: Duration::ZERO,
             touches: Vec::new(),
             readings: Vec::new(),
+            reaction: None,
+            // Its own stream of the seed: arming reactions leaves the world's
+            // draws as they were.
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x7eac_71a1_a7e0_c7ed),
         })
     }
 
@@ -345,6 +364,10 @@ impl Controller {
                 Step::Reply(Reply::Ok)
             }
             Command::Delay(s) => Step::Wait(Duration::from_secs_f64(s), Reply::Ok),
+            Command::ReactI(n) => {
+                self.reaction = Some(n);
+                Step::Reply(Reply::Ok)
+            }
             Command::Move(t) => self.plan(t, false),
             Command::Moves(t) => self.plan(t, true),
         }
@@ -359,6 +382,8 @@ impl Controller {
 
     /// Checks and plans a motion.
     fn plan(&mut self, target: Target, straight: bool) -> Step {
+        // A reaction is armed for one motion: this one, even if it is refused.
+        let reaction = self.reaction.take();
         if !self.power {
             return self.fail(ControllerError::ArmPowerOff);
         }
@@ -427,13 +452,18 @@ impl Controller {
             Accuracy::Fine => l.settle_fine_s,
             Accuracy::Coarse => l.settle_coarse_s,
         };
-        let mut plan = MotionPlan { path, profile, planning_s: l.planning_s, settle_s, stop: None };
+        let mut plan = MotionPlan { path, profile, planning_s: l.planning_s, settle_s, stop: None, reaction_fraction: None };
         // A stylus driven past its over-travel stops the arm there: find where,
         // on a copy of the world.
         let mut preview = self.world.clone();
         let r = preview.execute(&plan.path, None);
-        if let Some(s) = r.sweep.events.iter().find_map(|e| if let SweepEvent::Damage { s, .. } = e { Some(*s) } else { None }) {
+        let damage = r.sweep.events.iter().find_map(|e| if let SweepEvent::Damage { s, .. } = e { Some(*s) } else { None });
+        if let Some(n) = reaction {
+            self.react(&mut plan, n, &r.sweep.events);
+        }
+        if let Some(s) = damage.filter(|s| plan.reaction_fraction.is_none_or(|f| *s < f)) {
             plan.stop = Some((plan.planning_s + profile.time_at(s), StopReason::ProbeDamage));
+            plan.reaction_fraction = None;
         }
         if self.power_loss_at_motion == Some(self.motions) {
             let t = plan.planning_s + self.power_loss_fraction * profile.duration();
@@ -442,6 +472,49 @@ impl Controller {
             }
         }
         Step::Motion(plan)
+    }
+
+    /// Plans the stop of a motion with a reaction armed on signal `n`: when
+    /// the signal is already in the state the reaction waits for, the arm
+    /// does not move; otherwise from the first change to it along the path
+    /// (the TRUE trigger or release of the preview `events`), a latency
+    /// drawn from [`MotionLimits::reaction_latency_s`], then braking from the
+    /// speed at that moment. A stop that would come after the motion's end
+    /// changes nothing.
+    fn react(&mut self, plan: &mut MotionPlan, n: i32, events: &[SweepEvent]) {
+        let wanted = n > 0;
+        if n.abs() != probecal::link::val2::dialect::PROBE_SIGNAL {
+            // Only the probe is wired: the other inputs read off.
+            if !wanted {
+                plan.stop = Some((plan.planning_s, StopReason::Reaction));
+                plan.reaction_fraction = Some(0.0);
+            }
+            return;
+        }
+        if self.probe_signal() == wanted {
+            plan.stop = Some((plan.planning_s, StopReason::Reaction));
+            plan.reaction_fraction = Some(0.0);
+            return;
+        }
+        // A probe that never triggers, or stays on, is what the controller sees.
+        let change = match self.probe_fault {
+            ProbeFault::None => events.iter().find_map(|e| match e {
+                SweepEvent::Trigger { s, .. } if wanted => Some(*s),
+                SweepEvent::Release { s, .. } if !wanted => Some(*s),
+                _ => None,
+            }),
+            ProbeFault::NeverTriggers | ProbeFault::StuckOn => None,
+        };
+        let Some(s) = change else { return };
+        let (lo, hi) = self.limits.reaction_latency_s;
+        let latency = if hi > lo { self.rng.random_range(lo..hi) } else { lo };
+        let seen = plan.profile.time_at(s) + latency;
+        if seen >= plan.profile.duration() {
+            return;
+        }
+        let (fraction, braking) = plan.profile.stop_from(seen);
+        plan.stop = Some((plan.planning_s + seen + braking + plan.settle_s, StopReason::Reaction));
+        plan.reaction_fraction = Some(fraction);
     }
 
     /// Runs a planned motion to its end, or to `abort_at` s into it if an ABORT
@@ -455,6 +528,7 @@ impl Controller {
             }
         }
         let (fraction, elapsed) = match stop {
+            Some((t, StopReason::Reaction)) => (plan.reaction_fraction.unwrap_or_else(|| plan.fraction_at(t)), t),
             Some((t, _)) => (plan.fraction_at(t), t),
             None => (1.0, plan.total_s()),
         };
@@ -464,7 +538,9 @@ impl Controller {
             self.touches.push(TimedTouch { at, touch });
         }
         let reply = match stop.map(|(_, r)| r) {
-            None => Reply::Ok,
+            // Stopped by its reaction: the motion is done (VAL II would go on
+            // to the reaction's program; the host asks the signal).
+            None | Some(StopReason::Reaction) => Reply::Ok,
             Some(StopReason::Abort) => Reply::Error(ControllerError::Aborted),
             Some(StopReason::PowerLoss) => {
                 self.power = false;

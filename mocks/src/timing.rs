@@ -33,6 +33,12 @@ pub struct MotionLimits {
     pub settle_coarse_s: f64,
     /// Planning a motion (one trajectory cycle of VAL II, 28 ms), s.
     pub planning_s: f64,
+    /// From the probe's trigger to the arm starting to stop under a reaction
+    /// (`DO REACTI`), s: uniform between these. VAL II looks at its inputs
+    /// once a trajectory cycle (28 ms), so the stop starts up to one cycle
+    /// after the signal came on; where in the cycle the trigger falls is
+    /// chance. The arm then decelerates at the motion's own acceleration.
+    pub reaction_latency_s: (f64, f64),
     /// `CALIBRATE`, s.
     pub calibrate_s: f64,
 }
@@ -49,6 +55,7 @@ impl Default for MotionLimits {
             settle_fine_s: 0.06,
             settle_coarse_s: 0.02,
             planning_s: 0.028,
+            reaction_latency_s: (0.0, 0.028),
             calibrate_s: 12.0,
         }
     }
@@ -99,6 +106,37 @@ impl Profile {
         (x / d).clamp(0.0, 1.0)
     }
 
+    /// The speed at time `t`, in the profile's distance units a second.
+    pub fn speed_at(&self, t: f64) -> f64 {
+        let total = self.duration();
+        if total <= 0.0 || t <= 0.0 || t >= total {
+            return 0.0;
+        }
+        let a = self.accel;
+        let (t_acc, v_peak) = if self.trapezoidal() { (self.speed / a, self.speed) } else { (total / 2.0, a * total / 2.0) };
+        if t <= t_acc {
+            a * t
+        } else if t <= total - t_acc {
+            v_peak
+        } else {
+            a * (total - t)
+        }
+    }
+
+    /// Where a stop that starts at time `t` ends, as a fraction of the
+    /// distance, and how long the stop takes, s: from the speed at `t`,
+    /// decelerating at the profile's acceleration (a reaction's stop: v²/2a
+    /// further on, v/a later), never past the end.
+    pub fn stop_from(&self, t: f64) -> (f64, f64) {
+        let total = self.duration();
+        if t >= total || self.distance <= 0.0 {
+            return (1.0, (total - t).max(0.0));
+        }
+        let v = self.speed_at(t);
+        let braking = v * v / (2.0 * self.accel);
+        ((self.fraction_at(t) + braking / self.distance).min(1.0), v / self.accel)
+    }
+
     /// The time at which `fraction` of the distance is covered (bisection on the
     /// monotone `fraction_at`).
     pub fn time_at(&self, fraction: f64) -> f64 {
@@ -139,6 +177,21 @@ mod tests {
         let t = Profile { distance: 1.0, speed: 50.0, accel: 100.0 };
         assert!((t.duration() - 0.2).abs() < 1e-12);
         assert!((t.fraction_at(0.1) - 0.5).abs() < 1e-12);
+    }
+
+    /// A stop from the cruise: 50 mm/s at 100 mm/s² brakes over
+    /// 50²/(2·100) = 12.5 mm in 0.5 s; from the acceleration ramp, at
+    /// 0.25 s (25 mm/s, 3.125 mm covered), over 25²/200 = 3.125 mm.
+    #[test]
+    fn a_stop_brakes_from_the_speed_it_starts_at() {
+        let p = Profile { distance: 100.0, speed: 50.0, accel: 100.0 };
+        assert!((p.speed_at(1.0) - 50.0).abs() < 1e-12 && (p.speed_at(0.25) - 25.0).abs() < 1e-12);
+        let (f, t) = p.stop_from(1.0);
+        assert!((f - (p.fraction_at(1.0) + 0.125)).abs() < 1e-12 && (t - 0.5).abs() < 1e-12, "{f} {t}");
+        let (f, t) = p.stop_from(0.25);
+        assert!((f - 0.0625).abs() < 1e-12 && (t - 0.25).abs() < 1e-12, "{f} {t}");
+        // Near the end the stop cannot carry the arm past its target.
+        assert!(p.stop_from(2.49).0 >= 1.0 - 1e-12);
     }
 
     /// 9600 baud, 10 bits a byte: 960 bytes a second.

@@ -447,6 +447,50 @@ async fn overtravel_at_the_documented_limit() {
     }
 }
 
+/// A reaction (spec §3.1) stops a motion past the TRUE trigger by what the
+/// latency and the braking carry the arm: at SPEED 5 (25 mm/s of the 500 mm/s
+/// a straight line makes at SPEED 100, spec §7.1) from v²/2a = 25²/2000 =
+/// 0.3125 mm (no latency) to 0.3125 + 25·0.028 = 1.0125 mm (a whole 28 ms
+/// trajectory cycle). The reaction lasts that one motion: the next goes its
+/// whole way. Armed with the signal already on, the motion does not move.
+#[tokio::test(start_paused = true)]
+async fn a_reaction_stops_the_motion_past_the_trigger_by_latency_and_braking() {
+    let mut spans = Vec::new();
+    for seed in 1..=10 {
+        let (mock, mut host) = connect(&ready("thesis-small"), seed);
+        host.cmd("DO MOVE start.z").await;
+        assert!(!host.signal().await);
+        assert_eq!(host.cmd("SPEED 5").await, "");
+        assert_eq!(host.cmd("DO REACTI 1001").await, "");
+        let (before, _) = host.where_().await;
+        assert_eq!(host.cmd("DO MOVES SHIFT(HERE BY 0, 0, -40)").await, "", "a reaction's stop is not an error");
+        assert!(host.signal().await, "seed {seed}: stopped on the trigger");
+        let (after, _) = host.where_().await;
+        assert!(before[2] - after[2] < 40.0 - 1.0, "seed {seed}: stopped short of the target: {before:?} → {after:?}");
+        let past = mock.with_world(|w| {
+            let t = w.touches().last().expect("a trigger");
+            let p = &w.planes[w.plane_index("z").unwrap()];
+            p.distance(&Vector3::from(t.centre)) - p.distance(&w.true_tool().translation.vector)
+        });
+        assert!((0.3125 - 1e-6..=1.0125 + 1e-6).contains(&past), "seed {seed}: stopped {past} mm past the trigger");
+        spans.push(past);
+        // The reaction is spent: a step back up goes its whole 5 mm.
+        assert_eq!(host.cmd("DO MOVES SHIFT(HERE BY 0, 0, 5)").await, "");
+        let (up, _) = host.where_().await;
+        assert!((up[2] - after[2] - 5.0).abs() <= 0.01 + 1e-9, "{after:?} → {up:?}");
+        // Armed with the signal on (pressed back down), nothing moves.
+        assert_eq!(host.cmd("DO MOVES SHIFT(HERE BY 0, 0, -5)").await, "");
+        assert!(host.signal().await);
+        let (pressed, _) = host.where_().await;
+        assert_eq!(host.cmd("DO REACTI 1001").await, "");
+        assert_eq!(host.cmd("DO MOVES SHIFT(HERE BY 0, 0, -1)").await, "");
+        assert_eq!(host.where_().await.0, pressed, "armed with the trigger on, the arm stays");
+    }
+    // The latency is drawn: the stops spread over the cycle.
+    let (lo, hi) = spans.iter().fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(*x), b.max(*x)));
+    assert!(hi - lo > 0.2, "stops {spans:?}");
+}
+
 // ---------------------------------------------------------------------------
 // Timing
 

@@ -163,6 +163,14 @@ pub trait Controller {
     /// A straight-line move by a displacement in base axes
     /// (`MOVES SHIFT(HERE BY dx, dy, dz)`).
     async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault>;
+    /// The same, guarded: the arm stops as soon as the controller sees the
+    /// probe's trigger (VAL II's `REACTI`, spec §3.1), braking to a stop past
+    /// the trigger point by what its speed and the controller's latency carry
+    /// it. A controller that cannot stop a motion on a signal refuses it
+    /// before anything moves.
+    async fn guarded_move_by(&mut self, _displacement: [f64; 3]) -> Result<(), Fault> {
+        Err(Fault::Controller("this controller cannot stop a motion on the probe's signal (no guarded motion)".into()))
+    }
     /// `SPEED n ALWAYS`.
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault>;
     /// `FINE ALWAYS` (true) or `COARSE ALWAYS` (false): the servo's end-of-motion
@@ -209,6 +217,9 @@ pub trait Layer {
     async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
         self.behind().move_straight_by(displacement).await
     }
+    async fn guarded_move_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
+        self.behind().guarded_move_by(displacement).await
+    }
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
         self.behind().set_speed(percent).await
     }
@@ -247,6 +258,9 @@ impl<L: Layer> Controller for L {
     }
     async fn move_straight_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
         Layer::move_straight_by(self, displacement).await
+    }
+    async fn guarded_move_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
+        Layer::guarded_move_by(self, displacement).await
     }
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
         Layer::set_speed(self, percent).await

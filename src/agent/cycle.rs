@@ -13,7 +13,9 @@
 //! * never command a step toward the plane larger than half the probe's smallest
 //!   over-travel (the plan is checked for it, and the strategies never exceed the
 //!   plan's steps): a VAL motion completes even after the trigger comes on, so
-//!   the deflection is at most one step;
+//!   the deflection is at most one step; a guarded move (one that stops on
+//!   the trigger) is never sent at a speed whose stop could carry the probe
+//!   further past the trigger than that half over-travel;
 //! * a touch's location is checked for reach and joint limits with the nominal
 //!   inverse before the robot moves, and the approach never ends inside the
 //!   clearance above the plane's declared position;
@@ -23,7 +25,7 @@
 use super::controller::{Controller, Fault, Readings};
 use super::locations::{clearance_of, place};
 use super::plan::{Motion, Plan, STEP_OVERTRAVEL_FRACTION, Strategy};
-use super::strategy::{EdgeSearch, Probe, Probing, ProbingStrategy, StopFlag, Thesis, scaled};
+use super::strategy::{EdgeSearch, Guarded, Probe, Probing, ProbingStrategy, StopFlag, Thesis, scaled};
 use super::redundancy::ReadingCheck;
 use super::sweep::SweepCheck;
 use crate::kinematics::val2::Location;
@@ -133,7 +135,8 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
     // it breaks.
     let past = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
     let search = Motion { max_probe_travel_mm: m.search_travel_mm.min(m.search_height_mm + m.plate_tolerance_mm + past), edge_resolution_mm: 0.1, ..*m };
-    let mut p = Probing { controller, normal: n, motion: &search, stop, motions: 0 };
+    let max_deflection_mm = past;
+    let mut p = Probing { controller, normal: n, motion: &search, stop, motions: 0, expected_mm: None, reaction: plan.reaction, max_deflection_mm };
     Ok(match EdgeSearch.probe(&mut p).await? {
         Probe::Edge { .. } => {
             let here = p.controller.readings().await?;
@@ -233,6 +236,7 @@ pub async fn touch<C: Controller>(plan: &Plan, at: &TouchAt, controller: &mut C,
     match plan.strategy {
         Strategy::Thesis => touch_by(&Thesis, plan, at, controller, reach, stop).await,
         Strategy::EdgeSearch => touch_by(&EdgeSearch, plan, at, controller, reach, stop).await,
+        Strategy::Guarded => touch_by(&Guarded, plan, at, controller, reach, stop).await,
     }
 }
 
@@ -258,7 +262,8 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
     let depth = surface + plan.motion.plate_tolerance_mm + past;
     let motion = Motion { max_probe_travel_mm: plan.motion.max_probe_travel_mm.min(depth), ..plan.motion };
     let m = &motion;
-    let mut p = Probing { controller, normal: plane.unit_normal(), motion: m, stop, motions: 0 };
+    let expected_mm = Some(clearance_of(plan, plane, at.offset_mm, &target));
+    let mut p = Probing { controller, normal: plane.unit_normal(), motion: m, stop, motions: 0, expected_mm, reaction: plan.reaction, max_deflection_mm: past };
     p.controller.set_speed(m.speed).await?;
     // A failed attempt may have left the probe against the plate: never move
     // sideways while it is deflected.
@@ -325,14 +330,20 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
     })
 }
 
+/// The last lift a refused retract tries, mm: well clear of any deflection a
+/// touch's readings were taken with (a guarded touch's stop, at most its
+/// reading error past the edge).
+const CLEAR_LIFT_MM: f64 = 1.0;
+
 /// Backs away from the plate along the normal after the readings at `from`
 /// were taken. A straight retract can cross a joint limit where a
 /// joint-interpolated one to the same place does not. Where both are refused
 /// (near the edge of the reach: the elbow folded to its limit beside the y
 /// plate) the arm lifts as far as it can, halving the straight lift down to
-/// the approach clearance; failing even that it stays just off the plate,
-/// from where the next approach (a straight line above the plate) is still
-/// safe.
+/// the approach clearance, and failing that, with the trigger still on (a
+/// guarded touch is read pressed past the edge), by [`CLEAR_LIFT_MM`];
+/// failing even that it stays just off the plate, from where the next
+/// approach (a straight line above the plate) is still safe.
 async fn retract<C: Controller>(p: &mut Probing<'_, C>, from: &[f64; 6], index: u64) -> Result<(), Fault> {
     let m = p.motion;
     let why = match p.step(m.retract_height_mm).await {
@@ -361,6 +372,18 @@ async fn retract<C: Controller>(p: &mut Probing<'_, C>, from: &[f64; 6], index: 
                 return Ok(());
             }
             Err(Fault::Refused(_)) => lift *= 0.5,
+            Err(e) => return Err(e),
+        }
+    }
+    // A guarded touch is read pressed past the edge: lift it off at least,
+    // or the next touch starts with the trigger on and fails where it stands.
+    if p.controller.trigger().await? {
+        match p.step(CLEAR_LIFT_MM).await {
+            Ok(()) => {
+                tracing::warn!(index, %why, %again, "the retract was refused; lifted {CLEAR_LIFT_MM} mm off the plate, the arm stays just above it");
+                return Ok(());
+            }
+            Err(Fault::Refused(_)) => {}
             Err(e) => return Err(e),
         }
     }
@@ -467,14 +490,18 @@ mod tests {
     /// not even the approach clearance can be lifted it stays put.
     #[test]
     fn a_refused_retract_lifts_as_far_as_the_reach_allows() {
-        let p = plan("edge-search");
-        assert_eq!((p.motion.retract_height_mm, p.motion.approach_clearance_mm), (50.0, 5.0), "the numbers below assume the test plan's");
         let contact = PLATE_Z + 3.0;
-        // Lifts tried: 50, 25, 12.5, 6.25 mm; 3.125 is below the clearance.
-        for (headroom, lifted) in [(30.0, Some(25.0)), (13.0, Some(12.5)), (6.0, None)] {
+        // Lifts tried: 50, 25, 12.5, 6.25 mm; 3.125 is below the clearance;
+        // then, where the touch was read pressed (guarded), the 1 mm that
+        // lifts it off.
+        for (strategy, headroom, lifted) in
+            [("edge-search", 30.0, Some(25.0)), ("edge-search", 13.0, Some(12.5)), ("edge-search", 6.0, None), ("guarded", 6.0, Some(CLEAR_LIFT_MM))]
+        {
+            let p = plan(strategy);
+            assert_eq!((p.motion.retract_height_mm, p.motion.approach_clearance_mm), (50.0, 5.0), "the numbers below assume the test plan's");
             let mut fake = Fake::new();
             fake.ceiling_z = contact + headroom;
-            let outcome = run(&p, &mut fake, 0).unwrap();
+            let outcome = run(&p, &mut fake, 0).unwrap_or_else(|e| panic!("{strategy}, headroom {headroom}: {e}"));
             let TouchOutcome::Touched { readings, .. } = outcome else { panic!("headroom {headroom}: {outcome:?}") };
             let rise = fake.at[2] - readings.location[2];
             match lifted {
@@ -486,12 +513,59 @@ mod tests {
 
     #[test]
     fn refuses_to_probe_with_the_trigger_on() {
+        for strategy in ["edge-search", "guarded"] {
+            let mut fake = Fake::new();
+            fake.stuck_on = true;
+            let err = run(&plan(strategy), &mut fake, 0).unwrap_err();
+            assert!(err.to_string().contains("stuck on"), "{strategy}: {err}");
+            assert_eq!(fake.moves, 1, "{strategy}: only the lift off the plate may have been made");
+            assert!(fake.max_step_down == 0.0 && fake.guarded_moves == 0, "{strategy}: no probing move toward the plate");
+        }
+    }
+
+    /// The guarded strategy's readings are where its last pass stopped: past
+    /// the contact by no more than the plan's reading error (the fake stops
+    /// a guarded move as late as the reaction's worst latency and braking
+    /// allow), never short of it; no stop deflects the stylus by more than
+    /// half its smallest over-travel, and the fastest pass is the fastest
+    /// whose stop stays within that, less the back-off margin.
+    #[test]
+    fn guarded_reads_within_its_reading_error_past_the_edge() {
+        let p = plan("guarded");
+        let r = p.reaction;
+        let half = STEP_OVERTRAVEL_FRACTION * p.probe.min_overtravel_mm();
+        for index in 0..5 {
+            let mut fake = Fake::new();
+            let outcome = run(&p, &mut fake, index).unwrap();
+            let TouchOutcome::Touched { readings, resolution_mm, motions } = outcome else { panic!("{outcome:?}") };
+            let pressed = (PLATE_Z + fake.radius) - readings.location[2];
+            assert!(pressed >= 0.0 && pressed <= r.reading_error_mm + 1e-9, "touch {index}: read {pressed} mm past the contact");
+            assert!(resolution_mm <= r.reading_error_mm, "{resolution_mm}");
+            assert!(fake.max_deflection <= half + 1e-9, "deflected {} mm", fake.max_deflection);
+            let fastest = r.fastest_within(half - crate::agent::strategy::BACKOFF_MARGIN_MM);
+            assert!(fake.fastest_guarded > 0.0 && fake.fastest_guarded <= fastest, "{} > {fastest}", fake.fastest_guarded);
+            assert!(fake.guarded_moves >= 2 && motions >= 4, "{} guarded moves, {motions} motions", fake.guarded_moves);
+        }
+    }
+
+    /// A guarded move at a speed whose stop could carry the stylus past half
+    /// its over-travel is refused before anything is sent: SPEED 50 of the
+    /// default 500 mm/s stops up to 250·0.028 + 250²/2000 = 38 mm past the
+    /// trigger, against half of 6.5 mm.
+    #[test]
+    fn a_guarded_move_too_fast_for_the_over_travel_is_refused_before_it_is_sent() {
+        let plan = plan("guarded");
+        let half = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
+        assert!((plan.reaction.overshoot_mm(50.0) - 38.25).abs() < 1e-9);
         let mut fake = Fake::new();
-        fake.stuck_on = true;
-        let err = run(&plan("edge-search"), &mut fake, 0).unwrap_err();
-        assert!(err.to_string().contains("stuck on"), "{err}");
-        assert_eq!(fake.moves, 1, "only the lift off the plate may have been made");
-        assert!(fake.max_step_down == 0.0, "no probing step toward the plate");
+        let stop = AtomicBool::new(false);
+        let mut p = Probing { controller: &mut fake, normal: nalgebra::Vector3::z(), motion: &plan.motion, stop: &stop, motions: 0, expected_mm: None, reaction: plan.reaction, max_deflection_mm: half };
+        let err = tokio::runtime::Builder::new_current_thread().build().unwrap().block_on(p.guarded(-5.0, 50.0)).unwrap_err();
+        assert!(matches!(err, Fault::Unsafe(_)) && err.to_string().contains("not sent"), "{err}");
+        // The fastest speed the rule allows is sent.
+        let ok = plan.reaction.fastest_within(half);
+        tokio::runtime::Builder::new_current_thread().build().unwrap().block_on(p.guarded(-1.0, ok)).unwrap();
+        assert_eq!((fake.guarded_moves, fake.moves), (1, 1), "only the allowed move went out");
     }
 
     /// A plate closer than the clearance: the approach ends in contact, the
@@ -525,7 +599,7 @@ mod tests {
 
     #[test]
     fn no_plate_fails_the_touch_and_backs_away() {
-        for strategy in ["thesis", "edge-search"] {
+        for strategy in ["thesis", "edge-search", "guarded"] {
             let p = plan(strategy);
             let mut fake = Fake::new();
             fake.plate = false;

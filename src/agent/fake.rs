@@ -26,11 +26,16 @@ pub struct Fake {
     /// refuses a retract beside the y plate.
     pub ceiling_z: f64,
     pub touched: bool,
+    /// The SPEED last set, percent.
+    pub speed: f64,
+    /// Guarded moves made, and the fastest SPEED one was sent at.
+    pub guarded_moves: u32,
+    pub fastest_guarded: f64,
 }
 
 impl Fake {
     pub fn new() -> Self {
-        Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0, servo_noise: None, settled: 0.0, ceiling_z: f64::INFINITY, touched: false }
+        Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0, servo_noise: None, settled: 0.0, ceiling_z: f64::INFINITY, touched: false, speed: 100.0, guarded_moves: 0, fastest_guarded: 0.0 }
     }
     /// Each motion settles off along z by a normal draw of σ `sigma_mm`,
     /// drawn afresh: the mock's repeatability model (a normal joint offset
@@ -93,7 +98,30 @@ impl Controller for Fake {
         self.touched |= self.deflection() >= 0.0;
         Ok(())
     }
-    async fn set_speed(&mut self, _: f64) -> Result<(), Fault> {
+    /// A guarded straight move down onto the plate: it stops past the
+    /// contact by what the plan's reaction model says the speed carries it
+    /// (the latency at its worst, then braking), or at its end.
+    async fn guarded_move_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
+        self.guarded_moves += 1;
+        self.fastest_guarded = self.fastest_guarded.max(self.speed);
+        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let r = crate::agent::plan::Reaction::default();
+        let past = r.overshoot_mm(self.speed);
+        // Along the move, how far until contact (the deflection grows by the
+        // move's z component).
+        let fraction = if self.plate && d[2] < 0.0 && !self.stuck_on {
+            let to_contact = (-self.deflection()).max(0.0) / -d[2];
+            if self.deflection() >= 0.0 { 0.0 } else { (to_contact + past / len).min(1.0) }
+        } else if self.stuck_on {
+            0.0
+        } else {
+            1.0
+        };
+        let part = d.map(|x| x * fraction);
+        self.move_straight_by(part).await
+    }
+    async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
+        self.speed = percent;
         Ok(())
     }
     async fn delay(&mut self, _: f64) -> Result<(), Fault> {

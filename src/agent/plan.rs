@@ -24,6 +24,11 @@ pub enum Strategy {
     /// bisection of the trigger edge to the plan's resolution along the
     /// plane's normal; no return to the start between touches.
     EdgeSearch,
+    /// Guarded moves that stop on the trigger (VAL II's `REACTI`), each
+    /// slower than the last with a back-off between them, the last slow
+    /// enough that it stops within `reaction.reading_error_mm` past the
+    /// trigger edge, where the readings are taken.
+    Guarded,
 }
 
 /// What to do when a touch fails (no contact within the travel, an unreachable
@@ -253,6 +258,60 @@ impl ProbeSpec {
     }
 }
 
+/// How the controller stops a motion on the probe's trigger (`DO REACTI`,
+/// spec §3.1), as the guarded strategy must know it to choose its speeds: the
+/// arm comes to rest past the trigger point by what it travels during the
+/// controller's latency and then while braking, v·t + v²/2a. The defaults are
+/// the simulated controller's (spec §7.1), PUMA-like; on a robot they are
+/// measured, as Renishaw asks a probe to be calibrated at its measuring speed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Reaction {
+    /// The longest time from the trigger to the arm starting to stop, s: one
+    /// VAL II trajectory cycle (28 ms), as the controller looks at its inputs
+    /// once a cycle.
+    pub latency_s: f64,
+    /// Straight-line tool speed at SPEED 100, mm/s.
+    pub full_speed_mm_s: f64,
+    /// The deceleration of the stop, mm/s².
+    pub decel_mm_s2: f64,
+    /// The furthest past the trigger edge a guarded touch's readings may be
+    /// taken, mm: the last pass's speed is chosen for it.
+    pub reading_error_mm: f64,
+}
+
+impl Default for Reaction {
+    fn default() -> Self {
+        Reaction { latency_s: 0.028, full_speed_mm_s: 500.0, decel_mm_s2: 1000.0, reading_error_mm: 0.01 }
+    }
+}
+
+impl Reaction {
+    /// The tool speed at SPEED `percent`, mm/s.
+    pub fn speed_mm_s(&self, percent: f64) -> f64 {
+        self.full_speed_mm_s * percent / 100.0
+    }
+
+    /// The furthest a guarded move at SPEED `percent` stops past the trigger, mm.
+    pub fn overshoot_mm(&self, percent: f64) -> f64 {
+        let v = self.speed_mm_s(percent);
+        v * self.latency_s + v * v / (2.0 * self.decel_mm_s2)
+    }
+
+    /// The fastest SPEED (percent, to the 0.01 the controller prints) whose
+    /// stop comes within `mm` past the trigger; 0 when none does.
+    pub fn fastest_within(&self, mm: f64) -> f64 {
+        let (a, t) = (self.decel_mm_s2, self.latency_s);
+        // v·t + v²/2a = mm, for v.
+        let v = a * (-t + (t * t + 2.0 * mm / a).sqrt());
+        let mut p = (100.0 * v / self.full_speed_mm_s * 100.0).floor() / 100.0;
+        while p > 0.0 && self.overshoot_mm(p) > mm {
+            p -= 0.01;
+        }
+        p.clamp(0.0, 100.0)
+    }
+}
+
 /// Never command a probing step larger than this fraction of the probe's
 /// smallest over-travel: the trigger may come on at the very start of a step,
 /// and the arm still completes it.
@@ -274,6 +333,9 @@ pub struct Plan {
     pub motion: Motion,
     #[serde(default)]
     pub probe: ProbeSpec,
+    /// How the controller stops a motion on the trigger (the guarded strategy).
+    #[serde(default)]
+    pub reaction: Reaction,
     /// The controller's TOOL offset (mm, frame-6 axes) to set before collecting;
     /// when absent the controller's current TOOL is used.
     #[serde(default)]
@@ -373,6 +435,15 @@ impl Plan {
         }
         if m.search_travel_mm <= m.search_height_mm {
             return Err(field("motion.search_travel_mm", format!("must exceed motion.search_height_mm ({} mm), or the search cannot reach the plate, got {}", m.search_height_mm, m.search_travel_mm)));
+        }
+        let r = &self.reaction;
+        for (name, v) in [("reaction.latency_s", r.latency_s), ("reaction.full_speed_mm_s", r.full_speed_mm_s), ("reaction.decel_mm_s2", r.decel_mm_s2), ("reaction.reading_error_mm", r.reading_error_mm)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(field(name, format!("must be a positive number, got {v}")));
+            }
+        }
+        if self.strategy == Strategy::Guarded && r.fastest_within(crate::agent::strategy::DRIFT_ALLOWANCE * r.reading_error_mm) <= 0.0 {
+            return Err(field("reaction.reading_error_mm", format!("{} mm: no SPEED of 0.01 or more stops that close to the trigger with the reaction's latency and deceleration", r.reading_error_mm)));
         }
         if self.touches_per_plane == 0 {
             return Err(field("touches_per_plane", "must be at least 1".into()));

@@ -7,6 +7,12 @@
 //!   program's settling delays.
 //! * [`EdgeSearch`]: a fast approach in steps the over-travel absorbs, then a
 //!   bisection of the trigger edge down to the plan's resolution.
+//! * [`Guarded`]: guarded moves that stop on the trigger (VAL II's `REACTI`,
+//!   `protocols/val2/spec.md` §3.1), as probing firmware does it (GRBL's
+//!   `G38.2`, LinuxCNC's probing, the two-stage probing of Marlin and
+//!   Klipper): fast until the trigger, back off, slower until the trigger,
+//!   the last pass slow enough to stop within the plan's reading error past
+//!   the edge, where the readings are taken.
 //!
 //! A strategy only probes: the cycle ([`super::cycle`]) makes the approach,
 //! the checks around it and the retract the same for every strategy. Every
@@ -14,7 +20,7 @@
 //! within half the probe's smallest over-travel.
 
 use super::controller::{Controller, Fault, Readings};
-use super::plan::Motion;
+use super::plan::{Motion, Reaction};
 use nalgebra::Vector3;
 
 /// Shutdown requests, checked between motions.
@@ -50,6 +56,13 @@ pub struct Probing<'a, C> {
     /// Motions counted for the touch (those that bring it to its readings and
     /// away from the plate).
     pub motions: u32,
+    /// How far toward the plane from the approach point the plate is expected,
+    /// mm (where it was located), when known.
+    pub expected_mm: Option<f64>,
+    /// How the controller stops a guarded move, and the most the stylus may
+    /// be deflected by one: half the probe's smallest over-travel.
+    pub reaction: Reaction,
+    pub max_deflection_mm: f64,
 }
 
 impl<C: Controller> Probing<'_, C> {
@@ -62,6 +75,25 @@ impl<C: Controller> Probing<'_, C> {
     /// The same, counted.
     pub async fn step(&mut self, mm: f64) -> Result<(), Fault> {
         self.move_along(mm).await?;
+        self.motions += 1;
+        Ok(())
+    }
+
+    /// A guarded move of `mm` along the normal at SPEED `speed`, counted:
+    /// refused before it is sent when the stop from that speed could carry
+    /// the stylus further past the trigger than half its over-travel
+    /// ([`Fault::Unsafe`]: the speeds are the strategy's, so this is a
+    /// defect, and the collection stops).
+    pub async fn guarded(&mut self, mm: f64, speed: f64) -> Result<(), Fault> {
+        let past = self.reaction.overshoot_mm(speed);
+        if !(past <= self.max_deflection_mm) {
+            return Err(Fault::Unsafe(format!(
+                "a guarded move at SPEED {speed} may stop {past:.3} mm past the trigger, more than half the probe's smallest over-travel ({:.3} mm); it was not sent",
+                self.max_deflection_mm
+            )));
+        }
+        self.controller.set_speed(speed).await?;
+        self.controller.guarded_move_by(scaled(&self.normal, mm)).await?;
         self.motions += 1;
         Ok(())
     }
@@ -169,6 +201,12 @@ impl ProbingStrategy for Thesis {
     }
 }
 
+/// How far beyond where the plate was located a touch may meet it, mm: the
+/// arm's errors tilt the plate as it perceives it (Table 5.3), by a
+/// millimetre or so across the random ranges. The guarded strategy's first
+/// pass goes that far past the located plate, and on in fast steps.
+pub const EXPECTED_SCATTER_MM: f64 = 1.0;
+
 /// A fast approach in steps the over-travel absorbs, then bisection of the
 /// trigger edge down to the plan's resolution; the readings are taken on the
 /// off side of the final bracket, with no contact force on the arm.
@@ -249,5 +287,168 @@ impl ProbingStrategy for EdgeSearch {
             }
         }
         Ok(Probe::Edge { resolution_mm: on - off })
+    }
+}
+
+/// How far a back-off clears the trigger beyond what the last pass can have
+/// carried the probe past it, mm: the PUMA 560's ±0.05 mm repeatability
+/// (thesis §1), since every motion settles a little differently.
+pub const BACKOFF_MARGIN_MM: f64 = 0.05;
+
+/// What a guarded pass costs beyond its travel, s, and a back-off between two
+/// passes: their lines on the 9600-baud line (`DO REACTI`, `DO MOVES`,
+/// `DO TYPE SIG`: about 90 bytes, 0.09 s; a back-off's `DO MOVES` and
+/// `DO TYPE SIG`, about 60 bytes), VAL II's 28 ms of planning and the servo's
+/// settling (spec §7.1). Only the number of passes is chosen with them.
+const PASS_S: f64 = 0.15;
+const BACKOFF_S: f64 = 0.15;
+
+/// The last pass is chosen to stop within this fraction of the reading
+/// error: over a pass of a few tenths of a millimetre the servo's settling
+/// moves the true ball by up to the arm's repeatability, so it can run faster
+/// than commanded and stop further on (measured on the realistic worlds,
+/// `cargo bench --bench strategies`, ten seeds: 0.0116 mm past the edge at a
+/// speed chosen to stop within 0.0099 mm, 0.0103 within 0.0070 mm: up to
+/// 1.5 times the commanded stop).
+pub const DRIFT_ALLOWANCE: f64 = 0.6;
+
+/// Guarded probing: a guarded move from the approach point toward the plane
+/// at the fastest speed whose stop stays within half the probe's over-travel,
+/// then, after backing off by the most that pass can have carried the probe
+/// past the edge, slower ones over what is left of the bracket, the last at
+/// the fastest speed that stops within `reaction.reading_error_mm` past the
+/// edge. The readings are taken where the last pass stopped, pressed past the
+/// trigger edge by at most that: the trigger is where the true ball met the
+/// plate, wherever the servo's noise had put the arm.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Guarded;
+
+impl Guarded {
+    /// The speeds of the passes, percent, fastest first: of one to five passes
+    /// at speeds in geometric steps from the fastest safe one (or the plan's
+    /// `speed`, if slower) down to the slowest precise one, the number that
+    /// takes least time for a plate `first_mm` from the approach point.
+    pub fn pass_speeds(r: &Reaction, first_mm: f64, max_deflection_mm: f64, cap: f64) -> Vec<f64> {
+        let last = r.fastest_within(DRIFT_ALLOWANCE * r.reading_error_mm);
+        // A later pass may, with a trigger that failed, run out its bracket:
+        // the bracket's margin past the first pass's stop, within the limit too.
+        let first = r.fastest_within(max_deflection_mm - BACKOFF_MARGIN_MM).min(cap);
+        if first <= last {
+            return vec![last];
+        }
+        let time = |speeds: &[f64]| -> f64 {
+            let mut t = first_mm / r.speed_mm_s(speeds[0]) + PASS_S;
+            for w in speeds.windows(2) {
+                let spread = r.overshoot_mm(w[0]) + 2.0 * BACKOFF_MARGIN_MM;
+                t += spread / r.speed_mm_s(w[1]) + PASS_S + BACKOFF_S;
+            }
+            t
+        };
+        (1..=5usize)
+            .map(|n| {
+                if n == 1 {
+                    return vec![last];
+                }
+                let ratio = (last / first).powf(1.0 / (n - 1) as f64);
+                let mut v: Vec<f64> = (0..n).map(|k| ((first * ratio.powi(k as i32)) * 100.0).floor() / 100.0).collect();
+                v[n - 1] = last;
+                v.dedup();
+                v
+            })
+            .filter(|v| v.windows(2).all(|w| w[0] > w[1]) && v.iter().all(|s| *s > 0.0))
+            .min_by(|a, b| time(a).total_cmp(&time(b)))
+            .unwrap_or_else(|| vec![last])
+    }
+}
+
+impl ProbingStrategy for Guarded {
+    async fn probe<C: Controller>(&self, p: &mut Probing<'_, C>) -> Result<Probe, Fault> {
+        let m = p.motion;
+        let r = p.reaction;
+        let first_mm = p.expected_mm.unwrap_or(m.approach_clearance_mm).max(0.0);
+        let speeds = Guarded::pass_speeds(&r, first_mm, p.max_deflection_mm, m.speed);
+        // `travel` bounds how far toward the plane from the approach point the
+        // arm may be (a guarded stop's place is known only to its bracket):
+        // what the retreat of a stop or a failure lifts it by, never less.
+        let mut travel = 0.0;
+        for (k, &speed) in speeds.iter().enumerate() {
+            let last = k + 1 == speeds.len();
+            // Only the last pass's stop is read: the others may settle COARSE.
+            p.controller.set_fine(last).await?;
+            let limit = if k == 0 {
+                // No further than a little past where the plate is expected:
+                // the controller plans a motion's whole path, and one running
+                // on into the plate near the edge of the reach is refused for
+                // a joint limit it would never reach. Further on, in fast
+                // steps, if the plate is not there.
+                first_mm + EXPECTED_SCATTER_MM
+            } else {
+                if p.stop.stop_requested() {
+                    return Ok(Probe::Stopped { travel });
+                }
+                // Back off the most the last pass can have carried the probe
+                // past the edge, and a margin: the probe is then off, with the
+                // edge between the margin and the pass's spread ahead.
+                let prev = speeds[k - 1];
+                let back = r.overshoot_mm(prev) + BACKOFF_MARGIN_MM;
+                p.controller.set_speed(m.speed).await?;
+                p.step(back).await?;
+                travel -= back;
+                let mut cleared = back;
+                // Never start a guarded move with the trigger on: the noise
+                // of the back-off may leave it on; a few margins more, then
+                // it is a stuck signal.
+                while p.controller.trigger().await? {
+                    if cleared > back + 4.0 * BACKOFF_MARGIN_MM {
+                        return Err(Fault::Controller(format!("the probe trigger stays on {cleared:.3} mm back from where a guarded move stopped on it: the signal is stuck on").into()));
+                    }
+                    p.step(BACKOFF_MARGIN_MM).await?;
+                    travel -= BACKOFF_MARGIN_MM;
+                    cleared += BACKOFF_MARGIN_MM;
+                }
+                // The last pass may have ended at its target just past the
+                // edge, short of its braking distance: the edge may lie as far
+                // as the whole back-off ahead.
+                cleared + BACKOFF_MARGIN_MM
+            };
+            if p.stop.stop_requested() {
+                return Ok(Probe::Stopped { travel: travel.max(0.0) });
+            }
+            // A pass after the first that meets nothing was cut short by the
+            // noise at its ends: it goes on by its margin, a few times, within
+            // the pass's safe travel.
+            // The first pass goes the plan's travel (no further past the plate
+            // than half the over-travel), and meeting nothing there the touch
+            // fails.
+            let mut reached = false;
+            for extra in 0.. {
+                let go = match (k, extra) {
+                    (_, 0) => limit,
+                    (0, _) => m.fast_step_mm,
+                    _ if extra < 4 => 2.0 * BACKOFF_MARGIN_MM,
+                    _ => break,
+                };
+                let go = if k == 0 { go.min(m.max_probe_travel_mm - travel) } else { go };
+                if go <= 1e-9 {
+                    break;
+                }
+                p.guarded(-go, speed).await?;
+                travel += go;
+                if p.controller.trigger().await? {
+                    reached = true;
+                    break;
+                }
+                if p.stop.stop_requested() {
+                    return Ok(Probe::Stopped { travel: travel.max(0.0) });
+                }
+            }
+            if !reached {
+                return Ok(Probe::NoContact { travel: travel.max(0.0) });
+            }
+        }
+        // The readings lie past the edge by what the last pass's stop carried
+        // it, at most (the width the edge is known to).
+        let last = speeds[speeds.len() - 1];
+        Ok(Probe::Edge { resolution_mm: r.overshoot_mm(last) })
     }
 }

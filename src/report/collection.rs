@@ -230,6 +230,7 @@ fn strategy_name(s: Strategy) -> &'static str {
     match s {
         Strategy::Thesis => "thesis",
         Strategy::EdgeSearch => "edge-search",
+        Strategy::Guarded => "guarded",
     }
 }
 

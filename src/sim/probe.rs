@@ -28,11 +28,17 @@ pub struct Probe {
     pub overtravel_xy_deg: f64,
     /// Axial over-travel, mm (§5.4: 6.5 mm).
     pub overtravel_z_mm: f64,
+    /// Pre-travel: how far the ball is pressed into a face before the signal
+    /// switches, mm, on top of the repeatability's spread. A constant along a
+    /// face's normal, it moves every touch of the face alike (the face's
+    /// offset takes it up); 0 by default, as the thesis gives none.
+    #[serde(default)]
+    pub pretravel_mm: f64,
 }
 
 impl Default for Probe {
     fn default() -> Self {
-        Probe { ball_radius_mm: 3.0, stylus_length_mm: 100.0, repeatability_mm: 0.001, overtravel_xy_deg: 12.5, overtravel_z_mm: 6.5 }
+        Probe { ball_radius_mm: 3.0, stylus_length_mm: 100.0, repeatability_mm: 0.001, overtravel_xy_deg: 12.5, overtravel_z_mm: 6.5, pretravel_mm: 0.0 }
     }
 }
 
@@ -69,10 +75,11 @@ impl Probe {
     }
 
     /// A fresh trigger threshold: the penetration at which the next contact turns
-    /// the signal on, uniform in [0, repeatability] — so every trigger point lies
-    /// within the repeatability of the true surface.
+    /// the signal on, the pre-travel plus a uniform draw in [0, repeatability] —
+    /// so every trigger point lies within the repeatability of the surface moved
+    /// in by the pre-travel.
     pub fn draw_threshold(&self, rng: &mut impl Rng) -> f64 {
-        if self.repeatability_mm > 0.0 { rng.random_range(0.0..=self.repeatability_mm) } else { 0.0 }
+        self.pretravel_mm + if self.repeatability_mm > 0.0 { rng.random_range(0.0..=self.repeatability_mm) } else { 0.0 }
     }
 }
 

@@ -260,6 +260,7 @@ impl World {
             ("probe.repeatability_mm", p.repeatability_mm, false),
             ("probe.overtravel_xy_deg", p.overtravel_xy_deg, true),
             ("probe.overtravel_z_mm", p.overtravel_z_mm, true),
+            ("probe.pretravel_mm", p.pretravel_mm, false),
             ("repeatability.joint_sigma_deg", config.repeatability.joint_sigma_deg, false),
         ] {
             if !(v.is_finite() && v >= 0.0 && (!positive || v > 0.0)) {

@@ -59,6 +59,10 @@ impl<S: Transport> Controller for Link<S> {
         Ok(self.shift(d[0], d[1], d[2]).await?)
     }
 
+    async fn guarded_move_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
+        Ok(self.guarded_shift(d[0], d[1], d[2]).await?)
+    }
+
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
         Ok(self.speed(percent).await?)
     }

@@ -68,6 +68,7 @@ fn command() -> impl Strategy<Value = Command> {
         Just(Command::Status),
         Just(Command::Abort),
         (0i64..=600).prop_map(|k| Command::Delay(k as f64 / 10.0)),
+        (1001i32..=1032, any::<bool>()).prop_map(|(n, on)| Command::ReactI(if on { n } else { -n })),
     ]
 }
 

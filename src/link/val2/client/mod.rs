@@ -146,6 +146,9 @@ pub struct Link<S> {
     /// what `pace` is measured from.
     rx_at: tokio::time::Instant,
     fills: u64,
+    /// The signal the motion being sent is guarded by (`DO REACTI n` before
+    /// each attempt of it), while [`Link::guarded_shift`] runs.
+    guarded: Option<i32>,
 }
 
 impl Link<tokio_serial::SerialStream> {
@@ -162,7 +165,7 @@ impl<S: Transport> Link<S> {
     /// `port` names the line in every error.
     pub async fn connect(io: S, port: impl Into<String>, cfg: LinkConfig) -> Result<Self, LinkError> {
         let pace = pace::Pace::new(cfg.paced);
-        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, at_named: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0 };
+        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, at_named: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0, guarded: None };
         link.sync(CommandClass::Query).await?;
         info!(port = %link.port, "controller at its prompt");
         Ok(link)
@@ -227,6 +230,20 @@ impl<S: Transport> Link<S> {
     /// `DO MOVES SHIFT(HERE BY dx, dy, dz)`: a straight step in world axes, mm.
     pub async fn shift(&mut self, dx: f64, dy: f64, dz: f64) -> Result<(), LinkError> {
         self.motion(Command::Moves(Target::Shift([dx, dy, dz]))).await
+    }
+
+    /// `DO REACTI 1001` then `DO MOVES SHIFT(HERE BY dx, dy, dz)`: a straight
+    /// step that stops as soon as the probe triggers (spec §3.1), the arm
+    /// braking to a stop past the trigger point. The reaction is armed again
+    /// before every attempt of the motion (it lasts one motion). A lost
+    /// reply is settled by `WHERE` anywhere on the step's line, since the arm
+    /// may have stopped anywhere on it; where the arm is afterwards is not
+    /// reckoned (only a `WHERE` says).
+    pub async fn guarded_shift(&mut self, dx: f64, dy: f64, dz: f64) -> Result<(), LinkError> {
+        self.guarded = Some(PROBE_SIGNAL);
+        let r = self.motion(Command::Moves(Target::Shift([dx, dy, dz]))).await;
+        self.guarded = None;
+        r
     }
 
     /// `SPEED n ALWAYS`, n in percent.

@@ -251,6 +251,10 @@ impl<S: Transport> Link<S> {
             if attempt > 0 {
                 self.back_off(attempt).await;
             }
+            if let Some(n) = self.guarded {
+                // A reaction lasts one motion: armed for this attempt.
+                self.setting(Command::ReactI(n)).await?;
+            }
             match self.attempt(&line, CommandClass::Motion, Expect::Ok).await {
                 Ok(Reply::Error(ControllerError::Other(text))) => {
                     // An error text the dialect does not know may be a spoilt one
@@ -272,7 +276,7 @@ impl<S: Transport> Link<S> {
                     return Err(LinkError::Controller { command: line, port: self.port.clone(), error });
                 }
                 Ok(_) => {
-                    self.reckoned = reckon(&command, from.reckoned);
+                    self.reckoned = if self.guarded.is_some() { None } else { reckon(&command, from.reckoned) };
                     return Ok(self.completed(&command));
                 }
                 Err(AttemptError::Fatal(e)) => return Err(e),
@@ -291,7 +295,7 @@ impl<S: Transport> Link<S> {
                         // Not lost, only longer than the paced wait (pace.rs):
                         // the motion's OK, then the answers to our Ctrl-U CRs,
                         // which the controller gives once the arm has stopped.
-                        self.reckoned = reckon(&command, from.reckoned);
+                        self.reckoned = if self.guarded.is_some() { None } else { reckon(&command, from.reckoned) };
                         return Ok(self.completed(&command));
                     }
                     self.stats.faults += 1;
@@ -363,7 +367,9 @@ impl<S: Transport> Link<S> {
                 for k in 0..3 {
                     expected[k] += d[k];
                 }
-                self.pose_close(&now.location, &expected)
+                // A guarded step stops wherever the trigger came: anywhere
+                // on its line is where it may have ended.
+                if self.guarded.is_some() { self.on_line(&now.location, &from, &expected) } else { self.pose_close(&now.location, &expected) }
             }),
             // The listing is read until it agrees, like WHERE: a spoilt digit
             // in it would make a motion that ran look as if it had not.
@@ -416,6 +422,20 @@ impl<S: Transport> Link<S> {
         }
         // where_confirmed() refreshed last_where; it stays, as it is where the arm is.
         Ok(if unmoved == Some(true) { Verdict::NotMoved } else { Verdict::Unknown })
+    }
+
+    /// Whether `p` lies on the straight line from `a` to `b` (within the
+    /// position tolerance) with `a`'s orientation.
+    fn on_line(&self, p: &[f64; 6], a: &[f64; 6], b: &[f64; 6]) -> bool {
+        let ab: [f64; 3] = std::array::from_fn(|k| b[k] - a[k]);
+        let ap: [f64; 3] = std::array::from_fn(|k| p[k] - a[k]);
+        let len2: f64 = ab.iter().map(|x| x * x).sum();
+        let t = if len2 > 0.0 { (ab.iter().zip(&ap).map(|(x, y)| x * y).sum::<f64>() / len2).clamp(0.0, 1.0) } else { 0.0 };
+        let mut nearest = *a;
+        for k in 0..3 {
+            nearest[k] += t * ab[k];
+        }
+        self.pose_close(p, &nearest)
     }
 
     fn pose_close(&self, a: &[f64; 6], b: &[f64; 6]) -> bool {

@@ -28,6 +28,10 @@ pub enum Command {
     Coarse { always: bool },
     /// `DO TYPE SIG(n)`: n negative asks whether input −n is off.
     TypeSignal(i32),
+    /// `DO REACTI n`: the next motion stops as soon as the controller sees
+    /// input n on (n negative: input −n off), spec §3 and §3.1; guarded
+    /// motion.
+    ReactI(i32),
     /// `LISTL [names]`: every location when empty.
     ListL(Vec<LocationName>),
     /// `POINT to = from`.
@@ -144,6 +148,12 @@ impl Command {
                 }
                 format!("DO TYPE SIG({n})")
             }
+            Command::ReactI(n) => {
+                if !SIGNALS.contains(&n.saturating_abs()) {
+                    return Err(EncodeError::OutOfRange { what: "signal", value: f64::from(*n), range: "±1001 … ±1032" });
+                }
+                format!("DO REACTI {n}")
+            }
             Command::ListL(names) => {
                 for n in names {
                     check(n)?;
@@ -191,6 +201,7 @@ impl Command {
             | Command::Fine { .. }
             | Command::Coarse { .. }
             | Command::Point { .. }
+            | Command::ReactI(_)
             | Command::EnablePower
             | Command::DisablePower
             | Command::Abort => CommandClass::Setting,

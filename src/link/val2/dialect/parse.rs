@@ -101,6 +101,18 @@ impl Command {
                         Command::TypeSignal(n as i32)
                     }
                     "DELAY" => delay(&mut cur)?,
+                    // VAL II writes `REACTI signal, program`; the dialect's
+                    // reaction only stops the motion (spec §3.1).
+                    "REACTI" => {
+                        let n = cur.number()?;
+                        if n.fract() != 0.0 {
+                            return Err(ParseError::syntax("a signal number is an integer"));
+                        }
+                        if !SIGNALS.contains(&(n.abs() as i32)) || n.abs() > 1032.0 {
+                            return Err(ParseError::OutOfRange { what: "signal", value: n });
+                        }
+                        Command::ReactI(n as i32)
+                    }
                     _ => unreachable!("resolve returns one of DO_WORDS"),
                 }
             }
@@ -113,7 +125,7 @@ impl Command {
 
 const MONITOR_WORDS: &[&str] =
     &["ABORT", "CALIBRATE", "COARSE", "DELAY", "DISABLE", "DO", "ENABLE", "FINE", "HERE", "LISTL", "POINT", "SPEED", "STATUS", "TOOL", "WHERE"];
-const DO_WORDS: &[&str] = &["DELAY", "MOVE", "MOVES", "TYPE"];
+const DO_WORDS: &[&str] = &["DELAY", "MOVE", "MOVES", "REACTI", "TYPE"];
 
 /// Unique-prefix abbreviation: an exact word wins, else the only word the
 /// prefix starts.
