@@ -2,7 +2,7 @@
 //! against the capture's controller bytes, then the identifier — and shows that
 //! the touches and the identified parameters are those of the original run.
 
-use super::collect::{LineArgs, prepare};
+use super::collect::{LineArgs, controller_clock, prepare, session_clock};
 use super::{CliError, Exit};
 use crate::agent::collect::{Collection, MemorySink, collect};
 use crate::agent::plan::Plan;
@@ -53,10 +53,14 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
         let reach = NominalReach::new(puma560_probe(), plan.tool, None);
         let mut sink = MemorySink::default();
         let stop = AtomicBool::new(false);
-        let outcome = collect(&Collection::new(&plan, &reach, &stop), args.first, &mut link, &mut sink).await;
-        if let Err(e) = outcome {
-            anyhow::bail!("{e}");
-        }
+        // The session read the controller's clock around the collection
+        // (`collect_on`'s callers): so does its replay.
+        let clock = controller_clock(&mut link).await;
+        let report = match collect(&Collection::new(&plan, &reach, &stop), args.first, &mut link, &mut sink).await {
+            Ok(r) => r,
+            Err(e) => anyhow::bail!("{e}"),
+        };
+        session_clock(clock, &report, &mut link).await;
         anyhow::Ok((sink, handle.divergence()))
     })?;
     if let Some(d) = divergence {
