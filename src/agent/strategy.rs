@@ -309,7 +309,7 @@ const BACKOFF_S: f64 = 0.15;
 /// than commanded and stop further on (measured on the realistic worlds,
 /// `cargo bench --bench strategies`, ten seeds: 0.0116 mm past the edge at a
 /// speed chosen to stop within 0.0099 mm, 0.0103 within 0.0070 mm: up to
-/// 1.5 times the commanded stop).
+/// 1.5 times the commanded stop; 0.0084 within the 0.0060 this gives).
 pub const DRIFT_ALLOWANCE: f64 = 0.6;
 
 /// Guarded probing: a guarded move from the approach point toward the plane
