@@ -7,7 +7,11 @@
 //! closed-form inverse (`inverse_nearest`, keeping the arm's configuration) and
 //! reports locations with the nominal forward kinematics, while the world moves
 //! the TRUE robot along the same joint path. A motion does not stop on the probe
-//! signal; it stops only for an abort, a power failure, or a damaged probe
+//! signal unless a reaction is armed for it (`DO REACTI`, spec §3.1): the stop
+//! then starts a trigger latency after the TRUE trigger and brakes from the
+//! speed the arm had, so the arm ends past the trigger edge by what the
+//! latency and the braking carry it (a reading after the stop is that wrong).
+//! Otherwise it stops only for an abort, a power failure, or a damaged probe
 //! (spec §4: "the arm stopped").
 
 use crate::scenario::{ProbeFault, Scenario};
@@ -17,6 +21,8 @@ use probecal::kinematics::val2::Location;
 use probecal::kinematics::{IkError, JointLimits, Joints, Pose, Robot, inverse_nearest};
 use probecal::link::val2::dialect::{Accuracy, Command, ControllerError, ListedLocation, LocationName, ProbeState, Reply, Status, Target, ToolSource};
 use probecal::sim::{JointPath, SweepEvent, TrueTouch, World};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -27,12 +33,28 @@ pub struct TimedTouch {
     pub touch: TrueTouch,
 }
 
+/// A `WHERE` as the truth saw it: what was printed, and how far the TRUE
+/// ball was from switching the probe's signal at that moment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrueReading {
+    pub at: Duration,
+    /// The location as printed (X Y Z O A T).
+    pub location: [f64; 6],
+    /// The true ball's clearance from the trigger edge of the surface it is
+    /// nearest, mm, along that surface's normal: positive off the surface
+    /// (the distance still to go before the signal comes on), negative
+    /// pressed past the edge; `None` with no surface in reach.
+    pub edge_gap_mm: Option<f64>,
+}
+
 /// Why a motion stops before its end.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
     PowerLoss,
     ProbeDamage,
     Abort,
+    /// The armed reaction saw its signal: the arm braked to a stop.
+    Reaction,
 }
 
 /// A motion that has been checked and planned, not yet run.
@@ -46,6 +68,9 @@ pub struct MotionPlan {
     /// A stop the world or a fault already decides: at this time into the
     /// motion (from its start, planning included), s.
     pub stop: Option<(f64, StopReason)>,
+    /// Where a reaction's stop leaves the arm, as a fraction of the path (a
+    /// braked stop ends further on than the profile at the time it ends).
+    pub reaction_fraction: Option<f64>,
 }
 
 impl MotionPlan {
@@ -105,6 +130,12 @@ pub struct Controller {
     /// The part of `clock` spent on bytes on the line.
     pub line_clock: Duration,
     pub touches: Vec<TimedTouch>,
+    /// Every `WHERE` answered, with the truth beside it.
+    pub readings: Vec<TrueReading>,
+    /// The reaction armed for the next motion (`DO REACTI n`).
+    pub reaction: Option<i32>,
+    /// Draws the trigger latency of each reaction.
+    rng: ChaCha8Rng,
 }
 
 fn map_ik(e: IkError) -> ControllerError {
@@ -148,6 +179,11 @@ impl Controller {
             clock: Duration::ZERO,
             line_clock: Duration::ZERO,
             touches: Vec::new(),
+            readings: Vec::new(),
+            reaction: None,
+            // Its own stream of the seed: arming reactions leaves the world's
+            // draws as they were.
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x7eac_71a1_a7e0_c7ed),
         })
     }
 
@@ -210,7 +246,13 @@ impl Controller {
         let here = self.world.reading();
         match cmd {
             Command::Blank => Step::Reply(Reply::Ok),
-            Command::Where => Step::Reply(Reply::Where { location: printed(self.location_values(&here), 2), joints: printed(here.map(f64::to_degrees), 3) }),
+            Command::Where => {
+                let location = printed(self.location_values(&here), 2);
+                let st = self.world.scene().state(&self.world.true_joints());
+                let edge_gap_mm = st.surface.map(|_| self.world.probe_state().threshold_mm - st.penetration_mm);
+                self.readings.push(TrueReading { at: self.clock, location, edge_gap_mm });
+                Step::Reply(Reply::Where { location, joints: printed(here.map(f64::to_degrees), 3) })
+            }
             Command::Here(LocationName::Transformation(n)) => {
                 let v = self.location_values(&here);
                 self.locations.insert(n, v);
@@ -309,6 +351,10 @@ impl Controller {
                 tool: self.tool_values,
                 probe: self.probe_state(),
                 last_error: self.last_error.clone(),
+                // The simulated controller's clock (spec §5.4): what a host
+                // measures a cycle in, where the wall clock runs at
+                // `--time-scale`.
+                clock_s: Some(self.clock.as_secs_f64()),
             })),
             Command::Abort => {
                 // Clears a latched fault other than a damaged probe.
@@ -318,6 +364,10 @@ impl Controller {
                 Step::Reply(Reply::Ok)
             }
             Command::Delay(s) => Step::Wait(Duration::from_secs_f64(s), Reply::Ok),
+            Command::ReactI(n) => {
+                self.reaction = Some(n);
+                Step::Reply(Reply::Ok)
+            }
             Command::Move(t) => self.plan(t, false),
             Command::Moves(t) => self.plan(t, true),
         }
@@ -332,6 +382,8 @@ impl Controller {
 
     /// Checks and plans a motion.
     fn plan(&mut self, target: Target, straight: bool) -> Step {
+        // A reaction is armed for one motion: this one, even if it is refused.
+        let reaction = self.reaction.take();
         if !self.power {
             return self.fail(ControllerError::ArmPowerOff);
         }
@@ -400,13 +452,18 @@ impl Controller {
             Accuracy::Fine => l.settle_fine_s,
             Accuracy::Coarse => l.settle_coarse_s,
         };
-        let mut plan = MotionPlan { path, profile, planning_s: l.planning_s, settle_s, stop: None };
+        let mut plan = MotionPlan { path, profile, planning_s: l.planning_s, settle_s, stop: None, reaction_fraction: None };
         // A stylus driven past its over-travel stops the arm there: find where,
         // on a copy of the world.
         let mut preview = self.world.clone();
         let r = preview.execute(&plan.path, None);
-        if let Some(s) = r.sweep.events.iter().find_map(|e| if let SweepEvent::Damage { s, .. } = e { Some(*s) } else { None }) {
+        let damage = r.sweep.events.iter().find_map(|e| if let SweepEvent::Damage { s, .. } = e { Some(*s) } else { None });
+        if let Some(n) = reaction {
+            self.react(&mut plan, n, &r.sweep.events);
+        }
+        if let Some(s) = damage.filter(|s| plan.reaction_fraction.is_none_or(|f| *s < f)) {
             plan.stop = Some((plan.planning_s + profile.time_at(s), StopReason::ProbeDamage));
+            plan.reaction_fraction = None;
         }
         if self.power_loss_at_motion == Some(self.motions) {
             let t = plan.planning_s + self.power_loss_fraction * profile.duration();
@@ -415,6 +472,49 @@ impl Controller {
             }
         }
         Step::Motion(plan)
+    }
+
+    /// Plans the stop of a motion with a reaction armed on signal `n`: when
+    /// the signal is already in the state the reaction waits for, the arm
+    /// does not move; otherwise from the first change to it along the path
+    /// (the TRUE trigger or release of the preview `events`), a latency
+    /// drawn from [`MotionLimits::reaction_latency_s`], then braking from the
+    /// speed at that moment. A stop that would come after the motion's end
+    /// changes nothing.
+    fn react(&mut self, plan: &mut MotionPlan, n: i32, events: &[SweepEvent]) {
+        let wanted = n > 0;
+        if n.abs() != probecal::link::val2::dialect::PROBE_SIGNAL {
+            // Only the probe is wired: the other inputs read off.
+            if !wanted {
+                plan.stop = Some((plan.planning_s, StopReason::Reaction));
+                plan.reaction_fraction = Some(0.0);
+            }
+            return;
+        }
+        if self.probe_signal() == wanted {
+            plan.stop = Some((plan.planning_s, StopReason::Reaction));
+            plan.reaction_fraction = Some(0.0);
+            return;
+        }
+        // A probe that never triggers, or stays on, is what the controller sees.
+        let change = match self.probe_fault {
+            ProbeFault::None => events.iter().find_map(|e| match e {
+                SweepEvent::Trigger { s, .. } if wanted => Some(*s),
+                SweepEvent::Release { s, .. } if !wanted => Some(*s),
+                _ => None,
+            }),
+            ProbeFault::NeverTriggers | ProbeFault::StuckOn => None,
+        };
+        let Some(s) = change else { return };
+        let (lo, hi) = self.limits.reaction_latency_s;
+        let latency = if hi > lo { self.rng.random_range(lo..hi) } else { lo };
+        let seen = plan.profile.time_at(s) + latency;
+        if seen >= plan.profile.duration() {
+            return;
+        }
+        let (fraction, braking) = plan.profile.stop_from(seen);
+        plan.stop = Some((plan.planning_s + seen + braking + plan.settle_s, StopReason::Reaction));
+        plan.reaction_fraction = Some(fraction);
     }
 
     /// Runs a planned motion to its end, or to `abort_at` s into it if an ABORT
@@ -428,6 +528,7 @@ impl Controller {
             }
         }
         let (fraction, elapsed) = match stop {
+            Some((t, StopReason::Reaction)) => (plan.reaction_fraction.unwrap_or_else(|| plan.fraction_at(t)), t),
             Some((t, _)) => (plan.fraction_at(t), t),
             None => (1.0, plan.total_s()),
         };
@@ -437,7 +538,9 @@ impl Controller {
             self.touches.push(TimedTouch { at, touch });
         }
         let reply = match stop.map(|(_, r)| r) {
-            None => Reply::Ok,
+            // Stopped by its reaction: the motion is done (VAL II would go on
+            // to the reaction's program; the host asks the signal).
+            None | Some(StopReason::Reaction) => Reply::Ok,
             Some(StopReason::Abort) => Reply::Error(ControllerError::Aborted),
             Some(StopReason::PowerLoss) => {
                 self.power = false;
