@@ -124,8 +124,9 @@ fn the_cycle_check_refuses_the_touches_an_unchecked_design_lost() {
 /// A pilot log gives the design the widths and the noise the run's
 /// identification estimates: on the random plan's stored seed-1 log
 /// (tests/data/run-sim-seeds) the evidence widths lie in the range the ten
-/// stored seeds gave (0.48–0.61 mm, 0.0057–0.0065 rad, measured with
-/// `scripts/calibration-seeds.sh` on those logs) and the noise near the
+/// stored seeds give (0.50–0.68 mm, 0.0055–0.0066 rad: `probecal identify
+/// tests/data/run-sim-seeds/seed-N.jsonl --holdout 0.3333333333333333 --json`,
+/// `report.prior_sigmas`, N = 1…10) and the noise near the
 /// default's 0.011 mm; a design made with them states them, and predicts
 /// under them (its prediction differs from the one under Table 5.6's).
 #[test]
@@ -133,9 +134,9 @@ fn a_pilot_log_gives_the_design_its_widths() {
     use probecal::design::{THESIS_WIDTHS, pilot_widths};
     let (prior, noise) = pilot_widths(Path::new(&repo("tests/data/run-sim-seeds/seed-1.jsonl"))).unwrap();
     println!("pilot: {prior:?}, noise {noise} mm");
-    // The quoted range is to two digits: 0.475 rounds to its 0.48.
-    assert!((0.475..=0.615).contains(&prior.length_mm), "{prior:?}");
-    assert!((0.00565..=0.00655).contains(&prior.angle_rad), "{prior:?}");
+    // The quoted range is to two digits: 0.495 rounds to its 0.50.
+    assert!((0.495..=0.685).contains(&prior.length_mm), "{prior:?}");
+    assert!((0.00545..=0.00665).contains(&prior.angle_rad), "{prior:?}");
     assert!((0.008..=0.014).contains(&noise), "{noise}");
     let plan = realistic();
     let thesis = design(&plan, &small(1)).unwrap();
