@@ -200,7 +200,11 @@ fn designed_plan_seeds_volumetric_accuracy() {
         (0.079, 0.270),
     ];
     const PREDICTED_PLATES: [f64; 10] = [0.209, 0.198, 0.211, 0.216, 0.231, 0.211, 0.217, 0.208, 0.192, 0.228];
-    ten_seeds_hold_their_figures("tests/data/run-sim-designed", &MEASURED, &PREDICTED_PLATES);
+    let predicted = ten_seeds_hold_their_figures("tests/data/run-sim-designed", &MEASURED, &PREDICTED_PLATES);
+    // The README: two of the ten pass the verdict's 0.2 mm (seeds 2 and 9);
+    // seed 2's true error, held above within 10 % of 0.230, is above it.
+    let passing: Vec<usize> = (1..=10).filter(|s| predicted[s - 1] < 0.2).collect();
+    assert_eq!(passing, [2, 9], "the seeds whose prediction passes 0.2 mm: {predicted:?}");
     for seed in 1..=10 {
         let text = std::fs::read_to_string(format!("{}/tests/data/run-sim-designed/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
         let given_up: Vec<&str> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
@@ -217,7 +221,8 @@ fn designed_plan_seeds_volumetric_accuracy() {
 /// Re-identifies the ten logs `dir/seed-N.jsonl` as `run` does and holds the
 /// true near-plate and box figures and the predicted near-plate one to 10 %
 /// of the quoted ones.
-fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicted_plates: &[f64; 10]) {
+/// Returns the ten predictions near the plates, mm.
+fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicted_plates: &[f64; 10]) -> Vec<f64> {
     use probecal::agent::plan::Plan;
     use probecal::identify::planes::split_holdout;
     use probecal::kinematics::ParamSet;
@@ -229,6 +234,7 @@ fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicte
     let scenario = root.join("mocks/scenarios/realistic.toml");
     let world = ScenarioWorld::load(&scenario).unwrap();
     let nominal = puma560_probe();
+    let mut predictions = Vec::new();
     for seed in 1..=10u64 {
         let log = read_log::<Plan>(&root.join(format!("{dir}/seed-{seed}.jsonl"))).unwrap();
         let plan = log.header.plan.clone().unwrap();
@@ -249,5 +255,7 @@ fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicte
         let predicted = probecal::identify::predict::predict("plates", &identified, &report.errors.set, report.covariance.as_ref().unwrap(), &near.configurations, volume_seed).unwrap().rms_mm;
         let quoted = predicted_plates[seed as usize - 1];
         assert!((predicted - quoted).abs() <= 0.10 * quoted, "seed {seed}: predicted near the plates {predicted} mm, the README says {quoted}");
+        predictions.push(predicted);
     }
+    predictions
 }
