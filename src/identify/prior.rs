@@ -83,9 +83,11 @@ pub enum PriorWidths {
     /// One width for the lengths and one for the angles, each estimated from
     /// the data with the noise σ by type-II maximum likelihood (evidence
     /// maximisation, EM), starting from the given prior (the recommended rule:
-    /// on the ten seeds of the default simulated run it took the true
-    /// near-plate error from 0.29/0.48 mm median/worst under the given prior to
-    /// 0.19/0.28, `examples/accuracy_decomposition.rs`).
+    /// on the ten seeds of the default simulated run, tests/data/run-sim-seeds,
+    /// it takes the true near-plate error from 0.26/0.46 mm median/worst under
+    /// the given prior to 0.17/0.32; `OUT=DIR scripts/calibration-seeds.sh`
+    /// on copies of those logs, with and without
+    /// `PROBECAL_ARGS='--prior-widths given'`).
     #[default]
     Evidence,
     /// One width per parameter by type-II maximum likelihood (automatic
