@@ -10,6 +10,7 @@ use crate::identify::Prior;
 use crate::identify::predict::PredictedAccuracy;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -156,6 +157,9 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
             advice.push(("without the length references".to_string(), design(&plan, &o).map(|x| x.kept_choice().predicted.clone()).map_err(|e| e.to_string())));
         }
     }
+    // Through a locked stdout, so that a reader that closes early (`| head`)
+    // ends the command quietly instead of panicking in `println!`.
+    let mut out = std::io::stdout().lock();
     if args.json {
         let doc = serde_json::json!({
             "schema_version": 1,
@@ -169,21 +173,21 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
                 Err(e) => serde_json::json!({"what": what, "error": e}),
             }).collect::<Vec<_>>(),
         });
-        println!("{}", serde_json::to_string_pretty(&doc)?);
+        writeln!(out, "{}", serde_json::to_string_pretty(&doc)?)?;
     } else {
-        println!("designed {} touches on {} plates in {seconds:.1} s ({} candidates kept: {:?}), written to {}", touches, d.plan.planes.len(), d.candidates.iter().sum::<usize>(), d.candidates, args.out.display());
-        println!("predicted rigid-aligned RMS 3-D error after calibration (prior widths {:.3} mm / {:.4} rad, touch noise {:.4} mm: {}):", d.prior.length_mm, d.prior.angle_rad, d.noise_mm, d.prior_source);
+        writeln!(out, "designed {} touches on {} plates in {seconds:.1} s ({} candidates kept: {:?}), written to {}", touches, d.plan.planes.len(), d.candidates.iter().sum::<usize>(), d.candidates, args.out.display())?;
+        writeln!(out, "predicted rigid-aligned RMS 3-D error after calibration (prior widths {:.3} mm / {:.4} rad, touch noise {:.4} mm: {}):", d.prior.length_mm, d.prior.angle_rad, d.noise_mm, d.prior_source)?;
         for c in &d.choices {
-            println!("  {:<10} {}  touches a plate {:?}{}", c.criterion.name(), fig(&c.predicted), c.per_plate, if c.criterion == d.kept { "  <- kept" } else { "" });
+            writeln!(out, "  {:<10} {}  touches a plate {:?}{}", c.criterion.name(), fig(&c.predicted), c.per_plate, if c.criterion == d.kept { "  <- kept" } else { "" })?;
             if c.refused > 0 {
-                println!("             {} chosen touches whose probe cycle, made in order, the controller would refuse were replaced ({} rounds)", c.refused, c.rounds);
+                writeln!(out, "             {} chosen touches whose probe cycle, made in order, the controller would refuse were replaced ({} rounds)", c.refused, c.rounds)?;
             }
         }
-        println!("  {:<10} {}  (the plan's random draws)", "random", fig(&d.random_predicted));
+        writeln!(out, "  {:<10} {}  (the plan's random draws)", "random", fig(&d.random_predicted))?;
         for (what, r) in &advice {
             match r {
-                Ok(p) => println!("  {what}: {}", fig(p)),
-                Err(e) => println!("  {what}: no design ({e})"),
+                Ok(p) => writeln!(out, "  {what}: {}", fig(p))?,
+                Err(e) => writeln!(out, "  {what}: no design ({e})")?,
             }
         }
     }

@@ -179,3 +179,28 @@ fn the_report_shows_the_designed_touches_and_the_stated_prediction() {
     assert!(section.contains(&format!("<td class=\"l\">plates</td><td>{:.3}</td><td>0.209</td>", note.predicted_plates_rms_mm)), "{section}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A reader that closes early (`probecal design … | head -1`) ends the command
+/// quietly: no panic in the print, exit 0 (the plan is written before anything
+/// is printed).
+#[test]
+fn a_closed_pipe_ends_the_design_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("D.toml");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["design", &repo("scripts/plans/realistic-step-plate.toml"), "-o"])
+        .arg(&out)
+        .args(["--touches", "40"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Closing the read end before the design has printed anything: its first
+    // write meets a broken pipe.
+    drop(child.stdout.take());
+    let done = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&done.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(done.status.success(), "{:?}: {stderr}", done.status);
+    assert!(out.exists());
+}
