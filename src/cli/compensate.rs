@@ -190,6 +190,7 @@ pub fn summary(rows: &[TargetReport]) -> Summary {
 // `!(v > 0.0)` also refuses NaN.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn run(args: Args) -> anyhow::Result<Exit> {
+    let mut results = super::results();
     if !(args.max_correction_deg > 0.0) {
         return Err(CliError::bad_input(anyhow::anyhow!("--max-correction-deg must be positive, got {}", args.max_correction_deg)).into());
     }
@@ -262,13 +263,13 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     let refused = summary.refused.len();
     if args.json {
         let doc = Document { listing: shown, params: args.params.display().to_string(), compensated_listing: args.output.is_none().then_some(listing_text), targets: rows, summary };
-        println!("{}", super::json_document("compensate", &doc)?);
+        writeln!(results, "{}", super::json_document("compensate", &doc)?)?;
     } else {
         let table = table(&rows, &summary);
         match &args.output {
-            Some(_) => print!("{table}"),
+            Some(_) => write!(results, "{table}")?,
             None => {
-                print!("{listing_text}");
+                write!(results, "{listing_text}")?;
                 eprint!("{table}");
             }
         }

@@ -4,6 +4,7 @@
 //! with the held-out touches as its consistency check, and with `--report DIR`
 //! write the calibration report ([`crate::report`]).
 
+use std::io::Write;
 use super::{CliError, Exit};
 use crate::agent::plan::Plan;
 use crate::identify::holdout::HeldOut;
@@ -115,6 +116,7 @@ pub struct SolveArgs {
 // `!(v > 0.0)` also refuses NaN.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
+    let mut results = super::results();
     let log = read_log::<Plan>(&args.log).map_err(CliError::bad_input)?;
     for w in &log.warnings {
         tracing::warn!("{w}");
@@ -229,26 +231,26 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     // The calibration document --json prints and --write-model stores, built once.
     let document = if args.solve.json || args.write_model.is_some() { Some(super::json_document("calibration", &summary)?) } else { None };
     if let (true, Some(doc)) = (args.solve.json, &document) {
-        println!("{doc}");
+        writeln!(results, "{doc}")?;
     } else {
-        println!("{}", summary.collection.text());
-        println!("Identified kinematic errors (Table 5.6 layout); standard deviations in parentheses\n");
+        writeln!(results, "{}", summary.collection.text())?;
+        writeln!(results, "Identified kinematic errors (Table 5.6 layout); standard deviations in parentheses\n")?;
         let std = crate::kinematics::ParamVector::new(set.clone(), report.std_dev.iter().map(|(_, s)| *s).collect());
-        print!("{}", table::parameter_table(&report.errors, Some(("σ", &std))));
-        println!();
-        print!("{}", table::diagnostics(report));
-        println!();
+        write!(results, "{}", table::parameter_table(&report.errors, Some(("σ", &std))))?;
+        writeln!(results)?;
+        write!(results, "{}", table::diagnostics(report))?;
+        writeln!(results)?;
         let rows: Vec<(String, Stats, Stats)> = summary.holdout.iter().map(|p| (p.plane.clone(), p.before, p.after)).collect();
         if rows.is_empty() {
-            println!("no touches held out (--holdout 0): no test accuracy");
+            writeln!(results, "no touches held out (--holdout 0): no test accuracy")?;
         } else {
-            print!("{}", table::deviation_table(&format!("Deviation of {} held-out touches from the planes the {} calibration touches place (Table 5.7 layout)", test.touches.len(), cal.touches.len()), &rows));
+            write!(results, "{}", table::deviation_table(&format!("Deviation of {} held-out touches from the planes the {} calibration touches place (Table 5.7 layout)", test.touches.len(), cal.touches.len()), &rows))?;
         }
         if let Some(v) = &summary.volumetric {
-            println!();
-            print!("{}", v.table());
+            writeln!(results)?;
+            write!(results, "{}", v.table())?;
         }
-        println!("\n{}", summary.verdict_text());
+        writeln!(results, "\n{}", summary.verdict_text())?;
     }
     if let Some(dir) = &args.report {
         let path = summary.write(dir).with_context(|| format!("writing the calibration report into {}", dir.display()))?;

@@ -41,6 +41,45 @@ pub mod simulate_inverse;
 /// renamed, removed or changes its meaning or unit; added fields keep it.
 pub const JSON_SCHEMA_VERSION: u32 = 1;
 
+/// Standard output for a command's results. A reader that closes early
+/// (`probecal identify LOG | head`) ends the printing, not the command: what
+/// the command writes to disk after printing (a report, a model) is still
+/// written, nothing panics, and the exit code is the command's own.
+pub(crate) struct Results {
+    out: std::io::StdoutLock<'static>,
+    closed: bool,
+}
+
+/// The command's [`Results`] writer.
+pub(crate) fn results() -> Results {
+    Results { out: std::io::stdout().lock(), closed: false }
+}
+
+impl std::io::Write for Results {
+    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+        if self.closed {
+            return Ok(bytes.len());
+        }
+        match self.out.write(bytes) {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                self.closed = true;
+                Ok(bytes.len())
+            }
+            other => other,
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        match self.out.flush() {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                self.closed = true;
+                Ok(())
+            }
+            other => other,
+        }
+    }
+}
+
 /// A `--json` document: `{"schema_version": …, "document": KIND, …body}`, the
 /// body's fields at the top level beside the two (so `jq .errors` reads an
 /// identification as before).

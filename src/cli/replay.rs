@@ -2,6 +2,7 @@
 //! against the capture's controller bytes, then the identifier — and shows that
 //! the touches and the identified parameters are those of the original run.
 
+use std::io::Write;
 use super::collect::{LineArgs, controller_clock, prepare, session_clock};
 use super::{CliError, Exit};
 use crate::agent::collect::{Collection, MemorySink, collect};
@@ -35,6 +36,7 @@ pub struct ReplayArgs {
 }
 
 pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
+    let mut results = super::results();
     let capture = CaptureFile::load(&args.capture).map_err(CliError::bad_input)?;
     let log = read_log::<Plan>(&args.log).map_err(CliError::bad_input)?;
     let Some(plan) = log.header.plan.clone() else {
@@ -67,14 +69,14 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
         return Err(CliError::bad_input(anyhow::anyhow!("{d}")).with_hint("the agent no longer sends what it sent in the captured session: the plan, the probecal version or the capture differ").into());
     }
     let original: Vec<_> = log.touches.iter().filter(|t| t.index >= args.first).cloned().collect();
-    println!("replayed {} touches in {:.2} s of wall time", sink.touches.len(), started.elapsed().as_secs_f64());
+    writeln!(results, "replayed {} touches in {:.2} s of wall time", sink.touches.len(), started.elapsed().as_secs_f64())?;
     if let Some(k) = (0..original.len().max(sink.touches.len())).find(|&k| original.get(k) != sink.touches.get(k)) {
         // As the log writes a touch, not as Rust prints one.
         let show = |t: Option<&crate::touch::Touch>| t.map_or("none (the session ended before it)".to_string(), |t| serde_json::to_string(t).expect("touches serialise"));
-        println!("touch log differs at position {k}: original {}, replayed {}", show(original.get(k)), show(sink.touches.get(k)));
+        writeln!(results, "touch log differs at position {k}: original {}, replayed {}", show(original.get(k)), show(sink.touches.get(k)))?;
         return Ok(Exit::Failure);
     }
-    println!("touch log identical: {} touches", original.len());
+    writeln!(results, "touch log identical: {} touches", original.len())?;
     // The identifier on both touch sets: the same touches must give the same
     // parameters, to the last bit.
     let identify = |touches: Vec<crate::touch::Touch>| {
@@ -83,12 +85,12 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
         identify_touches(&puma560_probe(), &ParamSet::probe_position(), &set, &planes, &SolveOptions::default())
     };
     match (identify(original), identify(sink.touches)) {
-        (Ok(a), Ok(b)) if a.errors == b.errors => println!("identified parameters identical ({} parameters)", a.errors.values.len()),
+        (Ok(a), Ok(b)) if a.errors == b.errors => writeln!(results, "identified parameters identical ({} parameters)", a.errors.values.len())?,
         (Ok(_), Ok(_)) => {
-            println!("identified parameters differ");
+            writeln!(results, "identified parameters differ")?;
             return Ok(Exit::Failure);
         }
-        (Err(e), _) | (_, Err(e)) => println!("identification not compared: {e}"),
+        (Err(e), _) | (_, Err(e)) => writeln!(results, "identification not compared: {e}")?,
     }
     Ok(Exit::Success)
 }

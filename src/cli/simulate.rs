@@ -1,5 +1,6 @@
 //! `probecal simulate`: the simulation study of thesis §5.5.1 (Tables 5.2–5.5).
 
+use std::io::Write as _;
 use super::{CliError, Exit};
 use crate::agent::plan::Plan;
 use crate::study::planes::{self as study, StudyConfig, StudyResult};
@@ -102,6 +103,7 @@ pub struct SimulateArgs {
 /// The §5.5.1 protocols (Tables 5.2–5.5); the command line sends the others
 /// to their own files.
 pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
+    let mut results = super::results();
     let mut cfg = match args.protocol {
         Protocol::Table52 => StudyConfig::table_5_2(args.seed),
         _ => StudyConfig::table_5_4(args.seed),
@@ -146,9 +148,9 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
     let report = crate::identify::identify_touches(&data.nominal, &data.set, &data.calibration, &planes, &opts).map_err(CliError::bad_input)?;
     let result = study::evaluate(&cfg, &data, report).map_err(CliError::bad_input)?;
     if args.json {
-        println!("{}", super::json_document("simulate", &result)?);
+        writeln!(results, "{}", super::json_document("simulate", &result)?)?;
     } else {
-        print!("{}", render(&result));
+        write!(results, "{}", render(&result))?;
     }
     Ok(if result.report.was_successful() { Exit::Success } else { Exit::NotPassed })
 }

@@ -3,12 +3,14 @@
 //! (Table 6.2) and kinematic calibration side by side (see
 //! [`crate::study::accuracy_model`]).
 
+use std::io::Write as _;
 use super::simulate::SimulateArgs;
 use super::{CliError, Exit};
 use crate::study::accuracy_model::{self, AccuracyModelConfig, AccuracyModelResult, ModelSummary};
 use std::fmt::Write;
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
+    let mut results = super::results();
     let mut cfg = AccuracyModelConfig::thesis(args.seed);
     cfg.cmm_accuracy_mm = args.cmm_accuracy_mm;
     if cfg.cmm_accuracy_mm.is_nan() || cfg.cmm_accuracy_mm < 0.0 {
@@ -30,9 +32,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     bar.finish_and_clear();
     let result = result.map_err(CliError::bad_input)?;
     if args.json {
-        println!("{}", super::json_document("simulate-accuracy-model", &result)?);
+        writeln!(results, "{}", super::json_document("simulate-accuracy-model", &result)?)?;
     } else {
-        print!("{}", render(&result));
+        write!(results, "{}", render(&result))?;
     }
     Ok(Exit::Success)
 }

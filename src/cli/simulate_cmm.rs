@@ -2,6 +2,7 @@
 //! the simulated CMM (Tables 4.3, 4.6, 4.7, Figures 4.9, 4.10; see
 //! [`crate::study::cmm`]).
 
+use std::io::Write as _;
 use super::simulate::SimulateArgs;
 use super::{CliError, Exit};
 use crate::study::cmm::{self as cmm_study, CmmCase, CmmStudyConfig, CmmStudyResult};
@@ -9,6 +10,7 @@ use crate::kinematics::{LinkParam, ParamId};
 use std::fmt::Write;
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
+    let mut results = super::results();
     let mut cfg = CmmStudyConfig::thesis(args.seed);
     cfg.cmm_accuracy_mm = args.cmm_accuracy_mm;
     cfg.joint_noise_deg = args.joint_noise_deg;
@@ -30,9 +32,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     }
     let result = cmm_study::run(&cfg, &data).map_err(CliError::bad_input)?;
     if args.json {
-        println!("{}", super::json_document("simulate-cmm", &result)?);
+        writeln!(results, "{}", super::json_document("simulate-cmm", &result)?)?;
     } else {
-        print!("{}", render(&result));
+        write!(results, "{}", render(&result))?;
     }
     Ok(if result.table_4_6.report.was_successful() && result.table_4_7.report.was_successful() { Exit::Success } else { Exit::NotPassed })
 }

@@ -2,6 +2,7 @@
 //! compensation with Pi-sigma networks (thesis §7.2.2, Table 7.1; see
 //! [`crate::study::inverse_compensation`]).
 
+use std::io::Write as _;
 use super::simulate::SimulateArgs;
 use super::{CliError, Exit};
 use crate::compensate::inverse_nn::Encoding;
@@ -9,6 +10,7 @@ use crate::study::inverse_compensation::{self as inverse_nn, ErrorStats, Inverse
 use std::fmt::Write;
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
+    let mut results = super::results();
     let mut cfg = InverseCompConfig::thesis(args.seed);
     cfg.cmm.cmm_accuracy_mm = args.cmm_accuracy_mm;
     cfg.cmm.joint_noise_deg = args.joint_noise_deg;
@@ -26,9 +28,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     bar.finish_and_clear();
     let result = result.map_err(CliError::bad_input)?;
     if args.json {
-        println!("{}", super::json_document("simulate-inverse-compensation", &result)?);
+        writeln!(results, "{}", super::json_document("simulate-inverse-compensation", &result)?)?;
     } else {
-        print!("{}", render(&result));
+        write!(results, "{}", render(&result))?;
     }
     // The training RMS is reported against the thesis's 0.1°, not made a pass
     // mark: on this grid the wrist joints' corrections stay above it (render).

@@ -415,3 +415,29 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     let rigid_after = format!("{:.4}", f(0, "after", "rigid"));
     assert!(stdout.lines().any(|l| l.starts_with("rigid") && l.contains(&rigid_after)), "{stdout}");
 }
+
+/// A reader that closes early (`probecal identify LOG --report DIR | head`)
+/// ends the printing, not the command: no panic, the command's own exit code
+/// (4: this log's prediction is not passed), and the report is still written.
+#[test]
+fn a_closed_pipe_still_writes_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("report");
+    let log = format!("{}/tests/data/run-sim-seeds/seed-1.jsonl", env!("CARGO_MANIFEST_DIR"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .arg("identify")
+        .arg(&log)
+        .arg("--report")
+        .arg(&report)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Closed before the identification has printed anything.
+    drop(child.stdout.take());
+    let done = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&done.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(done.status.code(), Some(4), "{stderr}");
+    assert!(report.join("report.html").exists(), "{stderr}");
+}
