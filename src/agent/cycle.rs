@@ -29,36 +29,8 @@ use super::locations::{clearance_of, place};
 use super::plan::{Motion, Plan, STEP_OVERTRAVEL_FRACTION, Strategy};
 use super::strategy::{EdgeSearch, Guarded, Probe, Probing, ProbingStrategy, StopFlag, Thesis, scaled};
 use super::reach::{along_normal, search_depth_mm};
-use super::redundancy::ReadingCheck;
-use super::sweep::SweepCheck;
+pub use super::reach::Reachability;
 use crate::kinematics::val2::Location;
-
-/// Checks, before any motion, that a location can be reached.
-pub trait Reachability {
-    /// `Err` says why the location X Y Z O A T (mm, deg) cannot be reached.
-    fn check(&self, location: &[f64; 6]) -> Result<(), String>;
-    /// Whether [`check_from`](Reachability::check_from) follows the motions
-    /// from the joints the arm is at, which the cycle then reads (`WHERE`)
-    /// before each approach.
-    fn follows_joints(&self) -> bool {
-        false
-    }
-    /// Checks a touch's straight lines as the controller will make them:
-    /// from the joints `from_deg` (degrees) where the arm is, through each
-    /// location of `path` in turn. By default each location alone.
-    fn check_from(&self, _from_deg: &[f64; 6], path: &[[f64; 6]]) -> Result<(), String> {
-        path.iter().try_for_each(|l| self.check(l))
-    }
-    /// The check of joint-interpolated moves against the plan's plates, when
-    /// the model to make it with is known.
-    fn sweep_check(&self, _plan: &Plan) -> Option<SweepCheck> {
-        None
-    }
-    /// The check of readings against the controller's model, when it is known.
-    fn reading_check(&self) -> Option<ReadingCheck> {
-        None
-    }
-}
 
 /// How a touch ended, when the collection may go on.
 #[derive(Debug, Clone, PartialEq)]

@@ -22,15 +22,10 @@ use super::locations::{clearance_of, place};
 use super::locations::Locations;
 use super::plan::{OnFailedTouch, Plan};
 use super::reach::{along_normal, follow_straight, narrowed, search_depth_mm};
+pub use super::reach::LIMIT_MARGIN_DEG;
 use crate::kinematics::inverse::{JointLimits, configuration_of, inverse_nearest};
 use crate::kinematics::val2::Location;
 use crate::kinematics::{Joints, Robot};
-
-/// How far inside its limits a joint must be at the locations where a plate
-/// is searched for and touched, degrees: the nominal inverse is the
-/// controller's model, and the arm's own errors move its joints by up to
-/// Table 5.2's ±0.015 rad (0.86°) from it; rounded up to 1°.
-pub const LIMIT_MARGIN_DEG: f64 = 1.0;
 
 /// Why a plan cannot be run, when it is the plan (not the controller).
 #[derive(Debug, Clone, PartialEq)]

@@ -19,14 +19,47 @@
 //! joints is past J4's or J5's limit while another is not.
 
 use super::controller::{Controller, Fault, Layer, Readings};
-use super::cycle::Reachability;
 use super::locations::clearance_of;
 use super::plan::{Plan, PlanePlan, STEP_OVERTRAVEL_FRACTION};
-use super::preflight::LIMIT_MARGIN_DEG;
+use super::redundancy::ReadingCheck;
+use super::sweep::SweepCheck;
 use crate::kinematics::inverse::{Configuration, JointLimits, inverse, inverse_nearest};
 use crate::kinematics::val2::Location;
 use crate::kinematics::{Joints, Pose, Robot, Tool};
 use nalgebra::UnitQuaternion;
+
+/// How far inside its limits a joint must be at the locations where a plate
+/// is searched for and touched, degrees: the nominal inverse is the
+/// controller's model, and the arm's own errors move its joints by up to
+/// Table 5.2's ±0.015 rad (0.86°) from it; rounded up to 1°.
+pub const LIMIT_MARGIN_DEG: f64 = 1.0;
+
+/// Checks, before any motion, that a location can be reached.
+pub trait Reachability {
+    /// `Err` says why the location X Y Z O A T (mm, deg) cannot be reached.
+    fn check(&self, location: &[f64; 6]) -> Result<(), String>;
+    /// Whether [`check_from`](Reachability::check_from) follows the motions
+    /// from the joints the arm is at, which the cycle then reads (`WHERE`)
+    /// before each approach.
+    fn follows_joints(&self) -> bool {
+        false
+    }
+    /// Checks a touch's straight lines as the controller will make them:
+    /// from the joints `from_deg` (degrees) where the arm is, through each
+    /// location of `path` in turn. By default each location alone.
+    fn check_from(&self, _from_deg: &[f64; 6], path: &[[f64; 6]]) -> Result<(), String> {
+        path.iter().try_for_each(|l| self.check(l))
+    }
+    /// The check of joint-interpolated moves against the plan's plates, when
+    /// the model to make it with is known.
+    fn sweep_check(&self, _plan: &Plan) -> Option<SweepCheck> {
+        None
+    }
+    /// The check of readings against the controller's model, when it is known.
+    fn reading_check(&self) -> Option<ReadingCheck> {
+        None
+    }
+}
 
 /// The largest step between the samples of a straight line the check
 /// follows: 2 mm and 0.5°, the simulated controller's own interpolation
