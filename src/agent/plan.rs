@@ -258,6 +258,15 @@ impl ProbeSpec {
     }
 }
 
+/// The last pass is chosen to stop within this fraction of the reading
+/// error: over a pass of a few tenths of a millimetre the servo's settling
+/// moves the true ball by up to the arm's repeatability, so it can run faster
+/// than commanded and stop further on (measured on the realistic worlds,
+/// `cargo bench --bench strategies`, ten seeds: 0.0116 mm past the edge at a
+/// speed chosen to stop within 0.0099 mm, 0.0103 within 0.0070 mm: up to
+/// 1.5 times the commanded stop; 0.0084 within the 0.0060 this gives).
+pub const DRIFT_ALLOWANCE: f64 = 0.6;
+
 /// How the controller stops a motion on the probe's trigger (`DO REACTI`,
 /// spec §3.1), as the guarded strategy must know it to choose its speeds: the
 /// arm comes to rest past the trigger point by what it travels during the
@@ -462,7 +471,7 @@ impl Plan {
                 return Err(field(name, format!("must be a positive number, got {v}")));
             }
         }
-        if self.strategy == Strategy::Guarded && r.fastest_within(crate::agent::strategy::DRIFT_ALLOWANCE * r.reading_error_mm) <= 0.0 {
+        if self.strategy == Strategy::Guarded && r.fastest_within(DRIFT_ALLOWANCE * r.reading_error_mm) <= 0.0 {
             return Err(field("reaction.reading_error_mm", format!("{} mm: no SPEED of 0.01 or more stops that close to the trigger with the reaction's latency and deceleration", r.reading_error_mm)));
         }
         if self.touches_per_plane == 0 {

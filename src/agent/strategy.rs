@@ -21,6 +21,7 @@
 
 use super::controller::{Controller, Fault, Readings};
 use super::plan::{Motion, Reaction};
+pub use super::plan::DRIFT_ALLOWANCE;
 use nalgebra::Vector3;
 
 /// Shutdown requests, checked between motions.
@@ -302,15 +303,6 @@ pub const BACKOFF_MARGIN_MM: f64 = 0.05;
 /// settling (spec §7.1). Only the number of passes is chosen with them.
 const PASS_S: f64 = 0.15;
 const BACKOFF_S: f64 = 0.15;
-
-/// The last pass is chosen to stop within this fraction of the reading
-/// error: over a pass of a few tenths of a millimetre the servo's settling
-/// moves the true ball by up to the arm's repeatability, so it can run faster
-/// than commanded and stop further on (measured on the realistic worlds,
-/// `cargo bench --bench strategies`, ten seeds: 0.0116 mm past the edge at a
-/// speed chosen to stop within 0.0099 mm, 0.0103 within 0.0070 mm: up to
-/// 1.5 times the commanded stop; 0.0084 within the 0.0060 this gives).
-pub const DRIFT_ALLOWANCE: f64 = 0.6;
 
 /// Guarded probing: a guarded move from the approach point toward the plane
 /// at the fastest speed whose stop stays within half the probe's over-travel,
