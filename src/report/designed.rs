@@ -6,7 +6,7 @@
 //! predicts and, in simulation, what is true.
 
 use super::CalibrationReport;
-use super::html::esc;
+use super::escape::esc;
 use crate::agent::plan::{DesignNote, Plan};
 use crate::touch::log::TouchLog;
 use serde::{Deserialize, Serialize};

@@ -5,12 +5,8 @@
 
 use super::CalibrationReport;
 use super::plots::Figure;
+pub use super::escape::esc;
 use std::fmt::Write;
-
-/// Escapes text for HTML.
-pub fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
-}
 
 /// A number from the JSON at `pointer`, shown with `decimals` decimals.
 fn num(pointer: &str, v: f64, decimals: usize) -> String {

@@ -26,6 +26,7 @@
 
 pub mod collection;
 pub mod designed;
+pub mod escape;
 pub mod html;
 pub mod plots;
 pub mod verdict;
