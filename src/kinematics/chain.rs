@@ -20,7 +20,7 @@
 //! 4 × 4 product's 100.
 
 use super::params::{LinkParam, ParamId, ParamSet, ToolParam};
-use super::robot::{Joints, Robot};
+use super::description::{Joints, Robot};
 use super::transform::Pose;
 use super::link::Link;
 use nalgebra::{IsometryMatrix3, Matrix3, Matrix6, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};

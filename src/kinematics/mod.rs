@@ -3,6 +3,7 @@
 //! §4.5, Appendices 1, 3 and 4), named parameters and identifiability.
 
 pub mod chain;
+pub mod description;
 pub mod identifiability;
 pub mod inverse;
 pub mod link;
