@@ -21,7 +21,7 @@
 //!
 //! [`Identifiability`]: crate::kinematics::Identifiability
 
-use super::solve::LinearSystem;
+use super::system::LinearSystem;
 use crate::kinematics::{ParamSet, ParamVector};
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};

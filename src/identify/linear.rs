@@ -8,19 +8,12 @@ use super::gauge::{self, UnseenMotion};
 use super::prior::{MapSystem, augmented_svd_step, evidence_widths_system};
 use super::prior::{Estimator, PriorWidths};
 use super::rnn::{self, RnnRun};
-use super::solve::{EVIDENCE_STEPS, SolveOptions, Solver};
+use super::options::{EVIDENCE_STEPS, SolveOptions, Solver};
+pub(super) use super::system::Scaled;
 use super::system::{ErrorModel, LinearSystem};
 use crate::kinematics::identifiability::UnseenDirection;
 use crate::kinematics::{Identifiability, ParamSet};
 use nalgebra::{DMatrix, DVector};
-
-/// The column scales, the scaled matrix and its restriction to the determined
-/// directions.
-pub(super) struct Scaled {
-    pub(super) s: DVector<f64>,
-    pub(super) hp: DMatrix<f64>,
-    pub(super) gauge: Vec<DVector<f64>>,
-}
 
 pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion]) -> Scaled {
     let n = sys.h.ncols();

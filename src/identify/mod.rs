@@ -49,6 +49,7 @@ pub mod gauge;
 pub mod holdout;
 mod linear;
 mod lm;
+pub mod options;
 pub mod planes;
 pub mod predict;
 pub mod prior;

@@ -33,7 +33,7 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::IdentifyError;
-use super::solve::LinearSystem;
+use super::system::{ErrorModel, LinearSystem};
 
 /// Which plane-constraint formulation to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -578,4 +578,19 @@ pub fn holdout_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet
         out.push((spec.name.clone(), tst.iter().map(|p| n.dot(&(p - c))).collect()));
     }
     out
+}
+
+impl ErrorModel for PlaneProblem {
+    fn parameters(&self) -> &ParamSet {
+        &self.set
+    }
+    fn linearise(&self, robot: &Robot) -> LinearSystem {
+        PlaneProblem::linearise(self, robot)
+    }
+    fn name(&self) -> String {
+        self.model.name().to_string()
+    }
+    fn eliminated_unknowns(&self) -> usize {
+        PlaneProblem::eliminated_unknowns(self)
+    }
 }

@@ -8,11 +8,11 @@
 //! them is [`solve`](super::solve).
 
 use super::rnn;
-use super::solve::Scaled;
+use super::system::Scaled;
 use crate::kinematics::{ParamId, ParamSet};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use serde::{Deserialize, Serialize};
-use super::solve::LinearSystem;
+use super::system::LinearSystem;
 
 
 /// The physical prior on each kinematic error: zero mean, this standard

@@ -87,17 +87,10 @@ pub trait ErrorModel {
     }
 }
 
-impl ErrorModel for super::planes::PlaneProblem {
-    fn parameters(&self) -> &ParamSet {
-        &self.set
-    }
-    fn linearise(&self, robot: &Robot) -> LinearSystem {
-        super::planes::PlaneProblem::linearise(self, robot)
-    }
-    fn name(&self) -> String {
-        self.model.name().to_string()
-    }
-    fn eliminated_unknowns(&self) -> usize {
-        super::planes::PlaneProblem::eliminated_unknowns(self)
-    }
+/// The column scales, the scaled matrix and its restriction to the determined
+/// directions.
+pub(super) struct Scaled {
+    pub(super) s: DVector<f64>,
+    pub(super) hp: DMatrix<f64>,
+    pub(super) gauge: Vec<DVector<f64>>,
 }
