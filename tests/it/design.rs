@@ -187,20 +187,8 @@ fn the_report_shows_the_designed_touches_and_the_stated_prediction() {
 fn a_closed_pipe_ends_the_design_quietly() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("D.toml");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_probecal"))
-        .args(["design", &repo("scripts/plans/realistic-step-plate.toml"), "-o"])
-        .arg(&out)
-        .args(["--touches", "40"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Closing the read end before the design has printed anything: its first
-    // write meets a broken pipe.
-    drop(child.stdout.take());
-    let done = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&done.stderr);
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(done.status.success(), "{:?}: {stderr}", done.status);
+    let out_arg = out.display().to_string();
+    let (code, stderr) = crate::probecal_with_stdout_closed(&["design", &repo("scripts/plans/realistic-step-plate.toml"), "-o", &out_arg, "--touches", "40"]);
+    assert_eq!(code, Some(0), "{stderr}");
     assert!(out.exists());
 }

@@ -29,3 +29,20 @@ mod run;
 #[cfg(unix)]
 mod sim_host;
 mod val2_convention;
+
+/// Runs `probecal ARGS` with its standard output closed before it prints
+/// anything (a reader that left early, as `| head` does): the exit code and
+/// what it said on standard error, after checking that nothing panicked.
+pub(crate) fn probecal_with_stdout_closed<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (Option<i32>, String) {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let done = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&done.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    (done.status.code(), stderr)
+}

@@ -424,20 +424,8 @@ fn a_closed_pipe_still_writes_the_report() {
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("report");
     let log = format!("{}/tests/data/run-sim-seeds/seed-1.jsonl", env!("CARGO_MANIFEST_DIR"));
-    let mut child = Command::new(env!("CARGO_BIN_EXE_probecal"))
-        .arg("identify")
-        .arg(&log)
-        .arg("--report")
-        .arg(&report)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Closed before the identification has printed anything.
-    drop(child.stdout.take());
-    let done = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&done.stderr);
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert_eq!(done.status.code(), Some(4), "{stderr}");
+    let report_arg = report.display().to_string();
+    let (code, stderr) = crate::probecal_with_stdout_closed(&["identify", &log, "--report", &report_arg]);
+    assert_eq!(code, Some(4), "{stderr}");
     assert!(report.join("report.html").exists(), "{stderr}");
 }
