@@ -146,7 +146,7 @@ pub fn follow_straight(robot: &Robot, limits: &JointLimits, from: &Joints, path:
 
 /// One straight line `from` → `to` from the joints `q`, sampled as the
 /// controller interpolates it; `Err` gives how far along (0–1) and why.
-fn follow_line(robot: &Robot, limits: &JointLimits, q: &Joints, from: &Pose, to: &Pose) -> Result<Joints, (f64, String)> {
+pub(crate) fn follow_line(robot: &Robot, limits: &JointLimits, q: &Joints, from: &Pose, to: &Pose) -> Result<Joints, (f64, String)> {
     let dist = (to.translation.vector - from.translation.vector).norm();
     let angle = from.rotation.angle_to(&to.rotation);
     let n = ((dist / LINE_STEP_MM).max(angle / LINE_STEP_DEG.to_radians()).ceil() as usize).clamp(1, 10_000);

@@ -1,11 +1,12 @@
 //! The probe cycle a designed touch will get, checked before the design
 //! keeps it: every motion the collection makes there ([`crate::agent::cycle`]
 //! with the plan's strategy), as the controller makes it — a straight line
-//! (`MOVES`) sampled every 2 mm and 0.5°, each sample by the nominal inverse
-//! nearest the joints before it (VAL keeps the configuration and takes the
-//! nearest wrist solution; the simulated controller does the same,
-//! `sim::JointPath::cartesian_line`) — with every joint inside the PUMA 560's
-//! limits narrowed by the design's margin.
+//! (`MOVES`) followed as the agent's reach check follows it
+//! ([`crate::agent::reach`]): a sample every 2 mm and 0.5°, each by the
+//! nominal inverse nearest the joints before it (VAL keeps the configuration
+//! and takes the nearest wrist solution; the simulated controller does the
+//! same, `sim::JointPath::cartesian_line`) — with every joint inside the
+//! PUMA 560's limits narrowed by the design's margin.
 //!
 //! A touch's motions, along the plate's outward normal n (heights are the
 //! ball's clearance above the plate, [`clearance_of`]):
@@ -37,11 +38,11 @@
 //! the model's).
 
 use crate::agent::locations::{clearance_of, place};
-use crate::agent::plan::{Plan, PlanePlan, STEP_OVERTRAVEL_FRACTION};
+use crate::agent::plan::{Plan, PlanePlan};
 use crate::kinematics::inverse::{JointLimits, inverse_nearest};
 use crate::kinematics::val2::Location;
 use crate::kinematics::{Joints, Robot};
-use crate::sim::JointPath;
+use crate::agent::reach::{along_normal, follow_line, search_depth_mm};
 
 /// How far along its normal the plate as the arm perceives it may lie from
 /// where the plan declares it, mm: thesis Table 5.7 gives the uncalibrated
@@ -49,10 +50,6 @@ use crate::sim::JointPath;
 /// plate), rounded up.
 pub const PERCEIVED_OFFSET_MM: f64 = 5.0;
 
-/// The controller's straight-line sampling (`sim::JointPath::cartesian_line`
-/// as the simulated controller calls it): 2 mm and 0.5° a sample.
-const LINE_STEP_MM: f64 = 2.0;
-const LINE_STEP_DEG: f64 = 0.5;
 
 /// The perceived offsets the cycle is checked at: the plate where the plan
 /// declares it, and [`PERCEIVED_OFFSET_MM`] either way.
@@ -69,16 +66,6 @@ pub struct CycleCheck<'a> {
     pub limits: JointLimits,
 }
 
-/// `loc` moved `mm` along the plate's outward normal.
-fn along(plane: &PlanePlan, loc: &[f64; 6], mm: f64) -> [f64; 6] {
-    let n = plane.unit_normal();
-    let mut out = *loc;
-    for k in 0..3 {
-        out[k] += n[k] * mm;
-    }
-    out
-}
-
 /// Where a retract leaves the arm: which of the cycle's motions was made
 /// (0 the full straight lift, 1 joint-interpolated to the same place, then
 /// the halved straight lifts; the last: none), the location and the joints.
@@ -89,12 +76,7 @@ impl CycleCheck<'_> {
     /// the controller makes it, within `limits`; the joints at its end.
     fn line_within(&self, from: &[f64; 6], to: &[f64; 6], q: &Joints, limits: &JointLimits) -> Result<Joints, String> {
         let (a, b) = (Location::from_values(*from).to_pose(), Location::from_values(*to).to_pose());
-        let path = JointPath::cartesian_line(&a, &b, *q, LINE_STEP_MM, LINE_STEP_DEG.to_radians(), |p, near| inverse_nearest(self.robot, p, near, limits))
-            .map_err(|e| format!("the straight line from {} to {}: {e}", Location::from_values(*from), Location::from_values(*to)))?;
-        Ok(match path {
-            JointPath::Polyline(points) => *points.last().expect("the start at least"),
-            JointPath::Line { to, .. } => to,
-        })
+        follow_line(self.robot, limits, q, &a, &b).map_err(|(_, e)| format!("the straight line from {} to {}: {e}", Location::from_values(*from), Location::from_values(*to)))
     }
 
     /// The same within the narrowed limits.
@@ -108,10 +90,7 @@ impl CycleCheck<'_> {
     /// tolerance past the plate, or the plan's maximum travel, whichever is
     /// less.
     pub fn deepest(&self, plane: &PlanePlan, offset_mm: f64, target: &[f64; 6]) -> f64 {
-        let m = &self.plan.motion;
-        let approach = clearance_of(self.plan, plane, offset_mm, target);
-        let past = STEP_OVERTRAVEL_FRACTION * self.plan.probe.min_overtravel_mm();
-        (approach - m.max_probe_travel_mm).max(-(m.plate_tolerance_mm + past))
+        clearance_of(self.plan, plane, offset_mm, target) - search_depth_mm(self.plan, plane, offset_mm, target)
     }
 
     /// The retract from the readings at `readings` (joints `q`) as the cycle
@@ -119,7 +98,7 @@ impl CycleCheck<'_> {
     fn retract_within(&self, plane: &PlanePlan, offset_mm: f64, readings: &[f64; 6], q: &Joints, limits: &JointLimits) -> Retract {
         let m = &self.plan.motion;
         let h = clearance_of(self.plan, plane, offset_mm, readings);
-        let lifted = |lift: f64| along(plane, readings, lift - h);
+        let lifted = |lift: f64| along_normal(plane, readings, lift - h);
         let mut lift = m.retract_height_mm;
         if let Ok(q) = self.line_within(readings, &lifted(lift), q, limits) {
             return (0, lifted(lift), q);
@@ -156,8 +135,8 @@ impl CycleCheck<'_> {
         let target = place(self.plan, plane, offset_mm, location);
         let approach = clearance_of(self.plan, plane, offset_mm, &target);
         let low = self.deepest(plane, offset_mm, &target);
-        self.line(&target, &along(plane, &target, low - approach), q).map_err(|e| format!("probing toward the plate: {e}"))?;
-        let readings = along(plane, &target, -approach);
+        self.line(&target, &along_normal(plane, &target, low - approach), q).map_err(|e| format!("probing toward the plate: {e}"))?;
+        let readings = along_normal(plane, &target, -approach);
         let at_plate = inverse_nearest(self.robot, &Location::from_values(readings).to_pose(), q, &self.limits).map_err(|e| format!("the readings at the plate: {e}"))?;
         let narrow = self.retract_within(plane, offset_mm, &readings, &at_plate, &self.limits);
         let full = self.retract_within(plane, offset_mm, &readings, &at_plate, &JointLimits::PUMA560);
@@ -191,9 +170,9 @@ impl CycleCheck<'_> {
     pub fn after_search(&self, plane: &PlanePlan, offset_mm: f64, q_start: &Joints) -> Result<([f64; 6], Joints), String> {
         let m = &self.plan.motion;
         let h = clearance_of(self.plan, plane, 0.0, &plane.start);
-        let above = along(plane, &plane.start, m.search_height_mm - h);
+        let above = along_normal(plane, &plane.start, m.search_height_mm - h);
         let q = inverse_nearest(self.robot, &Location::from_values(above).to_pose(), q_start, &self.limits).map_err(|e| format!("the search height above the start: {e}"))?;
-        let top = along(plane, &plane.start, offset_mm + m.retract_height_mm - h);
+        let top = along_normal(plane, &plane.start, offset_mm + m.retract_height_mm - h);
         Ok((top, self.line(&above, &top, &q)?))
     }
 
