@@ -131,7 +131,7 @@ pub fn open_log(path: &Path, plan: &Plan, resume: bool, source: Source) -> anyho
                 .into());
         }
         let next = log.next_index();
-        eprintln!("resuming {} after {} touches and {} given-up indices: next touch {next}", path.display(), log.touches.len(), log.failures.iter().filter(|f| f.gives_up()).count());
+        note!("resuming {} after {} touches and {} given-up indices: next touch {next}", path.display(), log.touches.len(), log.failures.iter().filter(|f| f.gives_up()).count());
         Ok((w, next))
     } else {
         if path.exists() {
@@ -144,7 +144,7 @@ pub fn open_log(path: &Path, plan: &Plan, resume: bool, source: Source) -> anyho
             if !empty {
                 return Err(CliError::bad_input(anyhow::anyhow!("{} exists; a touch log is never overwritten", path.display())).with_hint("pass --resume to continue it, or choose another --out").into());
             }
-            eprintln!("{} holds no touch (a collection that stopped before its first): starting it afresh", path.display());
+            note!("{} holds no touch (a collection that stopped before its first): starting it afresh", path.display());
             std::fs::remove_file(path).map_err(CliError::bad_input).with_context(|| format!("removing {}", path.display()))?;
         }
         Ok((TouchLogWriter::create(path, &header(plan, source)).map_err(CliError::bad_input)?, 0))
@@ -175,13 +175,13 @@ pub fn stop_on_ctrl_c() -> Arc<AtomicBool> {
     let flag = stop.clone();
     tokio::spawn(async move {
         if tokio::signal::ctrl_c().await.is_ok() {
-            eprintln!("stopping after the current touch's retract (Ctrl-C again to quit at once; the log stays consistent either way)");
+            note!("stopping after the current touch's retract (Ctrl-C again to quit at once; the log stays consistent either way)");
             flag.store(true, Ordering::SeqCst);
             // tokio keeps SIGINT caught once it has been: the second Ctrl-C
             // is honoured here, not by the default action. Every touch so far
             // is synced; the arm finishes the motion the controller has.
             if tokio::signal::ctrl_c().await.is_ok() {
-                eprintln!("quitting at once; continue with --resume");
+                note!("quitting at once; continue with --resume");
                 std::process::exit(Exit::Interrupted as i32);
             }
         }
@@ -228,7 +228,7 @@ pub fn summarise(report: &CollectReport, log: &Path, total: u64) -> Exit {
     let n = report.touches.len();
     match &report.ended {
         Ended::Complete => {
-            eprintln!(
+            note!(
                 "collected {n} touches ({} indices given up, {} attempts tried again at a new location; the reasons are in the log) into {}",
                 report.failures.len(),
                 report.redraws.len(),
@@ -237,19 +237,19 @@ pub fn summarise(report: &CollectReport, log: &Path, total: u64) -> Exit {
             Exit::Success
         }
         Ended::Stopped => {
-            eprintln!("stopped at your request after {n} touches; {} holds everything so far — continue with --resume (next touch {} of {total})", log.display(), report.next_index);
+            note!("stopped at your request after {n} touches; {} holds everything so far — continue with --resume (next touch {} of {total})", log.display(), report.next_index);
             Exit::Interrupted
         }
         Ended::Aborted { index, reason } => {
-            eprintln!("aborted at touch {index} as the plan asks: {reason}; {n} touches are in {}", log.display());
+            note!("aborted at touch {index} as the plan asks: {reason}; {n} touches are in {}", log.display());
             Exit::Failure
         }
         Ended::Unreachable { reason } => {
-            eprintln!("error: the plan cannot be run: {reason}; nothing was moved ({n} touches are in {})", log.display());
+            note!("error: the plan cannot be run: {reason}; nothing was moved ({n} touches are in {})", log.display());
             Exit::BadInput
         }
         Ended::Fault(f) => {
-            eprintln!("error: the collection stopped at touch {}: {f}\n  {n} touches are safe in {}; continue with --resume once the controller is fixed", report.next_index, log.display());
+            note!("error: the collection stopped at touch {}: {f}\n  {n} touches are safe in {}; continue with --resume once the controller is fixed", report.next_index, log.display());
             Exit::Controller
         }
     }

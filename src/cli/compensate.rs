@@ -270,7 +270,9 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             Some(_) => write!(results, "{table}")?,
             None => {
                 write!(results, "{listing_text}")?;
-                eprint!("{table}");
+                // The table beside the listing, for the person watching; lost, not
+                // fatal, when nobody reads standard error.
+                let _ = write!(std::io::stderr(), "{table}");
             }
         }
     }

@@ -78,14 +78,14 @@ impl ModelFiles<'_> {
                 ..UrdfOptions::default()
             };
             std::fs::write(path, to_urdf(robot, &options)).with_context(|| format!("cannot write {}", path.display()))?;
-            eprintln!("calibrated URDF: {} ({source})", path.display());
+            note!("calibrated URDF: {} ({source})", path.display());
         }
         if let Some(path) = self.yaml {
             let mut doc = ParamsDocument::new(description, errors, robot);
             doc.params = Some(self.params.display().to_string());
             doc.urdf = self.urdf.map(|u| urdf_reference(u, path));
             std::fs::write(path, doc.to_yaml()).with_context(|| format!("cannot write {}", path.display()))?;
-            eprintln!("calibrated parameters: {} ({source})", path.display());
+            note!("calibrated parameters: {} ({source})", path.display());
         }
         Ok(())
     }

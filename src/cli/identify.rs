@@ -120,14 +120,14 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     let log = read_log::<Plan>(&args.log).map_err(CliError::bad_input)?;
     for w in &log.warnings {
         tracing::warn!("{w}");
-        eprintln!("warning: {w}");
+        note!("warning: {w}");
     }
     if let Some(d) = &log.damaged {
         let msg = format!("{}: line {} is damaged ({}); {} touches before it", args.log.display(), d.line, d.message, log.touches.len());
         if !args.keep_partial {
             return Err(CliError::bad_input(anyhow::anyhow!(msg)).with_hint("repair the line, or pass --keep-partial to identify from the touches before it").into());
         }
-        eprintln!("warning: {msg}");
+        note!("warning: {msg}");
     }
     let mut set = match &args.params {
         Some(list) => ParamSet::parse_list(list).map_err(CliError::bad_input).context("--params")?,
@@ -150,7 +150,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     // A log that stopped before a reference's faces were touched is still a
     // log of valid touches: identify the planes it has.
     for why in all.without_untouched_references() {
-        eprintln!("warning: {why}");
+        note!("warning: {why}");
     }
     let (cal, test) = split_holdout(&all, args.holdout);
     let planes = PlaneOptions { model: args.solve.model, ball_radius_mm: log.header.ball_radius_mm };
@@ -191,7 +191,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         None
     });
     for n in &notes {
-        eprintln!("warning: {n}");
+        note!("warning: {n}");
     }
     // The identifier's held-out check and verdict, the study's truth: the
     // report only lays them out.
@@ -207,7 +207,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
             .iter()
             .filter_map(|v| {
                 predict(&v.name, &identified, &report.errors.set, p, &v.configurations, volume_seed)
-                    .map_err(|e| eprintln!("warning: no predicted accuracy {}: {e}", v.name))
+                    .map_err(|e| note!("warning: no predicted accuracy {}: {e}", v.name))
                     .ok()
             })
             .collect(),
@@ -254,16 +254,16 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     }
     if let Some(dir) = &args.report {
         let path = summary.write(dir).with_context(|| format!("writing the calibration report into {}", dir.display()))?;
-        eprintln!("calibration report: {}", path.display());
+        note!("calibration report: {}", path.display());
     }
     if let (Some(dir), Some(doc)) = (&args.write_model, &document) {
         write_model(dir, doc, &summary, &identified)?;
         if !summary.verdict.passed {
-            eprintln!("the model in {} did not pass: it is there to study, not to load into the controller", dir.display());
+            note!("the model in {} did not pass: it is there to study, not to load into the controller", dir.display());
         }
     }
     if !summary.verdict.passed {
-        eprintln!("not passed: {}", summary.verdict.statement);
+        note!("not passed: {}", summary.verdict.statement);
     }
     Ok(if summary.verdict.passed { Exit::Success } else { Exit::NotPassed })
 }
@@ -274,7 +274,7 @@ fn write_model(dir: &Path, document: &str, summary: &CalibrationReport, identifi
     std::fs::create_dir_all(dir).map_err(CliError::bad_input).with_context(|| format!("creating {}", dir.display()))?;
     let params = dir.join("params.json");
     std::fs::write(&params, format!("{document}\n")).with_context(|| format!("cannot write {}", params.display()))?;
-    eprintln!("identified parameters: {}", params.display());
+    note!("identified parameters: {}", params.display());
     let files = super::export::ModelFiles {
         params: &params,
         urdf: Some(&dir.join("calibrated.urdf")),

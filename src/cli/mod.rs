@@ -18,6 +18,22 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// A line for the person watching, on standard error, as `eprintln!` prints
+/// it, except that a standard error nobody reads any more (the terminal of an
+/// unattended collection closed, `2>&1 | head`) loses the message and not the
+/// command: `eprintln!` panics there, which in `collect` or `run` would end a
+/// collection between touches for want of a reader.
+macro_rules! note {
+    () => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr());
+    }};
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 pub mod check_listing;
 pub mod collect;
 pub mod compensate;
@@ -219,7 +235,10 @@ fn init_logging(verbose: u8) {
         _ => "trace",
     };
     let filter = tracing_subscriber::EnvFilter::try_from_env("PROBECAL_LOG").unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(colour_on_stderr()).try_init();
+    // A log line nobody can read any more is dropped: by default the
+    // subscriber reports a failed write with `eprintln!`, which panics on
+    // the same closed standard error (see `note!`).
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(colour_on_stderr()).log_internal_errors(false).try_init();
 }
 
 /// Whether standard error takes colour: a terminal, and no `NO_COLOR` (or a
@@ -241,12 +260,15 @@ fn report(err: &anyhow::Error) -> ExitCode {
     // `error:` in clap's style for its own errors; anstream drops the style
     // where colour does not belong (see `colour_on_stderr`).
     let style = *clap::builder::styling::Styles::default().get_error();
-    anstream::eprintln!("{style}error:{style:#} {err}");
+    {
+        use std::io::Write as _;
+        let _ = writeln!(anstream::stderr(), "{style}error:{style:#} {err}");
+    }
     for text in causes(err) {
-        eprintln!("  caused by: {text}");
+        note!("  caused by: {text}");
     }
     if let Some(h) = hint {
-        eprintln!("  hint: {h}");
+        note!("  hint: {h}");
     }
     exit.into()
 }

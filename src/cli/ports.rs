@@ -31,7 +31,7 @@ pub fn run(_: Args) -> anyhow::Result<Exit> {
     let mut out = std::io::stdout().lock();
     if ports.is_empty() {
         // Said on stderr so that stdout stays a list of ports for scripts.
-        eprintln!("no serial ports found (a USB adapter may need its driver, or permission to read /dev)");
+        note!("no serial ports found (a USB adapter may need its driver, or permission to read /dev)");
     }
     for p in &ports {
         writeln!(out, "{}", describe(p))?;

@@ -105,7 +105,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         };
         let port = if let (Some(scenario), Some(seed)) = (&scenario, scenario_seed) {
             let (child, path) = spawn_mock(scenario, seed, args.time_scale).await?;
-            eprintln!("simulated PUMA 560 ({}) on {path}", scenario.display());
+            note!("simulated PUMA 560 ({}) on {path}", scenario.display());
             mock = Some(child);
             path
         } else {
@@ -129,8 +129,8 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         let wall = started.elapsed().as_secs_f64();
         let sim_s = session_clock(clock, &report, &mut link).await;
         match sim_s {
-            Some(c) => eprintln!("collection took {wall:.1} s of wall time, {c:.1} s on the controller's clock ({:.2} s per touch)", c / report.touches.len().max(1) as f64),
-            None => eprintln!("collection took {wall:.1} s of wall time"),
+            Some(c) => note!("collection took {wall:.1} s of wall time, {c:.1} s on the controller's clock ({:.2} s per touch)", c / report.touches.len().max(1) as f64),
+            None => note!("collection took {wall:.1} s of wall time"),
         }
         // What the report shows of this session besides the log (time per
         // touch, probing resolution); the log's own lines stay as they are.
@@ -144,7 +144,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     if exit != Exit::Success {
         return Ok(exit);
     }
-    eprintln!();
+    note!();
     super::identify::run(IdentifyArgs {
         log: log_path,
         solve: args.solve,
@@ -211,7 +211,7 @@ fn mock_binary() -> anyhow::Result<PathBuf> {
     if !manifest.is_file() {
         return Err(CliError::bad_input(anyhow::anyhow!("puma-mock is not beside {} and the sources are not at {SOURCE_DIR}", exe.display())).with_hint("set PROBECAL_MOCK to the puma-mock executable").into());
     }
-    eprintln!("building the simulated controller (puma-mock) once …");
+    note!("building the simulated controller (puma-mock) once …");
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let mut build = std::process::Command::new(cargo);
     build.current_dir(SOURCE_DIR).args(["build", "--quiet", "-p", "puma-mock", "--bin", "puma-mock"]);

@@ -82,6 +82,37 @@ fn run_sim_then_replay() {
     assert!(stdout.contains("identified parameters identical"), "{stdout}");
 }
 
+/// An unattended run whose standard error nobody reads any more (the
+/// terminal it was started from closed, `run … 2>&1 | head`) still collects
+/// every touch, identifies and writes its report: the progress messages are
+/// lost, not the run. `eprintln!` panics on a closed standard error, so before
+/// the run ended at its first message (exit 101, nothing collected).
+#[test]
+fn a_run_whose_stderr_is_closed_still_collects_and_identifies() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = small_plan(dir.path());
+    let out = dir.path().join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["run", "--sim", "--json", "--plan"])
+        .arg(&plan)
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stderr.take());
+    let done = child.wait_with_output().unwrap();
+    assert!(matches!(done.status.code(), Some(0 | 4)), "run with its stderr closed ended {:?}", done.status);
+    let summary: serde_json::Value = serde_json::from_slice(&done.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&done.stdout)));
+    let log = std::fs::read_to_string(out.join("touches.jsonl")).unwrap();
+    let touches = log.lines().filter(|l| l.contains("\"kind\":\"touch\"")).count();
+    // 5 plates and faces of 12 touches, as run_sim_then_replay's.
+    assert!(touches >= 55, "{touches} touches in the log");
+    assert_eq!(summary["collection"]["recorded"].as_u64(), Some(touches as u64), "{}", summary["collection"]);
+    assert!(out.join("report.html").is_file(), "no report in {}", out.display());
+}
+
 /// A plan whose start the arm cannot reach (the x plate's start moved 1.5 m
 /// along the plate, beyond the PUMA's reach of about 1.2 m with the probe) is
 /// refused after power-on and before the first motion, naming the plan file,
