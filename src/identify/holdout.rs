@@ -1,8 +1,9 @@
 //! The held-out check of a calibration, without external truth: each held-out
 //! touch's signed distance from its plane as the calibration touches place it,
 //! by the nominal and by the identified model (thesis Table 5.7; every touch's
-//! for Figures 5.4, 5.7 and 5.8), and the verdict: the predicted 3-D accuracy
-//! near the plates ([`super::predict`]) against the user's pass threshold, with
+//! for Figures 5.4, 5.7 and 5.8), and the verdict: the 95 % upper bound of the
+//! predicted 3-D accuracy near the plates ([`super::predict`]) against the
+//! user's pass threshold, with
 //! the held-out deviations as its consistency check. The identifier computes these;
 //! the report lays them out.
 
@@ -64,8 +65,8 @@ impl HeldOut {
         HeldOut { planes, before_mm, after_mm, touches: touch_points(nominal, identified, calibration, test, model) }
     }
 
-    /// The verdict: the predicted 3-D accuracy near the plates (`predicted`'s
-    /// `plates` entry) against `pass_mm`, with a converged solve and held-out
+    /// The verdict: the bound of the predicted 3-D accuracy near the plates
+    /// (`predicted`'s `plates` entry) against `pass_mm`, with a converged solve and held-out
     /// deviations consistent with the noise `noise_sigma_mm` (see [`Verdict`]).
     pub fn verdict(&self, converged: bool, repeatability_mm: f64, pass_mm: f64, predicted: &[PredictedAccuracy], noise_sigma_mm: Option<f64>) -> Verdict {
         verdict(&self.before_mm, &self.after_mm, converged, repeatability_mm, pass_mm, predicted, noise_sigma_mm)
@@ -88,7 +89,12 @@ fn touch_points(nominal: &Robot, identified: &Robot, calibration: &TouchSet, tes
 }
 
 /// The verdict of a calibration. It is decided on the *predicted* 3-D accuracy
-/// near the plates ([`super::predict`]): plane touches measure each touch's
+/// near the plates ([`super::predict`]), on its upper confidence bound: the
+/// predicted RMS is what identifications from touches like these give on
+/// average, and one identification may land well above it (on the designed
+/// plan's world seed 2 the expectation was 0.198 mm and the truth 0.230: a
+/// pass on the expectation was false). Passing means "with 95 % confidence
+/// the RMS error near the plates is within `pass_mm`". Plane touches measure each touch's
 /// error across its plate only, so a tiny held-out plane deviation says
 /// nothing of the error along the plates or of the arm's scale. The held-out
 /// deviations are the consistency check of that prediction: if calibration made
@@ -98,13 +104,17 @@ fn touch_points(nominal: &Robot, identified: &Robot, calibration: &TouchSet, tes
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Verdict {
     pub repeatability_mm: f64,
-    /// The pass threshold on the predicted RMS 3-D accuracy near the plates, mm.
+    /// The pass threshold on the bound of the RMS 3-D error near the plates, mm.
     pub pass_mm: f64,
     /// The predicted RMS and 95th-percentile 3-D error near the plates after
     /// calibration (after rigid alignment), mm; `None` when no prediction
     /// could be made.
     pub predicted_rms_mm: Option<f64>,
     pub predicted_p95_mm: Option<f64>,
+    /// With probability `confidence` the RMS 3-D error near the plates is at
+    /// most this, mm: what the verdict compares with `pass_mm`.
+    pub predicted_rms_bound_mm: Option<f64>,
+    pub confidence: Option<f64>,
     /// The noise of one touch estimated from the calibration residual, mm.
     pub noise_sigma_mm: Option<f64>,
     /// Held-out touches the consistency is checked on.
@@ -126,7 +136,7 @@ pub struct Verdict {
     pub consistency: String,
     /// The solver converged.
     pub converged: bool,
-    /// Converged, consistent, and the predicted RMS near the plates within
+    /// Converged, consistent, and the bound of the RMS near the plates within
     /// `pass_mm`.
     pub passed: bool,
     /// The verdict in a sentence.
@@ -179,17 +189,20 @@ fn verdict(before: &[f64], after: &[f64], converged: bool, repeatability_mm: f64
         }
         _ => (false, "no touches were held out: the prediction cannot be checked (lower --holdout only with another test)".to_string()),
     };
-    let within = plates.is_some_and(|p| p.rms_mm <= pass_mm);
+    let within = plates.is_some_and(|p| p.rms_bound_mm <= pass_mm);
     let passed = converged && consistent && within;
     let conv = if converged { "" } else { "; the solver did not converge" };
     let statement = match plates {
         None => format!("no 3-D accuracy could be predicted (the identification gave no covariance of its errors), so the calibration cannot be judged: not passed; {consistency}{conv}"),
         Some(p) => {
             let pass = if within { "within" } else { "beyond" };
-            let vs_rep = if p.rms_mm <= repeatability_mm { "within" } else { "beyond" };
+            let vs_rep = if p.rms_bound_mm <= repeatability_mm { "within" } else { "beyond" };
             format!(
-                "predicted 3-D accuracy near the plates {:.4} mm RMS (95 % of points within {:.4} mm) after calibration: {pass} the pass threshold of {pass_mm} mm, {vs_rep} the robot's repeatability of {repeatability_mm} mm; {consistency}{conv}",
-                p.rms_mm, p.p95_mm
+                "{:.0} % confident the 3-D error near the plates after calibration is at most {:.4} mm RMS (expected {:.4} mm; 95 % of points within {:.4} mm): {pass} the pass threshold of {pass_mm} mm, {vs_rep} the robot's repeatability of {repeatability_mm} mm; {consistency}{conv}",
+                100.0 * p.confidence,
+                p.rms_bound_mm,
+                p.rms_mm,
+                p.p95_mm
             )
         }
     };
@@ -198,6 +211,8 @@ fn verdict(before: &[f64], after: &[f64], converged: bool, repeatability_mm: f64
         pass_mm,
         predicted_rms_mm: plates.map(|p| p.rms_mm),
         predicted_p95_mm: plates.map(|p| p.p95_mm),
+        predicted_rms_bound_mm: plates.map(|p| p.rms_bound_mm),
+        confidence: plates.map(|p| p.confidence),
         noise_sigma_mm,
         held_out: after.len(),
         before_max_mm,
@@ -216,9 +231,13 @@ fn verdict(before: &[f64], after: &[f64], converged: bool, repeatability_mm: f64
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::identify::predict::CONFIDENCE;
 
+    /// A prediction whose bound is 1.5 times its RMS (the square root of a
+    /// weighted χ²'s 95 % point over its mean, 2.2, for a few degrees of freedom).
     fn plates(rms_mm: f64) -> Vec<PredictedAccuracy> {
-        vec![PredictedAccuracy { name: "plates".into(), rms_mm, p95_mm: 2.0 * rms_mm }, PredictedAccuracy { name: "box".into(), rms_mm: 10.0, p95_mm: 20.0 }]
+        let entry = |name: &str, rms_mm: f64| PredictedAccuracy { name: name.into(), rms_mm, p95_mm: 2.0 * rms_mm, rms_bound_mm: 1.5 * rms_mm, confidence: CONFIDENCE };
+        vec![entry("plates", rms_mm), entry("box", 10.0)]
     }
 
     #[test]
@@ -234,7 +253,20 @@ mod tests {
         let v = verdict(&[1.0, -2.0], &[0.02, -0.045], true, 0.1, 0.2, &plates(0.1), Some(0.02));
         assert!(v.passed, "{}", v.statement);
         assert_eq!(v.predicted_rms_mm, Some(0.1));
+        assert!(v.statement.contains("95 % confident the 3-D error near the plates after calibration is at most 0.1500 mm"), "{}", v.statement);
         assert!(!verdict(&[1.0], &[0.01], false, 0.1, 0.2, &plates(0.1), Some(0.02)).passed);
+    }
+
+    /// The verdict reads the bound, not the expectation: an expected 0.18 mm
+    /// whose bound is 0.27 mm does not pass 0.2 mm (the designed plan's seed 2
+    /// passed on its expected 0.198 mm while its truth was 0.230).
+    #[test]
+    fn an_expected_rms_within_the_threshold_whose_bound_is_beyond_does_not_pass() {
+        let v = verdict(&[1.0, -2.0], &[0.02, -0.045], true, 0.1, 0.2, &plates(0.18), Some(0.02));
+        assert!(!v.passed && v.consistent, "{}", v.statement);
+        assert_eq!(v.predicted_rms_bound_mm, Some(1.5 * 0.18));
+        assert_eq!(v.confidence, Some(CONFIDENCE));
+        assert!(v.statement.contains("beyond the pass threshold"), "{}", v.statement);
     }
 
     #[test]

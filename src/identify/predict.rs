@@ -20,7 +20,15 @@
 //!   tip error over the volume), computed as `‖Π G L‖_F² / N` with `P = L Lᵀ`;
 //! * 95th percentile of the tip error over the volume's points: by seeded
 //!   Monte Carlo draws `Π G L w`, `w ~ N(0, I)` (there is no closed form for a
-//!   percentile of the norms of correlated 3-vectors).
+//!   percentile of the norms of correlated 3-vectors);
+//! * the RMS bound the verdict reads: the RMS is an expectation over
+//!   identifications, and one identification's mean square tip error,
+//!   `wᵀ MᵀM w / N` with `M = Π G L`, is a weighted χ², `Σ μᵢ zᵢ² / N` over the
+//!   eigenvalues `μᵢ` of `MᵀM` (`zᵢ` independent standard normals). Its 95 %
+//!   quantile `U²` (seeded Monte Carlo over the `μᵢ`, [`BOUND_DRAWS`]) gives
+//!   "with 95 % confidence the RMS near the plates is at most `U`". A few
+//!   directions carry most of the `μᵢ` (the effective degrees of freedom are
+//!   3–6 on the default plan), so `U` lies well above the expected RMS.
 //!
 //! What the covariance leaves out — the bias of what was left at nominal, the
 //! nonlinearity of the model beyond first order — is not in these figures.
@@ -42,7 +50,22 @@ pub struct PredictedAccuracy {
     pub rms_mm: f64,
     /// 95th percentile of the tip error over the volume's points, mm.
     pub p95_mm: f64,
+    /// The RMS tip error over the volume is at most this with probability
+    /// `confidence` (the quantile of one identification's mean square), mm.
+    pub rms_bound_mm: f64,
+    /// The probability the bound holds ([`CONFIDENCE`]).
+    pub confidence: f64,
 }
+
+/// The confidence of the RMS bound the verdict reads.
+pub const CONFIDENCE: f64 = 0.95;
+
+/// Monte Carlo draws of the mean square for its quantile. The 95 % point's
+/// sampling error in probability is √(0.05·0.95/20 000) = 0.15 %, which moves
+/// the bound by well under a per cent of itself (the density of a weighted χ²
+/// at its 95 % point is not small); each draw is r (≤ 23) normals, a few
+/// milliseconds in all.
+pub const BOUND_DRAWS: usize = 20_000;
 
 /// Monte Carlo draws for the 95th percentile. Each draw gives one error per
 /// configuration, so 400 draws over 500 configurations pool 200 000 tip errors:
@@ -196,6 +219,61 @@ impl RigidTipSpread {
         if s2 > 0.0 { s * s / s2 } else { 0.0 }
     }
 
+    /// The weights of one identification's mean square tip error as a sum of
+    /// independent χ²₁: the eigenvalues of `MᵀM / N` (negative rounding
+    /// dropped). They sum to [`Self::mean_square_mm2`].
+    pub fn mean_square_weights(&self) -> Vec<f64> {
+        if self.m.ncols() == 0 {
+            return Vec::new();
+        }
+        let mtm = self.m.transpose() * &self.m / self.points as f64;
+        SymmetricEigen::new(mtm).eigenvalues.iter().map(|v| v.max(0.0)).collect()
+    }
+
+    /// The `fraction` quantile (0–1) of one identification's mean square tip
+    /// error over the volume, mm², from `draws` seeded Monte Carlo draws of
+    /// `Σ μᵢ zᵢ²` ([`Self::mean_square_weights`]).
+    pub fn mean_square_quantile_mm2(&self, fraction: f64, draws: usize, seed: u64) -> f64 {
+        let mu = self.mean_square_weights();
+        if mu.is_empty() || draws == 0 {
+            return 0.0;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut squares: Vec<f64> = (0..draws)
+            .map(|_| {
+                mu.iter()
+                    .map(|m| {
+                        let z: f64 = StandardNormal.sample(&mut rng);
+                        m * z * z
+                    })
+                    .sum()
+            })
+            .collect();
+        let k = ((fraction * draws as f64).ceil() as usize).clamp(1, draws) - 1;
+        *squares.select_nth_unstable_by(k, f64::total_cmp).1
+    }
+
+    /// The RMS bound at `confidence`: `√` of [`Self::mean_square_quantile_mm2`]
+    /// from [`BOUND_DRAWS`] draws seeded with `seed`, mm.
+    pub fn rms_bound_mm(&self, confidence: f64, seed: u64) -> f64 {
+        self.mean_square_quantile_mm2(confidence, BOUND_DRAWS, seed).sqrt()
+    }
+
+    /// The same bound in closed form, as a check of the Monte Carlo one: the
+    /// mean square as a χ² of [`Self::effective_dof`] degrees of freedom scaled
+    /// to its mean (Satterthwaite), its quantile by the Wilson–Hilferty cube
+    /// root normal approximation; `z` is the standard normal quantile of the
+    /// confidence (1.6449 for 95 %).
+    pub fn scaled_chi2_rms_bound_mm(&self, z: f64) -> f64 {
+        let nu = self.effective_dof();
+        if nu <= 0.0 {
+            return 0.0;
+        }
+        let c = 2.0 / (9.0 * nu);
+        let chi2_over_nu = (1.0 - c + z * c.sqrt()).max(0.0).powi(3);
+        (self.mean_square_mm2() * chi2_over_nu).sqrt()
+    }
+
     /// The `fraction` percentile (0–1) of the tip error over the volume's
     /// points, mm, from `draws` Monte Carlo draws seeded with `seed`.
     pub fn percentile_mm(&self, fraction: f64, draws: usize, seed: u64) -> f64 {
@@ -217,10 +295,17 @@ impl RigidTipSpread {
 
 /// The predicted accuracy of `robot` (the identified model) over one volume,
 /// for identified errors of `set` with covariance `covariance`; the 95th
-/// percentile from [`DRAWS`] draws seeded with `seed`.
+/// percentile from [`DRAWS`] draws and the RMS bound at [`CONFIDENCE`] from
+/// [`BOUND_DRAWS`], both seeded with `seed`.
 pub fn predict(name: &str, robot: &Robot, set: &ParamSet, covariance: &DMatrix<f64>, configurations: &[Joints], seed: u64) -> Result<PredictedAccuracy, PredictError> {
     let spread = RigidTipSpread::new(robot, set, covariance, configurations)?;
-    Ok(PredictedAccuracy { name: name.to_string(), rms_mm: spread.rms_mm(), p95_mm: spread.percentile_mm(0.95, DRAWS, seed) })
+    Ok(PredictedAccuracy {
+        name: name.to_string(),
+        rms_mm: spread.rms_mm(),
+        p95_mm: spread.percentile_mm(0.95, DRAWS, seed),
+        rms_bound_mm: spread.rms_bound_mm(CONFIDENCE, seed),
+        confidence: CONFIDENCE,
+    })
 }
 
 #[cfg(test)]
@@ -293,5 +378,64 @@ mod tests {
         let bad = RigidTipSpread::new(&robot, &set, &DMatrix::zeros(2, 2), &configurations(3, 1));
         assert!(matches!(bad, Err(PredictError::Shape { .. })));
         assert!(matches!(RigidTipSpread::new(&robot, &set, &p, &[]), Err(PredictError::Empty)));
+    }
+
+    /// The bound's quantile where the answer is known: equal weights make the
+    /// mean square a scaled χ²ₖ, whose 95 % points are 3.8415 (k = 1, 1.96²)
+    /// and 7.8147 (k = 3) in the χ² tables; the Monte Carlo's sampling error
+    /// at 20 000 draws is about 1 % of the quantile (√(0.05·0.95/20 000) over
+    /// the density there), so 3 % is its three σ.
+    #[test]
+    fn mean_square_quantile_is_the_chi_square_quantile_for_equal_weights() {
+        for (k, table) in [(1usize, 3.8415), (3, 7.8147)] {
+            let spread = RigidTipSpread { m: DMatrix::identity(3, k) * 0.1, points: 1 };
+            let q = spread.mean_square_quantile_mm2(0.95, BOUND_DRAWS, 5) / 0.01;
+            assert!((q / table - 1.0).abs() < 0.03, "k = {k}: {q} against the table's {table}");
+            let closed = spread.scaled_chi2_rms_bound_mm(1.6449).powi(2) / 0.01;
+            // Wilson–Hilferty is good to a few per cent from k = 1 up.
+            assert!((closed / table - 1.0).abs() < 0.05, "k = {k}: closed form {closed} against {table}");
+        }
+        assert_eq!(RigidTipSpread { m: DMatrix::zeros(3, 0), points: 1 }.rms_bound_mm(0.95, 1), 0.0);
+    }
+
+    /// The bound against a brute Monte Carlo of the same spread: parameter
+    /// errors drawn whole (`w ~ N(0, I)`, tip errors `M w`), each draw's mean
+    /// square over the volume, its 95 % point over 10 000 draws, for a
+    /// correlated covariance on the preset robot (the eigen-decomposition the
+    /// bound uses is exact, so the two differ by the two Monte Carlos'
+    /// sampling errors, about 1–1.5 % each). The bound lies above the RMS,
+    /// and the closed form (Satterthwaite, Wilson–Hilferty) near the Monte
+    /// Carlo.
+    #[test]
+    fn rms_bound_matches_a_brute_monte_carlo_of_the_spread() {
+        use rand::Rng;
+        let robot = puma560_probe();
+        let set = ParamSet::probe_position();
+        let n = set.len();
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        // P = B Bᵀ with B random: correlated, lengths in mm, angles in rad.
+        let scale: Vec<f64> = set.iter().map(|id| if id.is_length() { 0.3 } else { 0.003 }).collect();
+        let b = DMatrix::from_fn(n, n, |i, _| scale[i] * rng.random_range(-1.0..1.0));
+        let p = &b * b.transpose();
+        let s = RigidTipSpread::new(&robot, &set, &p, &configurations(50, 13)).unwrap();
+        let draws = 10_000;
+        let mut brute: Vec<f64> = (0..draws)
+            .map(|_| {
+                let w = DVector::from_iterator(s.m.ncols(), (0..s.m.ncols()).map(|_| StandardNormal.sample(&mut rng)));
+                (&s.m * w).norm_squared() / s.points as f64
+            })
+            .collect();
+        brute.sort_by(f64::total_cmp);
+        let brute_bound = brute[(0.95 * draws as f64) as usize - 1].sqrt();
+        let bound = s.rms_bound_mm(CONFIDENCE, 3);
+        assert!((bound / brute_bound - 1.0).abs() < 0.03, "bound {bound} brute {brute_bound}");
+        let mean: f64 = brute.iter().sum::<f64>() / draws as f64;
+        assert!((mean / s.mean_square_mm2() - 1.0).abs() < 0.05, "brute mean square {mean} exact {}", s.mean_square_mm2());
+        assert!(bound > s.rms_mm(), "bound {bound} rms {}", s.rms_mm());
+        let closed = s.scaled_chi2_rms_bound_mm(1.6449);
+        assert!((closed / bound - 1.0).abs() < 0.05, "closed form {closed} Monte Carlo {bound} (dof {:.2})", s.effective_dof());
+        assert_eq!(bound, s.rms_bound_mm(CONFIDENCE, 3), "seeded");
+        let weights: f64 = s.mean_square_weights().iter().sum();
+        assert!((weights / s.mean_square_mm2() - 1.0).abs() < 1e-9);
     }
 }

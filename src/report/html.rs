@@ -264,12 +264,13 @@ fn verdict_box(s: &mut String, r: &CalibrationReport) {
     } else {
         let _ = writeln!(
             s,
-            "<p id=\"predicted\">From the scatter of the touches, this is how far the calibrated robot will put the probe from where it is told, once its base is located (plane touches cannot see where the base stands, so a fixed shift and turn of the whole arm is left out). The verdict compares the RMS near the plates with the pass threshold of {} mm{}</p>",
+            "<p id=\"predicted\">From the scatter of the touches, this is how far the calibrated robot will put the probe from where it is told, once its base is located (plane touches cannot see where the base stands, so a fixed shift and turn of the whole arm is left out). The expected RMS is what calibrations from touches like these give on average; one calibration may be worse, and with {} % confidence its RMS is at most the bound beside it. The verdict compares the bound near the plates with the pass threshold of {} mm{}</p>",
+            r.predicted_accuracy.first().map_or(95.0, |p| (100.0 * p.confidence).round()),
             num("/verdict/pass_mm", v.pass_mm, 4),
             if r.volumetric.is_some() { "; this simulation knows the true robot, whose figures stand beside the predicted ones." } else { "." }
         );
         let truth = r.volumetric.as_ref();
-        let _ = write!(s, "<table id=\"predicted-accuracy\"><thead><tr><th class=\"l\">3-D accuracy after calibration</th><th>predicted RMS (mm)</th><th>predicted 95 % (mm)</th>");
+        let _ = write!(s, "<table id=\"predicted-accuracy\"><thead><tr><th class=\"l\">3-D accuracy after calibration</th><th>expected RMS (mm)</th><th>RMS at most, {:.0} % confident (mm)</th><th>95 % of points within (mm)</th>", r.predicted_accuracy.first().map_or(95.0, |p| 100.0 * p.confidence));
         if truth.is_some() {
             let _ = write!(s, "<th>true RMS (mm)</th><th>true max. (mm)</th>");
         }
@@ -280,7 +281,14 @@ fn verdict_box(s: &mut String, r: &CalibrationReport) {
                 "box" => "in the touches' box, any hand pose",
                 other => other,
             };
-            let _ = write!(s, "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td>", esc(label), num(&format!("/predicted_accuracy/{i}/rms_mm"), p.rms_mm, 4), num(&format!("/predicted_accuracy/{i}/p95_mm"), p.p95_mm, 4));
+            let _ = write!(
+                s,
+                "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td>",
+                esc(label),
+                num(&format!("/predicted_accuracy/{i}/rms_mm"), p.rms_mm, 4),
+                num(&format!("/predicted_accuracy/{i}/rms_bound_mm"), p.rms_bound_mm, 4),
+                num(&format!("/predicted_accuracy/{i}/p95_mm"), p.p95_mm, 4)
+            );
             if let Some(t) = truth {
                 match t.volumes.iter().enumerate().find(|(_, f)| f.name == p.name) {
                     Some((j, f)) => {
@@ -293,7 +301,7 @@ fn verdict_box(s: &mut String, r: &CalibrationReport) {
         }
         let _ = writeln!(s, "</tbody></table>");
     }
-    let _ = writeln!(s, "<table><tbody><tr><td class=\"l\">robot's repeatability</td><td>{}</td></tr><tr><td class=\"l\">pass threshold (predicted RMS near the plates)</td><td>{}</td></tr></tbody></table>", num("/verdict/repeatability_mm", v.repeatability_mm, 4), num("/verdict/pass_mm", v.pass_mm, 4));
+    let _ = writeln!(s, "<table><tbody><tr><td class=\"l\">robot's repeatability</td><td>{}</td></tr><tr><td class=\"l\">pass threshold (the bound of the RMS near the plates)</td><td>{}</td></tr></tbody></table>", num("/verdict/repeatability_mm", v.repeatability_mm, 4), num("/verdict/pass_mm", v.pass_mm, 4));
 }
 
 /// The true volumetric accuracy, in simulation.

@@ -1,6 +1,7 @@
 //! The verdict box as the terminal prints it: what was measured (the held-out
 //! touches), what is predicted (the 3-D accuracy near the plates and in the
-//! touches' box, RMS and 95th percentile) and, in simulation, the true figures
+//! touches' box: expected RMS, the RMS's 95 % bound the verdict reads, and the
+//! 95th percentile of the points) and, in simulation, the true figures
 //! beside the predicted ones (the HTML box is in [`super::html`]). Nothing is
 //! computed here.
 
@@ -35,7 +36,8 @@ impl CalibrationReport {
             let _ = writeln!(s, "  nothing: the identification gave no covariance of its errors, so the calibration cannot be judged");
         } else {
             let truth = self.volumetric.as_ref();
-            let _ = write!(s, "  {:<36}{:>16}{:>16}", "(mm)", "predicted RMS", "predicted 95 %");
+            let confidence = self.predicted_accuracy[0].confidence * 100.0;
+            let _ = write!(s, "  {:<36}{:>14}{:>22}{:>16}", "(mm)", "expected RMS", format!("RMS at most ({confidence:.0} %)"), "95 % of points");
             if truth.is_some() {
                 let _ = write!(s, "{:>12}{:>12}", "true RMS", "true max.");
             }
@@ -46,7 +48,7 @@ impl CalibrationReport {
                     "box" => "the touches' box, any hand pose",
                     other => other,
                 };
-                let _ = write!(s, "  {label:<36}{:>16.4}{:>16.4}", p.rms_mm, p.p95_mm);
+                let _ = write!(s, "  {label:<36}{:>14.4}{:>22.4}{:>16.4}", p.rms_mm, p.rms_bound_mm, p.p95_mm);
                 if let Some(t) = truth {
                     match t.volumes.iter().find(|f| f.name == p.name) {
                         Some(f) => {
