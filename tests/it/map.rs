@@ -160,7 +160,7 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
         (0.177, 0.747),
     ];
     const PREDICTED_PLATES: [f64; 10] = [0.323, 0.314, 0.282, 0.317, 0.301, 0.358, 0.312, 0.312, 0.298, 0.328];
-    ten_seeds_hold_their_figures("tests/data/run-sim-seeds", &MEASURED, &PREDICTED_PLATES);
+    ten_seeds_hold_their_figures(SEEDS, &MEASURED, &PREDICTED_PLATES);
     // What the logs say of the collection: the agent's check before each
     // approach redraws, the controller refuses none (the agent before the
     // check had about 40 *Joint limit* refusals a run).
@@ -200,11 +200,11 @@ fn designed_plan_seeds_volumetric_accuracy() {
         (0.079, 0.270),
     ];
     const PREDICTED_PLATES: [f64; 10] = [0.209, 0.198, 0.211, 0.216, 0.231, 0.211, 0.217, 0.208, 0.192, 0.228];
-    let predicted = ten_seeds_hold_their_figures("tests/data/run-sim-designed", &MEASURED, &PREDICTED_PLATES);
-    // The README: two of the ten pass the verdict's 0.2 mm (seeds 2 and 9);
-    // seed 2's true error, held above within 10 % of 0.230, is above it.
-    let passing: Vec<usize> = (1..=10).filter(|s| predicted[s - 1] < 0.2).collect();
-    assert_eq!(passing, [2, 9], "the seeds whose prediction passes 0.2 mm: {predicted:?}");
+    // Seeds 2 and 9 predict below the verdict's 0.2 mm, and seed 2's truth,
+    // held above within 10 % of 0.230, is above it: a verdict on the predicted
+    // RMS passed it falsely. The verdict reads the 95 % bound instead
+    // (`no_stored_run_passes_a_robot_whose_true_error_is_beyond_the_threshold`).
+    ten_seeds_hold_their_figures(DESIGNED, &MEASURED, &PREDICTED_PLATES);
     for seed in 1..=10 {
         let text = std::fs::read_to_string(format!("{}/tests/data/run-sim-designed/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
         let given_up: Vec<&str> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
@@ -218,44 +218,158 @@ fn designed_plan_seeds_volumetric_accuracy() {
     }
 }
 
-/// Re-identifies the ten logs `dir/seed-N.jsonl` as `run` does and holds the
-/// true near-plate and box figures and the predicted near-plate one to 10 %
-/// of the quoted ones.
-/// Returns the ten predictions near the plates, mm.
-fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicted_plates: &[f64; 10]) -> Vec<f64> {
+/// Holds the true near-plate and box figures and the predicted near-plate
+/// one of the stored logs `dir/seed-N.jsonl`, N = 1–10, identified as `run`
+/// does ([`stored_runs`]), to 10 % of the quoted ones.
+fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicted_plates: &[f64; 10]) {
+    let runs = stored_runs(dir);
+    for seed in 1..=10u64 {
+        let run = runs.iter().find(|r| r.seed == seed).unwrap_or_else(|| panic!("{dir}: no seed-{seed}.jsonl"));
+        let (plates, cube) = measured[seed as usize - 1];
+        assert!((run.true_plates - plates).abs() <= 0.10 * plates, "seed {seed}: near the plates {} mm, the README says {plates}", run.true_plates);
+        assert!((run.true_box - cube).abs() <= 0.10 * cube, "seed {seed}: over the box {} mm, the README says {cube}", run.true_box);
+        let predicted = run.plates().rms_mm;
+        let quoted = predicted_plates[seed as usize - 1];
+        assert!((predicted - quoted).abs() <= 0.10 * quoted, "seed {seed}: predicted near the plates {predicted} mm, the README says {quoted}");
+    }
+}
+
+/// The stored runs: the default plan's and the designed plan's ten seeds.
+const SEEDS: &str = "tests/data/run-sim-seeds";
+const DESIGNED: &str = "tests/data/run-sim-designed";
+
+/// One stored simulated run identified and judged as `identify` judges it
+/// (cli/identify.rs: the plan's hold-out, fit model, the default estimator,
+/// the held-out check, the prediction over the volumes around the identified
+/// model's tips), with its truth from the scenario's true robot.
+struct StoredRun {
+    seed: u64,
+    /// True rigid-aligned RMS after calibration near the plates and over the
+    /// box, mm.
+    true_plates: f64,
+    true_box: f64,
+    predicted: Vec<probecal::identify::predict::PredictedAccuracy>,
+    held_out: probecal::identify::holdout::HeldOut,
+    converged: bool,
+    noise_sigma_mm: Option<f64>,
+}
+
+impl StoredRun {
+    fn plates(&self) -> &probecal::identify::predict::PredictedAccuracy {
+        self.predicted.iter().find(|p| p.name == "plates").expect("a prediction near the plates")
+    }
+
+    /// The verdict at `pass_mm`, with `identify`'s default repeatability.
+    fn verdict(&self, pass_mm: f64) -> probecal::identify::holdout::Verdict {
+        self.held_out.verdict(self.converged, 0.1, pass_mm, &self.predicted, self.noise_sigma_mm)
+    }
+}
+
+/// Every `seed-N.jsonl` in `dir`, identified and judged once per test
+/// process (the tests below share them), in seed order.
+fn stored_runs(dir: &str) -> &'static [StoredRun] {
+    use std::sync::OnceLock;
+    static RUNS: [OnceLock<Vec<StoredRun>>; 2] = [OnceLock::new(), OnceLock::new()];
+    let slot = match dir {
+        SEEDS => &RUNS[0],
+        DESIGNED => &RUNS[1],
+        other => panic!("no stored runs {other}"),
+    };
+    slot.get_or_init(|| judge_every_log(dir))
+}
+
+fn judge_every_log(dir: &str) -> Vec<StoredRun> {
     use probecal::agent::plan::Plan;
+    use probecal::identify::holdout::HeldOut;
     use probecal::identify::planes::split_holdout;
+    use probecal::identify::predict::predict;
     use probecal::kinematics::ParamSet;
     use probecal::kinematics::presets::puma560_probe;
     use probecal::sim::ScenarioWorld;
-    use probecal::study::volumetric::{Truth, VolumetricAccuracy};
-    use probecal::touch::log::read_log;
+    use probecal::study::volumetric::{Truth, VolumetricAccuracy, volumes};
+    use probecal::touch::log::{Source, read_log};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let scenario = root.join("mocks/scenarios/realistic.toml");
-    let world = ScenarioWorld::load(&scenario).unwrap();
     let nominal = puma560_probe();
-    let mut predictions = Vec::new();
-    for seed in 1..=10u64 {
-        let log = read_log::<Plan>(&root.join(format!("{dir}/seed-{seed}.jsonl"))).unwrap();
+    let mut runs = Vec::new();
+    for entry in std::fs::read_dir(root.join(dir)).unwrap() {
+        let path = entry.unwrap().path();
+        let Some(seed) = path.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_prefix("seed-")?.strip_suffix(".jsonl")?.parse::<u64>().ok()) else { continue };
+        let log = read_log::<Plan>(&path).unwrap();
+        // The log names the scenario where it was recorded (another checkout's
+        // path, for some); the scenario of that name in this one is the same file.
+        let Source::Simulation { scenario: recorded, scenario_seed, .. } = &log.header.source else { panic!("{}: not a simulated run", path.display()) };
+        assert_eq!(*scenario_seed, Some(seed), "{}", path.display());
+        let scenario = root.join("mocks/scenarios").join(recorded.file_name().unwrap());
+        let world = ScenarioWorld::load(&scenario).unwrap();
         let plan = log.header.plan.clone().unwrap();
-        let (cal, _) = split_holdout(&log.touch_set(), plan.holdout_fraction);
-        let report = identify_touches(&nominal, &ParamSet::probe_position(), &cal, &PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm }, &SolveOptions::default()).unwrap();
+        let (cal, test) = split_holdout(&log.touch_set(), plan.holdout_fraction);
+        let model = PlaneModel::Fit;
+        let report = identify_touches(&nominal, &ParamSet::probe_position(), &cal, &PlaneOptions { model, ball_radius_mm: log.header.ball_radius_mm }, &SolveOptions::default()).unwrap();
         let identified = nominal.perturbed(&report.errors).unwrap();
         let (robot, _) = world.true_robot(&nominal, seed, &scenario).unwrap();
-        let truth = Truth { robot, scenario: scenario.clone(), seed };
-        let v = VolumetricAccuracy::measure(&truth, &nominal, &identified, &log, log.header.seed.unwrap_or(0)).unwrap();
-        let rigid = |name: &str| v.volumes.iter().find(|x| x.name == name).unwrap().after.rigid.rms;
-        let (plates, cube) = measured[seed as usize - 1];
-        assert!((rigid("plates") - plates).abs() <= 0.10 * plates, "seed {seed}: near the plates {} mm, the README says {plates}", rigid("plates"));
-        assert!((rigid("box") - cube).abs() <= 0.10 * cube, "seed {seed}: over the box {} mm, the README says {cube}", rigid("box"));
-        // The prediction the verdict reads, near the plates, as `identify`
-        // makes it (the volumes around the identified model's tips).
         let volume_seed = log.header.seed.unwrap_or(0);
-        let near = probecal::study::volumetric::volumes(&log, &identified, volume_seed).into_iter().find(|v| v.name == "plates").unwrap();
-        let predicted = probecal::identify::predict::predict("plates", &identified, &report.errors.set, report.covariance.as_ref().unwrap(), &near.configurations, volume_seed).unwrap().rms_mm;
-        let quoted = predicted_plates[seed as usize - 1];
-        assert!((predicted - quoted).abs() <= 0.10 * quoted, "seed {seed}: predicted near the plates {predicted} mm, the README says {quoted}");
-        predictions.push(predicted);
+        let truth = Truth { robot, scenario: scenario.clone(), seed };
+        let v = VolumetricAccuracy::measure(&truth, &nominal, &identified, &log, volume_seed).unwrap();
+        let rigid = |name: &str| v.volumes.iter().find(|x| x.name == name).unwrap().after.rigid.rms;
+        let covariance = report.covariance.as_ref().unwrap();
+        let predicted = volumes(&log, &identified, volume_seed).iter().map(|v| predict(&v.name, &identified, &report.errors.set, covariance, &v.configurations, volume_seed).unwrap()).collect();
+        runs.push(StoredRun {
+            seed,
+            true_plates: rigid("plates"),
+            true_box: rigid("box"),
+            predicted,
+            held_out: HeldOut::measure(&nominal, &identified, &cal, &test, model),
+            converged: report.was_successful(),
+            noise_sigma_mm: report.noise_sigma_mm,
+        });
     }
-    predictions
+    runs.sort_by_key(|r| r.seed);
+    runs
+}
+
+/// The worst thing the product can print is PASSED for a robot that is not
+/// accurate. On every stored run of both plans, at the default threshold and
+/// at wider ones (where the verdict passes some runs, so the property is
+/// exercised), no run passes whose true rigid-aligned RMS near the plates is
+/// beyond the threshold. A verdict on the predicted (expected) RMS failed
+/// this: the designed plan's seed 2 predicted 0.198 mm, passed 0.2 mm, and is
+/// 0.230 mm off.
+#[test]
+fn no_stored_run_passes_a_robot_whose_true_error_is_beyond_the_threshold() {
+    for dir in [SEEDS, DESIGNED] {
+        let runs = stored_runs(dir);
+        assert!(runs.len() >= 10, "{dir}: {} runs", runs.len());
+        let mut passes = 0;
+        for pass_mm in [probecal::cli::identify::DEFAULT_PASS_MM, 0.3, 0.4, 0.5, 0.6, 0.8] {
+            for r in runs {
+                let v = r.verdict(pass_mm);
+                if v.passed {
+                    passes += 1;
+                    assert!(r.true_plates <= pass_mm, "{dir} seed {}: PASSED at {pass_mm} mm with a true error near the plates of {:.4} mm: {}", r.seed, r.true_plates, v.statement);
+                }
+            }
+        }
+        assert!(passes > 0, "{dir}: no run passes any threshold up to 0.8 mm, the property is not exercised");
+    }
+}
+
+/// The bound the verdict reads ("95 % confident the RMS near the plates is
+/// at most U") covers the true RMS on at least nine in ten stored runs of
+/// each plan. If the bound is right each run is covered with probability
+/// 0.95, so ten runs miss two or more with probability 8.6 % (binomial); the
+/// expected RMS the verdict read before covered eight of the designed plan's
+/// ten (seeds 2 and 4 lie above it).
+#[test]
+fn the_bound_covers_the_true_error_near_the_plates_on_nine_runs_in_ten() {
+    for dir in [SEEDS, DESIGNED] {
+        let runs = stored_runs(dir);
+        assert!(runs.len() >= 10, "{dir}: {} runs", runs.len());
+        let table: Vec<String> = runs.iter().map(|r| format!("seed {}: true {:.4} expected {:.4} bound {:.4} mm", r.seed, r.true_plates, r.plates().rms_mm, r.plates().rms_bound_mm)).collect();
+        let covered = runs.iter().filter(|r| r.true_plates <= r.plates().rms_bound_mm).count();
+        assert!(10 * covered >= 9 * runs.len(), "{dir}: the bound covers {covered} of {}:\n{}", runs.len(), table.join("\n"));
+        for r in runs {
+            assert_eq!(r.plates().confidence, probecal::identify::predict::CONFIDENCE);
+            assert!(r.plates().rms_bound_mm > r.plates().rms_mm, "seed {}", r.seed);
+        }
+    }
 }

@@ -102,9 +102,10 @@ fn report_numbers_are_the_json_numbers() {
     for k in ["before_max_mm", "after_max_mm", "before_rms_mm", "after_rms_mm", "pass_mm", "repeatability_mm", "noise_sigma_mm", "consistency_limit_mm"] {
         assert!(shown(&format!("/verdict/{k}")), "{k}");
     }
-    // The verdict box's predicted rows: both volumes' RMS and 95th percentile.
+    // The verdict box's predicted rows: both volumes' expected RMS, its bound
+    // and 95th percentile.
     for i in 0..2 {
-        for k in ["rms_mm", "p95_mm"] {
+        for k in ["rms_mm", "rms_bound_mm", "p95_mm"] {
             assert!(shown(&format!("/predicted_accuracy/{i}/{k}")), "predicted {i} {k}");
         }
     }
@@ -146,8 +147,9 @@ fn a_failed_threshold_exits_4_and_says_so() {
 }
 
 /// `--json`'s `predicted_accuracy`: a top-level list of `{name, rms_mm,
-/// p95_mm}` for the volumes `plates` and `box`, the verdict's predicted figure
-/// the plates' entry; the terminal prints the same rows.
+/// p95_mm, rms_bound_mm, confidence}` for the volumes `plates` and `box`, the
+/// verdict's predicted figures the plates' entry; the terminal prints the
+/// same rows and the verdict line says the bound in words.
 #[test]
 fn predicted_accuracy_json_shape_and_terminal_rows() {
     let dir = tempfile::tempdir().unwrap();
@@ -159,19 +161,29 @@ fn predicted_accuracy_json_shape_and_terminal_rows() {
     for p in list {
         let mut keys: Vec<&str> = p.as_object().unwrap().keys().map(String::as_str).collect();
         keys.sort();
-        assert_eq!(keys, ["name", "p95_mm", "rms_mm"], "{p}");
+        assert_eq!(keys, ["confidence", "name", "p95_mm", "rms_bound_mm", "rms_mm"], "{p}");
         let (rms, p95) = (p["rms_mm"].as_f64().unwrap(), p["p95_mm"].as_f64().unwrap());
         // A Gaussian tip error's 95 % point lies above its RMS (2.80 σ against
         // √3 σ per axis for an isotropic one); both are positive with noise.
         assert!(rms > 0.0 && p95 > rms && p95 < 3.0 * rms, "{p}");
+        // The 95 % bound of one identification's RMS: above the expected RMS,
+        // at most √(χ²₁'s 95 % point) = 1.96 times it (one direction carrying
+        // all the error is the widest case; 2 allows the Monte Carlo its 1 %).
+        let bound = p["rms_bound_mm"].as_f64().unwrap();
+        assert!(bound > rms && bound <= 2.0 * rms, "{p}");
+        assert_eq!(p["confidence"].as_f64(), Some(0.95), "{p}");
     }
     assert_eq!(json["verdict"]["predicted_rms_mm"], list[0]["rms_mm"]);
     assert_eq!(json["verdict"]["predicted_p95_mm"], list[0]["p95_mm"]);
+    assert_eq!(json["verdict"]["predicted_rms_bound_mm"], list[0]["rms_bound_mm"]);
+    assert_eq!(json["verdict"]["confidence"], list[0]["confidence"]);
+    let statement = json["verdict"]["statement"].as_str().unwrap();
+    assert!(statement.starts_with(&format!("95 % confident the 3-D error near the plates after calibration is at most {:.4} mm RMS", list[0]["rms_bound_mm"].as_f64().unwrap())), "{statement}");
     let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("identify").arg(&log).output().unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
     for (label, p) in [("near the plates", &list[0]), ("the touches' box, any hand pose", &list[1])] {
         let row = text.lines().find(|l| l.trim_start().starts_with(label) && l.contains(&format!("{:.4}", p["rms_mm"].as_f64().unwrap()))).unwrap_or_else(|| panic!("no predicted row {label}: {text}"));
-        assert!(row.contains(&format!("{:.4}", p["p95_mm"].as_f64().unwrap())), "{row}");
+        assert!(row.contains(&format!("{:.4}", p["p95_mm"].as_f64().unwrap())) && row.contains(&format!("{:.4}", p["rms_bound_mm"].as_f64().unwrap())), "{row}");
     }
     assert!(text.contains("What was measured") && text.contains("What is predicted"), "{text}");
 }
@@ -293,7 +305,7 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     // The verdict box: predicted RMS and 95 % per volume, the true rigid-aligned
     // RMS and maximum beside them.
     for i in 0..2 {
-        for k in ["rms_mm", "p95_mm"] {
+        for k in ["rms_mm", "rms_bound_mm", "p95_mm"] {
             assert!(shown(&format!("/predicted_accuracy/{i}/{k}")), "predicted {i} {k} not on the page");
         }
         for k in ["rms", "max"] {

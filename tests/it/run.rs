@@ -69,7 +69,10 @@ fn run_sim_then_replay() {
     assert_eq!(predicted.iter().map(|p| p["name"].as_str().unwrap()).collect::<Vec<_>>(), ["plates", "box"], "{v}");
     let plates = predicted[0]["rms_mm"].as_f64().unwrap();
     assert_eq!(v["predicted_rms_mm"].as_f64(), Some(plates));
-    let expect_pass = plates <= v["pass_mm"].as_f64().unwrap() && v["consistent"].as_bool().unwrap() && v["converged"].as_bool().unwrap();
+    // It reads the 95 % bound of the RMS, not the expected RMS.
+    let bound = predicted[0]["rms_bound_mm"].as_f64().unwrap();
+    assert_eq!(v["predicted_rms_bound_mm"].as_f64(), Some(bound));
+    let expect_pass = bound <= v["pass_mm"].as_f64().unwrap() && v["consistent"].as_bool().unwrap() && v["converged"].as_bool().unwrap();
     assert_eq!(v["passed"].as_bool(), Some(expect_pass), "{v}");
     assert_eq!(o.status.code(), Some(if expect_pass { 0 } else { 4 }), "{v}");
     // In simulation the truth stands beside the prediction in the report.
