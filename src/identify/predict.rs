@@ -26,9 +26,11 @@
 //!   `wᵀ MᵀM w / N` with `M = Π G L`, is a weighted χ², `Σ μᵢ zᵢ² / N` over the
 //!   eigenvalues `μᵢ` of `MᵀM` (`zᵢ` independent standard normals). Its 95 %
 //!   quantile `U²` (seeded Monte Carlo over the `μᵢ`, [`BOUND_DRAWS`]) gives
-//!   "with 95 % confidence the RMS near the plates is at most `U`". A few
-//!   directions carry most of the `μᵢ` (the effective degrees of freedom are
-//!   3–6 on the default plan), so `U` lies well above the expected RMS.
+//!   "with 95 % confidence the RMS near the plates is at most `U`". One or
+//!   two directions carry most of the `μᵢ` (mostly d3's; the effective degrees
+//!   of freedom are about 1.5 on the default and the designed plan's runs:
+//!   `U` is 1.8–1.9 times the expected RMS there), so `U` lies well above it.
+//!   At most it is 1.96 times it (all the error in one direction, χ²₁).
 //!
 //! What the covariance leaves out — the bias of what was left at nominal, the
 //! nonlinearity of the model beyond first order — is not in these figures.

@@ -367,9 +367,9 @@ fn the_bound_covers_the_true_error_near_the_plates_on_nine_runs_in_ten() {
         let table: Vec<String> = runs.iter().map(|r| format!("seed {}: true {:.4} expected {:.4} bound {:.4} mm", r.seed, r.true_plates, r.plates().rms_mm, r.plates().rms_bound_mm)).collect();
         let covered = runs.iter().filter(|r| r.true_plates <= r.plates().rms_bound_mm).count();
         assert!(10 * covered >= 9 * runs.len(), "{dir}: the bound covers {covered} of {}:\n{}", runs.len(), table.join("\n"));
-        for r in runs {
-            assert_eq!(r.plates().confidence, probecal::identify::predict::CONFIDENCE);
-            assert!(r.plates().rms_bound_mm > r.plates().rms_mm, "seed {}", r.seed);
-        }
+    }
+    for r in [SEEDS, DESIGNED].into_iter().flat_map(stored_runs) {
+        assert_eq!(r.plates().confidence, probecal::identify::predict::CONFIDENCE);
+        assert!(r.plates().rms_bound_mm > r.plates().rms_mm, "seed {}", r.seed);
     }
 }
