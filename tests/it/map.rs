@@ -160,7 +160,10 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
         (0.177, 0.747),
     ];
     const PREDICTED_PLATES: [f64; 10] = [0.323, 0.314, 0.282, 0.317, 0.301, 0.358, 0.312, 0.312, 0.298, 0.328];
-    ten_seeds_hold_their_figures(SEEDS, &MEASURED, &PREDICTED_PLATES);
+    // The 95 % bound the verdict reads (scripts/calibration-seeds.sh's
+    // bound-plates column): 1.8 times the expected RMS, every seed beyond 0.2 mm.
+    const BOUND_PLATES: [f64; 10] = [0.588, 0.560, 0.509, 0.567, 0.540, 0.652, 0.557, 0.558, 0.532, 0.588];
+    ten_seeds_hold_their_figures(SEEDS, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
     // What the logs say of the collection: the agent's check before each
     // approach redraws, the controller refuses none (the agent before the
     // check had about 40 *Joint limit* refusals a run).
@@ -200,11 +203,12 @@ fn designed_plan_seeds_volumetric_accuracy() {
         (0.079, 0.270),
     ];
     const PREDICTED_PLATES: [f64; 10] = [0.209, 0.198, 0.211, 0.216, 0.231, 0.211, 0.217, 0.208, 0.192, 0.228];
+    const BOUND_PLATES: [f64; 10] = [0.388, 0.366, 0.386, 0.395, 0.420, 0.385, 0.398, 0.383, 0.352, 0.415];
     // Seeds 2 and 9 predict below the verdict's 0.2 mm, and seed 2's truth,
     // held above within 10 % of 0.230, is above it: a verdict on the predicted
     // RMS passed it falsely. The verdict reads the 95 % bound instead
     // (`no_stored_run_passes_a_robot_whose_true_error_is_beyond_the_threshold`).
-    ten_seeds_hold_their_figures(DESIGNED, &MEASURED, &PREDICTED_PLATES);
+    ten_seeds_hold_their_figures(DESIGNED, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
     for seed in 1..=10 {
         let text = std::fs::read_to_string(format!("{}/tests/data/run-sim-designed/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
         let given_up: Vec<&str> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
@@ -219,9 +223,10 @@ fn designed_plan_seeds_volumetric_accuracy() {
 }
 
 /// Holds the true near-plate and box figures and the predicted near-plate
-/// one of the stored logs `dir/seed-N.jsonl`, N = 1–10, identified as `run`
-/// does ([`stored_runs`]), to 10 % of the quoted ones.
-fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicted_plates: &[f64; 10]) {
+/// ones (expected RMS and its 95 % bound) of the stored logs
+/// `dir/seed-N.jsonl`, N = 1–10, identified as `run` does ([`stored_runs`]),
+/// to 10 % of the quoted ones.
+fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicted_plates: &[f64; 10], bound_plates: &[f64; 10]) {
     let runs = stored_runs(dir);
     for seed in 1..=10u64 {
         let run = runs.iter().find(|r| r.seed == seed).unwrap_or_else(|| panic!("{dir}: no seed-{seed}.jsonl"));
@@ -231,6 +236,8 @@ fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicte
         let predicted = run.plates().rms_mm;
         let quoted = predicted_plates[seed as usize - 1];
         assert!((predicted - quoted).abs() <= 0.10 * quoted, "seed {seed}: predicted near the plates {predicted} mm, the README says {quoted}");
+        let (bound, quoted) = (run.plates().rms_bound_mm, bound_plates[seed as usize - 1]);
+        assert!((bound - quoted).abs() <= 0.10 * quoted, "seed {seed}: the 95 % bound near the plates {bound} mm, the README says {quoted}");
     }
 }
 

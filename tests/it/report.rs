@@ -367,6 +367,9 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     // on this run (README: 0.33), conservative against the true 0.242 here.
     let predicted = json["predicted_accuracy"][0]["rms_mm"].as_f64().unwrap();
     assert!((predicted - 0.33).abs() <= 0.25 * 0.33, "predicted {predicted} mm, the README quotes 0.33");
+    // Its 95 % bound, which decides: 0.579 mm on this run (README: 0.58).
+    let bound = json["predicted_accuracy"][0]["rms_bound_mm"].as_f64().unwrap();
+    assert!((bound - 0.58).abs() <= 0.25 * 0.58, "the bound {bound} mm, the README quotes 0.58");
     // The unseen offset: raw after is well above rigid after near the plates.
     assert!(f(0, "after", "raw") > 2.0 * f(0, "after", "rigid"), "{}", volumes[0]);
 
