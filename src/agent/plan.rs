@@ -552,8 +552,10 @@ impl Plan {
             if r.planes[0] == r.planes[1] {
                 return Err(field(&at("planes"), "a length reference needs two different faces".into()));
             }
-            if !(r.separation_mm.is_finite() && r.separation_mm > 0.0) {
-                return Err(field(&at("separation_mm"), format!("must be a positive distance, got {}", r.separation_mm)));
+            // 0 is one plate touched as two planes (e.g. in both arm
+            // configurations): their offsets are tied, not left free.
+            if !(r.separation_mm.is_finite() && r.separation_mm >= 0.0) {
+                return Err(field(&at("separation_mm"), format!("must be a distance of zero or more, got {}", r.separation_mm)));
             }
             let [a, b] = [&r.planes[0], &r.planes[1]].map(|n| self.planes.iter().find(|p| &p.name == n).unwrap().unit_normal());
             if a.dot(&b) < 1.0 - 1e-6 {

@@ -207,8 +207,10 @@ impl PlaneProblem {
             if a == b {
                 return Err(IdentifyError::Declaration { what: format!("length reference {k} names plane {:?} twice", r.planes[0]) });
             }
-            if !(r.separation_mm.is_finite() && r.separation_mm > 0.0) {
-                return Err(IdentifyError::Declaration { what: format!("length reference {k}: separation_mm must be positive, got {}", r.separation_mm) });
+            // Zero: one plate touched as two planes (in two arm
+            // configurations), whose offsets the reference ties together.
+            if !(r.separation_mm.is_finite() && r.separation_mm >= 0.0) {
+                return Err(IdentifyError::Declaration { what: format!("length reference {k}: separation_mm must be zero or more, got {}", r.separation_mm) });
             }
             let parallel = match (groups[a].kind, groups[b].kind) {
                 (GroupKind::Aligned(x), GroupKind::Aligned(y)) => x == y,
@@ -219,7 +221,7 @@ impl PlaneProblem {
                 return Err(IdentifyError::Declaration { what: format!("length reference {k}: planes {:?} and {:?} are not declared parallel", r.planes[0], r.planes[1]) });
             }
             let centre_separation = r.facing.centre_separation(r.separation_mm, options.ball_radius_mm);
-            if !(centre_separation > 0.0) {
+            if !(centre_separation >= 0.0) {
                 return Err(IdentifyError::Declaration { what: format!("length reference {k}: the ball-centre separation {centre_separation} mm is not positive (ball radius {} mm, facing {})", options.ball_radius_mm, r.facing.name()) });
             }
             references.push(Reference { a, b, centre_separation, sign: 1.0 });
