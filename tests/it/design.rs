@@ -192,3 +192,24 @@ fn a_closed_pipe_ends_the_design_quietly() {
     assert_eq!(code, Some(0), "{stderr}");
     assert!(out.exists());
 }
+
+/// The two-arm plan (scripts/plans/realistic-two-arms.toml) swings the arm
+/// from the RIGHT configuration to the LEFT to touch the x plate again. The
+/// swept-probe check (agent::sweep, the plates widened as the agent widens
+/// them) passes the plan's own way there, from #clear.y (LEFT, after the y
+/// plate) to #clear.x.left, and refuses the configuration change made in
+/// front of the x plate — a joint move from #clear.x (RIGHT) straight to
+/// #clear.x.left, whose J1 turns 220° — before the arm moves. The joints are
+/// the scenario's taught points (mocks/scenarios/realistic-two-arms.toml).
+#[test]
+fn the_swept_check_refuses_the_arm_change_in_front_of_the_x_plate() {
+    use probecal::agent::sweep::SweepCheck;
+    let plan = Plan::load(Path::new(&repo("scripts/plans/realistic-two-arms.toml"))).unwrap();
+    let points = taught_points(Path::new(&repo("mocks/scenarios/realistic-two-arms.toml"))).unwrap();
+    let point = |name: &str| -> [f64; 6] { *points.get(name).unwrap_or_else(|| panic!("#{name} taught")) };
+    let check = SweepCheck::new(nominal_robot(&plan), &plan);
+    check.check(&point("clear.y"), &point("clear.x.left")).unwrap();
+    let err = check.check(&point("clear.x"), &point("clear.x.left")).unwrap_err();
+    // The x plate is in the plan twice (x and x.left): either name is it.
+    assert!(err.contains("plate \"x"), "{err}");
+}

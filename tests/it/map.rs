@@ -259,3 +259,64 @@ fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicte
     }
     predictions
 }
+
+/// The two-arm designed plan (`scripts/plans/realistic-two-arms-designed.toml`,
+/// `probecal design scripts/plans/realistic-two-arms.toml … --touches 220
+/// --seed 11 --points mocks/scenarios/realistic-two-arms.toml`): the realistic
+/// plan with the x plate touched with the LEFT arm too, tied to the RIGHT
+/// arm's touches by a zero-separation reference. The scenario
+/// `realistic-two-arms` is `realistic`'s world (same true robot) with one more
+/// clear point. Logs recorded by `PROBECAL_ARGS="--scenario
+/// mocks/scenarios/realistic-two-arms.toml --plan
+/// scripts/plans/realistic-two-arms-designed.toml" scripts/calibration-seeds.sh
+/// 1 10` into tests/data/run-sim-two-arms; the README's table, held within
+/// 10 % as above. Why it is there: on the one-arm designed plan the shoulder
+/// offset d3 carried 38–88 % of the true near-plate error and 57–76 % of the
+/// box's on the worst seeds (examples/error_budget.rs); the two arms see it
+/// with opposite signs. Every seed collects all 220 touches, every seed's
+/// prediction passes 0.2 mm and so does its truth (no false pass, unlike
+/// seed 2 of the one-arm plan). The design's stated prediction lies within
+/// 20 % of each run's own (0.089 mm against 0.088–0.110).
+#[test]
+fn two_arm_designed_plan_seeds_volumetric_accuracy() {
+    const MEASURED: [(f64, f64); 10] = [
+        (0.070, 0.134),
+        (0.109, 0.273),
+        (0.077, 0.214),
+        (0.171, 0.204),
+        (0.049, 0.081),
+        (0.054, 0.088),
+        (0.087, 0.097),
+        (0.075, 0.159),
+        (0.081, 0.173),
+        (0.058, 0.165),
+    ];
+    const PREDICTED_PLATES: [f64; 10] = [0.102, 0.088, 0.100, 0.095, 0.102, 0.097, 0.097, 0.104, 0.110, 0.094];
+    let predicted = ten_seeds_hold_their_figures("tests/data/run-sim-two-arms", &MEASURED, &PREDICTED_PLATES);
+    for (seed, p) in predicted.iter().enumerate() {
+        assert!(*p < 0.2, "seed {}: predicted {p} mm does not pass 0.2 mm", seed + 1);
+        assert!(MEASURED[seed].0 < 0.2, "seed {}: a pass whose truth is above 0.2 mm", seed + 1);
+    }
+    for seed in 1..=10 {
+        let text = std::fs::read_to_string(format!("{}/tests/data/run-sim-two-arms/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        let given_up: Vec<&str> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
+        assert!(given_up.is_empty(), "seed {seed}: {given_up:?}");
+        assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"")).count(), 220, "seed {seed}");
+        // Both arm configurations touched the x plate: J1 differs by about
+        // 210° between them (ik: 75.8° RIGHT, −134.4° LEFT at the x start).
+        let j1 = |plane: &str| -> Vec<f64> {
+            text.lines()
+                .filter(|l| l.contains("\"kind\":\"touch\"") && l.contains(&format!("\"plane\":\"{plane}\"")))
+                .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["joints_deg"][0].as_f64().unwrap())
+                .collect()
+        };
+        let (right, left) = (j1("x"), j1("x.left"));
+        assert!(!right.is_empty() && !left.is_empty(), "seed {seed}: both arms on the x plate");
+        assert!(right.iter().all(|j| *j > 0.0) && left.iter().all(|j| *j < -90.0), "seed {seed}: RIGHT {right:?} LEFT {left:?}");
+    }
+    let plan = std::fs::read_to_string(format!("{}/scripts/plans/realistic-two-arms-designed.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let stated: f64 = plan.lines().find_map(|l| l.strip_prefix("# predicted_plates_rms_mm = ")).unwrap().trim().parse().unwrap();
+    for (seed, run) in PREDICTED_PLATES.iter().enumerate() {
+        assert!((stated / run - 1.0).abs() <= 0.20, "seed {}: the design states {stated} mm, the run predicts {run}", seed + 1);
+    }
+}
