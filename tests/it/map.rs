@@ -262,7 +262,9 @@ fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicte
 
 /// The two-arm designed plan (`scripts/plans/realistic-two-arms-designed.toml`,
 /// `probecal design scripts/plans/realistic-two-arms.toml … --touches 220
-/// --seed 11 --points mocks/scenarios/realistic-two-arms.toml`): the realistic
+/// --seed 11 --points mocks/scenarios/realistic-two-arms.toml --candidates
+/// 3000`; with the default 1500 candidates the same ten seeds gave .049–.171
+/// near the plates and .081–.273 over the box): the realistic
 /// plan with the x plate touched with the LEFT arm too, tied to the RIGHT
 /// arm's touches by a zero-separation reference. The scenario
 /// `realistic-two-arms` is `realistic`'s world (same true robot) with one more
@@ -276,22 +278,22 @@ fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicte
 /// with opposite signs. Every seed collects all 220 touches, every seed's
 /// prediction passes 0.2 mm and so does its truth (no false pass, unlike
 /// seed 2 of the one-arm plan). The design's stated prediction lies within
-/// 20 % of each run's own (0.089 mm against 0.088–0.110).
+/// 20 % of each run's own (0.087 mm against 0.085–0.105).
 #[test]
 fn two_arm_designed_plan_seeds_volumetric_accuracy() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.070, 0.134),
-        (0.109, 0.273),
-        (0.077, 0.214),
-        (0.171, 0.204),
-        (0.049, 0.081),
-        (0.054, 0.088),
-        (0.087, 0.097),
-        (0.075, 0.159),
-        (0.081, 0.173),
-        (0.058, 0.165),
+        (0.056, 0.093),
+        (0.103, 0.207),
+        (0.081, 0.169),
+        (0.100, 0.256),
+        (0.069, 0.104),
+        (0.074, 0.208),
+        (0.052, 0.111),
+        (0.101, 0.171),
+        (0.045, 0.116),
+        (0.103, 0.188),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.102, 0.088, 0.100, 0.095, 0.102, 0.097, 0.097, 0.104, 0.110, 0.094];
+    const PREDICTED_PLATES: [f64; 10] = [0.085, 0.100, 0.105, 0.086, 0.093, 0.091, 0.089, 0.098, 0.097, 0.096];
     let predicted = ten_seeds_hold_their_figures("tests/data/run-sim-two-arms", &MEASURED, &PREDICTED_PLATES);
     for (seed, p) in predicted.iter().enumerate() {
         assert!(*p < 0.2, "seed {}: predicted {p} mm does not pass 0.2 mm", seed + 1);
