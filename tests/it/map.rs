@@ -241,9 +241,11 @@ fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicte
     }
 }
 
-/// The stored runs: the default plan's and the designed plan's ten seeds.
+/// The stored runs: the default plan's, the designed plan's and the two-arm
+/// designed plan's ten seeds.
 const SEEDS: &str = "tests/data/run-sim-seeds";
 const DESIGNED: &str = "tests/data/run-sim-designed";
+const TWO_ARMS: &str = "tests/data/run-sim-two-arms";
 
 /// One stored simulated run identified and judged as `identify` judges it
 /// (cli/identify.rs: the plan's hold-out, fit model, the default estimator,
@@ -276,10 +278,11 @@ impl StoredRun {
 /// process (the tests below share them), in seed order.
 fn stored_runs(dir: &str) -> &'static [StoredRun] {
     use std::sync::OnceLock;
-    static RUNS: [OnceLock<Vec<StoredRun>>; 2] = [OnceLock::new(), OnceLock::new()];
+    static RUNS: [OnceLock<Vec<StoredRun>>; 3] = [OnceLock::new(), OnceLock::new(), OnceLock::new()];
     let slot = match dir {
         SEEDS => &RUNS[0],
         DESIGNED => &RUNS[1],
+        TWO_ARMS => &RUNS[2],
         other => panic!("no stored runs {other}"),
     };
     slot.get_or_init(|| judge_every_log(dir))
@@ -343,7 +346,7 @@ fn judge_every_log(dir: &str) -> Vec<StoredRun> {
 /// 0.230 mm off.
 #[test]
 fn no_stored_run_passes_a_robot_whose_true_error_is_beyond_the_threshold() {
-    for dir in [SEEDS, DESIGNED] {
+    for dir in [SEEDS, DESIGNED, TWO_ARMS] {
         let runs = stored_runs(dir);
         assert!(runs.len() >= 10, "{dir}: {} runs", runs.len());
         let mut passes = 0;
@@ -368,14 +371,14 @@ fn no_stored_run_passes_a_robot_whose_true_error_is_beyond_the_threshold() {
 /// ten (seeds 2 and 4 lie above it).
 #[test]
 fn the_bound_covers_the_true_error_near_the_plates_on_nine_runs_in_ten() {
-    for dir in [SEEDS, DESIGNED] {
+    for dir in [SEEDS, DESIGNED, TWO_ARMS] {
         let runs = stored_runs(dir);
         assert!(runs.len() >= 10, "{dir}: {} runs", runs.len());
         let table: Vec<String> = runs.iter().map(|r| format!("seed {}: true {:.4} expected {:.4} bound {:.4} mm", r.seed, r.true_plates, r.plates().rms_mm, r.plates().rms_bound_mm)).collect();
         let covered = runs.iter().filter(|r| r.true_plates <= r.plates().rms_bound_mm).count();
         assert!(10 * covered >= 9 * runs.len(), "{dir}: the bound covers {covered} of {}:\n{}", runs.len(), table.join("\n"));
     }
-    for r in [SEEDS, DESIGNED].into_iter().flat_map(stored_runs) {
+    for r in [SEEDS, DESIGNED, TWO_ARMS].into_iter().flat_map(stored_runs) {
         assert_eq!(r.plates().confidence, probecal::identify::predict::CONFIDENCE);
         assert!(r.plates().rms_bound_mm > r.plates().rms_mm, "seed {}", r.seed);
     }
@@ -399,7 +402,8 @@ fn the_bound_covers_the_true_error_near_the_plates_on_nine_runs_in_ten() {
 /// with opposite signs. Every seed collects all 220 touches, every seed's
 /// prediction passes 0.2 mm and so does its truth (no false pass, unlike
 /// seed 2 of the one-arm plan). The design's stated prediction lies within
-/// 20 % of each run's own (0.087 mm against 0.085–0.105).
+/// 20 % of each run's own (0.087 mm against 0.085–0.105), and every seed
+/// PASSES at the default 0.2 mm: its 95 % bound is below it.
 #[test]
 fn two_arm_designed_plan_seeds_volumetric_accuracy() {
     const MEASURED: [(f64, f64); 10] = [
@@ -415,10 +419,12 @@ fn two_arm_designed_plan_seeds_volumetric_accuracy() {
         (0.103, 0.188),
     ];
     const PREDICTED_PLATES: [f64; 10] = [0.085, 0.100, 0.105, 0.086, 0.093, 0.091, 0.089, 0.098, 0.097, 0.096];
-    let predicted = ten_seeds_hold_their_figures("tests/data/run-sim-two-arms", &MEASURED, &PREDICTED_PLATES);
-    for (seed, p) in predicted.iter().enumerate() {
-        assert!(*p < 0.2, "seed {}: predicted {p} mm does not pass 0.2 mm", seed + 1);
-        assert!(MEASURED[seed].0 < 0.2, "seed {}: a pass whose truth is above 0.2 mm", seed + 1);
+    const BOUND_PLATES: [f64; 10] = [0.137, 0.162, 0.171, 0.139, 0.150, 0.147, 0.145, 0.159, 0.157, 0.156];
+    ten_seeds_hold_their_figures(TWO_ARMS, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
+    for r in stored_runs(TWO_ARMS) {
+        let v = r.verdict(probecal::cli::identify::DEFAULT_PASS_MM);
+        assert!(v.passed, "seed {}: {}", r.seed, v.statement);
+        assert!(r.true_plates < probecal::cli::identify::DEFAULT_PASS_MM, "seed {}: a pass whose truth is {} mm", r.seed, r.true_plates);
     }
     for seed in 1..=10 {
         let text = std::fs::read_to_string(format!("{}/tests/data/run-sim-two-arms/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
