@@ -17,7 +17,8 @@ fn main() {
         // `perf record`).
         let repeat: usize = std::env::var("PROBECAL_PROFILE_REPEAT").ok().map_or(1, |v| v.parse().expect("PROBECAL_PROFILE_REPEAT is a count"));
         let (data, p) = problem(PlaneModel::Difference);
-        let opts = SolveOptions::default().with_solver(solver);
+        // `PROBECAL_PROFILE_TRUST=prior`: the trust region from the prior's reach.
+        let opts = SolveOptions { trust_region_from_prior: std::env::var("PROBECAL_PROFILE_TRUST").is_ok_and(|v| v == "prior"), ..SolveOptions::default().with_solver(solver) };
         let start = std::time::Instant::now();
         let mut r = solve(&p, &data.nominal, &opts).expect("solve");
         for _ in 1..repeat {
@@ -58,6 +59,19 @@ fn problem(model: PlaneModel) -> (study::StudyData, PlaneProblem) {
 fn aligned_difference_model(bencher: divan::Bencher, solver: Solver) {
     let (data, p) = problem(PlaneModel::Difference);
     let opts = SolveOptions::default().with_solver(solver);
+    bencher.bench(|| {
+        let r = solve(divan::black_box(&p), &data.nominal, &opts).expect("solve");
+        assert!(r.was_successful());
+        r
+    });
+}
+
+/// The same with the trust region started from the prior's reach and sized by
+/// the gain ratio (`SolveOptions::trust_region_from_prior`).
+#[divan::bench(args = [Solver::Rnn, Solver::Svd])]
+fn aligned_difference_model_trust_from_prior(bencher: divan::Bencher, solver: Solver) {
+    let (data, p) = problem(PlaneModel::Difference);
+    let opts = SolveOptions { trust_region_from_prior: true, ..SolveOptions::default().with_solver(solver) };
     bencher.bench(|| {
         let r = solve(divan::black_box(&p), &data.nominal, &opts).expect("solve");
         assert!(r.was_successful());

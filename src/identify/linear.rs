@@ -15,7 +15,9 @@ use crate::kinematics::identifiability::UnseenDirection;
 use crate::kinematics::{Identifiability, ParamSet};
 use nalgebra::{DMatrix, DVector};
 
-pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion]) -> Scaled {
+/// The column scaling with the unseen motions projected out; `compact` also
+/// makes the linearisation's one QR (`Scaled::rows`).
+pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion], compact: bool) -> Scaled {
     let n = sys.h.ncols();
     // A column that is numerically zero (a parameter the constraints cannot see)
     // must not be blown up to unit norm, or its rounding noise would look like
@@ -32,7 +34,18 @@ pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion]) ->
         let hg = &hp * g;
         hp -= hg * g.transpose();
     }
-    Scaled { s, hp, gauge }
+    // The one QR of the linearisation: [H_p ΔX] = Q R (see `Scaled::rows`).
+    let m = hp.nrows();
+    let (rows, rows_dx, compact) = if compact && m > n + 1 {
+        let mut a = DMatrix::zeros(m, n + 1);
+        a.columns_mut(0, n).copy_from(&hp);
+        a.set_column(n, &sys.dx);
+        let r = a.qr().r();
+        (r.columns(0, n).into_owned(), r.column(n).into_owned(), true)
+    } else {
+        (hp.clone(), sys.dx.clone(), false)
+    };
+    Scaled { s, hp, gauge, rows, rows_dx, compact }
 }
 
 /// Truncated SVD of the restricted matrix: rank, singular values, basis of the
@@ -49,7 +62,8 @@ pub(super) fn decompose(sc: &Scaled, tol: f64, with_u: bool) -> Decomposition {
     let n = sc.hp.ncols();
     // The SVD of the triangular factor R of H = Q R has H's singular values and
     // right singular vectors (U_H = Q U_R), at a fraction of the tall SVD's cost.
-    let (r, q) = triangular(&sc.hp, with_u);
+    // Without U, R is the leading block of the linearisation's own factor.
+    let (r, q) = if sc.compact && !with_u { (sc.rows.rows(0, n).into_owned(), None) } else { triangular(&sc.hp, with_u) };
     let mut svd = r.svd(with_u, true);
     if let (Some(q), Some(u)) = (q, svd.u.as_ref()) {
         svd.u = Some(q * u);
@@ -213,17 +227,17 @@ pub(super) fn linear_step(
     };
     let (z, sigma2) = match opts.estimator {
         Estimator::TruncatedSvd => {
-            let (z, s2, _) = ms.truncated(&sys.dx);
+            let (z, s2, _) = ms.truncated();
             (z, s2)
         }
         Estimator::Map => {
-            let (z, s2, _) = ms.empirical_bayes(&sys.dx, sigma2_prev);
+            let (z, s2, _) = ms.empirical_bayes(sigma2_prev);
             match opts.solver {
                 Solver::Rnn => {
                     // Eq. 5.13 with αᵢ = σ²/σ_pᵢ²: the ridge and the prior's pull.
                     let ridge = &ms.pr * s2;
                     let pull = &ms.c * s2;
-                    let run = rnn::run_with_prior_gram(&ms.hr, &ms.g, &sys.dx, &ridge, &pull, &ro);
+                    let run = rnn::run_with_prior_gram(&ms.hr, &ms.g, &ms.dx, &ridge, &pull, &ro);
                     let z = run.states.clone();
                     keep_run(run, Some(&ms.w), first_rnn);
                     (z, s2)
@@ -231,7 +245,7 @@ pub(super) fn linear_step(
                 Solver::Svd | Solver::Lm => {
                     let x0 = total.component_mul(&sc.s);
                     let _ = z;
-                    (augmented_svd_step(&ms, &sys.dx, &x0, s2), s2)
+                    (augmented_svd_step(&ms, &sc.hp, &sys.dx, &x0, s2), s2)
                 }
             }
         }

@@ -93,6 +93,16 @@ pub struct SolveOptions {
     /// residual and shrinks after one that raised it.
     #[serde(default = "default_trust_region")]
     pub trust_region_mm: f64,
+    /// Under a prior, start the trust region where the prior puts the tips
+    /// (twice the largest tip motion of a prior-sized error, at least
+    /// `trust_region_mm`) and size it by the ratio of the MAP objective's actual
+    /// to predicted reduction, taking back a step that raised it. Fewer outer
+    /// iterations (180 touches of §5.5.1: 7 → 4), but the evidence widths are
+    /// re-estimated along another path, which moves the noisy answers by up to
+    /// 3e-3 mm, beyond what the recorded answers allow
+    /// (tests/fixtures/identify-answers.json): off until they are recorded again.
+    #[serde(default)]
+    pub trust_region_from_prior: bool,
 }
 
 impl Default for SolveOptions {
@@ -111,6 +121,7 @@ impl Default for SolveOptions {
             estimator: Estimator::Map,
             prior_widths: PriorWidths::default(),
             trust_region_mm: DEFAULT_TRUST_REGION_MM,
+            trust_region_from_prior: false,
         }
     }
 }

@@ -153,10 +153,12 @@ pub(super) struct MapSystem {
     pub(super) c: DVector<f64>,
     /// Degrees of freedom of the rows (equations less eliminated unknowns).
     rows_dof: f64,
-    /// `ΔX` and the triangular factor `R` of `[H_r ΔX] = Q R` (when there are
-    /// more rows than columns): `‖H_r z + ΔX‖ = ‖R [z; 1]‖`, so the residual
-    /// of each trial step costs `r²`, not a pass over the rows.
-    dx: DVector<f64>,
+    /// `ΔX` in the rows of `hr` (the linearisation's compact rows: at most `r + 1` of them,
+    /// `‖H_r z + ΔX‖` unchanged), so a trial step's residual costs `r²`, not
+    /// a pass over the touches.
+    pub(super) dx: DVector<f64>,
+    /// Without compact rows and with more rows than columns, the triangular
+    /// factor `R` of `[H_r ΔX] = Q R`: `‖H_r z + ΔX‖ = ‖R [z; 1]‖`.
     residual_factor: Option<DMatrix<f64>>,
 }
 
@@ -180,19 +182,21 @@ impl MapSystem {
     /// (physical, the set's order) and the total error so far `total`.
     pub(super) fn new(sys: &LinearSystem, sc: &Scaled, widths: &[f64], total: &DVector<f64>, eliminated: usize) -> MapSystem {
         let w = seen_basis(sc);
-        let hr = &sc.hp * &w;
+        // The linearisation's compact rows: H_r = Q R_H W and ‖H_r z + ΔX‖ =
+        // ‖R_H W z + r_ΔX‖ (the rows beyond R's carry nothing).
+        let hr = &sc.rows * &w;
         let g = rnn::gram(&hr);
-        let b = hr.tr_mul(&sys.dx);
+        let b = hr.tr_mul(&sc.rows_dx);
         let rows_dof = sys.dx.len().saturating_sub(eliminated) as f64;
         let r = w.ncols();
         let m = hr.nrows();
-        let residual_factor = (m > r + 1).then(|| {
+        let residual_factor = (!sc.compact && m > r + 1).then(|| {
             let mut a = DMatrix::zeros(m, r + 1);
             a.columns_mut(0, r).copy_from(&hr);
-            a.set_column(r, &sys.dx);
+            a.set_column(r, &sc.rows_dx);
             a.qr().r()
         });
-        let mut ms = MapSystem { w, hr, g, b, precision: DVector::zeros(widths.len()), pr: DMatrix::zeros(r, r), c: DVector::zeros(r), rows_dof, dx: sys.dx.clone(), residual_factor };
+        let mut ms = MapSystem { w, hr, g, b, precision: DVector::zeros(widths.len()), pr: DMatrix::zeros(r, r), c: DVector::zeros(r), rows_dof, dx: sc.rows_dx.clone(), residual_factor };
         ms.set_widths(sc, widths, total);
         ms
     }
@@ -217,7 +221,7 @@ impl MapSystem {
     /// The step, the residual sum of squares it leaves and the effective
     /// degrees of freedom `tr(A⁻¹ HᵀH)` (the hat matrix's trace), for the noise
     /// variance `sigma2`.
-    pub(super) fn solve(&self, dx: &DVector<f64>, sigma2: f64) -> (DVector<f64>, f64, f64) {
+    pub(super) fn solve(&self, sigma2: f64) -> (DVector<f64>, f64, f64) {
         let r = self.dim();
         // A floor far below any prior weight keeps A invertible when σ² is
         // rounding (noise-free data on a rank-deficient set).
@@ -237,41 +241,41 @@ impl MapSystem {
                 (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), (&inv * &self.g).trace())
             }
         };
-        let rss = self.residual_sum_of_squares(&z, dx);
+        let rss = self.residual_sum_of_squares(&z);
         (z, rss, dof)
     }
 
-    /// `‖H_r z + ΔX‖²`, from the triangular factor for the system's own `ΔX`.
-    fn residual_sum_of_squares(&self, z: &DVector<f64>, dx: &DVector<f64>) -> f64 {
+    /// `‖H_r z + ΔX‖²`: in the compact rows, or from the residual factor.
+    fn residual_sum_of_squares(&self, z: &DVector<f64>) -> f64 {
         match &self.residual_factor {
-            Some(rf) if dx == &self.dx => {
+            Some(rf) => {
                 let r = z.len();
                 (0..=r).map(|i| {
                     let v: f64 = (i..r).map(|j| rf[(i, j)] * z[j]).sum::<f64>() + rf[(i, r)];
                     v * v
                 }).sum()
             }
-            _ => (&self.hr * z + dx).norm_squared(),
+            None => (&self.hr * z + &self.dx).norm_squared(),
         }
     }
 
     /// The noise variance by empirical Bayes, `σ² = RSS / (m − tr hat)`, iterated
     /// to its fixed point from `start` (or from the least-squares estimate),
     /// with the step at it.
-    pub(super) fn empirical_bayes(&self, dx: &DVector<f64>, start: Option<f64>) -> (DVector<f64>, f64, f64) {
+    pub(super) fn empirical_bayes(&self, start: Option<f64>) -> (DVector<f64>, f64, f64) {
         let mut s2 = match start {
             Some(v) if v > 0.0 => v,
             _ => {
-                let (_, rss, dof) = self.solve(dx, 0.0);
+                let (_, rss, dof) = self.solve(0.0);
                 rss / (self.rows_dof - dof).max(1.0)
             }
         };
-        let mut out = self.solve(dx, s2);
+        let mut out = self.solve(s2);
         for _ in 0..100 {
             let next = out.1 / (self.rows_dof - out.2).max(1.0);
             let done = (next - s2).abs() <= 1e-6 * s2.max(f64::MIN_POSITIVE);
             s2 = next.max(f64::MIN_POSITIVE);
-            out = self.solve(dx, s2);
+            out = self.solve(s2);
             if done {
                 break;
             }
@@ -284,7 +288,7 @@ impl MapSystem {
     /// answer and the noise variance `sigma2`: the unseen motions, projected out
     /// of `H`, keep the prior's variance.
     pub(super) fn posterior_covariance(&self, sc: &Scaled, sigma2: f64) -> DMatrix<f64> {
-        self.posterior_covariance_with(&rnn::gram(&sc.hp), sc, sigma2)
+        self.posterior_covariance_with(&rnn::gram(&sc.rows), sc, sigma2)
     }
 
     /// [`posterior_covariance`](Self::posterior_covariance) with `HᵀH` of the
@@ -327,9 +331,9 @@ impl MapSystem {
     /// The truncated-SVD comparator: the least-squares step over the singular
     /// directions whose data precision exceeds the prior's, the noise variance
     /// from the full least-squares residual.
-    pub(super) fn truncated(&self, dx: &DVector<f64>) -> (DVector<f64>, f64, f64) {
+    pub(super) fn truncated(&self) -> (DVector<f64>, f64, f64) {
         let r = self.dim();
-        let (_, rss, dof) = self.solve(dx, 0.0);
+        let (_, rss, dof) = self.solve(0.0);
         let s2 = rss / (self.rows_dof - dof).max(1.0);
         let eig = SymmetricEigen::new(self.g.clone());
         let mut z = DVector::zeros(r);
@@ -348,12 +352,14 @@ impl MapSystem {
 
 /// The same MAP step by the SVD of the augmented system
 /// `[H_r; σ Λ^{1/2} W] z ≈ −[ΔX; σ Λ^{1/2} x₀]` (QR, then the SVD of its small
-/// triangular factor).
-pub(super) fn augmented_svd_step(ms: &MapSystem, dx: &DVector<f64>, x0: &DVector<f64>, sigma2: f64) -> DVector<f64> {
-    let (m, n, r) = (ms.hr.nrows(), ms.w.nrows(), ms.dim());
+/// triangular factor), on the touches' own rows `hp`, `dx` (the scaled,
+/// projected `H` and `ΔX`): the SVD solver keeps them (see `solve`).
+pub(super) fn augmented_svd_step(ms: &MapSystem, hp: &DMatrix<f64>, dx: &DVector<f64>, x0: &DVector<f64>, sigma2: f64) -> DVector<f64> {
+    let hr = hp * &ms.w;
+    let (m, n, r) = (hr.nrows(), ms.w.nrows(), ms.dim());
     let sigma = sigma2.sqrt();
     let mut aug = DMatrix::zeros(m + n, r);
-    aug.rows_mut(0, m).copy_from(&ms.hr);
+    aug.rows_mut(0, m).copy_from(&hr);
     let mut rhs = DVector::zeros(m + n);
     rhs.rows_mut(0, m).copy_from(dx);
     for i in 0..n {
@@ -425,10 +431,10 @@ pub(super) fn evidence_widths_system(rule: PriorWidths, sys: &LinearSystem, sc: 
     let bound: Vec<f64> = given.to_vec();
     let x0 = total.component_mul(&sc.s);
     let mut ms = MapSystem::new(sys, sc, &widths, total, eliminated);
-    let gram = rnn::gram(&sc.hp);
+    let gram = rnn::gram(&sc.rows);
     for _ in 0..iterations {
         ms.set_widths(sc, &widths, total);
-        let (z, v, _) = ms.empirical_bayes(&sys.dx, s2);
+        let (z, v, _) = ms.empirical_bayes(s2);
         s2 = Some(v);
         let mean = (&x0 + &ms.w * z).component_div(&sc.s);
         let post = ms.posterior_variances_with(&gram, sc, v);
@@ -453,7 +459,7 @@ pub(super) fn evidence_widths_system(rule: PriorWidths, sys: &LinearSystem, sc: 
         }
     }
     ms.set_widths(sc, &widths, total);
-    let v = ms.empirical_bayes(&sys.dx, s2).1;
+    let v = ms.empirical_bayes(s2).1;
     (widths, v, ms)
 }
 

@@ -152,6 +152,46 @@ impl IdentifyReport {
     }
 }
 
+/// A step the trust region has yet to judge: the linearisation it was made at,
+/// the MAP objective `½‖ΔX‖² + ½ σ² Σ (Δρᵢ/σ_pᵢ)²` there and the reduction the
+/// linearisation predicts for it, under the σ² and widths it was made with.
+struct TakenStep {
+    sys: LinearSystem,
+    d: DVector<f64>,
+    limited: bool,
+    robot_before: Robot,
+    /// The prior's term at the total error after the step, `½ σ² Σ (Δρᵢ/σ_pᵢ)²`.
+    prior_after: f64,
+    objective_before: f64,
+    predicted_reduction: f64,
+    /// The largest tip motion over the touches, mm.
+    tip_motion: f64,
+}
+
+impl TakenStep {
+    fn new(sys: LinearSystem, d: DVector<f64>, limited: bool, robot_before: Robot, total_after: &DVector<f64>, widths: &[f64], sigma2: Option<f64>) -> TakenStep {
+        let s2 = sigma2.unwrap_or(0.0);
+        let prior = |t: &dyn Fn(usize) -> f64| 0.5 * s2 * widths.iter().enumerate().map(|(i, w)| (t(i) / w).powi(2)).sum::<f64>();
+        let prior_after = prior(&|i| total_after[i]);
+        let prior_before = prior(&|i| total_after[i] - d[i]);
+        let objective_before = 0.5 * sys.dx.norm_squared() + prior_before;
+        let predicted = 0.5 * (&sys.dx + &sys.h * &d).norm_squared() + prior_after;
+        let tip_motion = (0..sys.tips.len()).map(|l| (sys.tip_jacobian(l) * &d).norm()).fold(0.0, f64::max);
+        TakenStep { sys, d, limited, robot_before, prior_after, objective_before, predicted_reduction: objective_before - predicted, tip_motion }
+    }
+
+    /// The objective at the linearisation after the step.
+    fn objective_at(&self, after: &LinearSystem) -> f64 {
+        0.5 * after.dx.norm_squared() + self.prior_after
+    }
+}
+
+/// The tip motion a prior-sized error gives the touch it moves most, mm:
+/// `max_l √(Σᵢ ‖J_l,i‖² σ_pᵢ²)` over the touches' position Jacobians.
+fn prior_reach(sys: &LinearSystem, widths: &[f64]) -> f64 {
+    (0..sys.tips.len()).map(|l| widths.iter().enumerate().map(|(i, w)| sys.tip_column(l, i).norm_squared() * w * w).sum::<f64>().sqrt()).fold(0.0, f64::max)
+}
+
 /// Identifies the parameter errors of `model` starting from `nominal`.
 pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Result<IdentifyReport, IdentifyError> {
     let set = model.parameters().clone();
@@ -169,6 +209,13 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         return Err(IdentifyError::Declaration { what: "the touches give non-finite constraint values (coincident or degenerate touches)".into() });
     }
     let motions0 = unseen(model, &sys0, opts);
+    // Every product after the linearisation's one QR in its compact rows
+    // (`Scaled::rows`), except for the SVD solver, the comparator, which keeps
+    // the touches' rows bit for bit as its answers were recorded: on the
+    // compact rows two of its noise-free answers (Table 5.4's 11- and 15-touch
+    // sets) moved by up to 9e-8 mm along directions their tips do not see (the
+    // tips within 1e-12 mm), past the recorded answers' 1e-9.
+    let compact = opts.solver != Solver::Svd;
     let needed = n - motions0.len();
     let m = sys0.dx.len();
     // Every determinable parameter needs an equation, with a prior too: the
@@ -180,7 +227,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             more_needed: needed_rows - m,
         });
     }
-    let sc0 = scale_and_project(&sys0, &motions0);
+    let sc0 = scale_and_project(&sys0, &motions0, compact);
     let dec0 = decompose(&sc0, opts.rank_tolerance, false);
     // Under a prior nothing is undetermined: the prior holds what the data do
     // not see, and the report names it.
@@ -208,26 +255,67 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     let lm = matches!(opts.solver, Solver::Lm) && !(opts.prior.is_some() && opts.estimator == Estimator::TruncatedSvd);
 
     if !lm {
-        // The trust region's radius: the stated bound at first, doubled after a
-        // step that lowered the residual (up to 64 times the bound, so a start
-        // far from the answer is not held to 2 mm an iteration), quartered
-        // after one that raised it (down to a 64th).
+        // The trust region (under a prior): its radius starts where the prior
+        // puts the tips (twice the tip motion a prior-sized error gives the
+        // touch it moves most, no less than the stated bound), and follows the
+        // ratio of the MAP objective's actual to its predicted reduction over
+        // the step just taken, as a trust-region method does (Nocedal & Wright,
+        // Algorithm 4.1): a step that did worse than a quarter of its
+        // prediction shrinks the radius to a quarter of its tip motion, one
+        // that did better than three quarters at the boundary doubles it, and
+        // one that raised the objective is taken back and retried shorter from
+        // the same linearisation.
+        //
+        // That is `SolveOptions::trust_region_from_prior`; the default keeps the
+        // rule the recorded answers were made with: the stated bound at first,
+        // doubled after a step that lowered the residual (up to 64 times the
+        // bound), quartered after one that raised it (down to a 64th).
+        let gain_ratio = opts.trust_region_from_prior && opts.prior.is_some();
         let mut radius = opts.trust_region_mm;
+        let mut radius_cap = f64::INFINITY;
         let mut previous_rms = f64::INFINITY;
+        let mut pending: Option<TakenStep> = None;
         for it in 0..opts.max_iterations {
             let sys = if it == 0 { sys0.clone() } else { model.linearise(&robot) };
             evaluations += 1;
-            if it > 0 {
+            if gain_ratio && it == 0 {
+                radius = opts.trust_region_mm.max(2.0 * prior_reach(&sys, &widths));
+                radius_cap = 64.0 * radius;
+            }
+            if !gain_ratio && it > 0 {
                 radius = if sys.rms() < previous_rms { (2.0 * radius).min(64.0 * opts.trust_region_mm) } else { (radius / 4.0).max(opts.trust_region_mm / 64.0) };
             }
             previous_rms = sys.rms();
+            if let Some(step) = pending.take() {
+                let actual = step.objective_before - step.objective_at(&sys);
+                let rho = if step.predicted_reduction > 1e-12 * step.objective_before { actual / step.predicted_reduction } else { 1.0 };
+                if rho < 0.25 {
+                    radius = 0.25 * step.tip_motion;
+                } else if rho > 0.75 && step.limited {
+                    radius = (2.0 * radius).min(radius_cap);
+                }
+                if rho < 0.0 {
+                    // Taken back: the same linearisation's step, shortened.
+                    let TakenStep { sys, mut d, robot_before, .. } = step;
+                    total -= &d;
+                    limit_step(&sys, &mut d, radius);
+                    limited_steps += 1;
+                    let (ml, ma) = max_steps(&set, &d);
+                    history.push(IterationRecord { residual_rms: sys.rms(), max_length_step_mm: ml, max_angle_step_rad: ma });
+                    robot = robot_before.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
+                    total += &d;
+                    iterations = it + 1;
+                    pending = Some(TakenStep::new(sys, d, true, robot_before, &total, &widths, sigma2));
+                    continue;
+                }
+            }
             // Under a prior the unseen motions are those of the nominal model,
             // held for every iteration: what becomes (nearly) invisible only as
             // the residual shrinks to the noise, like the uniform scale, the
             // prior holds, and a set that changed from one iteration to the next
             // would move the answer with it.
             let motions = if it == 0 || opts.prior.is_some() { motions0.clone() } else { unseen(model, &sys, opts) };
-            let sc = scale_and_project(&sys, &motions);
+            let sc = scale_and_project(&sys, &motions, compact);
             let (mut d, s2) = linear_step(model, &sys, &sc, &set, &total, opts, sigma2, &mut widths, it == 0, &mut first_rnn);
             sigma2 = s2;
             let limited = opts.prior.is_some() && limit_step(&sys, &mut d, radius);
@@ -237,6 +325,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             if !(ml.is_finite() && ma.is_finite()) {
                 return Err(IdentifyError::Diverged { detail: format!("iteration {} gave a non-finite step", it + 1) });
             }
+            let robot_before = robot.clone();
             robot = robot.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
             total += &d;
             iterations = it + 1;
@@ -244,6 +333,9 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
                 termination = Termination::Converged;
                 last = Some((sys, motions, sc));
                 break;
+            }
+            if gain_ratio {
+                pending = Some(TakenStep::new(sys, d, limited, robot_before, &total, &widths, sigma2));
             }
         }
     } else {
@@ -272,7 +364,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         // the answer until it settles (the prior's weight depends on it).
         if opts.prior.is_some() {
             let ms = MapSystem::new(&sys0, &sc0, &widths, &total, model.eliminated_unknowns());
-            sigma2 = Some(ms.empirical_bayes(&sys0.dx, None).1);
+            sigma2 = Some(ms.empirical_bayes(None).1);
             if opts.prior_widths != PriorWidths::Given {
                 let (w, s2) = evidence_widths(opts.prior_widths, &sys0, &sc0, &set, &given_widths(opts, &set), &widths, &total, model.eliminated_unknowns(), sigma2, EVIDENCE_STEPS);
                 widths = w;
@@ -294,13 +386,13 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             let d = &w * &z;
             let here = nominal.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
             let sys = model.linearise(&here);
-            let sc = scale_and_project(&sys, &motions0);
+            let sc = scale_and_project(&sys, &motions0, compact);
             let s2 = if opts.prior_widths != PriorWidths::Given {
                 let (w, s2) = evidence_widths(opts.prior_widths, &sys, &sc, &set, &given_widths(opts, &set), &widths, &d, model.eliminated_unknowns(), sigma2, EVIDENCE_STEPS);
                 widths = w;
                 s2
             } else {
-                MapSystem::new(&sys, &sc, &widths, &d, model.eliminated_unknowns()).empirical_bayes(&sys.dx, sigma2).1
+                MapSystem::new(&sys, &sc, &widths, &d, model.eliminated_unknowns()).empirical_bayes(sigma2).1
             };
             let settled = sigma2.is_some_and(|old| (s2 / old - 1.0).abs() < 0.05);
             sigma2 = Some(s2);
@@ -326,7 +418,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         _ => {
             let sys = model.linearise(&robot);
             let motions = if opts.prior.is_some() { motions0.clone() } else { unseen(model, &sys, opts) };
-            let sc = scale_and_project(&sys, &motions);
+            let sc = scale_and_project(&sys, &motions, compact);
             (sys, motions, sc)
         }
     };
@@ -356,8 +448,8 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         Some(_) => {
             let ms = MapSystem::new(&sys, &sc, &widths, &total, model.eliminated_unknowns());
             let s2 = match opts.estimator {
-                Estimator::Map => ms.empirical_bayes(&sys.dx, sigma2).1,
-                Estimator::TruncatedSvd => ms.truncated(&sys.dx).1,
+                Estimator::Map => ms.empirical_bayes(sigma2).1,
+                Estimator::TruncatedSvd => ms.truncated().1,
             };
             cov = ms.posterior_covariance(&sc, s2);
             noise_sigma_mm = Some(s2.sqrt());

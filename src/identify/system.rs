@@ -88,9 +88,18 @@ pub trait ErrorModel {
 }
 
 /// The column scales, the scaled matrix and its restriction to the determined
-/// directions.
+/// directions, with the system in as few rows as it takes.
 pub(super) struct Scaled {
     pub(super) s: DVector<f64>,
     pub(super) hp: DMatrix<f64>,
     pub(super) gauge: Vec<DVector<f64>>,
+    /// `[H_p ΔX]` in `k ≤ n + 1` rows with the same inner products: the
+    /// triangular factor `R` of `[H_p ΔX] = Q R` when there are more rows than
+    /// that (`compact`), else the rows themselves. `‖H_p x + ΔX‖ = ‖R_H x + r_ΔX‖`
+    /// and `H_pᵀH_p = R_HᵀR_H`, so every product of one linearisation after the
+    /// one QR (the MAP step, the evidence loop, the trial residuals, the
+    /// posterior) costs powers of `n`, not `m · n²`.
+    pub(super) rows: DMatrix<f64>,
+    pub(super) rows_dx: DVector<f64>,
+    pub(super) compact: bool,
 }

@@ -269,8 +269,14 @@ fn cases(datasets: &[Dataset]) -> Vec<Case> {
 }
 
 fn run_case(case: &Case, datasets: &[Dataset]) -> Outcome {
+    run_case_with(case, datasets, false)
+}
+
+/// [`run_case`], with the trust region started from the prior and sized by the
+/// gain ratio (`SolveOptions::trust_region_from_prior`) if asked.
+fn run_case_with(case: &Case, datasets: &[Dataset], trust_region_from_prior: bool) -> Outcome {
     let d = datasets.iter().find(|d| d.name == case.dataset).expect("case names a data set");
-    let mut opts = SolveOptions { fix_unseen_motions: case.fix_unseen_motions, ..SolveOptions::default().with_solver(case.solver) };
+    let mut opts = SolveOptions { fix_unseen_motions: case.fix_unseen_motions, trust_region_from_prior, ..SolveOptions::default().with_solver(case.solver) };
     if let Some(a) = case.alpha_relative {
         opts.rnn.alpha_relative = a;
     }
@@ -462,4 +468,31 @@ fn every_solver_gives_the_recorded_answers() {
     }
     eprintln!("{} recorded answers: {exact} within 1e-9 mm of the recorded one (parameters up to the unseen motions, and tips); largest parameter change {worst_params:e} mm, largest tip change {worst_tips:e} mm", fixture.answers.len());
     assert!(failures.is_empty(), "{} of {} answers changed:\n{}", failures.len(), fixture.answers.len(), failures.join("\n"));
+}
+
+/// The trust region started from the prior's reach and sized by the gain ratio
+/// (`SolveOptions::trust_region_from_prior`) reaches the recorded answers of the
+/// benchmark's 180 touches (every plane model, RNN and SVD) within the
+/// fixture's own bound, in fewer outer iterations than the recorded ones (7
+/// there; the stated-bound region holds the first four steps to 2 mm of tip
+/// motion). On the noisy Table 5.4/5.2 sets it moves answers beyond the
+/// bound (up to 3e-3 mm: the evidence widths are re-estimated along another
+/// path), which is why it is not the default.
+#[test]
+fn the_prior_trust_region_reaches_the_recorded_answers_in_fewer_iterations() {
+    let fixture: Fixture = serde_json::from_str(&std::fs::read_to_string(fixture_path()).expect("fixture")).expect("fixture parses");
+    let mut checked = 0;
+    for a in fixture.answers.iter().filter(|a| a.case.dataset == "bench-180" && a.case.solver != Solver::Lm) {
+        let got = run_case_with(&a.case, &fixture.datasets, true);
+        let (Outcome::Solved { iterations: i0, errors: e0, unseen, .. }, Outcome::Solved { termination, iterations: i1, errors: e1, .. }) = (&a.outcome, &got) else {
+            panic!("{:?}: was {:?}, now {got:?}", a.case, a.outcome);
+        };
+        assert_eq!(termination, "Converged", "{:?}", a.case);
+        assert!(i1 < i0, "{:?}: {i1} iterations, recorded {i0}", a.case);
+        let (params, tips) = difference(&a.case, &fixture.datasets, e0, e1, unseen);
+        let r = a.reproducibility;
+        assert!(params <= bound(r.params_mm) && tips <= bound(r.tips_mm), "{:?}: parameters moved {params:e} mm (bound {:e}), tips {tips:e} mm (bound {:e})", a.case, bound(r.params_mm), bound(r.tips_mm));
+        checked += 1;
+    }
+    assert_eq!(checked, 8, "four plane models, two solvers");
 }
