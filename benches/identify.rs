@@ -66,10 +66,11 @@ fn aligned_difference_model(bencher: divan::Bencher, solver: Solver) {
     });
 }
 
-/// The same with the trust region started from the prior's reach and sized by
-/// the gain ratio (`SolveOptions::trust_region_from_prior`).
+/// The aligned difference model with the trust region started from the prior's reach and sized by
+/// the gain ratio (`SolveOptions::trust_region_from_prior`); named apart from
+/// `aligned_difference_model`, which scripts/bench-scipy.sh selects by substring.
 #[divan::bench(args = [Solver::Rnn, Solver::Svd])]
-fn aligned_difference_model_trust_from_prior(bencher: divan::Bencher, solver: Solver) {
+fn prior_trust_region_difference_model(bencher: divan::Bencher, solver: Solver) {
     let (data, p) = problem(PlaneModel::Difference);
     let opts = SolveOptions { trust_region_from_prior: true, ..SolveOptions::default().with_solver(solver) };
     bencher.bench(|| {
