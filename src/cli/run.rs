@@ -21,13 +21,25 @@ use tokio::io::{AsyncBufReadExt, BufReader};
 /// default scenario and plan, and the mock's sources if it must build it.
 const SOURCE_DIR: &str = env!("CARGO_MANIFEST_DIR");
 
+/// The plan `run --sim` collects when none is given: the realistic set-up's
+/// touches designed for accuracy (`probecal design`), the x plate touched in
+/// both arm configurations so that the shoulder offset d3 is seen (README,
+/// "Designing the touches"). The random plan of Appendix 5 is
+/// scripts/plans/realistic-step-plate.toml.
+pub const DEFAULT_SIM_PLAN: &str = "scripts/plans/realistic-two-arms-designed.toml";
+
+/// The scenario `run --sim` simulates when none is given: the realistic world
+/// (thesis §5.5.2) with the LEFT-arm clear point the default plan goes through.
+pub const DEFAULT_SIM_SCENARIO: &str = "mocks/scenarios/realistic-two-arms.toml";
+
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// Run against the simulated PUMA: `puma-mock` serves a scenario on a
     /// pseudo-terminal and the job drives it like a real controller.
     #[arg(long)]
     pub sim: bool,
-    /// The mock's scenario (with --sim; default mocks/scenarios/realistic.toml).
+    /// The mock's scenario (with --sim; default mocks/scenarios/realistic-two-arms.toml:
+    /// the realistic set-up with the clear point the two-arm plan needs).
     #[arg(long, requires = "sim")]
     pub scenario: Option<PathBuf>,
     /// Draw the simulated world with this seed instead of the scenario's (with
@@ -42,7 +54,8 @@ pub struct RunArgs {
     /// The controller's serial device (without --sim; `probecal ports` lists them).
     #[arg(long, env = "PROBECAL_PORT", required_unless_present = "sim")]
     pub port: Option<String>,
-    /// The collection plan (default with --sim: scripts/plans/realistic-step-plate.toml).
+    /// The collection plan (default with --sim: scripts/plans/realistic-two-arms-designed.toml,
+    /// the touches designed for that set-up, both arm configurations on the x plate).
     #[arg(long, required_unless_present = "sim")]
     pub plan: Option<PathBuf>,
     /// Where the touch log and the results go (a directory; default: a new
@@ -71,7 +84,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     let source = Path::new(SOURCE_DIR);
     let plan_path = match &args.plan {
         Some(p) => p.clone(),
-        None => source.join("scripts/plans/realistic-step-plate.toml"),
+        None => source.join(DEFAULT_SIM_PLAN),
     };
     let plan = Plan::load(&plan_path).map_err(CliError::bad_input)?;
     let out = match &args.out {
@@ -92,7 +105,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         let mut mock = None;
         // The §5.5.2 shop-floor set-up: Table 5.6's errors, three plates and a
         // step plate, probe and servo noise.
-        let scenario = args.sim.then(|| args.scenario.clone().unwrap_or_else(|| source.join("mocks/scenarios/realistic.toml")));
+        let scenario = args.sim.then(|| args.scenario.clone().unwrap_or_else(|| source.join(DEFAULT_SIM_SCENARIO)));
         // The seed the mock draws its true robot with, passed to it explicitly
         // and recorded, so the report can rebuild that robot (its volumetric
         // accuracy) from the scenario.

@@ -127,14 +127,17 @@ fn posterior_covariance_predicts_the_error_over_seeds() {
     assert!(outside.len() <= 4 && outside.iter().all(|(_, r)| *r <= 6.0), "RMS error over predicted σ outside [0.5, 2]: {outside:?}; all: {ratios:?}");
 }
 
-/// The default `probecal run --sim` plan and scenario, world seeds 1–10 (their
-/// touch logs recorded by `scripts/calibration-seeds.sh`, in
-/// tests/data/run-sim-seeds), identified as `run` does (fit model, the plan's
+/// Appendix 5's random plan on the realistic scenario (scripts/plans/
+/// realistic-step-plate.toml, `run --sim`'s default before the two-arm
+/// designed plan), world seeds 1–10 (their touch logs recorded by
+/// `scripts/calibration-seeds.sh`, in tests/data/run-sim-seeds), identified as `run` does (fit model, the plan's
 /// hold-out, the prior's widths estimated from the touches), measured against
 /// the true robot near the plates and over the touches' box after rigid
 /// alignment. The figures are the README's ten-seed table, held within 10 %:
 /// where the estimator changes, they are measured again
-/// (`PROBECAL=target/release/probecal OUT=DIR scripts/calibration-seeds.sh 1 10`).
+/// (`PROBECAL=target/release/probecal PROBECAL_ARGS="--scenario
+/// mocks/scenarios/realistic.toml --plan scripts/plans/realistic-step-plate.toml"
+/// OUT=DIR scripts/calibration-seeds.sh 1 10`).
 /// The logs are today's agent's, which checks each touch's straight lines as
 /// the controller will make them before the approach (no attempt refused by
 /// the controller on any seed; 52 redrawn by the check, 2 given up, 218

@@ -285,15 +285,59 @@ fn report_renders_in_headless_chromium() {
     assert!(orange > 500 && blue > 500, "the plots' colours are missing from the screenshot: {orange} orange, {blue} blue pixels");
 }
 
-/// The default `probecal run --sim` (the realistic scenario and its plan, 60
-/// touches on each plate and 20 on each step face): the report shows the true
-/// volumetric accuracy and the collection, in the page, in `--json` and on the
+/// The default `probecal run --sim` (README's first command): the two-arm
+/// designed plan (scripts/plans/realistic-two-arms-designed.toml) on the
+/// realistic-two-arms world, scenario seed 56, plan seed 11. Every designed
+/// touch is collected, and the run PASSES at the default 0.2 mm because its
+/// 95 % bound is below it; the truth, known in simulation, lies within the
+/// bound. Measured on this run (release build): true rigid-aligned RMS after
+/// calibration 0.0559 mm near the plates and 0.1223 over the box, predicted
+/// 0.0802 with its bound 0.1301. The README quotes 0.056, 0.12, 0.080 and
+/// 0.13: held within 25 %.
+#[test]
+fn the_default_run_passes_on_the_designed_two_arm_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--json"]).arg("--out").arg(&out).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "the default run does not pass: {stderr}");
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
+    let c = &json["collection"];
+    assert_eq!((c["recorded"].as_u64(), c["given_up"].as_u64()), (Some(220), Some(0)), "every designed touch: {c}");
+    assert_eq!(json["volumetric"]["scenario_seed"], 56, "realistic-two-arms.toml's seed");
+    let volumes = json["volumetric"]["volumes"].as_array().unwrap();
+    let after = |i: usize| volumes[i]["after"]["rigid"]["rms"].as_f64().unwrap();
+    let predicted = json["predicted_accuracy"].as_array().unwrap();
+    assert_eq!(predicted[0]["name"], "plates");
+    let (expected, bound) = (predicted[0]["rms_mm"].as_f64().unwrap(), predicted[0]["rms_bound_mm"].as_f64().unwrap());
+    for (what, got, quoted) in [("true near the plates", after(0), 0.056), ("true over the box", after(1), 0.12), ("predicted near the plates", expected, 0.080), ("its 95 % bound", bound, 0.13)] {
+        assert!((got - quoted).abs() <= 0.25 * quoted, "{what}: {got} mm, the README quotes {quoted}");
+    }
+    assert!(after(0) <= bound, "the truth {} mm lies beyond the bound {bound} mm the verdict passed on", after(0));
+    assert_eq!(json["verdict"]["passed"], true, "{}", json["verdict"]);
+    assert!(out.join("report.html").is_file() && out.join("params.json").is_file(), "no report or model in {}", out.display());
+}
+
+/// `probecal run --sim` on the random plan of Appendix 5 (the realistic
+/// scenario and scripts/plans/realistic-step-plate.toml, 60 touches on each
+/// plate and 20 on each step face): the report shows the true volumetric
+/// accuracy and the collection, in the page, in `--json` and on the
 /// terminal, and the page's numbers are the JSON's.
 #[test]
 fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--json"]).arg("--out").arg(&out).output().unwrap();
+    let root = env!("CARGO_MANIFEST_DIR");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal"))
+        .args(["run", "--sim", "--json"])
+        .arg("--scenario")
+        .arg(format!("{root}/mocks/scenarios/realistic.toml"))
+        .arg("--plan")
+        .arg(format!("{root}/scripts/plans/realistic-step-plate.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     // Collected and identified: 0 passed, 4 not passed (the verdict follows
     // the predicted accuracy, checked in run::run_sim_then_replay).
