@@ -25,7 +25,8 @@ use probecal::agent::plan::{Plan, Strategy};
 use probecal::agent::reach::NominalReach;
 use probecal::kinematics::presets::puma560_probe;
 use probecal::link::val2::{Link, LinkConfig};
-use puma_mock::{Mock, Scenario};
+use puma_mock::{CommandCost, Mock, Scenario};
+use std::collections::BTreeMap;
 use std::cell::RefCell;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -56,6 +57,42 @@ struct Run {
     edge_median: f64,
     edge_max: f64,
     touches: usize,
+    /// Where the cycle's time went: per phase, (commands, s, s on the line)
+    /// summed over the cycles measured, and how many cycles.
+    phases: BTreeMap<String, (usize, f64, f64)>,
+    cycles: usize,
+}
+
+/// The phase of the cycle a command belongs to, from its text, the last
+/// command before it that is not a setting (`previous`) and the speed set
+/// (`speed`): a shift after a `WHERE` is the retract, one after
+/// `DO REACTI` a guarded pass (by its speed), other shifts the back-offs and
+/// steps toward the plate.
+fn phase(text: &str, previous: &str, speed: &str) -> String {
+    let t = text.trim();
+    let p = previous.trim();
+    let s = if t == "WHERE" {
+        "readings (WHERE)"
+    } else if t.starts_with("DO TYPE SIG") {
+        "trigger checks (DO TYPE SIG)"
+    } else if t.starts_with("SPEED") || t.starts_with("FINE") || t.starts_with("COARSE") {
+        "settings (SPEED, FINE, COARSE)"
+    } else if t.starts_with("DO REACTI") {
+        "guarded passes: DO REACTI"
+    } else if t.starts_with("DO MOVES SHIFT") && p == "WHERE" {
+        "retract"
+    } else if t.starts_with("DO MOVES SHIFT") && p.starts_with("DO REACTI") {
+        return format!("guarded pass at {speed}");
+    } else if t.starts_with("DO MOVES SHIFT") {
+        "steps and back-offs"
+    } else if t.starts_with("DO MOVE") {
+        "approach"
+    } else if t.starts_with("DELAY") {
+        "delays"
+    } else {
+        "other"
+    };
+    s.to_string()
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -97,6 +134,38 @@ async fn measure(strategy: Strategy, seed: u64) -> Run {
         })
         .collect();
     let n = report.touches.len();
+    // The commands of each measured cycle: those whose replies came between
+    // two consecutive touches on the same plate.
+    let costs: Vec<CommandCost> = mock.command_costs();
+    let mut phases: BTreeMap<String, (usize, f64, f64)> = BTreeMap::new();
+    let mut cycles = 0;
+    // `STRATEGIES_TRACE=1`: the commands of seed 1's first measured cycle.
+    let trace = seed == 1 && std::env::var_os("STRATEGIES_TRACE").is_some();
+    for w in at.windows(2).filter(|w| w[0].0 == w[1].0) {
+        if trace && cycles == 0 {
+            println!("{strategy:?}, seed 1, one cycle:");
+            for c in costs.iter().filter(|c| c.done.as_secs_f64() > w[0].1 && c.done.as_secs_f64() <= w[1].1) {
+                println!("  {:>7.3} s {:>6.3} s on the line  {}", c.total.as_secs_f64(), c.line.as_secs_f64(), c.text.trim());
+            }
+        }
+        cycles += 1;
+        let (mut previous, mut speed) = ("", "");
+        for c in &costs {
+            let done = c.done.as_secs_f64();
+            let t = c.text.trim();
+            if done > w[0].1 && done <= w[1].1 {
+                let e = phases.entry(phase(&c.text, previous, speed)).or_default();
+                e.0 += 1;
+                e.1 += c.total.as_secs_f64();
+                e.2 += c.line.as_secs_f64();
+            }
+            if t.starts_with("SPEED") {
+                speed = t.trim_end_matches(" ALWAYS");
+            } else if !(t.starts_with("FINE") || t.starts_with("COARSE")) {
+                previous = t;
+            }
+        }
+    }
     Run {
         s_per_touch: median(&mut cycle),
         session_s_per_touch: session / n.max(1) as f64,
@@ -104,6 +173,8 @@ async fn measure(strategy: Strategy, seed: u64) -> Run {
         edge_max: edge.iter().copied().fold(0.0, f64::max),
         edge_median: median(&mut edge),
         touches: n,
+        phases,
+        cycles,
     }
 }
 
@@ -116,6 +187,7 @@ fn main() {
     );
     println!("{:<12} {:>18} {:>18} {:>14} {:>18} {:>16} {:>8}", "strategy", "s/touch med/worst", "session s/touch", "bracket worst", "edge |mm| med", "edge |mm| worst", "touches");
     let mut cycles = Vec::new();
+    let mut breakdown = Vec::new();
     for (name, strategy) in [("thesis", Strategy::Thesis), ("edge-search", Strategy::EdgeSearch), ("guarded", Strategy::Guarded)] {
         let runs: Vec<Run> = SEEDS.map(|seed| rt.block_on(measure(strategy, seed))).collect();
         let col = |f: &dyn Fn(&Run) -> f64| {
@@ -131,6 +203,33 @@ fn main() {
         let touches: usize = runs.iter().map(|r| r.touches).min().unwrap_or(0);
         println!("{name:<12} {:>18} {:>18} {:>11.4} mm {:>15.4} mm {:>13.4} mm {:>8}", format!("{s:.2} / {s_w:.2}"), format!("{ss:.2} / {ss_w:.2}"), b_w, e, e_w, touches);
         cycles.push((name, s));
+        breakdown.push((name, runs));
+    }
+    println!("\nwhere a cycle's time goes (mean per touch over every seed's cycles; bytes at 9600 baud, 960 a second)");
+    println!("{:<12} {:<32} {:>9} {:>9} {:>10} {:>8}", "strategy", "phase", "commands", "s", "line s", "bytes");
+    for (name, runs) in &breakdown {
+        let mut sum: BTreeMap<&str, (usize, f64, f64)> = BTreeMap::new();
+        let n: usize = runs.iter().map(|r| r.cycles).sum();
+        for r in runs {
+            for (k, v) in &r.phases {
+                let e = sum.entry(k.as_str()).or_default();
+                e.0 += v.0;
+                e.1 += v.1;
+                e.2 += v.2;
+            }
+        }
+        let n = n.max(1) as f64;
+        let (mut c, mut t, mut l) = (0.0, 0.0, 0.0);
+        for (k, v) in &sum {
+            if v.0 as f64 / n < 0.05 {
+                continue;
+            }
+            println!("{name:<12} {k:<32} {:>9.1} {:>9.3} {:>10.3} {:>8.0}", v.0 as f64 / n, v.1 / n, v.2 / n, v.2 / n * 960.0);
+            c += v.0 as f64 / n;
+            t += v.1 / n;
+            l += v.2 / n;
+        }
+        println!("{name:<12} {:<32} {c:>9.1} {t:>9.3} {l:>10.3} {:>8.0}", "whole cycle", l * 960.0);
     }
     let thesis = cycles[0].1;
     for (name, s) in &cycles[1..] {

@@ -47,6 +47,20 @@ pub struct TrueReading {
     pub edge_gap_mm: Option<f64>,
 }
 
+/// One executed line and what it cost on the simulated clock: from the end
+/// of the previous line's reply to the end of this one's (its bytes in, the
+/// echo, the controller's time, the reply), and the part of that on the line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommandCost {
+    pub text: String,
+    /// The clock when its reply had been sent.
+    pub done: Duration,
+    pub total: Duration,
+    pub line: Duration,
+    /// The line's share of the clock when its reply had been sent.
+    pub line_at: Duration,
+}
+
 /// Why a motion stops before its end.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
@@ -132,6 +146,8 @@ pub struct Controller {
     pub touches: Vec<TimedTouch>,
     /// Every `WHERE` answered, with the truth beside it.
     pub readings: Vec<TrueReading>,
+    /// Every line executed, with its cost (a capture with the mock's costs).
+    pub costs: Vec<CommandCost>,
     /// The reaction armed for the next motion (`DO REACTI n`).
     pub reaction: Option<i32>,
     /// Draws the trigger latency of each reaction.
@@ -180,6 +196,7 @@ impl Controller {
             line_clock: Duration::ZERO,
             touches: Vec::new(),
             readings: Vec::new(),
+            costs: Vec::new(),
             reaction: None,
             // Its own stream of the seed: arming reactions leaves the world's
             // draws as they were.

@@ -24,10 +24,11 @@ pub mod pty;
 pub mod scenario;
 pub mod timing;
 
-pub use controller::{Controller, MotionPlan, Step, TimedTouch, TrueReading};
+pub use controller::{CommandCost, Controller, MotionPlan, Step, TimedTouch, TrueReading};
 pub use pty::spawn_pty;
 pub use scenario::{Faults, ProbeFault, Scenario, ScenarioError};
 
+use controller::CommandCost as Cost;
 use line::{FaultyLine, Input};
 use probecal::link::val2::dialect::{CR, CTRL_U, Command, LF};
 use probecal::sim::World;
@@ -99,6 +100,11 @@ impl Mock {
     /// joint readings, and the simulated time.
     pub fn true_touches(&self) -> Vec<TimedTouch> {
         self.lock().touches.clone()
+    }
+
+    /// Every line executed so far, with what it cost on the simulated clock.
+    pub fn command_costs(&self) -> Vec<CommandCost> {
+        self.lock().costs.clone()
     }
 
     /// Every `WHERE` answered so far, with the true ball's distance from the
@@ -202,7 +208,12 @@ impl Mock {
                 reply
             }
         };
-        out.send(reply.format().as_bytes()).await
+        out.send(reply.format().as_bytes()).await?;
+        let mut c = self.lock();
+        let (before, line_before) = c.costs.last().map_or((Duration::ZERO, Duration::ZERO), |k| (k.done, k.line_at));
+        let (done, line_at) = (c.clock, c.line_clock);
+        c.costs.push(Cost { text: text.to_string(), done, total: done.saturating_sub(before), line: line_at.saturating_sub(line_before), line_at });
+        Ok(())
     }
 
     /// Waits out a motion, watching the input for a complete `ABORT` line (the

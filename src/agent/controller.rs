@@ -171,6 +171,14 @@ pub trait Controller {
     async fn guarded_move_by(&mut self, _displacement: [f64; 3]) -> Result<(), Fault> {
         Err(Fault::Controller("this controller cannot stop a motion on the probe's signal (no guarded motion)".into()))
     }
+    /// The same away from the plate, stopping as soon as the controller sees
+    /// the probe's trigger go off (`DO REACTI -1001`, spec §3.1): the arm
+    /// brakes to a stop past the release point by what its speed and the
+    /// latency carry it. Refused before anything moves by a controller that
+    /// cannot.
+    async fn guarded_release_by(&mut self, _displacement: [f64; 3]) -> Result<(), Fault> {
+        Err(Fault::Controller("this controller cannot stop a motion on the probe's signal (no guarded motion)".into()))
+    }
     /// `SPEED n ALWAYS`.
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault>;
     /// `FINE ALWAYS` (true) or `COARSE ALWAYS` (false): the servo's end-of-motion
@@ -226,6 +234,9 @@ pub trait Layer {
     async fn guarded_move_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
         self.behind().guarded_move_by(displacement).await
     }
+    async fn guarded_release_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
+        self.behind().guarded_release_by(displacement).await
+    }
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
         self.behind().set_speed(percent).await
     }
@@ -270,6 +281,9 @@ impl<L: Layer> Controller for L {
     }
     async fn guarded_move_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
         Layer::guarded_move_by(self, displacement).await
+    }
+    async fn guarded_release_by(&mut self, displacement: [f64; 3]) -> Result<(), Fault> {
+        Layer::guarded_release_by(self, displacement).await
     }
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
         Layer::set_speed(self, percent).await

@@ -313,7 +313,7 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
             p.controller.set_speed(m.speed).await?;
             // The readings are in hand: whatever the retract meets, the touch
             // is returned.
-            retract(&mut p, &readings.location, at.index).await?;
+            retract(&mut p, &readings.location, strategy.retract_mm(m), at.index).await?;
             TouchOutcome::Touched { readings, resolution_mm, motions: p.motions }
         }
         Probe::NoContact { travel } => {
@@ -339,7 +339,7 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
 const CLEAR_LIFT_MM: f64 = 1.0;
 
 /// Backs away from the plate along the normal after the readings at `from`
-/// were taken. A straight retract can cross a joint limit where a
+/// were taken, by `height_mm` (the strategy's retract). A straight retract can cross a joint limit where a
 /// joint-interpolated one to the same place does not. Where both are refused
 /// (near the edge of the reach: the elbow folded to its limit beside the y
 /// plate) the arm lifts as far as it can, halving the straight lift down to
@@ -347,16 +347,16 @@ const CLEAR_LIFT_MM: f64 = 1.0;
 /// guarded touch is read pressed past the edge), by [`CLEAR_LIFT_MM`];
 /// failing even that it stays just off the plate, from where the next
 /// approach (a straight line above the plate) is still safe.
-async fn retract<C: Controller>(p: &mut Probing<'_, C>, from: &[f64; 6], index: u64) -> Result<(), Fault> {
+async fn retract<C: Controller>(p: &mut Probing<'_, C>, from: &[f64; 6], height_mm: f64, index: u64) -> Result<(), Fault> {
     let m = p.motion;
-    let why = match p.step(m.retract_height_mm).await {
+    let why = match p.step(height_mm).await {
         Ok(()) => return Ok(()),
         Err(Fault::Refused(why)) => why,
         Err(e) => return Err(e),
     };
     let mut up = *from;
     for (u, n) in up.iter_mut().zip(p.normal.iter()) {
-        *u += n * m.retract_height_mm;
+        *u += n * height_mm;
     }
     let again = match p.controller.move_to(up).await {
         Ok(()) => {
@@ -367,7 +367,7 @@ async fn retract<C: Controller>(p: &mut Probing<'_, C>, from: &[f64; 6], index: 
         Err(Fault::Unsafe(again)) => again,
         Err(e) => return Err(e),
     };
-    let mut lift = 0.5 * m.retract_height_mm;
+    let mut lift = 0.5 * height_mm;
     while lift >= m.approach_clearance_mm {
         match p.step(lift).await {
             Ok(()) => {
@@ -494,11 +494,12 @@ mod tests {
     #[test]
     fn a_refused_retract_lifts_as_far_as_the_reach_allows() {
         let contact = PLATE_Z + 3.0;
-        // Lifts tried: 50, 25, 12.5, 6.25 mm; 3.125 is below the clearance;
-        // then, where the touch was read pressed (guarded), the 1 mm that
-        // lifts it off.
+        // Lifts tried: 50, 25, 12.5, 6.25 mm; 3.125 is below the clearance.
+        // The guarded strategy retracts only the 5 mm approach clearance; its
+        // readings are taken released, off the plate, so with no room for
+        // even that it stays put too.
         for (strategy, headroom, lifted) in
-            [("edge-search", 30.0, Some(25.0)), ("edge-search", 13.0, Some(12.5)), ("edge-search", 6.0, None), ("guarded", 6.0, Some(CLEAR_LIFT_MM))]
+            [("edge-search", 30.0, Some(25.0)), ("edge-search", 13.0, Some(12.5)), ("edge-search", 6.0, None), ("guarded", 6.0, Some(5.0)), ("guarded", 4.0, None)]
         {
             let p = plan(strategy);
             assert_eq!((p.motion.retract_height_mm, p.motion.approach_clearance_mm), (50.0, 5.0), "the numbers below assume the test plan's");
@@ -526,10 +527,10 @@ mod tests {
         }
     }
 
-    /// The guarded strategy's readings are where its last pass stopped: past
-    /// the contact by no more than the plan's reading error (the fake stops
-    /// a guarded move as late as the reaction's worst latency and braking
-    /// allow), never short of it; no stop deflects the stylus by more than
+    /// The guarded strategy's readings are where its last pass, a release,
+    /// stopped: off the contact by no more than the plan's reading error (the
+    /// fake stops a guarded move as late as the reaction's worst latency and
+    /// braking allow), never pressed into it; no stop deflects the stylus by more than
     /// half its smallest over-travel, and the fastest pass is the fastest
     /// whose stop stays within that, less the back-off margin.
     #[test]
@@ -541,8 +542,8 @@ mod tests {
             let mut fake = Fake::new();
             let outcome = run(&p, &mut fake, index).unwrap();
             let TouchOutcome::Touched { readings, resolution_mm, motions } = outcome else { panic!("{outcome:?}") };
-            let pressed = (PLATE_Z + fake.radius) - readings.location[2];
-            assert!(pressed >= 0.0 && pressed <= r.reading_error_mm + 1e-9, "touch {index}: read {pressed} mm past the contact");
+            let off = readings.location[2] - (PLATE_Z + fake.radius);
+            assert!(off > 0.0 && off <= r.reading_error_mm + 1e-9, "touch {index}: read {off} mm off the contact");
             assert!(resolution_mm <= r.reading_error_mm, "{resolution_mm}");
             assert!(fake.max_deflection <= half + 1e-9, "deflected {} mm", fake.max_deflection);
             let fastest = r.fastest_within(half - crate::agent::strategy::BACKOFF_MARGIN_MM);

@@ -120,6 +120,23 @@ impl Controller for Fake {
         let part = d.map(|x| x * fraction);
         self.move_straight_by(part).await
     }
+    /// A guarded straight move away from the plate: it stops past the
+    /// release by what the reaction model says the speed carries it, or at
+    /// its end.
+    async fn guarded_release_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
+        self.guarded_moves += 1;
+        self.fastest_guarded = self.fastest_guarded.max(self.speed);
+        let past = crate::agent::plan::Reaction::default().overshoot_mm(self.speed);
+        let fraction = if self.plate && d[2] > 0.0 && !self.stuck_on && self.deflection() >= 0.0 {
+            ((self.deflection() + past) / d[2]).min(1.0)
+        } else if !self.stuck_on && self.deflection() < 0.0 {
+            0.0
+        } else {
+            1.0
+        };
+        let part = d.map(|x| x * fraction);
+        self.move_straight_by(part).await
+    }
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
         self.speed = percent;
         Ok(())

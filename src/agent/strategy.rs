@@ -98,6 +98,16 @@ impl<C: Controller> Probing<'_, C> {
         self.motions += 1;
         Ok(())
     }
+
+    /// A guarded move of `mm` away from the plane at SPEED `speed`, stopping
+    /// when the trigger goes off, counted. It moves the stylus off the plate,
+    /// so no speed of it can deflect the stylus further.
+    pub async fn guarded_release(&mut self, mm: f64, speed: f64) -> Result<(), Fault> {
+        self.controller.set_speed(speed).await?;
+        self.controller.guarded_release_by(scaled(&self.normal, mm)).await?;
+        self.motions += 1;
+        Ok(())
+    }
 }
 
 /// `n` scaled to `s` mm, as a displacement.
@@ -130,6 +140,13 @@ pub trait ProbingStrategy {
     /// The readings at the edge.
     async fn read<C: Controller>(&self, p: &mut Probing<'_, C>) -> Result<Readings, Fault> {
         p.controller.readings().await
+    }
+
+    /// How far the arm lifts off the plate along the normal after the
+    /// readings, mm: the plan's retract height (Appendix 5's `DEPART`), unless
+    /// the strategy says less.
+    fn retract_mm(&self, m: &Motion) -> f64 {
+        m.retract_height_mm
     }
 }
 
@@ -297,12 +314,15 @@ impl ProbingStrategy for EdgeSearch {
 pub const BACKOFF_MARGIN_MM: f64 = 0.05;
 
 /// What a guarded pass costs beyond its travel, s, and a back-off between two
-/// passes: their lines on the 9600-baud line (`DO REACTI`, `DO MOVES`,
-/// `DO TYPE SIG`: about 90 bytes, 0.09 s; a back-off's `DO MOVES` and
-/// `DO TYPE SIG`, about 60 bytes), VAL II's 28 ms of planning and the servo's
-/// settling (spec §7.1). Only the number of passes is chosen with them.
-const PASS_S: f64 = 0.15;
-const BACKOFF_S: f64 = 0.15;
+/// passes beyond its motion, measured on the simulated controller
+/// (`STRATEGIES_TRACE=1 cargo bench --bench strategies`, spec §7.1): a pass
+/// is `SPEED`, `DO REACTI`, `DO MOVES` and `DO TYPE SIG` on the 9600-baud
+/// line (0.021 + 0.018 + 0.042 + 0.025 s), VAL II's 28 ms of planning and
+/// 20 ms of COARSE settling; a back-off its `DO MOVES` and `DO TYPE SIG`
+/// (0.041 + 0.024 s), planning and settling. Only the number of passes is
+/// chosen with them.
+const PASS_S: f64 = 0.154;
+const BACKOFF_S: f64 = 0.113;
 
 /// Guarded probing: a guarded move from the approach point toward the plane
 /// at the fastest speed whose stop stays within half the probe's over-travel,
@@ -328,11 +348,24 @@ impl Guarded {
         if first <= last {
             return vec![last];
         }
+        // The expected time: a pass stops at the edge, which after a back-off
+        // lies the margin and on average half the last pass's latency spread
+        // ahead; the back-off, a short move, is over in 2·√(d/a).
+        // The last pass of several is a release from where the one before
+        // stopped, pressed past the edge by its braking and on average half
+        // its latency's travel: no back-off.
         let time = |speeds: &[f64]| -> f64 {
             let mut t = first_mm / r.speed_mm_s(speeds[0]) + PASS_S;
-            for w in speeds.windows(2) {
-                let spread = r.overshoot_mm(w[0]) + 2.0 * BACKOFF_MARGIN_MM;
-                t += spread / r.speed_mm_s(w[1]) + PASS_S + BACKOFF_S;
+            for (k, w) in speeds.windows(2).enumerate() {
+                let v = r.speed_mm_s(w[0]);
+                if k + 2 == speeds.len() {
+                    let pressed = 0.5 * v * r.latency_s + v * v / (2.0 * r.decel_mm_s2);
+                    t += pressed / r.speed_mm_s(w[1]) + PASS_S;
+                    continue;
+                }
+                let ahead = BACKOFF_MARGIN_MM + 0.5 * v * r.latency_s;
+                let back = r.overshoot_mm(w[0]) + BACKOFF_MARGIN_MM;
+                t += ahead / r.speed_mm_s(w[1]) + PASS_S + BACKOFF_S + 2.0 * (back / r.decel_mm_s2).sqrt();
             }
             t
         };
@@ -354,6 +387,17 @@ impl Guarded {
 }
 
 impl ProbingStrategy for Guarded {
+    /// Only to the approach clearance: the next touch's approach is a straight
+    /// line from there to a point the same clearance above the plate (above
+    /// it all the way, the plate being flat), whose joints the reach check
+    /// follows from where this retract leaves the arm; leaving the plate is a
+    /// straight line up to the search height ([`super::cycle::depart`]). The
+    /// readings are taken pressed past the edge by at most the reading error,
+    /// so the probe is well clear.
+    fn retract_mm(&self, m: &Motion) -> f64 {
+        m.approach_clearance_mm.min(m.retract_height_mm)
+    }
+
     async fn probe<C: Controller>(&self, p: &mut Probing<'_, C>) -> Result<Probe, Fault> {
         let m = p.motion;
         let r = p.reaction;
@@ -362,18 +406,53 @@ impl ProbingStrategy for Guarded {
         // `travel` bounds how far toward the plane from the approach point the
         // arm may be (a guarded stop's place is known only to its bracket):
         // what the retreat of a stop or a failure lifts it by, never less.
-        let mut travel = 0.0;
+        let mut travel: f64 = 0.0;
         for (k, &speed) in speeds.iter().enumerate() {
             let last = k + 1 == speeds.len();
             // Only the last pass's stop is read: the others may settle COARSE.
             p.controller.set_fine(last).await?;
+            if last && k > 0 {
+                // The last pass releases the probe: from where the pass before
+                // stopped, pressed past the edge by at most its stop, away from
+                // the plate until the trigger goes off, reading off the plate
+                // by at most this pass's stop. No back-off before it, which
+                // saves a motion, its check and, at this speed, the back-off's
+                // margin.
+                let prev = speeds[k - 1];
+                let mut released = false;
+                for extra in 0..4 {
+                    if p.stop.stop_requested() {
+                        return Ok(Probe::Stopped { travel: travel.max(0.0) });
+                    }
+                    // A release the servo's noise carried short goes on by
+                    // the margin, a few times.
+                    let go = if extra == 0 { r.overshoot_mm(prev) + BACKOFF_MARGIN_MM } else { 2.0 * BACKOFF_MARGIN_MM };
+                    p.guarded_release(go, speed).await?;
+                    travel -= go;
+                    if !p.controller.trigger().await? {
+                        released = true;
+                        break;
+                    }
+                }
+                if !released {
+                    return Err(Fault::Controller(
+                        format!("the probe trigger stays on {:.3} mm back from where a guarded move stopped on it: the signal is stuck on", r.overshoot_mm(prev) + 7.0 * BACKOFF_MARGIN_MM).into(),
+                    ));
+                }
+                break;
+            }
             let limit = if k == 0 {
                 // No further than a little past where the plate is expected:
                 // the controller plans a motion's whole path, and one running
                 // on into the plate near the edge of the reach is refused for
                 // a joint limit it would never reach. Further on, in fast
-                // steps, if the plate is not there.
-                first_mm + EXPECTED_SCATTER_MM
+                // steps, if the plate is not there. And on by what the pass
+                // needs to stop from its speed: a trigger that comes while
+                // the motion is already slowing to its end stops it short of
+                // its braking distance, and the back-off, made for a stop from
+                // the full speed, would leave the edge that much further ahead
+                // of the next, slower pass.
+                first_mm + EXPECTED_SCATTER_MM + r.overshoot_mm(speed)
             } else {
                 if p.stop.stop_requested() {
                     return Ok(Probe::Stopped { travel });
@@ -383,7 +462,10 @@ impl ProbingStrategy for Guarded {
                 // edge between the margin and the pass's spread ahead.
                 let prev = speeds[k - 1];
                 let back = r.overshoot_mm(prev) + BACKOFF_MARGIN_MM;
-                p.controller.set_speed(m.speed).await?;
+                // At the last pass's speed: a back-off of a pass's spread is
+                // over before it would reach a faster one (the first one's
+                // 1.7 mm take 2·√(1.7/1000) s at any speed over 57 mm/s), and
+                // two SPEED round trips are saved.
                 p.step(back).await?;
                 travel -= back;
                 let mut cleared = back;

@@ -3,7 +3,7 @@
 //! and kept whole as the fault's source.
 
 use super::client::{Link, LinkError};
-use super::dialect::{ControllerError, LocationName, Target};
+use super::dialect::{ControllerError, LocationName, PROBE_SIGNAL, Target};
 use crate::agent::controller::{Controller, Fault, Readings, Why};
 use crate::link::transport::Transport;
 
@@ -61,6 +61,10 @@ impl<S: Transport> Controller for Link<S> {
 
     async fn guarded_move_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
         Ok(self.guarded_shift(d[0], d[1], d[2]).await?)
+    }
+
+    async fn guarded_release_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
+        Ok(self.guarded_shift_until(d[0], d[1], d[2], -PROBE_SIGNAL).await?)
     }
 
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {

@@ -240,7 +240,14 @@ impl<S: Transport> Link<S> {
     /// may have stopped anywhere on it; where the arm is afterwards is not
     /// reckoned (only a `WHERE` says).
     pub async fn guarded_shift(&mut self, dx: f64, dy: f64, dz: f64) -> Result<(), LinkError> {
-        self.guarded = Some(PROBE_SIGNAL);
+        self.guarded_shift_until(dx, dy, dz, PROBE_SIGNAL).await
+    }
+
+    /// The same with the reaction on `signal`: `DO REACTI signal` stops the
+    /// step when that input comes on, `DO REACTI -signal` when it goes off
+    /// (the probe's release, as a step away from the plate).
+    pub async fn guarded_shift_until(&mut self, dx: f64, dy: f64, dz: f64, signal: i32) -> Result<(), LinkError> {
+        self.guarded = Some(signal);
         let r = self.motion(Command::Moves(Target::Shift([dx, dy, dz]))).await;
         self.guarded = None;
         r
