@@ -491,6 +491,46 @@ async fn a_reaction_stops_the_motion_past_the_trigger_by_latency_and_braking() {
     assert!(hi - lo > 0.2, "stops {spans:?}");
 }
 
+/// A reaction on the signal going off (`DO REACTI -1001`, spec §3.1) stops a
+/// motion away from the plate past the TRUE release by what the latency and
+/// the braking carry the arm, the same v²/2a … v²/2a + v·0.028 as a trigger's
+/// (SPEED 5: 0.3125 to 1.0125 mm); armed with the signal already off, the
+/// motion does not move.
+#[tokio::test(start_paused = true)]
+async fn a_release_reaction_stops_the_motion_past_the_release_by_latency_and_braking() {
+    let mut spans = Vec::new();
+    for seed in 1..=10 {
+        let (mock, mut host) = connect(&ready("thesis-small"), seed);
+        host.cmd("DO MOVE start.z").await;
+        assert_eq!(host.cmd("SPEED 5").await, "");
+        // Pressed 2 mm past the trigger: a reaction on it stops there.
+        assert_eq!(host.cmd("DO REACTI 1001").await, "");
+        assert_eq!(host.cmd("DO MOVES SHIFT(HERE BY 0, 0, -40)").await, "");
+        assert!(host.signal().await, "seed {seed}: on the plate");
+        let (pressed, _) = host.where_().await;
+        assert_eq!(host.cmd("DO REACTI -1001").await, "");
+        assert_eq!(host.cmd("DO MOVES SHIFT(HERE BY 0, 0, 5)").await, "", "a reaction's stop is not an error");
+        assert!(!host.signal().await, "seed {seed}: released");
+        let (after, _) = host.where_().await;
+        assert!(after[2] - pressed[2] < 5.0 - 1.0, "seed {seed}: stopped short of the target: {pressed:?} → {after:?}");
+        let off = mock.with_world(|w| {
+            let p = &w.planes[w.plane_index("z").unwrap()];
+            let ball = p.distance(&w.true_tool().translation.vector) - w.probe.ball_radius_mm;
+            ball + w.probe_state().threshold_mm
+        });
+        // The release is at the trigger threshold (≤ 1 µm into the plate): the
+        // ball stopped that far above it, less the threshold's 1 µm.
+        assert!((0.3125 - 1e-3..=1.0125 + 1e-3).contains(&off), "seed {seed}: stopped {off} mm past the release");
+        spans.push(off);
+        // Armed with the signal already off, nothing moves.
+        assert_eq!(host.cmd("DO REACTI -1001").await, "");
+        assert_eq!(host.cmd("DO MOVES SHIFT(HERE BY 0, 0, 5)").await, "");
+        assert_eq!(host.where_().await.0, after, "armed with the trigger off, the arm stays");
+    }
+    let (lo, hi) = spans.iter().fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(*x), b.max(*x)));
+    assert!(hi - lo > 0.2, "stops {spans:?}");
+}
+
 // ---------------------------------------------------------------------------
 // Timing
 

@@ -11,8 +11,9 @@
 //!   `protocols/val2/spec.md` §3.1), as probing firmware does it (GRBL's
 //!   `G38.2`, LinuxCNC's probing, the two-stage probing of Marlin and
 //!   Klipper): fast until the trigger, back off, slower until the trigger,
-//!   the last pass slow enough to stop within the plan's reading error past
-//!   the edge, where the readings are taken.
+//!   then a last pass away from the plate until the trigger goes off
+//!   (`DO REACTI -1001`), slow enough to stop within the plan's reading
+//!   error off the edge, where the readings are taken.
 //!
 //! A strategy only probes: the cycle ([`super::cycle`]) makes the approach,
 //! the checks around it and the retract the same for every strategy. Every
@@ -327,11 +328,13 @@ const BACKOFF_S: f64 = 0.113;
 /// Guarded probing: a guarded move from the approach point toward the plane
 /// at the fastest speed whose stop stays within half the probe's over-travel,
 /// then, after backing off by the most that pass can have carried the probe
-/// past the edge, slower ones over what is left of the bracket, the last at
-/// the fastest speed that stops within `reaction.reading_error_mm` past the
-/// edge. The readings are taken where the last pass stopped, pressed past the
-/// trigger edge by at most that: the trigger is where the true ball met the
-/// plate, wherever the servo's noise had put the arm.
+/// past the edge, slower ones over what is left of the bracket, and last a
+/// release: from where the pass before stopped, pressed past the edge, away
+/// from the plate until the trigger goes off, at the fastest speed that stops
+/// within `reaction.reading_error_mm` of the edge. The readings are taken
+/// where it stopped, off the trigger edge by at most that: the edge is where
+/// the true ball leaves the plate, wherever the servo's noise had put the
+/// arm. (With one pass only, it is read pressed, where that pass stopped.)
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Guarded;
 

@@ -147,9 +147,10 @@ async fn both_strategies_touch_all_three_planes() {
 /// The guarded strategy on the realistic set-up (Table 5.6's errors, the
 /// arm's 0.002° joint noise) through the real link and the mock's reaction
 /// (trigger latency, braking, spec §3.1): every touch is recorded, and at
-/// every recorded `WHERE` the TRUE ball was pressed past the true trigger edge
-/// by no more than the plan's `reaction.reading_error_mm` (0.01 mm), never
-/// short of it — the mock's own record of the truth at that reading, whatever
+/// every recorded `WHERE` the TRUE ball was off the true trigger edge (its
+/// last pass a release) by no more than the plan's
+/// `reaction.reading_error_mm` (0.01 mm), never pressed past it — the mock's
+/// own record of the truth at that reading, whatever
 /// the servo's noise did to where the arm thought it was. The edge search's
 /// readings on the same worlds lie up to 0.07 mm off the true edge
 /// (`cargo bench --bench strategies`), its bisection deciding on positions
@@ -169,7 +170,7 @@ async fn guarded_readings_lie_within_the_reading_error_of_the_true_trigger_edge(
         assert!(*res <= error, "touch {}: {res} mm", t.index);
         let r = truth.iter().rev().find(|r| r.location == t.location).expect("a recorded location was a WHERE");
         let gap = r.edge_gap_mm.expect("at a surface");
-        assert!((-error..=0.0).contains(&gap), "touch {} on {}: the true ball was {gap:.4} mm from the trigger edge (past it: negative)", t.index, t.plane);
+        assert!((0.0..=error).contains(&gap), "touch {} on {}: the true ball was {gap:.4} mm from the trigger edge (past it: negative)", t.index, t.plane);
     }
     println!("guarded: {:.2} simulated s per touch", sink.seconds_per_touch());
 }
