@@ -18,6 +18,11 @@
 //!   identifier is told is a contact.
 //!
 //! Each figure is then given as the median and the worst over the seeds.
+//! Then where a cycle's time goes: each command's cost on the mock's clock
+//! (`Mock::command_costs`: its bytes in and out at 9600 baud, the motion's
+//! planning, profile and settling), by phase, as the mean per touch over
+//! every seed's measured cycles. `STRATEGIES_TRACE=1` also prints the
+//! commands of one cycle of each strategy (seed 1).
 
 use probecal::agent::collect::{Collection, MemorySink, Progress, collect};
 use probecal::agent::cycle::TouchOutcome;
