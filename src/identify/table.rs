@@ -113,12 +113,12 @@ pub fn diagnostics(r: &IdentifyReport) -> String {
     for l in &r.left_at_prior {
         let _ = writeln!(
             s,
-            "left near nominal (the touches barely see it): {} — posterior σ {:.4} of the prior's {} {}, moves the tips by up to {:.4} mm",
+            "left near nominal (the touches barely see it): {} — posterior σ {:.4} {unit} against the prior's {:.4} {unit}, moves the tips by up to {:.4} mm",
             l.param,
             l.posterior_sigma,
             l.prior_sigma,
-            l.param.unit(),
-            l.tip_effect_mm
+            l.tip_effect_mm,
+            unit = l.param.unit()
         );
     }
     for d in &r.undetermined {
