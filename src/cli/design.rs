@@ -33,8 +33,10 @@ pub struct DesignArgs {
     /// The controller's taught precision points, where the plan's via points
     /// put the arm (a TOML file with a `[controller.precision_points]` table:
     /// a puma-mock scenario, or the same table written from the controller's
-    /// listing). Default for the plans beside the realistic scenario:
-    /// mocks/scenarios/realistic.toml.
+    /// listing). Default for the plans beside the realistic scenario: the
+    /// scenario `run --sim` simulates, mocks/scenarios/realistic-two-arms.toml
+    /// (the realistic set-up's clear points and the LEFT arm's in front of the
+    /// x plate).
     #[arg(long, value_name = "FILE")]
     pub points: Option<PathBuf>,
     /// Touches in all (default: the plan's).
@@ -124,7 +126,7 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
         CriterionArg::DOptimal => Some(Criterion::DOptimal),
         CriterionArg::Accuracy => Some(Criterion::Accuracy),
     };
-    let points_file = args.points.clone().or_else(|| plan.planes.iter().any(|p| p.via_point.is_some()).then(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("mocks/scenarios/realistic.toml")));
+    let points_file = args.points.clone().or_else(|| plan.planes.iter().any(|p| p.via_point.is_some()).then(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(super::run::DEFAULT_SIM_SCENARIO)));
     if let Some(f) = &points_file {
         opts.points = taught_points(f).map_err(CliError::bad_input)?;
         for plane in &plan.planes {
