@@ -254,8 +254,19 @@ pub fn volumes(log: &TouchLog<Plan>, robot: &Robot, volume_seed: u64) -> Vec<Vol
             }
         }
         None if !log.touches.is_empty() => {
-            let q = log.touches.iter().map(|t| t.joints_rad()).collect();
-            out.push(Volume { name: "plates".into(), description: "the configurations of the log's touches (the log records no plan)".into(), configurations: q });
+            // Every k-th touch, at most VOLUME_CONFIGURATIONS of them, in log
+            // order (so every plate keeps its share): the figures are means
+            // and percentiles over the volume, and a log of 46 000 touches
+            // would otherwise spend most of its identification predicting
+            // over them (seconds against the solve's fraction of one).
+            let stride = log.touches.len().div_ceil(VOLUME_CONFIGURATIONS);
+            let q: Vec<_> = log.touches.iter().step_by(stride).map(|t| t.joints_rad()).collect();
+            let description = if stride == 1 {
+                "the configurations of the log's touches (the log records no plan)".to_string()
+            } else {
+                format!("every {stride}th of the log's {} touches' configurations (the log records no plan)", log.touches.len())
+            };
+            out.push(Volume { name: "plates".into(), description, configurations: q });
         }
         None => {}
     }

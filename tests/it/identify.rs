@@ -273,6 +273,32 @@ mod cli {
         Command::new(env!("CARGO_BIN_EXE_probecal")).args(args).output().expect("run probecal")
     }
 
+    /// A log that records no plan is judged over its own touches'
+    /// configurations, at most `VOLUME_CONFIGURATIONS` of them taken evenly
+    /// in log order: a log of 1 203 touches (`simulate --per-plane 401`)
+    /// gives every 3rd, 401 configurations, the first touch's among them.
+    /// Predicting over all of a 46 000-touch log took most of its
+    /// identification (1.2 s of the whole process against 0.76 s with the
+    /// stride, perf: `RigidTipSpread::percentile_mm`).
+    #[test]
+    fn a_planless_log_is_judged_over_at_most_the_volume_size_of_its_touches() {
+        use probecal::study::volumetric::{VOLUME_CONFIGURATIONS, volumes};
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("touches.jsonl");
+        let out = probecal(&["simulate", "--seed", "5", "--per-plane", "401", "--calibration", "400", "--write-log", log.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let read = probecal::touch::log::read_log::<probecal::agent::Plan>(&log).unwrap();
+        assert!(read.header.plan.is_none() && read.touches.len() > 2 * VOLUME_CONFIGURATIONS, "{} touches", read.touches.len());
+        let vols = volumes(&read, &probecal::kinematics::presets::puma560_probe(), 1);
+        let plates = vols.iter().find(|v| v.name == "plates").unwrap();
+        let stride = read.touches.len().div_ceil(VOLUME_CONFIGURATIONS);
+        assert_eq!(plates.configurations.len(), read.touches.len().div_ceil(stride), "{}", plates.description);
+        assert!(plates.configurations.len() <= VOLUME_CONFIGURATIONS);
+        assert_eq!(plates.configurations[0], read.touches[0].joints_rad());
+        assert_eq!(plates.configurations[1], read.touches[stride].joints_rad());
+        assert!(plates.description.contains(&format!("every {stride}th")), "{}", plates.description);
+    }
+
     /// `simulate --write-log` then `identify LOG`: the log round-trips through the
     /// command line, and held-out touches end up near their planes.
     #[test]
