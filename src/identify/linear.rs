@@ -161,7 +161,7 @@ pub(super) fn limit_step(sys: &LinearSystem, d: &mut DVector<f64>, bound_mm: f64
     if !(bound_mm > 0.0) || sys.tips.is_empty() {
         return false;
     }
-    let largest = (0..sys.tips.len()).map(|l| (sys.tip_jacobian(l) * &*d).norm()).fold(0.0, f64::max);
+    let largest = sys.largest_tip_motion(d);
     if largest > bound_mm {
         *d *= bound_mm / largest;
         true

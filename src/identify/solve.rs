@@ -176,7 +176,7 @@ impl TakenStep {
         let prior_before = prior(&|i| total_after[i] - d[i]);
         let objective_before = 0.5 * sys.dx.norm_squared() + prior_before;
         let predicted = 0.5 * (&sys.dx + &sys.h * &d).norm_squared() + prior_after;
-        let tip_motion = (0..sys.tips.len()).map(|l| (sys.tip_jacobian(l) * &d).norm()).fold(0.0, f64::max);
+        let tip_motion = sys.largest_tip_motion(&d);
         TakenStep { sys, d, limited, robot_before, prior_after, objective_before, predicted_reduction: objective_before - predicted, tip_motion }
     }
 

@@ -37,6 +37,12 @@ impl LinearSystem {
         MatrixView::from_slice_generic(&self.tip_jacobians[3 * n * l..3 * n * (l + 1)], U3, Dyn(n))
     }
 
+    /// The largest tip motion a parameter step `d` gives any observation, mm:
+    /// `max_l ‖J_l d‖` (what the trust region bounds).
+    pub fn largest_tip_motion(&self, d: &DVector<f64>) -> f64 {
+        (0..self.tips.len()).map(|l| (self.tip_jacobian(l) * d).norm()).fold(0.0, f64::max)
+    }
+
     /// Column `c` of observation `l`'s position Jacobian.
     #[inline(always)]
     pub fn tip_column(&self, l: usize, c: usize) -> Vector3<f64> {
