@@ -209,15 +209,15 @@ impl RigidTipSpread {
     }
 
     /// The effective number of independent components of one identification's
-    /// mean square tip error, `(Σμ)² / Σμ²` over the eigenvalues μ of `MᵀM`:
-    /// the mean square of one identification is distributed like a χ² of this
-    /// many degrees of freedom scaled to its mean, so its relative standard
-    /// deviation is `√(2 / dof)`.
+    /// mean square tip error, `(Σμ)² / Σμ²` over its weights μ
+    /// ([`Self::mean_square_weights`]; the ratio does not depend on their
+    /// scale): the mean square of one identification is distributed like a χ²
+    /// of this many degrees of freedom scaled to its mean, so its relative
+    /// standard deviation is `√(2 / dof)`.
     pub fn effective_dof(&self) -> f64 {
-        let mtm = self.m.transpose() * &self.m;
-        let mu = SymmetricEigen::new(mtm).eigenvalues;
-        let s: f64 = mu.iter().map(|v| v.max(0.0)).sum();
-        let s2: f64 = mu.iter().map(|v| v.max(0.0).powi(2)).sum();
+        let mu = self.mean_square_weights();
+        let s: f64 = mu.iter().sum();
+        let s2: f64 = mu.iter().map(|v| v * v).sum();
         if s2 > 0.0 { s * s / s2 } else { 0.0 }
     }
 
@@ -251,8 +251,7 @@ impl RigidTipSpread {
                     .sum()
             })
             .collect();
-        let k = ((fraction * draws as f64).ceil() as usize).clamp(1, draws) - 1;
-        *squares.select_nth_unstable_by(k, f64::total_cmp).1
+        quantile(&mut squares, fraction)
     }
 
     /// The RMS bound at `confidence`: `√` of [`Self::mean_square_quantile_mm2`]
@@ -290,9 +289,15 @@ impl RigidTipSpread {
             let e = &self.m * w;
             errors.extend(e.as_slice().chunks_exact(3).map(|c| (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()));
         }
-        let k = ((fraction * errors.len() as f64).ceil() as usize).clamp(1, errors.len()) - 1;
-        *errors.select_nth_unstable_by(k, f64::total_cmp).1
+        quantile(&mut errors, fraction)
     }
+}
+
+/// The `fraction` quantile (0–1) of a non-empty sample: its ⌈fraction·len⌉-th
+/// smallest value (reordering the sample).
+fn quantile(sample: &mut [f64], fraction: f64) -> f64 {
+    let k = ((fraction * sample.len() as f64).ceil() as usize).clamp(1, sample.len()) - 1;
+    *sample.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// The predicted accuracy of `robot` (the identified model) over one volume,
