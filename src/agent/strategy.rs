@@ -395,8 +395,9 @@ impl ProbingStrategy for Guarded {
     /// it all the way, the plate being flat), whose joints the reach check
     /// follows from where this retract leaves the arm; leaving the plate is a
     /// straight line up to the search height ([`super::cycle::depart`]). The
-    /// readings are taken pressed past the edge by at most the reading error,
-    /// so the probe is well clear.
+    /// readings are taken released, off the edge by at most the reading error
+    /// (pressed by at most the one pass's stop when there is only one), so the
+    /// probe is well clear.
     fn retract_mm(&self, m: &Motion) -> f64 {
         m.approach_clearance_mm.min(m.retract_height_mm)
     }
@@ -422,7 +423,7 @@ impl ProbingStrategy for Guarded {
                 // saves a motion, its check and, at this speed, the back-off's
                 // margin.
                 let prev = speeds[k - 1];
-                let mut released = false;
+                let (mut released, mut moved) = (false, 0.0);
                 for extra in 0..4 {
                     if p.stop.stop_requested() {
                         return Ok(Probe::Stopped { travel: travel.max(0.0) });
@@ -432,6 +433,7 @@ impl ProbingStrategy for Guarded {
                     let go = if extra == 0 { r.overshoot_mm(prev) + BACKOFF_MARGIN_MM } else { 2.0 * BACKOFF_MARGIN_MM };
                     p.guarded_release(go, speed).await?;
                     travel -= go;
+                    moved += go;
                     if !p.controller.trigger().await? {
                         released = true;
                         break;
@@ -439,7 +441,7 @@ impl ProbingStrategy for Guarded {
                 }
                 if !released {
                     return Err(Fault::Controller(
-                        format!("the probe trigger stays on {:.3} mm back from where a guarded move stopped on it: the signal is stuck on", r.overshoot_mm(prev) + 7.0 * BACKOFF_MARGIN_MM).into(),
+                        format!("the probe trigger stays on {moved:.3} mm back from where a guarded move stopped on it: the signal is stuck on").into(),
                     ));
                 }
                 break;
