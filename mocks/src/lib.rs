@@ -28,7 +28,6 @@ pub use controller::{CommandCost, Controller, MotionPlan, Step, TimedTouch, True
 pub use pty::spawn_pty;
 pub use scenario::{Faults, ProbeFault, Scenario, ScenarioError};
 
-use controller::CommandCost as Cost;
 use line::{FaultyLine, Input};
 use probecal::link::val2::dialect::{CR, CTRL_U, Command, LF};
 use probecal::sim::World;
@@ -212,7 +211,7 @@ impl Mock {
         let mut c = self.lock();
         let (before, line_before) = c.costs.last().map_or((Duration::ZERO, Duration::ZERO), |k| (k.done, k.line_at));
         let (done, line_at) = (c.clock, c.line_clock);
-        c.costs.push(Cost { text: text.to_string(), done, total: done.saturating_sub(before), line: line_at.saturating_sub(line_before), line_at });
+        c.costs.push(CommandCost { text: text.to_string(), done, total: done.saturating_sub(before), line: line_at.saturating_sub(line_before), line_at });
         Ok(())
     }
 
