@@ -9,22 +9,39 @@
 //! PUMA 560's limits narrowed by the design's margin.
 //!
 //! A touch's motions, along the plate's outward normal n (heights are the
-//! ball's clearance above the plate, [`clearance_of`]):
+//! ball's clearance above the plate, [`clearance_of`]), each as the agent
+//! makes it for the plan's strategy (`agent::cycle::touch_by`), with the
+//! strategy's own numbers ([`ProbingStrategy::retract_mm`],
+//! [`Guarded::pass_speeds`]):
 //!
 //! * the approach: a straight line from where the previous touch's retract
 //!   left the arm (or, for a plate's first touch, from where the plate's
 //!   search left it: the start, `retract_height_mm` above the plate found
 //!   under it) to the location lifted out of the approach clearance
-//!   ([`place`]);
-//! * the probing steps toward the plate (the edge search's fast steps and its
-//!   bisection, or the thesis's steps): never deeper than half the probe's
-//!   smallest over-travel past the plate (and the plan's tolerance of it), or
-//!   the plan's maximum travel, whichever comes first;
-//! * the back-off: within the last bracket, so inside the same line;
-//! * the retract: `retract_height_mm` straight up from the readings, which
-//!   are taken at the plate, with the cycle's fallbacks where the controller
-//!   refuses it ([`CycleCheck::probing`]): the touch is kept whatever the
-//!   retract meets, and the next approach starts where it left the arm.
+//!   ([`place`]); Appendix 5's cycle goes back to the start first
+//!   (`Thesis::before_approach`), so its approach is two lines, through the
+//!   start;
+//! * the probing toward the plate — the edge search's fast steps and its
+//!   bisection, the thesis's steps, or the guarded passes (the first a
+//!   guarded move to a little past where the plate is expected, then fast
+//!   guarded steps, the slower passes, back-offs and the release between
+//!   that pass's stop and the plate): every one a part of one straight line
+//!   down the normal, never deeper than half the probe's smallest over-travel
+//!   past the plate (and the plan's tolerance of it), or the plan's maximum
+//!   travel, whichever comes first (`agent::reach::search_depth_mm`); the
+//!   line is checked whole, to that deepest point;
+//! * the retract: the strategy's ([`ProbingStrategy::retract_mm`]) straight
+//!   up from the readings, which are taken at the plate — `retract_height_mm`
+//!   (Appendix 5's `DEPART`) for the thesis and the edge search, only the
+//!   approach clearance for the guarded cycle, whose next approach is a line
+//!   that low across the plate — with the cycle's fallbacks where the
+//!   controller refuses it ([`CycleCheck::probing`]): joint-interpolated to
+//!   the same place, then straight lifts halved down to the approach
+//!   clearance (none for the guarded cycle, whose retract is that
+//!   clearance). The touch is kept whatever the retract meets, and the next
+//!   approach starts where it left the arm. A guarded touch of one pass is
+//!   read pressed, and the cycle then lifts it by a clear lift the design
+//!   does not model: such a touch is refused where every checked lift is.
 //!
 //! The plate is where the arm perceives it, which the search finds before the
 //! first touch and the targets follow: up to [`PERCEIVED_OFFSET_MM`] either
@@ -38,7 +55,8 @@
 //! the model's).
 
 use crate::agent::locations::{clearance_of, place};
-use crate::agent::plan::{Plan, PlanePlan};
+use crate::agent::plan::{Plan, PlanePlan, STEP_OVERTRAVEL_FRACTION, Strategy};
+use crate::agent::strategy::{EdgeSearch, Guarded, ProbingStrategy, Thesis};
 use crate::kinematics::inverse::{JointLimits, inverse_nearest};
 use crate::kinematics::val2::Location;
 use crate::kinematics::{Joints, Robot};
@@ -93,13 +111,54 @@ impl CycleCheck<'_> {
         clearance_of(self.plan, plane, offset_mm, target) - search_depth_mm(self.plan, plane, offset_mm, target)
     }
 
+    /// How far the cycle lifts off the plate after the readings, mm: the
+    /// plan's strategy's own retract (`ProbingStrategy::retract_mm`, what
+    /// `agent::cycle::touch_by` lifts by).
+    pub fn retract_mm(&self) -> f64 {
+        let m = &self.plan.motion;
+        match self.plan.strategy {
+            Strategy::Thesis => Thesis.retract_mm(m),
+            Strategy::EdgeSearch => EdgeSearch.retract_mm(m),
+            Strategy::Guarded => Guarded.retract_mm(m),
+        }
+    }
+
+    /// Whether a touch approached at `target` is read with the trigger on: a
+    /// guarded touch whose passes (`Guarded::pass_speeds`, from the plate
+    /// expected the approach clearance of `target` below, as the cycle
+    /// expects it) are one, read where it stopped, pressed. Every other
+    /// strategy, and a guarded touch of several passes (its last a release),
+    /// reads off the plate.
+    pub fn read_pressed(&self, plane: &PlanePlan, offset_mm: f64, target: &[f64; 6]) -> bool {
+        let m = &self.plan.motion;
+        let max_deflection_mm = STEP_OVERTRAVEL_FRACTION * self.plan.probe.min_overtravel_mm();
+        self.plan.strategy == Strategy::Guarded && Guarded::pass_speeds(&self.plan.reaction, clearance_of(self.plan, plane, offset_mm, target).max(0.0), max_deflection_mm, m.speed).len() == 1
+    }
+
+    /// The approach to `target` from `here` (joints `q`), the plate
+    /// perceived `offset_mm` from where it is declared, as the cycle makes
+    /// it: a straight line, through the start for Appendix 5's cycle (its
+    /// `MOVE #start` before every touch, `Thesis::before_approach`: the start
+    /// above the plate as the arm perceives it). The joints at `target`.
+    pub fn approach(&self, plane: &PlanePlan, offset_mm: f64, here: &[f64; 6], target: &[f64; 6], q: &Joints) -> Result<Joints, String> {
+        if self.plan.strategy == Strategy::Thesis {
+            let start = along_normal(plane, &plane.start, offset_mm);
+            let at = self.line(here, &start, q).map_err(|e| format!("the return to the start: {e}"))?;
+            return self.line(&start, target, &at);
+        }
+        self.line(here, target, q)
+    }
+
     /// The retract from the readings at `readings` (joints `q`) as the cycle
-    /// makes it (`agent::cycle::retract`), each motion tried within `limits`.
+    /// makes it (`agent::cycle::retract`), each motion tried within `limits`:
+    /// the strategy's lift ([`retract_mm`](Self::retract_mm)) straight up,
+    /// joint-interpolated to the same place, then straight lifts of half as
+    /// much, halving while they are at least the approach clearance.
     fn retract_within(&self, plane: &PlanePlan, offset_mm: f64, readings: &[f64; 6], q: &Joints, limits: &JointLimits) -> Retract {
         let m = &self.plan.motion;
         let h = clearance_of(self.plan, plane, offset_mm, readings);
         let lifted = |lift: f64| along_normal(plane, readings, lift - h);
-        let mut lift = m.retract_height_mm;
+        let mut lift = self.retract_mm();
         if let Ok(q) = self.line_within(readings, &lifted(lift), q, limits) {
             return (0, lifted(lift), q);
         }
@@ -124,13 +183,15 @@ impl CycleCheck<'_> {
     /// declared), with the plate perceived `offset_mm` from where it is
     /// declared and the arm at `q` at its approach point: the straight line
     /// from there down to the deepest the search may go, then the retract as
-    /// the cycle makes it — `retract_height_mm` straight up from the
+    /// the cycle makes it — the strategy's lift straight up from the
     /// readings, or joint-interpolated to the same place, or straight up by
     /// half as much, halving down to the approach clearance, or none (the
-    /// readings are kept and the arm stays at the plate). The retract must
-    /// make the same choice within the narrowed limits as within the full
-    /// ones (else where it leaves the arm is not known). Returns where it
-    /// leaves the arm and the joints there: where the next approach starts.
+    /// readings are kept and the arm stays at the plate; refused for a touch
+    /// read pressed, which the cycle would lift by a motion not checked
+    /// here). The retract must make the same choice within the narrowed
+    /// limits as within the full ones (else where it leaves the arm is not
+    /// known). Returns where it leaves the arm and the joints there: where
+    /// the next approach starts.
     pub fn probing_at(&self, plane: &PlanePlan, offset_mm: f64, location: &[f64; 6], q: &Joints) -> Result<Retract, String> {
         let target = place(self.plan, plane, offset_mm, location);
         let approach = clearance_of(self.plan, plane, offset_mm, &target);
@@ -142,6 +203,9 @@ impl CycleCheck<'_> {
         let full = self.retract_within(plane, offset_mm, &readings, &at_plate, &JointLimits::PUMA560);
         if narrow.0 != full.0 {
             return Err(format!("the retract: the controller would make its motion {} where {} is checked within the margin", full.0, narrow.0));
+        }
+        if narrow.1 == readings && self.read_pressed(plane, offset_mm, &target) {
+            return Err("the retract: no lift off the plate is reachable, and the touch is read pressed into it".into());
         }
         Ok(narrow)
     }
@@ -165,7 +229,9 @@ impl CycleCheck<'_> {
     /// Where a plate's search leaves the arm before its first touch
     /// (`agent::cycle::locate`), the plate perceived `offset_mm` from where
     /// it is declared: from the start's joints `q_start`, the start lifted to
-    /// the search height, then the retract from the plate found under it.
+    /// the search height, then the retract from the plate found under it
+    /// (`retract_height_mm` whatever the strategy: the search is the edge
+    /// search's for every plan).
     /// The location and the joints there.
     pub fn after_search(&self, plane: &PlanePlan, offset_mm: f64, q_start: &Joints) -> Result<([f64; 6], Joints), String> {
         let m = &self.plan.motion;
@@ -188,7 +254,7 @@ impl CycleCheck<'_> {
             let (mut here, mut q) = self.after_search(plane, offset, q_start)?;
             for (k, loc) in locations.iter().enumerate() {
                 let target = place(self.plan, plane, offset, loc);
-                let made = self.line(&here, &target, &q).map_err(|e| format!("the approach: {e}")).and_then(|at| self.probing_at(plane, offset, loc, &at).map(|r| (at, r)));
+                let made = self.approach(plane, offset, &here, &target, &q).map_err(|e| format!("the approach: {e}")).and_then(|at| self.probing_at(plane, offset, loc, &at).map(|r| (at, r)));
                 match made {
                     Ok((at, (_, top, qt))) => {
                         here = top;

@@ -88,6 +88,64 @@ async fn a_designed_plan_is_collected_where_it_lists() {
     }
 }
 
+/// A guarded plan (the realistic plan with `strategy = "guarded"`, whose
+/// retract lifts only the approach clearance, so that the next approach is a
+/// line 8 mm above the plate) designed and then collected on the realistic
+/// scenario: every listed touch is made, none refused by the controller.
+#[tokio::test(start_paused = true)]
+async fn a_designed_guarded_plan_is_collected_without_losing_a_touch() {
+    let mut plan = realistic();
+    plan.strategy = probecal::agent::plan::Strategy::Guarded;
+    let mut o = small(5);
+    o.touches = 40;
+    let d = design(&plan, &o).unwrap();
+    assert_eq!(d.plan.strategy, probecal::agent::plan::Strategy::Guarded);
+    let (_mock, mut link) = connect("mocks/scenarios/realistic.toml", 5).await;
+    let reach = NominalReach::new(puma560_probe(), d.plan.tool, None);
+    let stop = AtomicBool::new(false);
+    let mut sink = Memory::default();
+    let report = collect(&Collection::new(&d.plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
+    assert_eq!(report.ended, Ended::Complete, "{report:?}");
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    assert_eq!(sink.touches.len(), 40, "{report:?}");
+}
+
+/// The guarded cycle's approach starts where its short retract left the
+/// arm, the approach clearance (8 mm) above the touch before, not the edge
+/// search's 50 mm: two locations of the realistic plan's x plate (candidates
+/// of a design, seed 7), the first at roll −41°, the second at +130° and
+/// 66 mm along y. From 50 mm up the straight line between them keeps every
+/// joint 1° inside its limits; from 8 mm up the nominal inverse the
+/// controller follows takes J4 to −109.009°, inside the margin of its −110°
+/// limit. The check made for the plan's strategy refuses the second touch
+/// for the guarded cycle and passes it for the edge search (before the check
+/// followed the strategy it passed both, modelling the 50 mm retract).
+#[test]
+fn the_cycle_check_refuses_an_approach_the_guarded_cycle_cannot_make() {
+    use probecal::agent::plan::Strategy;
+    const FIRST: [f64; 6] = [-638.7642397872921, -518.4082210834345, -101.92332627317131, -85.05396564398387, 4.326242270413392, -41.13954320658631];
+    const SECOND: [f64; 6] = [-638.6123935044479, -452.6149205380239, -137.21817205916824, -104.46537613645637, -4.453407414927799, 129.7204351742168];
+    let points = taught_points(Path::new(&repo("mocks/scenarios/realistic.toml"))).unwrap();
+    let made = |strategy: Strategy| {
+        let mut plan = realistic();
+        plan.strategy = strategy;
+        let robot = nominal_robot(&plan);
+        let limits = narrowed(LIMIT_MARGIN_DEG);
+        let cycle = CycleCheck { plan: &plan, robot: &robot, limits };
+        let plane = plan.planes.iter().find(|p| p.name == "x").unwrap();
+        let (_, q0) = plate_configuration(&plan, plane, &robot, &limits, &points).unwrap();
+        (cycle.retract_mm(), cycle.sequence(plane, &[FIRST, SECOND], &q0).unwrap())
+    };
+    let (lift, edge) = made(Strategy::EdgeSearch);
+    assert_eq!(lift, 50.0, "the edge search's retract is the plan's retract height");
+    assert!(edge.iter().all(Result::is_ok), "{edge:?}");
+    let (lift, guarded) = made(Strategy::Guarded);
+    assert_eq!(lift, 8.0, "the guarded cycle's retract is the plan's approach clearance");
+    assert!(guarded[0].is_ok(), "{guarded:?}");
+    let why = guarded[1].as_ref().unwrap_err();
+    assert!(why.contains("the approach") && why.contains("joint 4"), "{why}");
+}
+
 /// The touches a design made without the probe-cycle check lost, on every
 /// world seed the same ten of the y plate's 102 (touch indices 124, 135, 141,
 /// 146, 168, 177, 178, 188, 190 and 194 of `tests/data/run-sim-designed` as
