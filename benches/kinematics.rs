@@ -92,6 +92,16 @@ fn special_jacobian_probe_23(b: Bencher) {
     b.bench(|| black_box(&robot).special_jacobian(black_box(&Q), &set));
 }
 
+/// The same into a matrix the caller allocated once (what a loop over
+/// configurations does), with the tip from the same pass.
+#[divan::bench]
+fn special_jacobian_probe_23_into(b: Bencher) {
+    let robot = puma560_probe();
+    let set = ParamSet::probe_position();
+    let mut j = Matrix6xX::zeros(set.len());
+    b.bench_local(|| black_box(black_box(&robot).special_jacobian_into(black_box(&Q), &set, &mut j)));
+}
+
 #[divan::bench]
 fn ordinary_jacobian(b: Bencher) {
     let robot = puma560_probe();
@@ -148,11 +158,7 @@ mod prepared {
         let columns = chain.columns(&ParamSet::probe_position()).unwrap();
         let mut j = Matrix6xX::zeros(columns.len());
         b.bench_local(|| {
-            let f = black_box(&chain).frames(black_box(&Q));
-            for (k, c) in columns.iter().enumerate() {
-                j.set_column(k, &f.column(*c));
-            }
-            black_box(&j);
+            black_box(black_box(&chain).special_jacobian_into(black_box(&Q), &columns, &mut j).tip());
         });
     }
 

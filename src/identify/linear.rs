@@ -30,12 +30,28 @@ pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion], co
         c /= *si;
     }
     let gauge = gauge::scaled_basis(motions, &s);
-    for g in &gauge {
-        let hg = &hp * g;
-        hp -= hg * g.transpose();
+    // `H_p = H (I − g gᵀ)` for each g, in place: `hg = H g` (summed column by
+    // column, as the matrix–vector product sums it) and the rank-one update,
+    // without the m × n product `hg gᵀ` the expression would allocate.
+    let m = hp.nrows();
+    let mut hg = vec![0.0; m];
+    if m > 0 {
+        let columns = hp.as_mut_slice();
+        for g in &gauge {
+            hg.fill(0.0);
+            for (c, gc) in columns.chunks_exact(m).zip(g.iter()) {
+                for (acc, v) in hg.iter_mut().zip(c) {
+                    *acc += v * gc;
+                }
+            }
+            for (c, gc) in columns.chunks_exact_mut(m).zip(g.iter()) {
+                for (v, acc) in c.iter_mut().zip(&hg) {
+                    *v -= acc * gc;
+                }
+            }
+        }
     }
     // The one QR of the linearisation: [H_p ΔX] = Q R (see `Scaled::rows`).
-    let m = hp.nrows();
     let (rows, rows_dx, compact) = if compact && m > n + 1 {
         let mut a = DMatrix::zeros(m, n + 1);
         a.columns_mut(0, n).copy_from(&hp);

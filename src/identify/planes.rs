@@ -589,6 +589,9 @@ impl ErrorModel for PlaneProblem {
     fn linearise(&self, robot: &Robot) -> LinearSystem {
         PlaneProblem::linearise(self, robot)
     }
+    fn linearise_into(&self, robot: &Robot, sys: &mut LinearSystem) {
+        PlaneProblem::linearise_into(self, robot, sys)
+    }
     fn name(&self) -> String {
         self.model.name().to_string()
     }

@@ -226,17 +226,19 @@ impl MapSystem {
         // A floor far below any prior weight keeps A invertible when σ² is
         // rounding (noise-free data on a rank-deficient set).
         let floor = 1e-14 * (self.g.trace() / r.max(1) as f64).max(f64::MIN_POSITIVE);
-        let a = &self.g + &self.pr * sigma2 + DMatrix::identity(r, r) * floor;
+        let system = || &self.g + &self.pr * sigma2 + DMatrix::identity(r, r) * floor;
         let rhs = -(&self.b + &self.c * sigma2);
         // tr(A⁻¹ G) from the factor A = L Lᵀ: with Y = L⁻¹ it is tr(Y G Yᵀ),
-        // a third of the products of forming A⁻¹ and then A⁻¹ G.
-        let (z, dof) = match a.clone().cholesky() {
+        // a third of the products of forming A⁻¹ and then A⁻¹ G. (A is formed
+        // again for the LU only when it is not positive definite, rather than
+        // copied on every call.)
+        let (z, dof) = match system().cholesky() {
             Some(ch) => {
                 let y = lower_inverse(ch.l_dirty());
                 (ch.solve(&rhs), trace_congruence(&y, &self.g))
             }
             None => {
-                let lu = a.lu();
+                let lu = system().lu();
                 let inv = lu.try_inverse().unwrap_or_else(|| DMatrix::zeros(r, r));
                 (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), (&inv * &self.g).trace())
             }

@@ -275,8 +275,17 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         let mut radius_cap = f64::INFINITY;
         let mut previous_rms = f64::INFINITY;
         let mut pending: Option<TakenStep> = None;
+        // The system every iteration after the first linearises into: one
+        // allocation of `H` per solve (the first iteration reads `sys0`).
+        let mut buffer: Option<LinearSystem> = None;
         for it in 0..opts.max_iterations {
-            let sys = if it == 0 { sys0.clone() } else { model.linearise(&robot) };
+            if it > 0 {
+                model.linearise_into(&robot, buffer.get_or_insert_with(LinearSystem::default));
+            }
+            let sys: &LinearSystem = match &buffer {
+                Some(b) if it > 0 => b,
+                _ => &sys0,
+            };
             evaluations += 1;
             if gain_ratio && it == 0 {
                 radius = opts.trust_region_mm.max(2.0 * prior_reach(&sys, &widths));
@@ -287,7 +296,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             }
             previous_rms = sys.rms();
             if let Some(step) = pending.take() {
-                let actual = step.objective_before - step.objective_at(&sys);
+                let actual = step.objective_before - step.objective_at(sys);
                 let rho = if step.predicted_reduction > 1e-12 * step.objective_before { actual / step.predicted_reduction } else { 1.0 };
                 if rho < 0.25 {
                     radius = 0.25 * step.tip_motion;
@@ -314,11 +323,11 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             // the residual shrinks to the noise, like the uniform scale, the
             // prior holds, and a set that changed from one iteration to the next
             // would move the answer with it.
-            let motions = if it == 0 || opts.prior.is_some() { motions0.clone() } else { unseen(model, &sys, opts) };
-            let sc = scale_and_project(&sys, &motions, compact);
-            let (mut d, s2) = linear_step(model, &sys, &sc, &set, &total, opts, sigma2, &mut widths, it == 0, &mut first_rnn);
+            let motions = if it == 0 || opts.prior.is_some() { motions0.clone() } else { unseen(model, sys, opts) };
+            let sc = scale_and_project(sys, &motions, compact);
+            let (mut d, s2) = linear_step(model, sys, &sc, &set, &total, opts, sigma2, &mut widths, it == 0, &mut first_rnn);
             sigma2 = s2;
-            let limited = opts.prior.is_some() && limit_step(&sys, &mut d, radius);
+            let limited = opts.prior.is_some() && limit_step(sys, &mut d, radius);
             limited_steps += limited as usize;
             let (ml, ma) = max_steps(&set, &d);
             history.push(IterationRecord { residual_rms: sys.rms(), max_length_step_mm: ml, max_angle_step_rad: ma });
@@ -329,13 +338,15 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             robot = robot.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
             total += &d;
             iterations = it + 1;
+            let own = |buffer: &mut Option<LinearSystem>| if it == 0 { sys0.clone() } else { buffer.take().expect("linearised into") };
             if !limited && ml <= tol_l && ma <= tol_a {
                 termination = Termination::Converged;
-                last = Some((sys, motions, sc));
+                last = Some((own(&mut buffer), motions, sc));
                 break;
             }
             if gain_ratio {
-                pending = Some(TakenStep::new(sys, d, limited, robot_before, &total, &widths, sigma2));
+                // The step keeps its linearisation (to be taken back from).
+                pending = Some(TakenStep::new(own(&mut buffer), d, limited, robot_before, &total, &widths, sigma2));
             }
         }
     } else {

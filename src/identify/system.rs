@@ -85,6 +85,12 @@ pub trait ErrorModel {
     /// `H` and `ΔX` at `robot`, with the tips and their position Jacobians
     /// ([`LinearSystem::tips`]) for the unseen-motion analysis.
     fn linearise(&self, robot: &Robot) -> LinearSystem;
+    /// [`linearise`](Self::linearise) into `sys`, reusing its buffers where
+    /// the sizes fit: the outer iteration linearises into one system per
+    /// solve instead of allocating (and zeroing) `H` at every iteration.
+    fn linearise_into(&self, robot: &Robot, sys: &mut LinearSystem) {
+        *sys = self.linearise(robot);
+    }
     fn name(&self) -> String;
     /// Unknowns eliminated from the rows (a fit model's plane offsets): the
     /// residual's degrees of freedom are the rows less these and the estimate's.

@@ -23,7 +23,7 @@ use super::params::{LinkParam, ParamId, ParamSet, ToolParam};
 use super::description::{Joints, Robot};
 use super::transform::Pose;
 use super::link::Link;
-use nalgebra::{IsometryMatrix3, Matrix3, Matrix6, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{IsometryMatrix3, Matrix3, Matrix6, Matrix6xX, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
 
 /// A frame as its three axes and its origin, in world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -242,6 +242,24 @@ impl Chain {
             j.set_column(i, &f.joint_column(i));
         }
         j
+    }
+
+    /// The special Jacobian at `q` for the resolved `columns`
+    /// ([`columns`](Self::columns)), written into `out` (6 × `columns.len()`,
+    /// the caller's, so that a loop over configurations allocates nothing);
+    /// returns the frames, whose TOOL frame is the forward kinematics.
+    ///
+    /// Panics if `out` has another number of columns: the caller sized it
+    /// from the same `columns`.
+    #[inline]
+    pub fn special_jacobian_into(&self, q: &Joints, columns: &[Column], out: &mut Matrix6xX<f64>) -> ChainFrames {
+        assert_eq!(out.ncols(), columns.len(), "special Jacobian: {} columns for {} parameters", out.ncols(), columns.len());
+        let f = self.frames(q);
+        for (dst, c) in out.as_mut_slice().chunks_exact_mut(6).zip(columns) {
+            let (t, r) = (f.position_column(*c), f.rotation_column(*c));
+            dst.copy_from_slice(&[t.x, t.y, t.z, r.x, r.y, r.z]);
+        }
+        f
     }
 
     /// The column of one parameter, or `None` for link 0 on a robot without it.

@@ -19,12 +19,16 @@
 //! Appendix 4 has them right.) The tool columns are translations along the frame-6
 //! axes and rotations about the axes of the TOOL transform's own Euler sequence.
 
-use super::chain::Chain;
+use super::chain::{Chain, Column};
+
+/// Parameter sets up to this size (every set the crate names: 5 × 7 link
+/// parameters and the six of the TOOL) resolve their columns on the stack.
+const MAX_COLUMNS_ON_STACK: usize = 41;
 pub use super::description::{Joints, Robot, Tool};
 use super::link::Link;
 use super::params::{LinkParam, ParamId, ParamSet, ParamVector, ToolParam};
 use super::transform::Pose;
-use nalgebra::{Matrix6, Matrix6xX};
+use nalgebra::{Matrix6, Matrix6xX, Vector3};
 use std::cell::RefCell;
 
 impl Tool {
@@ -126,13 +130,41 @@ impl Robot {
     ///
     /// Returns `None` if the set names link 0 on a robot that has none.
     pub fn special_jacobian(&self, q: &Joints, set: &ParamSet) -> Option<Matrix6xX<f64>> {
+        let mut j = Matrix6xX::zeros(set.len());
+        self.special_jacobian_into(q, set, &mut j)?;
+        Some(j)
+    }
+
+    /// [`special_jacobian`](Self::special_jacobian) written into `out`, which
+    /// is resized to `set.len()` columns only if it has another number (a
+    /// caller evaluating many configurations allocates it once). Returns the
+    /// tip (the TOOL point, world frame), which the same pass computed, or
+    /// `None` (and leaves `out` as it was) if the set names link 0 on a robot
+    /// that has none.
+    pub fn special_jacobian_into(&self, q: &Joints, set: &ParamSet, out: &mut Matrix6xX<f64>) -> Option<Vector3<f64>> {
         self.with_chain(|chain| {
             let f = chain.frames(q);
-            let mut j = Matrix6xX::zeros(set.len());
-            for (k, id) in set.iter().enumerate() {
-                j.set_column(k, &f.column(chain.column(id)?));
+            // Resolve every column before writing any, so that a set the
+            // chain cannot evaluate leaves `out` untouched.
+            let mut stack = [Column::Tool(ToolParam::X); MAX_COLUMNS_ON_STACK];
+            let resolved: Vec<Column>;
+            let columns: &[Column] = if set.len() <= MAX_COLUMNS_ON_STACK {
+                for (slot, id) in stack.iter_mut().zip(set.iter()) {
+                    *slot = chain.column(id)?;
+                }
+                &stack[..set.len()]
+            } else {
+                resolved = chain.columns(set)?;
+                &resolved
+            };
+            if out.ncols() != columns.len() {
+                *out = Matrix6xX::zeros(columns.len());
             }
-            Some(j)
+            for (dst, c) in out.as_mut_slice().chunks_exact_mut(6).zip(columns) {
+                let (t, r) = (f.position_column(*c), f.rotation_column(*c));
+                dst.copy_from_slice(&[t.x, t.y, t.z, r.x, r.y, r.z]);
+            }
+            Some(f.tip())
         })
     }
 

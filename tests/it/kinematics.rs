@@ -199,3 +199,46 @@ fn robot_methods_follow_the_robot_they_are_called_on() {
         assert_eq!(robot.jacobian(&q), robot.chain().jacobian(&q));
     }
 }
+
+/// The caller's-buffer forms of the special Jacobian (`Robot::special_jacobian_into`,
+/// `Chain::special_jacobian_into`) against central finite differences, with one
+/// buffer reused across robots and configurations (first of the wrong size,
+/// then holding the last case's columns), and the tip they return against the
+/// forward kinematics.
+#[test]
+fn special_jacobian_into_a_reused_buffer_matches_finite_differences() {
+    // The property runner takes a `Fn`: the buffers it reuses are cells.
+    let robot_cell = std::cell::RefCell::new(nalgebra::Matrix6xX::from_element(3, f64::NAN));
+    let chain_cell = std::cell::RefCell::new(nalgebra::Matrix6xX::zeros(0));
+    runner(300)
+        .run(&(robot(), joints()), |(robot, q)| {
+            let (mut robot_buffer, mut chain_buffer) = (robot_cell.borrow_mut(), chain_cell.borrow_mut());
+            let first = if robot.link0.is_some() { 0 } else { 1 };
+            let set = ParamSet::everything(first, true);
+            let tip = robot.special_jacobian_into(&q, &set, &mut robot_buffer).unwrap();
+            assert!((tip - robot.fk(&q).translation.vector).norm() < 1e-9, "tip {tip:?} at q = {q:?}");
+            let chain = robot.chain();
+            let columns = chain.columns(&set).unwrap();
+            if chain_buffer.ncols() != columns.len() {
+                *chain_buffer = nalgebra::Matrix6xX::from_element(columns.len(), f64::NAN);
+            }
+            let frames = chain.special_jacobian_into(&q, &columns, &mut chain_buffer);
+            assert!((frames.tip() - tip).norm() < 1e-9);
+            for (col, id) in set.iter().enumerate() {
+                let numeric = fd_column(&robot, &q, id);
+                assert_close(&robot_buffer.column(col).into_owned(), &numeric, &format!("Robot::special_jacobian_into column {id} at q = {q:?}"));
+                assert_close(&chain_buffer.column(col).into_owned(), &numeric, &format!("Chain::special_jacobian_into column {id} at q = {q:?}"));
+            }
+            Ok(())
+        })
+        .unwrap();
+    // A set the robot cannot evaluate (link 0 on a robot without a base link)
+    // is refused and leaves the buffer as it was.
+    let robot = puma560_probe();
+    let set = ParamSet::probe_position();
+    let mut j = nalgebra::Matrix6xX::zeros(set.len());
+    robot.special_jacobian_into(&[0.1; 6], &set, &mut j).unwrap();
+    let before = j.clone();
+    assert!(robot.special_jacobian_into(&[0.2; 6], &ParamSet::full_pose_with_base(), &mut j).is_none());
+    assert_eq!(j, before);
+}
