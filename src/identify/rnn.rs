@@ -162,12 +162,21 @@ fn run_inner(h: &DMatrix<f64>, hth: Option<&DMatrix<f64>>, dx: &DVector<f64>, pr
             // Final state in eigen-coordinates; a mode with λ + α = 0 has no current
             // in exact arithmetic, and is left at zero.
             let xinf: Vec<f64> = (0..n).map(|k| if lam[k] > 0.0 { c[k] / lam[k] } else { 0.0 }).collect();
+            // e^{−μ(λ+α)t} of each mode. Past an exponent of −746 the
+            // exponential is exactly zero in double precision (e⁻⁷⁴⁶ is below
+            // half the smallest subnormal), so the call is skipped there: the
+            // same numbers, and most of the fast modes' exponentials the
+            // bisection for the final time would otherwise evaluate.
+            let decay = |k: usize, t: f64| -> f64 {
+                let x = -mu * lam[k] * t;
+                if x <= -746.0 { 0.0 } else { x.exp() }
+            };
             let state_at = |t: f64| -> DVector<f64> {
-                let y = DVector::from_iterator(n, (0..n).map(|k| xinf[k] * (1.0 - (-mu * lam[k] * t).exp())));
+                let y = DVector::from_iterator(n, (0..n).map(|k| xinf[k] * (1.0 - decay(k, t))));
                 &eig.eigenvectors * y
             };
             let norm_inf = xinf.iter().map(|v| v * v).sum::<f64>().sqrt();
-            let err_at = |t: f64| (0..n).map(|k| (xinf[k] * (-mu * lam[k] * t).exp()).powi(2)).sum::<f64>().sqrt();
+            let err_at = |t: f64| (0..n).map(|k| (xinf[k] * decay(k, t)).powi(2)).sum::<f64>().sqrt();
             // The times need three digits, not sixteen: bisect to 1e-4 relative.
             let time_to = |frac: f64| -> f64 {
                 if norm_inf == 0.0 {
