@@ -105,7 +105,7 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-async fn measure(strategy: Strategy, seed: u64) -> Run {
+async fn measure(strategy: Strategy, single_readings: bool, seed: u64) -> Run {
     let scenario = Scenario::load(format!("{ROOT}/mocks/scenarios/realistic.toml")).unwrap();
     let mock = Mock::new(&scenario, seed).unwrap();
     let (host, controller) = tokio::io::duplex(1 << 16);
@@ -125,7 +125,7 @@ async fn measure(strategy: Strategy, seed: u64) -> Run {
     let mut sink = MemorySink::default();
     let stop = AtomicBool::new(false);
     let started = mock.clock().as_secs_f64();
-    let report = collect(&Collection::new(&plan, &reach, &stop).with_progress(&clock), 0, &mut link, &mut sink).await.unwrap();
+    let report = collect(&Collection::new(&plan, &reach, &stop).with_progress(&clock).with_single_readings(single_readings), 0, &mut link, &mut sink).await.unwrap();
     let session = mock.clock().as_secs_f64() - started;
     let at = clock.at.borrow();
     let mut cycle: Vec<f64> = at.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| w[1].1 - w[0].1).collect();
@@ -134,7 +134,7 @@ async fn measure(strategy: Strategy, seed: u64) -> Run {
         .touches
         .iter()
         .map(|t| {
-            let r = truth.iter().rev().find(|r| r.location == t.location).expect("every recorded location was a WHERE");
+            let r = truth.iter().rev().find(|r| r.location == t.location && r.joints == t.joints_deg).expect("every recorded reading was a WHERE the mock printed");
             r.edge_gap_mm.expect("a recorded touch is at a surface").abs()
         })
         .collect();
@@ -190,11 +190,20 @@ fn main() {
         SEEDS.start(),
         SEEDS.end()
     );
-    println!("{:<12} {:>18} {:>18} {:>14} {:>18} {:>16} {:>8}", "strategy", "s/touch med/worst", "session s/touch", "bracket worst", "edge |mm| med", "edge |mm| worst", "touches");
+    println!("{:<17} {:>18} {:>18} {:>14} {:>18} {:>16} {:>8}", "strategy", "s/touch med/worst", "session s/touch", "bracket worst", "edge |mm| med", "edge |mm| worst", "touches");
     let mut cycles = Vec::new();
     let mut breakdown = Vec::new();
-    for (name, strategy) in [("thesis", Strategy::Thesis), ("edge-search", Strategy::EdgeSearch), ("guarded", Strategy::Guarded)] {
-        let runs: Vec<Run> = SEEDS.map(|seed| rt.block_on(measure(strategy, seed))).collect();
+    // `guarded, 1 WHERE`: the same with each reading taken once where its
+    // check against the controller's model passes it
+    // (`Collection::with_single_readings`, off by default: a substituted last
+    // digit can pass that check).
+    for (name, strategy, single) in [
+        ("thesis", Strategy::Thesis, false),
+        ("edge-search", Strategy::EdgeSearch, false),
+        ("guarded", Strategy::Guarded, false),
+        ("guarded, 1 WHERE", Strategy::Guarded, true),
+    ] {
+        let runs: Vec<Run> = SEEDS.map(|seed| rt.block_on(measure(strategy, single, seed))).collect();
         let col = |f: &dyn Fn(&Run) -> f64| {
             let mut v: Vec<f64> = runs.iter().map(f).collect();
             let worst = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -206,12 +215,12 @@ fn main() {
         let (e, _) = col(&|r| r.edge_median);
         let (_, e_w) = col(&|r| r.edge_max);
         let touches: usize = runs.iter().map(|r| r.touches).min().unwrap_or(0);
-        println!("{name:<12} {:>18} {:>18} {:>11.4} mm {:>15.4} mm {:>13.4} mm {:>8}", format!("{s:.2} / {s_w:.2}"), format!("{ss:.2} / {ss_w:.2}"), b_w, e, e_w, touches);
+        println!("{name:<17} {:>18} {:>18} {:>11.4} mm {:>15.4} mm {:>13.4} mm {:>8}", format!("{s:.2} / {s_w:.2}"), format!("{ss:.2} / {ss_w:.2}"), b_w, e, e_w, touches);
         cycles.push((name, s));
         breakdown.push((name, runs));
     }
     println!("\nwhere a cycle's time goes (mean per touch over every seed's cycles; bytes at 9600 baud, 960 a second)");
-    println!("{:<12} {:<32} {:>9} {:>9} {:>10} {:>8}", "strategy", "phase", "commands", "s", "line s", "bytes");
+    println!("{:<17} {:<32} {:>9} {:>9} {:>10} {:>8}", "strategy", "phase", "commands", "s", "line s", "bytes");
     for (name, runs) in &breakdown {
         let mut sum: BTreeMap<&str, (usize, f64, f64)> = BTreeMap::new();
         let n: usize = runs.iter().map(|r| r.cycles).sum();
@@ -229,12 +238,12 @@ fn main() {
             if v.0 as f64 / n < 0.05 {
                 continue;
             }
-            println!("{name:<12} {k:<32} {:>9.1} {:>9.3} {:>10.3} {:>8.0}", v.0 as f64 / n, v.1 / n, v.2 / n, v.2 / n * 960.0);
+            println!("{name:<17} {k:<32} {:>9.1} {:>9.3} {:>10.3} {:>8.0}", v.0 as f64 / n, v.1 / n, v.2 / n, v.2 / n * 960.0);
             c += v.0 as f64 / n;
             t += v.1 / n;
             l += v.2 / n;
         }
-        println!("{name:<12} {:<32} {c:>9.1} {t:>9.3} {l:>10.3} {:>8.0}", "whole cycle", l * 960.0);
+        println!("{name:<17} {:<32} {c:>9.1} {t:>9.3} {l:>10.3} {:>8.0}", "whole cycle", l * 960.0);
     }
     let thesis = cycles[0].1;
     for (name, s) in &cycles[1..] {

@@ -40,6 +40,8 @@ pub struct TrueReading {
     pub at: Duration,
     /// The location as printed (X Y Z O A T).
     pub location: [f64; 6],
+    /// The joints as printed (degrees).
+    pub joints: [f64; 6],
     /// The true ball's clearance from the trigger edge of the surface it is
     /// nearest, mm, along that surface's normal: positive off the surface
     /// (the distance still to go before the signal comes on), negative
@@ -267,8 +269,9 @@ impl Controller {
                 let location = printed(self.location_values(&here), 2);
                 let st = self.world.scene().state(&self.world.true_joints());
                 let edge_gap_mm = st.surface.map(|_| self.world.probe_state().threshold_mm - st.penetration_mm);
-                self.readings.push(TrueReading { at: self.clock, location, edge_gap_mm });
-                Step::Reply(Reply::Where { location, joints: printed(here.map(f64::to_degrees), 3) })
+                let joints = printed(here.map(f64::to_degrees), 3);
+                self.readings.push(TrueReading { at: self.clock, location, joints, edge_gap_mm });
+                Step::Reply(Reply::Where { location, joints })
             }
             Command::Here(LocationName::Transformation(n)) => {
                 let v = self.location_values(&here);

@@ -18,7 +18,7 @@ use super::locations::{FromPlan, Locations, clearance_of};
 use super::plan::{OnFailedTouch, Plan};
 use super::preflight::{Preflight, check_plan_reach};
 use super::reach::Reckoned;
-use super::redundancy::Checked;
+use super::redundancy::{Checked, ReadingCheck};
 use super::route;
 use super::strategy::StopFlag;
 use super::sweep::Guarded;
@@ -131,18 +131,29 @@ pub struct Collection<'a> {
     pub reach: &'a dyn Reachability,
     pub progress: &'a dyn Progress,
     pub stop: &'a dyn StopFlag,
+    /// Whether a reading may be taken once where the reading check passes it
+    /// ([`crate::agent::redundancy::Checked`]); off: every reading confirmed.
+    pub single_readings: bool,
 }
 
 impl<'a> Collection<'a> {
     /// The plan at its own locations (its designed lists, else Appendix 5's
     /// random draws: [`FromPlan`]), with no progress reports.
     pub fn new(plan: &'a Plan, reach: &'a dyn Reachability, stop: &'a dyn StopFlag) -> Self {
-        Collection { plan, locations: &FromPlan, reach, progress: &Silent, stop }
+        Collection { plan, locations: &FromPlan, reach, progress: &Silent, stop, single_readings: false }
     }
 
     /// The same, taking each touch's location from `locations`.
     pub fn with_locations(self, locations: &'a dyn Locations) -> Self {
         Collection { locations, ..self }
+    }
+
+    /// The same, taking a reading once where its check against the
+    /// controller's model passes it. A last digit substituted on the line can
+    /// pass that check (the tool point moved by at most
+    /// `ReadingCheck::largest_passing_mm`, 0.02–0.03 mm): off by default.
+    pub fn with_single_readings(self, on: bool) -> Self {
+        Collection { single_readings: on, ..self }
     }
 
     /// The same, reporting each touch to `progress`.
@@ -167,7 +178,7 @@ fn give_up(plan: &Plan, report: &mut CollectReport, sink: &mut dyn TouchSink, in
 
 /// Runs the plan from touch `first_index` on.
 pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, controller: &mut C, sink: &mut dyn TouchSink) -> Result<CollectReport, SinkError> {
-    let Collection { plan, locations, reach, progress, stop } = *run;
+    let Collection { plan, locations, reach, progress, stop, single_readings } = *run;
     let total = plan.total_touches();
     let mut memo = Memo::new(controller);
     let mut report = CollectReport { touches: Vec::new(), failures: Vec::new(), redraws: Vec::new(), resolutions_mm: Vec::new(), motions: 0, ended: Ended::Complete, next_index: first_index };
@@ -181,8 +192,8 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
     // the controller reports, when the reach check knows the robot.
     let reading_check = match reach.reading_check() {
         Some(check) => match memo.tool().await {
-            Ok(Some(tool)) => Some(check.with_tool(tool)),
-            Ok(None) => Some(check),
+            Ok(Some(tool)) => Some(ReadingCheck { single_readings, ..check.with_tool(tool) }),
+            Ok(None) => Some(ReadingCheck { single_readings, ..check }),
             Err(f) => {
                 report.ended = Ended::Fault(f);
                 return Ok(report);
@@ -190,7 +201,7 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
         },
         None => None,
     };
-    let mut checked = Checked { inner: &mut memo, check: reading_check };
+    let mut checked = Checked::new(&mut memo, reading_check);
     // Before the first motion: every location the plan names, reachable from
     // where the controller will be.
     if let Some(sweep) = reach.sweep_check(plan) {

@@ -148,6 +148,15 @@ impl From<&str> for Why {
 pub trait Controller {
     /// `WHERE`.
     async fn readings(&mut self) -> Result<Readings, Fault>;
+    /// One `WHERE`, not confirmed by a second: `Some` when the controller
+    /// can vouch for its print (the line showed no fault since the last such
+    /// reading, and the reply's format is whole), for a caller that proves
+    /// it intact itself ([`super::redundancy`]: the location is the
+    /// controller's forward kinematics of the joints); `None`: take
+    /// [`readings`](Controller::readings). By default a controller gives none.
+    async fn reading_once(&mut self) -> Result<Option<Readings>, Fault> {
+        Ok(None)
+    }
     /// Whether the probe's trigger signal is on.
     async fn trigger(&mut self) -> Result<bool, Fault>;
     /// A joint-interpolated move to a location X Y Z O A T (`MOVE TRANS(…)`).
@@ -213,6 +222,9 @@ pub trait Layer {
     async fn readings(&mut self) -> Result<Readings, Fault> {
         self.behind().readings().await
     }
+    async fn reading_once(&mut self) -> Result<Option<Readings>, Fault> {
+        self.behind().reading_once().await
+    }
     async fn trigger(&mut self) -> Result<bool, Fault> {
         self.behind().trigger().await
     }
@@ -260,6 +272,9 @@ pub trait Layer {
 impl<L: Layer> Controller for L {
     async fn readings(&mut self) -> Result<Readings, Fault> {
         Layer::readings(self).await
+    }
+    async fn reading_once(&mut self) -> Result<Option<Readings>, Fault> {
+        Layer::reading_once(self).await
     }
     async fn trigger(&mut self) -> Result<bool, Fault> {
         Layer::trigger(self).await

@@ -41,6 +41,8 @@ pub struct ReadingCheck {
     pub margin_deg: f64,
     /// Readings taken again after one that disagrees, before giving up.
     pub rereads: u32,
+    /// Whether a reading may be taken once ([`Checked`]); off: confirmed.
+    pub single_readings: bool,
 }
 
 impl ReadingCheck {
@@ -51,7 +53,7 @@ impl ReadingCheck {
     /// controller's.
     pub fn new(robot: Robot) -> Self {
         let tool = robot.tool.transform();
-        ReadingCheck { robot, tool, margin_mm: 0.12, margin_deg: 0.02, rereads: 3 }
+        ReadingCheck { robot, tool, margin_mm: 0.12, margin_deg: 0.02, rereads: 3, single_readings: false }
     }
 
     /// The same with the controller's TOOL as it reports it (X Y Z O A T).
@@ -86,6 +88,16 @@ impl ReadingCheck {
         (mm, deg)
     }
 
+    /// The largest change of a reading's tool point a corruption can make and
+    /// still pass the check at `q_deg`, mm: a spoilt location passes while it
+    /// stays within the tolerance of the joints' forward kinematics, spoilt
+    /// joints while their forward kinematics stay within it of the location,
+    /// which is itself within half a print unit a coordinate of the true point
+    /// (so the point moves by at most the tolerance and that rounding).
+    pub fn largest_passing_mm(&self, q_deg: &[f64; 6]) -> f64 {
+        self.tolerance(q_deg).0 + 3f64.sqrt() * 0.5 * CARTESIAN_PRINT_MM
+    }
+
     /// The distance (mm) and rotation angle (degrees) between the location a
     /// reading shows and the forward kinematics of its joints.
     pub fn gap(&self, r: &Readings) -> (f64, f64) {
@@ -111,12 +123,54 @@ impl ReadingCheck {
     }
 }
 
+/// How many confirmed readings must agree with the host's model to the print
+/// resolution alone (no margin) before single readings are taken: the
+/// session's first readings (backing away, locating the plates, the
+/// pre-flight) are confirmed ones, so a controller whose model differs from
+/// the host's (the real PUMA's listing: up to 0.107 mm) shows it before any
+/// touch is read once.
+pub const MODEL_AGREEMENTS_FOR_SINGLE: u32 = 3;
+
 /// A controller whose readings are checked ([`ReadingCheck`]) and read again
 /// when they disagree with themselves.
+///
+/// **One reading where the check passes it** (only with
+/// [`ReadingCheck::single_readings`]). While the controller's
+/// model is the host's to the print resolution (every confirmed reading of
+/// the session so far agreed with the host's forward kinematics with no
+/// margin, [`MODEL_AGREEMENTS_FOR_SINGLE`] of them at least), a reading is
+/// taken once ([`Controller::reading_once`]: offered only on a line that met
+/// no fault since the last such reading, with its print format whole) and
+/// kept when its location is the forward kinematics of its joints to the
+/// print resolution. A spoilt digit moves one side and not the other: a
+/// dropped one changes a value's decimals (the parser refuses it) or its
+/// magnitude (the check sees it); a substituted one is caught unless it is a
+/// last digit close to the true one. What passes is bounded by the check's
+/// tolerance, [`ReadingCheck::largest_passing_mm`] (0.02–0.03 mm over the
+/// realistic plan's postures, `tests` below); on a quiet line such a
+/// substitution needs the line's first fault in a whole cycle to fall on one
+/// of the twelve last digits (measured: 1 kept of 1300 single readings at one
+/// garbled byte in 1000, `every_spoilt_single_reading_is_caught_…` in
+/// `tests/it/agent.rs`), which is why it is not the default: the touch log
+/// must never hold a reading the controller did not print. Anything else
+/// (the model differs, the line faulted, the single reading fails) is read
+/// confirmed, as before.
 pub struct Checked<'a, C> {
     pub inner: &'a mut C,
     /// `None`: no model to check with (a test's fake); readings pass unchecked.
     pub check: Option<ReadingCheck>,
+    /// Confirmed readings that agreed with the model with no margin; `None`
+    /// once one did not (single readings are then never taken).
+    agreements: Option<u32>,
+    /// Readings taken once and kept, and taken once and refused by the check.
+    pub single: u64,
+    pub single_refused: u64,
+}
+
+impl<'a, C> Checked<'a, C> {
+    pub fn new(inner: &'a mut C, check: Option<ReadingCheck>) -> Self {
+        Checked { inner, check, agreements: Some(0), single: 0, single_refused: 0 }
+    }
 }
 
 impl<C: Controller> Layer for Checked<'_, C> {
@@ -127,11 +181,40 @@ impl<C: Controller> Layer for Checked<'_, C> {
 
     async fn readings(&mut self) -> Result<Readings, Fault> {
         let Some(check) = &self.check else { return self.inner.readings().await };
+        let strict = ReadingCheck { margin_mm: 0.0, margin_deg: 0.0, ..check.clone() };
+        if check.single_readings
+            && self.agreements.is_some_and(|n| n >= MODEL_AGREEMENTS_FOR_SINGLE)
+            && let Some(r) = self.inner.reading_once().await?
+        {
+            match strict.disagreement(&r) {
+                None => {
+                    self.single += 1;
+                    return Ok(r);
+                }
+                Some(why) => {
+                    self.single_refused += 1;
+                    tracing::warn!(%why, "a single WHERE reading disagrees with itself; reading it confirmed");
+                }
+            }
+        }
         let mut last = String::new();
         for attempt in 0..=check.rereads {
             let r = self.inner.readings().await?;
             match check.disagreement(&r) {
-                None => return Ok(r),
+                None => {
+                    // A confirmed reading is the controller's print: whether
+                    // it also agrees with no margin says whether the
+                    // controller's model is the host's.
+                    self.agreements = match (self.agreements, strict.disagreement(&r)) {
+                        (Some(n), None) => Some(n + 1),
+                        (Some(_), Some(why)) => {
+                            tracing::info!(%why, "the controller's model is not the host's to the print resolution: every reading is confirmed");
+                            None
+                        }
+                        (None, _) => None,
+                    };
+                    return Ok(r);
+                }
                 Some(why) => {
                     tracing::warn!(attempt, %why, "a WHERE reading disagrees with itself; reading again");
                     last = why;
@@ -180,6 +263,72 @@ mod tests {
         let mut nan = printed([0.0, -90.0, 90.0, 0.0, 0.0, 0.0]);
         nan.joints_deg[1] = f64::NAN;
         assert!(check.disagreement(&nan).is_some());
+    }
+
+    /// What a single reading's check lets through: every one-digit
+    /// substitution (each digit of each of the twelve printed values, each
+    /// other digit in its place: what a garbled byte that still parses does)
+    /// of clean readings at postures over the realistic plan's plates and the
+    /// scenarios' park. The ones the check with no margin (the model the
+    /// controller's) passes move the tool point by at most
+    /// [`ReadingCheck::largest_passing_mm`]; everything that moves it more, or
+    /// turns it by more than the angle tolerance, is caught. The figures are
+    /// printed: the largest passing change of the tool point, and of a
+    /// value's own digits.
+    #[test]
+    fn a_substituted_digit_passes_the_check_only_within_its_tolerance() {
+        let mut strict = ReadingCheck::new(puma560_probe());
+        strict.margin_mm = 0.0;
+        strict.margin_deg = 0.0;
+        let postures = [
+            [46.292, -132.125, -16.873, 0.0, -31.002, 136.292],
+            [10.0, -60.0, 12.006, 30.0, 45.0, -20.0],
+            [-44.917, 9.157, 193.956, 47.477, 73.909, 163.184],
+            [20.5, -40.25, 150.125, -10.5, 60.75, 5.0],
+            [-15.0, -20.0, 170.0, 80.0, -30.0, 100.0],
+        ];
+        let (mut worst_mm, mut worst_bound, mut caught, mut passed) = (0.0f64, 0.0f64, 0u32, 0u32);
+        for q in postures {
+            let clean = printed(q);
+            assert_eq!(strict.disagreement(&clean), None);
+            let bound = strict.largest_passing_mm(&clean.joints_deg);
+            worst_bound = worst_bound.max(bound);
+            let p0 = strict.pose(&clean.joints_deg).translation.vector;
+            for k in 0..12 {
+                let (v, places) = if k < 3 { (clean.location[k], 2) } else if k < 6 { (clean.location[k], 3) } else { (clean.joints_deg[k - 6], 3) };
+                let text = format!("{v:.places$}");
+                for (i, c) in text.char_indices().filter(|(_, c)| c.is_ascii_digit()) {
+                    for d in (b'0'..=b'9').map(char::from).filter(|d| *d != c) {
+                        let mut spoilt_text = text.clone();
+                        spoilt_text.replace_range(i..i + 1, &d.to_string());
+                        let spoilt_value: f64 = spoilt_text.parse().unwrap();
+                        let mut r = clean;
+                        if k < 6 { r.location[k] = spoilt_value } else { r.joints_deg[k - 6] = spoilt_value }
+                        if strict.disagreement(&r).is_some() {
+                            caught += 1;
+                            continue;
+                        }
+                        passed += 1;
+                        // How far the tool point the touch records moves: the
+                        // location's, or the joints' forward kinematics.
+                        let moved = if k < 3 {
+                            (spoilt_value - v).abs()
+                        } else if k < 6 {
+                            0.0
+                        } else {
+                            (strict.pose(&r.joints_deg).translation.vector - p0).norm()
+                        };
+                        assert!(moved <= bound + 1e-9, "{q:?}: value {k} `{text}` → `{spoilt_text}` moves the point {moved:.4} mm and passes (bound {bound:.4})");
+                        worst_mm = worst_mm.max(moved);
+                    }
+                }
+            }
+        }
+        println!("one-digit substitutions: {caught} caught, {passed} passed; the largest passing moves the tool point {worst_mm:.4} mm (bound {worst_bound:.4} mm)");
+        assert!(passed * 20 < caught, "the check catches the great majority: {passed} passed of {}", passed + caught);
+        // The check is what keeps a single reading: a bound larger than this
+        // would pass errors beyond any reading budget worth the name.
+        assert!(worst_bound < 0.05, "{worst_bound}");
     }
 
     /// The tolerance's joint part is the FK's displacement under half a print

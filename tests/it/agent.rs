@@ -175,6 +175,108 @@ async fn guarded_readings_lie_within_the_reading_error_of_the_true_trigger_edge(
     println!("guarded: {:.2} simulated s per touch", sink.seconds_per_touch());
 }
 
+/// With single readings on, a touch is read once where the reading check passes it (the
+/// location is the controller's forward kinematics of its joints, on a line
+/// quiet since the last single reading: `agent::redundancy::Checked`), and
+/// the touch log never holds a reading the controller did not print: on a
+/// clean line and on lines that drop, garble or delay bytes (rates at which
+/// most cycles are quiet, so that single readings are taken and some of them
+/// spoilt), every recorded touch's location AND joints are exactly one
+/// `WHERE` block the mock printed (its own record). Single readings are
+/// counted from that record: a touch whose `WHERE` was not printed twice in a
+/// row at the same place was read once.
+#[tokio::test(start_paused = true)]
+async fn a_touch_read_once_is_never_a_corrupted_reading() {
+    let mut plan = plan("realistic-step-plate", 6);
+    plan.strategy = probecal::agent::plan::Strategy::Guarded;
+    for (what, seed, change) in [
+        ("clean line", 3, Box::new(|_: &mut Scenario| {}) as Box<dyn FnOnce(&mut Scenario)>),
+        ("dropped bytes", 3, Box::new(|s: &mut Scenario| s.faults.drop_rate = 0.0005)),
+        ("garbled bytes", 3, Box::new(|s: &mut Scenario| s.faults.garble_rate = 0.0005)),
+        ("garbled bytes", 4, Box::new(|s: &mut Scenario| s.faults.garble_rate = 0.0005)),
+        ("delayed bytes", 3, Box::new(|s: &mut Scenario| {
+            s.faults.delay_rate = 0.001;
+            s.faults.delay_ms = 1500.0;
+        })),
+    ] {
+        let (mock, mut link) = connect_with("mocks/scenarios/realistic.toml", seed, change).await.unwrap();
+        let mut sink = Memory::default();
+        let reach = NominalReach::new(puma560_probe(), plan.tool, None);
+        let stop = AtomicBool::new(false);
+        let report = collect(&Collection::new(&plan, &reach, &stop).with_single_readings(true), 0, &mut link, &mut sink).await.unwrap();
+        assert_eq!(report.ended, Ended::Complete, "{what}: {report:?}");
+        assert!(sink.touches.len() >= 27, "{what}: of 30: failures {:?}", report.failures);
+        let truth = mock.true_readings();
+        let mut single = 0;
+        for t in &sink.touches {
+            let k = truth.iter().rposition(|r| r.location == t.location && r.joints == t.joints_deg);
+            let k = k.unwrap_or_else(|| panic!("{what}, seed {seed}: touch {} holds {:?} / {:?}, which the controller never printed", t.index, t.location, t.joints_deg));
+            let twice = k > 0 && truth[k - 1].location == truth[k].location && truth[k - 1].joints == truth[k].joints;
+            if !twice {
+                single += 1;
+            }
+        }
+        // WHEREs the host read once and then read again confirmed: a single
+        // reading refused (spoilt), or offered on a line that had faulted.
+        let wheres = truth.len();
+        println!("{what}, seed {seed}: {} touches, {single} read once, {wheres} WHERE in all, {:?}", sink.touches.len(), link.stats());
+        match what {
+            "clean line" => assert_eq!(single, sink.touches.len(), "{what}: on a clean line every touch is read once"),
+            _ => {
+                assert!(link.stats().faults > 0, "{what}: the line was meant to be faulty");
+                assert!(single > 0 && single < sink.touches.len(), "{what}: single readings while the line is quiet, confirmed ones after a fault: {single}");
+            }
+        }
+    }
+}
+
+/// What the single reading's check lets through: 2000 readings of a standing
+/// arm, each after a short move, through the reading check with single
+/// readings on, over a line that garbles or drops one byte in 1000 (a
+/// `WHERE` block is 256 bytes: about one in four is hit, and the shift
+/// between two readings is short, so most are offered once on a quiet line).
+/// Spoilt single readings that parse are met and refused by the check; a
+/// reading returned that the mock never printed differs from the last one
+/// it printed by a substituted digit that moves the tool point by no more
+/// than `ReadingCheck::largest_passing_mm` (seed 7, garbled: one of them, a
+/// last digit). This is the residual that keeps single readings off by
+/// default: the touch log must never hold such a reading.
+#[tokio::test(start_paused = true)]
+async fn every_spoilt_single_reading_is_caught_and_read_again() {
+    use probecal::agent::controller::Controller;
+    use probecal::agent::redundancy::{Checked, ReadingCheck};
+    for (what, change) in [
+        ("garbled bytes", Box::new(|s: &mut Scenario| s.faults.garble_rate = 0.001) as Box<dyn FnOnce(&mut Scenario)>),
+        ("dropped bytes", Box::new(|s: &mut Scenario| s.faults.drop_rate = 0.001)),
+    ] {
+        let (mock, mut link) = connect_with("mocks/scenarios/realistic.toml", 7, change).await.unwrap();
+        let tool = Controller::tool(&mut link).await.unwrap().expect("the mock prints its TOOL");
+        let check = ReadingCheck { single_readings: true, ..ReadingCheck::new(puma560_probe()).with_tool(tool) };
+        let mut checked = Checked::new(&mut link, Some(check.clone()));
+        let mut spoilt_kept = 0;
+        for k in 0..2000 {
+            let dz = if k % 2 == 0 { 0.5 } else { -0.5 };
+            checked.move_straight_by([0.0, 0.0, dz]).await.unwrap();
+            let r = checked.readings().await.unwrap();
+            let truth = mock.true_readings();
+            if !truth.iter().any(|t| t.location == r.location && t.joints == r.joints_deg) {
+                spoilt_kept += 1;
+                let printed = truth.last().unwrap();
+                let fk = |q: &[f64; 6]| (puma560_probe().flange(&q.map(f64::to_radians)) * check.tool).translation.vector;
+                let moved_joints = (fk(&r.joints_deg) - fk(&printed.joints)).norm();
+                let moved_location = (0..3).map(|i| (r.location[i] - printed.location[i]).powi(2)).sum::<f64>().sqrt();
+                let bound = check.largest_passing_mm(&printed.joints);
+                println!("{what}: kept {r:?}, printed {:?} / {:?}: moves the point {moved_joints:.4} mm (joints), {moved_location:.4} mm (location), bound {bound:.4}", printed.location, printed.joints);
+                assert!(moved_joints.max(moved_location) <= bound, "{what}: a spoilt reading beyond the check's bound was kept");
+            }
+        }
+        println!("{what}: {} kept once, {} refused once and read confirmed, {spoilt_kept} spoilt kept", checked.single, checked.single_refused);
+        assert!(spoilt_kept <= 2, "{what}: {spoilt_kept} spoilt readings kept");
+        assert!(checked.single > 1000, "{what}: most readings are taken once ({})", checked.single);
+        assert!(checked.single_refused > 0, "{what}: spoilt single readings that parsed were met and refused");
+    }
+}
+
 /// A designed list of locations (thesis §5.4, footnote 5: "off-line
 /// planning") is touched where it says, not where the plan's random draw
 /// would have. The list is the plan's own draw under another seed, so that

@@ -33,6 +33,10 @@ impl<S: Transport> Controller for Link<S> {
         Ok(self.where_confirmed().await?)
     }
 
+    async fn reading_once(&mut self) -> Result<Option<Readings>, Fault> {
+        Ok(self.where_once().await?)
+    }
+
     async fn trigger(&mut self) -> Result<bool, Fault> {
         Ok(self.probe_triggered().await?)
     }

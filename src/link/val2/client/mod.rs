@@ -149,6 +149,10 @@ pub struct Link<S> {
     /// The signal the motion being sent is guarded by (`DO REACTI n` before
     /// each attempt of it), while [`Link::guarded_shift`] runs.
     guarded: Option<i32>,
+    /// The line's fault count (faults and timeouts) when the last single
+    /// reading ([`Link::where_once`]) ended: a single reading is offered only
+    /// while the line has stayed quiet since.
+    quiet_mark: u64,
 }
 
 impl Link<tokio_serial::SerialStream> {
@@ -165,7 +169,7 @@ impl<S: Transport> Link<S> {
     /// `port` names the line in every error.
     pub async fn connect(io: S, port: impl Into<String>, cfg: LinkConfig) -> Result<Self, LinkError> {
         let pace = pace::Pace::new(cfg.paced);
-        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, at_named: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0, guarded: None };
+        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, at_named: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0, guarded: None, quiet_mark: 0 };
         link.sync(CommandClass::Query).await?;
         info!(port = %link.port, "controller at its prompt");
         Ok(link)
@@ -202,6 +206,33 @@ impl<S: Transport> Link<S> {
             }
             other => unreachable!("run returns only the expected reply, got {other:?}"),
         }
+    }
+
+    /// One `WHERE` for a caller that proves it intact itself (the location is
+    /// the controller's forward kinematics of the joints: `agent::redundancy`),
+    /// offered only on a quiet line: `None` when the line met a fault (an
+    /// echo, a lost or garbled reply, a timeout) since the last single
+    /// reading ended or during this one (its reply then came on a retry). The
+    /// reply's own format is checked by the parser (every value of a group
+    /// printed to the same decimals, so a lost last digit does not parse).
+    /// It is not remembered as the last `WHERE`: only confirmed readings
+    /// settle a motion whose reply was lost.
+    pub async fn where_once(&mut self) -> Result<Option<Readings>, LinkError> {
+        let faults = |s: &LinkStats| s.faults + s.timeouts;
+        let quiet = faults(&self.stats) == self.quiet_mark;
+        let before = faults(&self.stats);
+        let out = if quiet {
+            match self.run(&Command::Where, Expect::Where).await {
+                Ok(Reply::Where { location, joints }) if faults(&self.stats) == before => Some(Readings { location, joints_deg: joints }),
+                Ok(Reply::Where { .. }) => None,
+                Ok(other) => unreachable!("run returns only the expected reply, got {other:?}"),
+                Err(e) => return Err(e),
+            }
+        } else {
+            None
+        };
+        self.quiet_mark = faults(&self.stats);
+        Ok(out)
     }
 
     /// `DO TYPE SIG(n)`: whether input n is on (for n < 0: whether −n is off).

@@ -296,9 +296,22 @@ fn section(lines: &[(usize, String)], h: usize, skip: usize, want: &[&str; 6]) -
         return Err(malformed(*vn, vtext, format!("{} values under {} header words", values.len(), words.len())));
     }
     let mut out = [0.0; 6];
-    for (slot, w) in out.iter_mut().zip(want) {
+    let mut decimals = [0usize; 6];
+    for ((slot, places), w) in out.iter_mut().zip(decimals.iter_mut()).zip(want) {
         let k = words.iter().position(|x| x.eq_ignore_ascii_case(w)).ok_or_else(|| malformed(*hn, htext, format!("no column {w}")))?;
         *slot = reply_number(values[k]).ok_or_else(|| malformed(*vn, vtext, format!("column {w}: `{}` is not a number", values[k])))?;
+        *places = values[k].split_once('.').map_or(0, |(_, d)| d.len());
+    }
+    // The controller prints every value of a group to the same decimals
+    // (X Y Z, O A T, the joints: §2): a value with fewer lost a digit on the
+    // line (`-74.145` → `-74.14`), which still parses and is off by less than
+    // a reading's check against the controller's model can see.
+    let groups: &[std::ops::Range<usize>] = if want == &XYZOAT { &[0..3, 3..6] } else { &[0..6] };
+    for g in groups {
+        let first = decimals[g.start];
+        if let Some(k) = g.clone().find(|&k| decimals[k] != first) {
+            return Err(malformed(*vn, vtext, format!("column {}: printed to {} decimals where column {} has {first}: a digit lost on the line", want[k], decimals[k], want[g.start])));
+        }
     }
     Ok(out)
 }
@@ -433,5 +446,27 @@ mod tests {
         let text = "     X         Y         Z         O         A         T\r\n   604.19     56.15    570.73    42.991   104.348    51.261\r\n    J1        J2        J3        J4        J5        J6\r\n    0.000   -74.145   143.465    53.879    54.867    -0.005\r\n.";
         let r = Reply::parse(text.as_bytes()).unwrap();
         assert_eq!(r, Reply::Where { location: [604.19, 56.15, 570.73, 42.991, 104.348, 51.261], joints: [0.0, -74.145, 143.465, 53.879, 54.867, -0.005] });
+    }
+
+    /// A byte lost from a value's decimals still leaves a number, off by less
+    /// than a check against the controller's model can see (`-74.145` →
+    /// `-74.14`: 0.005°, 0.07 mm at the tool); its group's other values keep
+    /// their decimals, so the block is refused and read again. Each of the
+    /// twelve values, its last digit dropped.
+    #[test]
+    fn a_value_that_lost_a_decimal_is_refused() {
+        let values = ["604.19", "56.15", "570.73", "42.991", "104.348", "51.261", "0.000", "-74.145", "143.465", "53.879", "54.867", "-0.005"];
+        let block = |v: &[String]| format!("     X         Y         Z         O         A         T\r\n {}\r\n    J1        J2        J3        J4        J5        J6\r\n {}\r\n.", v[..6].join("  "), v[6..].join("  "));
+        let clean: Vec<String> = values.iter().map(|s| s.to_string()).collect();
+        assert!(Reply::parse(block(&clean).as_bytes()).is_ok());
+        for k in 0..12 {
+            let mut v = clean.clone();
+            v[k].pop();
+            let err = Reply::parse(block(&v).as_bytes()).unwrap_err();
+            assert!(err.to_string().contains("decimals"), "value {k} `{}`: {err}", v[k]);
+        }
+        // V+ prints X Y Z to 3 decimals like its angles: a group is judged by itself.
+        let vplus = "     X         Y         Z         O         A         T\r\n   604.187   56.152   570.727   42.991   104.348   51.261\r\n    J1        J2        J3        J4        J5        J6\r\n    0.000   -74.145   143.465    53.879    54.867    -0.005\r\n.";
+        assert!(Reply::parse(vplus.as_bytes()).is_ok());
     }
 }
