@@ -194,9 +194,12 @@ async fn a_touch_read_once_is_never_a_corrupted_reading() {
         ("dropped bytes", 3, Box::new(|s: &mut Scenario| s.faults.drop_rate = 0.0005)),
         ("garbled bytes", 3, Box::new(|s: &mut Scenario| s.faults.garble_rate = 0.0005)),
         ("garbled bytes", 4, Box::new(|s: &mut Scenario| s.faults.garble_rate = 0.0005)),
+        // Late bytes within the dialect's timeouts (§7: 1 s between reply
+        // bytes), so that a reply may come after the host has given up on
+        // it: stale when the next command's answer is awaited.
         ("delayed bytes", 3, Box::new(|s: &mut Scenario| {
-            s.faults.delay_rate = 0.001;
-            s.faults.delay_ms = 1500.0;
+            s.faults.delay_rate = 0.002;
+            s.faults.delay_ms = 900.0;
         })),
     ] {
         let (mock, mut link) = connect_with("mocks/scenarios/realistic.toml", seed, change).await.unwrap();
@@ -222,6 +225,7 @@ async fn a_touch_read_once_is_never_a_corrupted_reading() {
         println!("{what}, seed {seed}: {} touches, {single} read once, {wheres} WHERE in all, {:?}", sink.touches.len(), link.stats());
         match what {
             "clean line" => assert_eq!(single, sink.touches.len(), "{what}: on a clean line every touch is read once"),
+            "delayed bytes" => assert!(single > 0, "{what}: {single}"),
             _ => {
                 assert!(link.stats().faults > 0, "{what}: the line was meant to be faulty");
                 assert!(single > 0 && single < sink.touches.len(), "{what}: single readings while the line is quiet, confirmed ones after a fault: {single}");

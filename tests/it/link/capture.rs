@@ -27,7 +27,7 @@ fn script() -> Vec<super::fake::Step> {
         sync(),
         exchange("WHERE", &w(&A)),
         exchange("DO TYPE SIG(1001)", &Reply::Signal(false)),
-        lost_reply("DO MOVES SHIFT(HERE BY 0, 0, -0.5)"),
+        lost_reply("DO MOVES SHIFT(HERE BY 0,0,-0.5)"),
         sync(),
         // The lost reply is settled by WHERE read until two readings agree.
         exchange("WHERE", &w(&B)),
@@ -74,7 +74,7 @@ async fn a_captured_session_replays_to_the_same_results() {
     assert_eq!(capture.header.probecal, env!("CARGO_PKG_VERSION"));
     assert_eq!(capture.header.serial.as_ref().map(|s| (s.baud, s.data_bits, s.stop_bits)), Some((9600, 8, 1)));
     let host = String::from_utf8_lossy(&capture.stream(Direction::Host)).into_owned();
-    assert_eq!(host.matches("DO MOVES SHIFT(HERE BY 0, 0, -0.5)\r").count(), 1);
+    assert_eq!(host.matches("DO MOVES SHIFT(HERE BY 0,0,-0.5)\r").count(), 1);
     // Offsets are kept: the lost reply cost the motion timeout.
     assert!(capture.records.last().unwrap().at >= std::time::Duration::from_secs(120));
 

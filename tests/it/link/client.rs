@@ -70,13 +70,13 @@ async fn the_typed_api_speaks_the_spec() {
     let script = concat(vec![
         exchange("ENABLE POWER", &Reply::Ok),
         exchange("CALIBRATE", &Reply::Ok),
-        exchange("SPEED 50 ALWAYS", &Reply::Ok),
-        exchange("TOOL TRANS(0, 0, 302.34, 0, 0, 0)", &Reply::Ok),
+        exchange("SPEED 50", &Reply::Ok),
+        exchange("TOOL TRANS(0,0,302.34,0,0,0)", &Reply::Ok),
         exchange("TOOL", &Reply::Tool([0.0, 0.0, 302.34, 0.0, 0.0, 0.0])),
-        exchange("FINE ALWAYS", &Reply::Ok),
+        exchange("FINE", &Reply::Ok),
         exchange("DO MOVE #start", &Reply::Ok),
         exchange("DO TYPE SIG(1001)", &Reply::Signal(false)),
-        exchange("DO MOVES SHIFT(HERE BY 0, 0, -0.5)", &Reply::Ok),
+        exchange("DO MOVES SHIFT(HERE BY 0,0,-0.5)", &Reply::Ok),
         exchange("DO TYPE SIG(1001)", &Reply::Signal(true)),
         exchange("HERE #touch[0]", &Reply::Ok),
         exchange("STATUS", &Reply::Status(status.clone())),
@@ -100,12 +100,12 @@ async fn the_typed_api_speaks_the_spec() {
     })
     .await;
     r.unwrap();
-    assert_eq!(t.executed("DO MOVES SHIFT(HERE BY 0, 0, -0.5)"), 1);
+    assert_eq!(t.executed("DO MOVES SHIFT(HERE BY 0,0,-0.5)"), 1);
 }
 
 #[tokio::test(start_paused = true)]
 async fn an_error_line_is_a_typed_error_naming_the_command_and_port_and_is_not_retried() {
-    let line = "DO MOVES TRANS(2000, 0, 0, 0, 90, 0)";
+    let line = "DO MOVES TRANS(2000,0,0,0,90,0)";
     let script = exchange(line, &Reply::Error(ControllerError::LocationOutOfRange));
     let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans([2000.0, 0.0, 0.0, 0.0, 90.0, 0.0])).await).await;
     let err = r.unwrap_err();
@@ -204,7 +204,7 @@ async fn a_hangup_is_reported_as_a_closed_line() {
 
 #[tokio::test(start_paused = true)]
 async fn an_echo_mismatch_cancels_the_line_before_it_runs_and_sends_it_again() {
-    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let line = "DO MOVES SHIFT(HERE BY 0,0,-0.5)";
     // The controller got `-7.5`: its echo shows it, the host cancels with
     // Ctrl-U before the CR, so the wrong step is never executed.
     let script = concat(vec![vec![expect(line), send(line.replace("-0.5", "-7.5"))], sync(), exchange(line, &Reply::Ok)]);
@@ -216,7 +216,7 @@ async fn an_echo_mismatch_cancels_the_line_before_it_runs_and_sends_it_again() {
 #[tokio::test(start_paused = true)]
 async fn a_lost_motion_reply_is_settled_by_where_showing_the_target() {
     let target = BELOW.location;
-    let line = "DO MOVES TRANS(400, 150, -300.5, 0, 90, 0)";
+    let line = "DO MOVES TRANS(400,150,-300.5,0,90,0)";
     let start = tokio::time::Instant::now();
     let script = concat(vec![lost_reply(line), sync(), confirmed(&BELOW)]);
     let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans(target)).await).await;
@@ -228,7 +228,7 @@ async fn a_lost_motion_reply_is_settled_by_where_showing_the_target() {
 
 #[tokio::test(start_paused = true)]
 async fn a_motion_still_running_past_its_timeout_is_waited_for_not_resent() {
-    let line = "DO MOVES TRANS(400, 150, -300.5, 0, 90, 0)";
+    let line = "DO MOVES TRANS(400,150,-300.5,0,90,0)";
     // The controller holds the host's Ctrl-U CR until the motion ends, then
     // prints the motion's prompt and answers them: the motion's own OK came,
     // late, so no WHERE is needed to settle it (and it is never sent again).
@@ -247,7 +247,7 @@ async fn a_motion_still_running_past_its_timeout_is_waited_for_not_resent() {
 /// touch on a late answer: "echo mismatch … echoed \r").
 #[tokio::test(start_paused = true)]
 async fn a_motion_outlasting_two_resync_attempts_leaves_no_late_answer_for_the_next_command() {
-    let line = "DO MOVES TRANS(400, 150, -300.5, 0, 90, 0)";
+    let line = "DO MOVES TRANS(400,150,-300.5,0,90,0)";
     let script = concat(vec![
         lost_reply(line),
         vec![
@@ -279,7 +279,7 @@ async fn a_motion_outlasting_two_resync_attempts_leaves_no_late_answer_for_the_n
 
 #[tokio::test(start_paused = true)]
 async fn a_lost_motion_reply_with_the_arm_unmoved_is_sent_once_more() {
-    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let line = "DO MOVES SHIFT(HERE BY 0,0,-0.5)";
     let script = concat(vec![
         exchange("WHERE", &where_reply(&HOME)),
         lost_reply(line),
@@ -298,7 +298,7 @@ async fn a_lost_motion_reply_with_the_arm_unmoved_is_sent_once_more() {
 
 #[tokio::test(start_paused = true)]
 async fn a_shift_whose_reply_was_lost_counts_as_done_when_where_shows_the_step() {
-    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let line = "DO MOVES SHIFT(HERE BY 0,0,-0.5)";
     let script = concat(vec![exchange("WHERE", &where_reply(&HOME)), lost_reply(line), sync(), confirmed(&BELOW)]);
     let (r, t) = with_fake(script, async |l| {
         l.where_().await?;
@@ -311,7 +311,7 @@ async fn a_shift_whose_reply_was_lost_counts_as_done_when_where_shows_the_step()
 
 #[tokio::test(start_paused = true)]
 async fn a_garbled_motion_reply_with_the_arm_elsewhere_is_unconfirmed_and_not_resent() {
-    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let line = "DO MOVES SHIFT(HERE BY 0,0,-0.5)";
     let halfway = Readings { location: [400.0, 150.0, -300.2, 0.0, 90.0, 0.0], joints_deg: [10.0, -40.01, 170.01, 0.0, 40.0, 10.0] };
     let script = concat(vec![
         exchange("WHERE", &where_reply(&HOME)),
@@ -386,7 +386,7 @@ async fn bad_arguments_are_refused_before_anything_is_sent() {
 
 #[tokio::test(start_paused = true)]
 async fn a_motion_dropped_by_the_caller_is_followed_by_resync_and_where() {
-    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let line = "DO MOVES SHIFT(HERE BY 0,0,-0.5)";
     let script = concat(vec![
         lost_reply(line),
         // The motion takes 10 s; the host's Ctrl-U CR is held until it ends.
@@ -465,8 +465,8 @@ async fn where_readings_that_never_agree_stop_with_a_typed_error_naming_the_port
 /// count as done, and it is not sent again.
 #[tokio::test(start_paused = true)]
 async fn a_lost_shift_reply_after_a_completed_moves_is_settled_by_the_reckoned_location() {
-    let moves = "DO MOVES TRANS(400, 150, -300, 0, 90, 0)";
-    let line = "DO MOVES SHIFT(HERE BY 0, 0, -0.5)";
+    let moves = "DO MOVES TRANS(400,150,-300,0,90,0)";
+    let line = "DO MOVES SHIFT(HERE BY 0,0,-0.5)";
     let script = concat(vec![exchange(moves, &Reply::Ok), lost_reply(line), sync(), confirmed(&BELOW)]);
     let (r, t) = with_fake(script, async |l| {
         l.moves_to(Target::Trans(HOME.location)).await?;

@@ -284,9 +284,9 @@ impl<S: Transport> Link<S> {
         r
     }
 
-    /// `SPEED n ALWAYS`, n in percent.
+    /// `SPEED n`, n in percent (`ALWAYS` changes nothing in the dialect, §3, and costs 7 bytes).
     pub async fn speed(&mut self, percent: f64) -> Result<(), LinkError> {
-        self.setting(Command::Speed { percent, always: true }).await
+        self.setting(Command::Speed { percent, always: false }).await
     }
 
     /// Bare `TOOL`: the tool transformation X Y Z O A T.
@@ -302,14 +302,14 @@ impl<S: Transport> Link<S> {
         self.setting(Command::SetTool(ToolSource::Trans(tool))).await
     }
 
-    /// `FINE ALWAYS`.
+    /// `FINE`.
     pub async fn fine(&mut self) -> Result<(), LinkError> {
-        self.setting(Command::Fine { always: true }).await
+        self.setting(Command::Fine { always: false }).await
     }
 
-    /// `COARSE ALWAYS`.
+    /// `COARSE`.
     pub async fn coarse(&mut self) -> Result<(), LinkError> {
-        self.setting(Command::Coarse { always: true }).await
+        self.setting(Command::Coarse { always: false }).await
     }
 
     /// `HERE name` / `HERE #name`.

@@ -239,7 +239,9 @@ fn encode_trans(v: &[f64; 6]) -> Result<String, EncodeError> {
     for x in v {
         finite("a TRANS value", *x)?;
     }
-    Ok(format!("TRANS({})", v.iter().map(|x| num(*x)).collect::<Vec<_>>().join(", ")))
+    // No spaces after the commas (§3: optional): every byte of a line costs
+    // its time on the 9600-baud line, twice with its echo's wait.
+    Ok(format!("TRANS({})", v.iter().map(|x| num(*x)).collect::<Vec<_>>().join(",")))
 }
 
 fn encode_target(t: &Target) -> Result<String, EncodeError> {
@@ -253,7 +255,7 @@ fn encode_target(t: &Target) -> Result<String, EncodeError> {
             for x in d {
                 finite("a SHIFT value", *x)?;
             }
-            Ok(format!("SHIFT(HERE BY {})", d.iter().map(|x| num(*x)).collect::<Vec<_>>().join(", ")))
+            Ok(format!("SHIFT(HERE BY {})", d.iter().map(|x| num(*x)).collect::<Vec<_>>().join(",")))
         }
     }
 }
