@@ -151,7 +151,7 @@ impl<'a> Collection<'a> {
     /// The same, taking a reading once where its check against the
     /// controller's model passes it. A last digit substituted on the line can
     /// pass that check (the tool point moved by at most
-    /// `ReadingCheck::largest_passing_mm`, 0.02–0.03 mm): off by default.
+    /// `ReadingCheck::largest_passing_mm`, up to 0.04 mm): off by default.
     pub fn with_single_readings(self, on: bool) -> Self {
         Collection { single_readings: on, ..self }
     }

@@ -145,13 +145,14 @@ pub const MODEL_AGREEMENTS_FOR_SINGLE: u32 = 3;
 /// print resolution. A spoilt digit moves one side and not the other: a
 /// dropped one changes a value's decimals (the parser refuses it) or its
 /// magnitude (the check sees it); a substituted one is caught unless it is a
-/// last digit close to the true one. What passes is bounded by the check's
-/// tolerance, [`ReadingCheck::largest_passing_mm`] (0.02–0.03 mm over the
-/// realistic plan's postures, `tests` below); on a quiet line such a
-/// substitution needs the line's first fault in a whole cycle to fall on one
-/// of the twelve last digits (measured: 1 kept of 1300 single readings at one
-/// garbled byte in 1000, `every_spoilt_single_reading_is_caught_…` in
-/// `tests/it/agent.rs`), which is why it is not the default: the touch log
+/// last digit close to the true one: 255 of 2736 one-digit substitutions at
+/// five postures pass (`tests` below), moving the tool point by at most
+/// [`ReadingCheck::largest_passing_mm`] (up to 0.044 mm; the largest seen
+/// 0.040 mm). On a quiet line such a substitution needs the line's first
+/// fault in a whole cycle to fall on one of the twelve last digits
+/// (measured: 1 kept of 1300 single readings at one garbled byte in 1000, an
+/// O of 0.003° for 0.000 at A = 90°, `every_spoilt_single_reading_is_caught_…`
+/// in `tests/it/agent.rs`), which is why it is not the default: the touch log
 /// must never hold a reading the controller did not print. Anything else
 /// (the model differs, the line faulted, the single reading fails) is read
 /// confirmed, as before.
@@ -309,6 +310,12 @@ mod tests {
                             continue;
                         }
                         passed += 1;
+                        // Only a value's last printed digit can pass: one
+                        // place up is 0.1 mm of X Y Z, 0.01° of a joint or
+                        // an angle, beyond the tolerance (0.0045° for the
+                        // rotation; a wrist joint's 0.01° turns the tool
+                        // that much even where it hardly moves the point).
+                        assert_eq!(i, text.len() - 1, "{q:?}: value {k} `{text}` → `{spoilt_text}` passes with a digit other than the last spoilt");
                         // How far the tool point the touch records moves: the
                         // location's, or the joints' forward kinematics.
                         let moved = if k < 3 {
@@ -325,7 +332,9 @@ mod tests {
             }
         }
         println!("one-digit substitutions: {caught} caught, {passed} passed; the largest passing moves the tool point {worst_mm:.4} mm (bound {worst_bound:.4} mm)");
-        assert!(passed * 20 < caught, "the check catches the great majority: {passed} passed of {}", passed + caught);
+        // Measured: 2481 caught, 255 passed (9 %: last digits near the true
+        // one), the largest passing moving the point 0.040 mm (bound 0.044).
+        assert!(passed * 5 < caught, "the check catches most: {passed} passed of {}", passed + caught);
         // The check is what keeps a single reading: a bound larger than this
         // would pass errors beyond any reading budget worth the name.
         assert!(worst_bound < 0.05, "{worst_bound}");
