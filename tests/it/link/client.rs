@@ -70,10 +70,10 @@ async fn the_typed_api_speaks_the_spec() {
     let script = concat(vec![
         exchange("ENABLE POWER", &Reply::Ok),
         exchange("CALIBRATE", &Reply::Ok),
-        exchange("SPEED 50", &Reply::Ok),
+        exchange("SPEED 50 ALWAYS", &Reply::Ok),
         exchange("TOOL TRANS(0,0,302.34,0,0,0)", &Reply::Ok),
         exchange("TOOL", &Reply::Tool([0.0, 0.0, 302.34, 0.0, 0.0, 0.0])),
-        exchange("FINE", &Reply::Ok),
+        exchange("FINE ALWAYS", &Reply::Ok),
         exchange("DO MOVE #start", &Reply::Ok),
         exchange("DO TYPE SIG(1001)", &Reply::Signal(false)),
         exchange("DO MOVES SHIFT(HERE BY 0,0,-0.5)", &Reply::Ok),

@@ -284,9 +284,12 @@ impl<S: Transport> Link<S> {
         r
     }
 
-    /// `SPEED n`, n in percent (`ALWAYS` changes nothing in the dialect, §3, and costs 7 bytes).
+    /// `SPEED n ALWAYS`, n in percent. `ALWAYS` changes nothing in the
+    /// dialect (§3), but in a VAL II program the setting without it holds for
+    /// the next motion only (Appendix 5's probe program writes it), so the
+    /// host keeps it: 7 bytes against a real controller's meaning.
     pub async fn speed(&mut self, percent: f64) -> Result<(), LinkError> {
-        self.setting(Command::Speed { percent, always: false }).await
+        self.setting(Command::Speed { percent, always: true }).await
     }
 
     /// Bare `TOOL`: the tool transformation X Y Z O A T.
@@ -302,14 +305,14 @@ impl<S: Transport> Link<S> {
         self.setting(Command::SetTool(ToolSource::Trans(tool))).await
     }
 
-    /// `FINE`.
+    /// `FINE ALWAYS` (with `ALWAYS`, as [`speed`](Self::speed) says why).
     pub async fn fine(&mut self) -> Result<(), LinkError> {
-        self.setting(Command::Fine { always: false }).await
+        self.setting(Command::Fine { always: true }).await
     }
 
-    /// `COARSE`.
+    /// `COARSE ALWAYS` (with `ALWAYS`, as [`speed`](Self::speed) says why).
     pub async fn coarse(&mut self) -> Result<(), LinkError> {
-        self.setting(Command::Coarse { always: false }).await
+        self.setting(Command::Coarse { always: true }).await
     }
 
     /// `HERE name` / `HERE #name`.
