@@ -451,4 +451,16 @@ fn two_arm_designed_plan_seeds_volumetric_accuracy() {
     for (seed, run) in PREDICTED_PLATES.iter().enumerate() {
         assert!((stated / run - 1.0).abs() <= 0.20, "seed {}: the design states {stated} mm, the run predicts {run}", seed + 1);
     }
+    // What the design states is an expected RMS: the root of the mean square
+    // tip error over the draws of noise and of what the touches cannot see
+    // (`identify::predict`), so it is judged against the root mean square of
+    // the ten seeds' truths, within the factor 1.5 the design is asked to
+    // meet. One seed's truth is one draw of a mean square with few effective
+    // degrees of freedom (about 2–3 here, `RigidTipSpread::effective_dof`),
+    // whose 5–95 % range spans more than 1.5× either way: no prediction can
+    // be within 1.5× of every single seed.
+    let runs = stored_runs(TWO_ARMS);
+    let rms_truth = (runs.iter().map(|r| r.true_plates * r.true_plates).sum::<f64>() / runs.len() as f64).sqrt();
+    assert!(runs.len() >= 10, "{} stored seeds", runs.len());
+    assert!(stated / rms_truth <= 1.5 && rms_truth / stated <= 1.5, "the design states {stated} mm near the plates; the ten seeds' truths have an RMS of {rms_truth:.4} mm");
 }
