@@ -11,8 +11,9 @@
 //! then starts a trigger latency after the TRUE trigger and brakes from the
 //! speed the arm had, so the arm ends past the trigger edge by what the
 //! latency and the braking carry it (a reading after the stop is that wrong).
-//! Otherwise it stops only for an abort, a power failure, or a damaged probe
-//! (spec §4: "the arm stopped").
+//! Otherwise it stops only for an abort, a power failure, a damaged probe, or
+//! the probe's body meeting a solid of the world (a riser block:
+//! `*Collision*`, spec §4: "the arm stopped").
 
 use crate::scenario::{ProbeFault, Scenario};
 use crate::timing::{MotionLimits, Profile};
@@ -66,6 +67,8 @@ pub struct CommandCost {
 pub enum StopReason {
     PowerLoss,
     ProbeDamage,
+    /// The probe's body met a solid (a riser's wall or top, not with the ball).
+    Collision,
     Abort,
     /// The armed reaction saw its signal: the arm braked to a stop.
     Reaction,
@@ -482,6 +485,20 @@ impl Controller {
             plan.stop = Some((plan.planning_s + profile.time_at(s), StopReason::ProbeDamage));
             plan.reaction_fraction = None;
         }
+        // The body driven into a block stops the arm where it meets it, if
+        // nothing stopped it before.
+        if let Some(s) = self.world.collision_along(&plan.path) {
+            let t = plan.planning_s + profile.time_at(s);
+            let before = match plan.stop {
+                None => true,
+                Some((_, StopReason::Reaction)) => plan.reaction_fraction.is_none_or(|f| s < f),
+                Some((u, _)) => t < u,
+            };
+            if before {
+                plan.stop = Some((t, StopReason::Collision));
+                plan.reaction_fraction = None;
+            }
+        }
         if self.power_loss_at_motion == Some(self.motions) {
             let t = plan.planning_s + self.power_loss_fraction * profile.duration();
             if plan.stop.is_none_or(|(s, _)| t < s) {
@@ -564,6 +581,7 @@ impl Controller {
                 Reply::Error(ControllerError::PowerFailure)
             }
             Some(StopReason::ProbeDamage) => Reply::Error(ControllerError::ProbeDamaged),
+            Some(StopReason::Collision) => Reply::Error(ControllerError::Collision),
         };
         if let Reply::Error(e) = &reply {
             self.last_error = Some(e.clone());

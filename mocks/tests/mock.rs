@@ -650,6 +650,52 @@ async fn power_off_refuses_motion_and_power_loss_stops_it() {
     assert_eq!(host.cmd("DO MOVE #start.x").await, "*Arm power is off*\r\n");
 }
 
+/// The riser of scenario realistic-gauge (150 × 100 × 300 mm on the table at
+/// (−450, 0), top at z = −170.558) is a solid: a probe tilted 45° whose ball
+/// goes down 15 mm outside the block's +y wall (y = 50), its shaft leaning
+/// back over the block, meets the top edge with the shaft (not the ball) once the ball
+/// is 15 mm below the top (45°: as far below as it is outside), and the arm
+/// stops there with `*Collision*`; the same descent ended 10 mm above the top
+/// goes through. The ball touches nothing.
+#[tokio::test(start_paused = true)]
+async fn a_probe_driven_into_the_riser_stops_with_a_collision() {
+    use probecal::kinematics::val2::Location;
+    // The O A T whose probe axis points down and toward +y at 45° (the
+    // flange up and toward −y, over the block).
+    let want = nalgebra::Vector3::new(0.0, 1.0, -1.0).normalize();
+    let (o, a) = [0.0, 90.0, 180.0, -90.0]
+        .into_iter()
+        .flat_map(|o| [45.0, 135.0].map(|a| (o, a)))
+        .find(|(o, a)| (Location::from_values([0.0, 0.0, 0.0, *o, *a, 0.0]).to_pose().rotation * nalgebra::Vector3::z() - want).norm() < 1e-9)
+        .expect("one of them");
+    let z_top = -170.558;
+    for (end_z, collides) in [(z_top + 10.0, false), (z_top - 30.0, true)] {
+        let (mock, mut host) = connect(&ready("realistic-gauge"), 1);
+        assert_eq!(host.cmd("DO MOVE #clear.riser").await, "");
+        assert_eq!(host.cmd(&format!("DO MOVE TRANS(-450, 65, {:.3}, {o}, {a}, 0)", z_top + 70.0)).await, "", "70 mm over the top, 15 mm outside the wall");
+        let reply = host.cmd(&format!("DO MOVES TRANS(-450, 65, {end_z:.3}, {o}, {a}, 0)")).await;
+        let (ball, signal, inside) = mock.with_world(|w| {
+            let q = w.true_joints();
+            let (flange, tip) = (w.truth.flange(&q).translation.vector, w.truth.fk(&q).translation.vector);
+            (tip, w.signal(), w.blocks[0].body_inside(&flange, &tip, w.probe.ball_radius_mm))
+        });
+        assert!(!signal && mock.true_touches().is_empty(), "the ball touched nothing");
+        if collides {
+            assert_eq!(reply, "*Collision*\r\n");
+            // Stopped where the shaft met the top's edge: the body just in,
+            // the ball about 15 mm below the top (the true robot is a few mm
+            // off the nominal line, Table 5.6's errors over the 358 mm probe).
+            assert!(inside, "the body is in the block where it stopped");
+            assert!((ball.z - (z_top - 15.0)).abs() < 5.0, "stopped with the ball at z = {:.2}", ball.z);
+            let s = host.status().await;
+            assert_eq!(s.last_error, Some(probecal::link::val2::dialect::ControllerError::Collision), "{s:?}");
+        } else {
+            assert_eq!(reply, "", "over the top the shaft is clear");
+            assert!(!inside && (ball.z - end_z).abs() < 5.0, "{}", ball.z);
+        }
+    }
+}
+
 #[tokio::test(start_paused = true)]
 async fn probe_faults() {
     let mut sc = ready("thesis-small");

@@ -355,10 +355,48 @@ pub struct Plan {
     pub planes: Vec<PlanePlan>,
     #[serde(default)]
     pub references: Vec<LengthReference>,
+    /// Solids beside the plates that the probe must keep clear of (a riser
+    /// block's side walls): the swept-path check (`agent::sweep`) and the
+    /// design's candidates see them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub obstacles: Vec<Obstacle>,
     /// What `probecal design` predicted for the listed locations, when it
     /// wrote them (the report shows it beside what the run measured).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub design: Option<DesignNote>,
+}
+
+/// A block standing on a face, as a plan declares it (`[[obstacles]]`): its
+/// foot centred at `base`, its sides along `u` and `up × u`, `size_mm` =
+/// [along u, along v, height along up], mm in the robot's world frame. Its
+/// top may be a plate of the plan (a riser's); its four side walls are what
+/// the probe's shaft must keep clear of.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Obstacle {
+    pub name: String,
+    pub base: [f64; 3],
+    #[serde(default = "default_up")]
+    pub up: [f64; 3],
+    #[serde(default = "default_obstacle_u")]
+    pub u: [f64; 3],
+    pub size_mm: [f64; 3],
+}
+
+fn default_up() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+fn default_obstacle_u() -> [f64; 3] {
+    [1.0, 0.0, 0.0]
+}
+
+impl Obstacle {
+    /// The block as the simulated world's geometry (its walls are faces).
+    pub fn block(&self) -> Result<crate::sim::Block, crate::sim::SimError> {
+        let v = |a: [f64; 3]| nalgebra::Vector3::new(a[0], a[1], a[2]);
+        crate::sim::Block::new(&self.name, v(self.base), v(self.up), v(self.u), [self.size_mm[0], self.size_mm[1]], self.size_mm[2])
+    }
 }
 
 /// The prediction a designed plan states (`probecal design`,
@@ -542,6 +580,18 @@ impl Plan {
                 return Err(field(&at("start"), format!("the start location is {height:.1} mm from the plane along its normal: it must be above it, on the side the normal points to")));
             }
         }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            if let Err(e) = o.block() {
+                let why = match e {
+                    crate::sim::SimError::InvalidPlane { why, .. } => why,
+                    other => other.to_string(),
+                };
+                return Err(field(&format!("obstacles[{i}]"), format!("obstacle {:?}: {why}", o.name)));
+            }
+            if self.planes.iter().any(|p| p.name == o.name) {
+                return Err(field(&format!("obstacles[{i}].name"), format!("{:?} is also a plane's name", o.name)));
+            }
+        }
         for (i, r) in self.references.iter().enumerate() {
             let at = |f: &str| format!("references[{i}].{f}");
             for name in &r.planes {
@@ -636,6 +686,31 @@ mod tests {
             assert_eq!(plan.plane_of(60), Some(1));
             assert_eq!(plan.plane_of(180), None);
             assert_eq!((plan.first_index(0), plan.first_index(1), plan.first_index(2)), (0, 60, 120));
+        }
+    }
+
+    /// The gauge plan is the two-arm plan with the riser added (its top as a
+    /// plate, the 300 mm reference to the table, the block as an obstacle)
+    /// and nothing else changed; a bad obstacle is named.
+    #[test]
+    fn gauge_plan_is_the_two_arm_plan_with_a_riser() {
+        let two = Plan::parse(&example("realistic-two-arms.toml"), "two-arms").unwrap_or_else(|e| panic!("{e}"));
+        let gauge = Plan::parse(&example("realistic-gauge.toml"), "gauge").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(gauge.obstacles.len(), 1);
+        assert_eq!(gauge.obstacles[0].size_mm, [150.0, 100.0, 300.0]);
+        let r = gauge.references.iter().find(|r| r.planes.iter().any(|p| p == "riser.top")).unwrap();
+        assert_eq!((r.planes[0].as_str(), r.separation_mm), ("z", 300.0));
+        let mut back = gauge.clone();
+        back.name = two.name.clone();
+        back.planes.retain(|p| p.name != "riser.top");
+        back.references.retain(|r| !r.planes.iter().any(|p| p == "riser.top"));
+        back.obstacles.clear();
+        assert_eq!(back, two, "realistic-gauge.toml must be realistic-two-arms.toml with the riser");
+        let text = example("realistic-gauge.toml");
+        for (from, to, field) in [("size_mm = [150.0, 100.0, 300.0]", "size_mm = [150.0, 100.0, 0.0]", "obstacles[0]"), ("name = \"riser\"\nbase", "name = \"z\"\nbase", "obstacles[0].name")] {
+            assert!(text.contains(from), "{from}");
+            let err = Plan::parse(&text.replacen(from, to, 1), "p.toml").unwrap_err().to_string();
+            assert!(err.contains(field), "changing {from:?} → {to:?}: {err}");
         }
     }
 

@@ -13,7 +13,9 @@
 //! part of its plane where the plan touches it — the start plus the random
 //! offsets, projected onto the plane — widened by `border_mm` on every side,
 //! since the real plate is larger than where it is touched: a face
-//! ([`ConstraintPlane`]) of that rectangle.
+//! ([`ConstraintPlane`]) of that rectangle. A plan's obstacles (a riser
+//! block beside the plates, whose top may be a plate) add their four side
+//! walls, each a face of the wall's rectangle ([`obstacle_walls`]).
 
 use super::controller::{Controller, Fault, Layer};
 use super::plan::Plan;
@@ -66,6 +68,22 @@ pub fn plates_of_plan(plan: &Plan, border_mm: f64) -> Vec<ConstraintPlane> {
         .collect()
 }
 
+/// The side walls of a plan's obstacles as faces (the wall's rectangle, its
+/// distance the distance to the body), named `{obstacle}.wall.±u`, `.±v`.
+/// The plan's validation made sure every obstacle is a block.
+pub fn obstacle_walls(plan: &Plan) -> Vec<ConstraintPlane> {
+    plan.obstacles
+        .iter()
+        .filter_map(|o| o.block().ok())
+        .flat_map(|b| {
+            b.walls().map(|mut w| {
+                w.thickness_mm = 0.0;
+                w
+            })
+        })
+        .collect()
+}
+
 /// How close a swept path came to a fixture.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Closest {
@@ -97,9 +115,10 @@ pub struct SweepCheck {
 impl SweepCheck {
     /// The margin is 20 mm: the nominal model is off by up to a few mm at the
     /// probe (Table 5.3's errors over a 358 mm probe), and the ball sits 27 mm
-    /// over the plate at the taught starts.
+    /// over the plate at the taught starts. The fixtures are the plan's
+    /// plates and its obstacles' walls.
     pub fn new(robot: Robot, plan: &Plan) -> Self {
-        let fixtures = plates_of_plan(plan, 100.0).into_iter().map(|p| Arc::new(p) as Arc<dyn Surface>).collect();
+        let fixtures = plates_of_plan(plan, 100.0).into_iter().chain(obstacle_walls(plan)).map(|p| Arc::new(p) as Arc<dyn Surface>).collect();
         SweepCheck { robot, fixtures, margin_mm: 20.0, ball_radius_mm: plan.probe.ball_radius_mm, step_deg: 0.5, shaft_points: 12 }
     }
 
@@ -286,6 +305,40 @@ mod tests {
         let err = check.check(&from, &q).unwrap_err();
         assert!(err.contains("\"ball\"") && err.contains("the margin is 20 mm"), "{err}");
         assert!(check.closest(&from, &q).unwrap().clearance_mm <= 9.3 + 1e-9);
+    }
+
+    /// The riser of plan realistic-gauge (150 × 100 × 300 mm at (−450, 0) on
+    /// the table, top at z = −170.558): a move that carries the probe, pointing
+    /// down, across the block 130 mm below its top (from 110 mm beyond its −y
+    /// wall to 110 mm beyond its +y wall) is refused; the walls alone refuse
+    /// it, naming a wall the ball goes through (the shaft also crosses the
+    /// top's plate). A touch on the top, its shaft over the block, keeps clear
+    /// of the walls.
+    #[test]
+    fn a_move_through_the_risers_wall_is_refused() {
+        let plan = Plan::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/plans/realistic-gauge.toml"))).unwrap();
+        let robot = puma560_probe();
+        let check = SweepCheck::new(robot.clone(), &plan);
+        // #clear.riser of scenario realistic-gauge.
+        let clear = [19.984f64, -90.809, -11.635, 0.0, -77.555, 109.984].map(f64::to_radians);
+        let ik = |y: f64, z: f64| {
+            let pose = Location::from_values([-450.0, y, z, 0.0, 90.0, 0.0]).to_pose();
+            inverse_nearest(&robot, &pose, &clear, &JointLimits::PUMA560).unwrap().map(f64::to_degrees)
+        };
+        let (beside, across) = (ik(-160.0, -300.0), ik(160.0, -300.0));
+        check.check(&beside, &beside).unwrap();
+        check.check(&across, &across).unwrap();
+        check.check(&beside, &across).unwrap_err();
+        let mut walls_only = check.clone();
+        walls_only.fixtures.retain(|f| f.name().starts_with("riser.wall"));
+        assert_eq!((walls_only.fixtures.len(), check.fixtures.len()), (4, plan.planes.len() + 4));
+        let err = walls_only.check(&beside, &across).unwrap_err();
+        assert!(err.contains("ball") && err.contains("plate \"riser.wall."), "{err}");
+        // On the top at its start's x, y, the ball 3 mm up (touching): the
+        // walls are 50 mm and more from the probe.
+        let on_top = ik(0.0, -167.558);
+        let walls = check.closest_each(&on_top, &on_top).into_iter().filter(|c| c.plate.starts_with("riser.wall")).map(|c| c.clearance_mm).fold(f64::INFINITY, f64::min);
+        assert!(walls > 45.0, "{walls}");
     }
 
     /// A move that stands still at a location 40 mm (ball centre) over the z

@@ -79,8 +79,9 @@ pub struct DesignArgs {
     /// The angle width with `--prior-mm`, rad.
     #[arg(long, requires = "prior_mm")]
     pub prior_rad: Option<f64>,
-    /// Also predict the accuracy with each plate, and with the length
-    /// references, left out (what each contributes to the fixture).
+    /// Also predict the accuracy with each plate, each length reference
+    /// (when there are several) and all of them left out (what each
+    /// contributes to the fixture).
     #[arg(long)]
     pub advice: bool,
     /// Print the result as JSON.
@@ -153,6 +154,17 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
         for plane in &plan.planes {
             let o = DesignOptions { leave_out: vec![plane.name.clone()], criterion: single, ..opts.clone() };
             advice.push((format!("without plate {:?}", plane.name), design(&plan, &o).map(|x| x.kept_choice().predicted.clone()).map_err(|e| e.to_string())));
+        }
+        // Each reference left out on its own (the 25 mm step against a
+        // 300 mm riser: what each length buys), when there is more than one.
+        if plan.references.len() > 1 {
+            let o = DesignOptions { criterion: single, ..opts.clone() };
+            for (k, r) in plan.references.iter().enumerate() {
+                let mut without = plan.clone();
+                without.references.remove(k);
+                let what = format!("without the reference {} – {} ({} mm)", r.planes[0], r.planes[1], r.separation_mm);
+                advice.push((what, design(&without, &o).map(|x| x.kept_choice().predicted.clone()).map_err(|e| e.to_string())));
+            }
         }
         if !plan.references.is_empty() {
             let o = DesignOptions { without_references: true, criterion: single, ..opts.clone() };

@@ -1,6 +1,6 @@
 //! The simulated world: the true robot (nominal model plus induced errors,
 //! thesis §5.5.1, Tables 5.2 and 5.4), constraint planes and length references
-//! (§5.5.2), the Renishaw probe (§5.4), repeatability noise and print
+//! (§5.5.2) — a step plate, or a riser block on the table ([`riser`]) —, the Renishaw probe (§5.4), repeatability noise and print
 //! resolution, the physics of a motion, and the simulated CMM with its measuring
 //! cube (§4.4; its pose is rebuilt by the identifier's cube fit, Eq.
 //! 4.26–4.32). Pure and deterministic from a seed; no I/O.
@@ -15,6 +15,7 @@ pub mod cmm;
 pub mod motion;
 pub mod plane;
 pub mod probe;
+pub mod riser;
 pub mod scenario;
 pub mod sphere;
 pub mod surface;
@@ -24,6 +25,7 @@ pub use cmm::{Cmm, MeasuringCube};
 pub use motion::{ContactState, JointPath, ProbeState, Scene, Sweep, SweepEvent, sweep};
 pub use plane::{ConstraintPlane, Flatness, LengthReference};
 pub use probe::{Deflection, Probe};
+pub use riser::{Block, RiserConfig};
 pub use scenario::{ScenarioWorld, ScenarioWorldError};
 pub use sphere::ConstraintSphere;
 pub use surface::Surface;

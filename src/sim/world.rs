@@ -14,6 +14,7 @@ use super::SimError;
 use super::motion::{JointPath, ProbeState, Scene, Sweep, SweepEvent, sweep};
 use super::plane::{ConstraintPlane, Flatness, LengthReference};
 use super::probe::Probe;
+use super::riser::{Block, RiserConfig};
 use super::sphere::ConstraintSphere;
 use crate::kinematics::presets::puma560_probe;
 use crate::kinematics::{Joints, ParamId, ParamSet, ParamVector, Pose, Robot};
@@ -168,6 +169,10 @@ pub struct WorldConfig {
     pub step_plates: Vec<StepPlateConfig>,
     #[serde(default)]
     pub spheres: Vec<SphereConfig>,
+    /// Riser blocks standing on a face: a length reference of the block's
+    /// height, and a solid the probe's body must keep out of.
+    #[serde(default)]
+    pub risers: Vec<RiserConfig>,
     #[serde(default)]
     pub probe: Probe,
     #[serde(default)]
@@ -231,6 +236,9 @@ pub struct World {
     pub planes: Vec<ConstraintPlane>,
     pub references: Vec<LengthReference>,
     pub spheres: Vec<ConstraintSphere>,
+    /// Solids the probe's body must not enter (risers): a motion that would
+    /// take it into one stops where it meets it ([`World::collision_along`]).
+    pub blocks: Vec<Block>,
     pub probe: Probe,
     pub repeatability: Repeatability,
     reading: Joints,
@@ -297,6 +305,28 @@ impl World {
             }
             references.push(LengthReference { name: sc.name.clone(), faces: [first, first + 1], separation_mm: sc.step_mm });
         }
+        let mut blocks = Vec::new();
+        for (i, rc) in config.risers.iter().enumerate() {
+            let field = |f: &str| format!("risers[{i}].{f}");
+            let Some(on) = planes.iter().position(|p| p.name == rc.on) else {
+                return Err(SimError::Field { field: field("on"), why: format!("names face {:?}, which the world does not declare (a [[world.planes]] name)", rc.on) });
+            };
+            if !(rc.flatness_mm.is_finite() && rc.flatness_mm >= 0.0) {
+                return Err(SimError::Field { field: field("flatness_mm"), why: "must be finite and non-negative".into() });
+            }
+            let table = &planes[on];
+            // The block's foot on the face's ideal plane, under the stated point.
+            let p = vec3(rc.point);
+            let base = p - table.normal.into_inner() * table.normal.dot(&(p - table.origin));
+            let u = rc.u.map(vec3).unwrap_or_else(|| default_u(&table.normal));
+            let block = Block::new(&rc.name, base, table.normal.into_inner(), u, rc.top_mm, rc.height_mm).map_err(|e| SimError::Field { field: format!("risers[{i}]"), why: e.to_string() })?;
+            let flat = Flatness::random(rc.flatness_mm, rc.top_mm[0].max(rc.top_mm[1]), &mut shape_rng);
+            let top = planes.len();
+            planes.push(block.top().with_flatness(flat));
+            planes.extend(block.walls());
+            references.push(LengthReference { name: rc.name.clone(), faces: [on, top], separation_mm: rc.height_mm });
+            blocks.push(block);
+        }
         let mut spheres = Vec::new();
         for (i, sc) in config.spheres.iter().enumerate() {
             let sphere = ConstraintSphere::new(&sc.name, vec3(sc.centre), sc.radius_mm).map_err(|e| SimError::Field { field: format!("spheres[{i}]"), why: e.to_string() })?;
@@ -314,6 +344,7 @@ impl World {
             planes,
             references,
             spheres,
+            blocks,
             probe: config.probe,
             repeatability: config.repeatability,
             reading,
@@ -416,6 +447,60 @@ impl World {
         MotionReport { damaged_now: !was_damaged && state.damaged, sweep: result, completed, touches }
     }
 
+    /// Where along a path of joint readings the probe's body (flange to the
+    /// ball's top: [`Block::body_inside`]) first enters a block, as a
+    /// fraction of the path; `None` if it stays out. The true joints are the
+    /// readings plus the arm's current deviation (the next motion's is drawn
+    /// only as it runs; 0.002° a joint moves the body by well under the
+    /// millimetre this is found to). The ball's own contact with a block's
+    /// faces is the probe's, not a collision ([`World::execute`]).
+    pub fn collision_along(&self, path: &JointPath) -> Option<f64> {
+        if self.blocks.is_empty() {
+            return None;
+        }
+        let offset = self.offset;
+        let body = |s: f64| {
+            let r = path.at(s);
+            let q: Joints = std::array::from_fn(|i| r[i] + offset[i]);
+            (self.truth.flange(&q).translation.vector, self.truth.fk(&q).translation.vector)
+        };
+        let r = self.probe.ball_radius_mm;
+        let inside = |s: f64| {
+            let (flange, tip) = body(s);
+            self.blocks.iter().any(|b| b.body_inside(&flange, &tip, r))
+        };
+        // Steps that move the flange and the tip (so every point of the body
+        // between them, a rigid segment) by 1 mm at most, from a coarse look at
+        // the path's length.
+        let coarse = 32;
+        let mut length: f64 = 0.0;
+        let mut prev = body(0.0);
+        for k in 1..=coarse {
+            let here = body(k as f64 / coarse as f64);
+            length = length.max((here.0 - prev.0).norm()).max((here.1 - prev.1).norm());
+            prev = here;
+        }
+        let n = ((length * coarse as f64).ceil() as usize).clamp(coarse, 200_000);
+        if inside(0.0) {
+            return Some(0.0);
+        }
+        let mut a = 0.0;
+        for k in 1..=n {
+            let b = k as f64 / n as f64;
+            if inside(b) {
+                // Bisect to a hundredth of a step.
+                let (mut lo, mut hi) = (a, b);
+                for _ in 0..7 {
+                    let m = 0.5 * (lo + hi);
+                    if inside(m) { hi = m } else { lo = m }
+                }
+                return Some(hi);
+            }
+            a = b;
+        }
+        None
+    }
+
     /// Replaces the probe after damage (a technician's job; scenarios and tests use it).
     pub fn repair_probe(&mut self) {
         self.state.damaged = false;
@@ -450,6 +535,31 @@ mod tests {
         let cfg = WorldConfig { probe: Probe { stylus_length_mm: 0.0, ..Probe::default() }, ..Default::default() };
         let e = World::new(&cfg, 1, [0.0; 6]).unwrap_err().to_string();
         assert!(e.contains("probe.stylus_length_mm"), "{e}");
+    }
+
+    /// The riser of scenario realistic-gauge: its top is the table's plane
+    /// 300 mm higher (a length reference of the two), its walls are faces,
+    /// and it is the world's one solid; a riser on a face the world lacks is
+    /// a named error.
+    #[test]
+    fn a_riser_is_a_reference_of_its_height_over_the_face_it_stands_on() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("mocks/scenarios/realistic-gauge.toml");
+        let s = super::super::ScenarioWorld::load(&path).unwrap();
+        let w = World::new(&s.world, s.seed, [0.0; 6]).unwrap();
+        let (table, top) = (w.plane_index("z").unwrap(), w.plane_index("riser.top").unwrap());
+        let r = w.references.iter().find(|r| r.name == "riser").unwrap();
+        assert_eq!((r.faces, r.separation_mm), ([table, top], 300.0));
+        let t = &w.planes[top];
+        assert!((w.planes[table].local(&t.origin).2 - 300.0).abs() < 1e-9, "300 mm above the table's plane");
+        assert!((t.origin - Vector3::new(-450.0, 0.0, -170.558)).norm() < 1e-9);
+        for tag in ["+u", "-u", "+v", "-v"] {
+            assert!(w.plane_index(&format!("riser.wall.{tag}")).is_some(), "{tag}");
+        }
+        assert_eq!(w.blocks.len(), 1);
+        let mut bad = s.world.clone();
+        bad.risers[0].on = "table".into();
+        let e = World::new(&bad, 1, [0.0; 6]).unwrap_err().to_string();
+        assert!(e.contains("risers[0].on") && e.contains("\"table\""), "{e}");
     }
 
     #[test]
