@@ -42,6 +42,18 @@ pub struct RiserConfig {
     pub flatness_mm: f64,
 }
 
+/// How deep behind each of a block's faces the ball is still taken to press
+/// into that face, mm. The contact model takes a ball to press into the face
+/// it is deepest behind ([`super::Scene::state`]), which for faces of one
+/// solid is the wrong one (a ball pressed 3 mm into the top, 30 mm in from a
+/// wall, is 33 mm behind that wall's plane): so each face's material is
+/// only this deep, less than any touch's distance from an edge (a plan keeps
+/// its touches 20 mm and more from the walls) and more than the probe ever
+/// presses in before it stops or is damaged (6.5 mm along its axis). Deeper
+/// than that, the body is in the block and the arm has stopped with a
+/// collision ([`Block::body_inside`]).
+pub const FACE_DEPTH_MM: f64 = 10.0;
+
 /// A rectangular block standing on a plane: its base centred at `base`, its
 /// sides along `u` and `v = up × u`, `height_mm` tall along `up`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,23 +107,23 @@ impl Block {
     pub fn top(&self) -> ConstraintPlane {
         let mut top = ConstraintPlane::new(format!("{}.top", self.name), self.base + self.up.into_inner() * self.height_mm, self.up.into_inner(), self.u.into_inner(), self.half_extent)
             .expect("a block's geometry was checked when it was made");
-        top.thickness_mm = self.height_mm;
+        top.thickness_mm = FACE_DEPTH_MM.min(self.height_mm);
         top
     }
 
     /// The four side walls as faces facing out, each the block's height tall
-    /// and its material the block's width behind it: `{name}.wall.+u`,
+    /// and [`FACE_DEPTH_MM`] of material behind it: `{name}.wall.+u`,
     /// `.wall.-u`, `.wall.+v`, `.wall.-v`.
     pub fn walls(&self) -> [ConstraintPlane; 4] {
         let (u, v, up) = (self.u.into_inner(), self.v(), self.up.into_inner());
         let mid = self.base + up * (self.height_mm / 2.0);
         let [a, b] = self.half_extent;
-        let wall = |tag: &str, out: Vector3<f64>, half: f64, along: Vector3<f64>, along_half: f64, depth: f64| {
+        let wall = |tag: &str, out: Vector3<f64>, half: f64, along: Vector3<f64>, along_half: f64, width: f64| {
             // Each wall's first side runs along the block's base; its second
             // (`out × along`) is up or down, half the height either way.
             let mut w = ConstraintPlane::new(format!("{}.wall.{tag}", self.name), mid + out * half, out, along, [along_half, self.height_mm / 2.0])
                 .expect("a block's geometry was checked when it was made");
-            w.thickness_mm = depth;
+            w.thickness_mm = FACE_DEPTH_MM.min(width / 2.0);
             w
         };
         [wall("+u", u, a, v, b, 2.0 * a), wall("-u", -u, a, v, b, 2.0 * a), wall("+v", v, b, u, a, 2.0 * b), wall("-v", -v, b, u, a, 2.0 * b)]
@@ -181,6 +193,29 @@ mod tests {
         assert!(b.body_inside(&Vector3::new(-250.0, 0.0, z_top - 20.0), &Vector3::new(-560.0, 0.0, z_top - 20.0), 3.0));
         // The same 30 mm higher: over the top.
         assert!(!b.body_inside(&Vector3::new(-250.0, 0.0, z_top + 10.0), &Vector3::new(-560.0, 0.0, z_top + 10.0), 3.0));
+    }
+
+    /// A ball pressed into the top 30 mm in from a wall presses into the top
+    /// (the contact model's deepest face), and one pressed into a wall at
+    /// mid-height into the wall: no face of the block claims a ball that is
+    /// another's.
+    #[test]
+    fn a_ball_pressed_into_one_face_is_that_faces() {
+        let b = riser();
+        let mut planes = vec![b.top()];
+        planes.extend(b.walls());
+        // The face of least clearance (deepest penetration), as the contact
+        // model picks it.
+        let deepest = |centre: Vector3<f64>| {
+            planes.iter().filter_map(|p| p.clearance(&centre, 3.0).map(|g| (p.name.clone(), g))).min_by(|a, b| a.1.total_cmp(&b.1))
+        };
+        let z_top = -170.558;
+        let (name, gap) = deepest(Vector3::new(-405.0, 0.0, z_top + 3.0 - 3.5)).unwrap();
+        assert_eq!(name, "riser.top");
+        assert!((gap + 3.5).abs() < 1e-9, "{gap}");
+        let (name, gap) = deepest(Vector3::new(-450.0, 50.0 + 3.0 - 2.0, -320.0)).unwrap();
+        assert_eq!(name, "riser.wall.+v");
+        assert!((gap + 2.0).abs() < 1e-9, "{gap}");
     }
 
     #[test]

@@ -249,6 +249,7 @@ fn ten_seeds_hold_their_figures(dir: &str, measured: &[(f64, f64); 10], predicte
 const SEEDS: &str = "tests/data/run-sim-seeds";
 const DESIGNED: &str = "tests/data/run-sim-designed";
 const TWO_ARMS: &str = "tests/data/run-sim-two-arms";
+const GAUGE: &str = "tests/data/run-sim-gauge";
 
 /// One stored simulated run identified and judged as `identify` judges it
 /// (cli/identify.rs: the plan's hold-out, fit model, the default estimator,
@@ -281,11 +282,12 @@ impl StoredRun {
 /// process (the tests below share them), in seed order.
 fn stored_runs(dir: &str) -> &'static [StoredRun] {
     use std::sync::OnceLock;
-    static RUNS: [OnceLock<Vec<StoredRun>>; 3] = [OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    static RUNS: [OnceLock<Vec<StoredRun>>; 4] = [OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new()];
     let slot = match dir {
         SEEDS => &RUNS[0],
         DESIGNED => &RUNS[1],
         TWO_ARMS => &RUNS[2],
+        GAUGE => &RUNS[3],
         other => panic!("no stored runs {other}"),
     };
     slot.get_or_init(|| judge_every_log(dir))
@@ -450,5 +452,52 @@ fn two_arm_designed_plan_seeds_volumetric_accuracy() {
     let stated: f64 = plan.lines().find_map(|l| l.strip_prefix("# predicted_plates_rms_mm = ")).unwrap().trim().parse().unwrap();
     for (seed, run) in PREDICTED_PLATES.iter().enumerate() {
         assert!((stated / run - 1.0).abs() <= 0.20, "seed {}: the design states {stated} mm, the run predicts {run}", seed + 1);
+    }
+}
+
+/// The gauge plan's design (`scripts/plans/realistic-gauge-designed.toml`,
+/// `probecal design scripts/plans/realistic-gauge.toml -o … --touches 220
+/// --seed 11 --candidates 3000 --points mocks/scenarios/realistic-gauge.toml`,
+/// the two-arm design's options): the two-arm plan with a riser block on the
+/// table whose top is the table's plane 300 mm higher (a length reference
+/// twelve times the step's), guarded strategy. Logs recorded by
+/// `PROBECAL_ARGS="--scenario mocks/scenarios/realistic-gauge.toml --plan
+/// scripts/plans/realistic-gauge-designed.toml" scripts/calibration-seeds.sh
+/// 1 10` into tests/data/run-sim-gauge; figures held within 10 %. Why: on the
+/// two-arm plan's worst seeds the arm's length scale (d6 + a2 + d4 − a1)
+/// carried up to 87 % of the true near-plate error (examples/error_budget.rs).
+/// Every seed collects all 220 touches (35 on the riser's top), no touch given
+/// up, every seed's truth lies under its 95 % bound and passes 0.1 mm near
+/// the plates, and every seed PASSES at the default 0.2 mm.
+#[test]
+fn gauge_designed_plan_seeds_volumetric_accuracy() {
+    const MEASURED: [(f64, f64); 10] = [
+        (0.092, 0.141),
+        (0.084, 0.143),
+        (0.087, 0.148),
+        (0.053, 0.181),
+        (0.087, 0.124),
+        (0.093, 0.138),
+        (0.053, 0.151),
+        (0.040, 0.112),
+        (0.036, 0.081),
+        (0.062, 0.075),
+    ];
+    const PREDICTED_PLATES: [f64; 10] = [0.070, 0.065, 0.073, 0.065, 0.070, 0.073, 0.072, 0.068, 0.070, 0.071];
+    const BOUND_PLATES: [f64; 10] = [0.110, 0.102, 0.114, 0.102, 0.110, 0.113, 0.112, 0.106, 0.110, 0.110];
+    ten_seeds_hold_their_figures(GAUGE, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
+    for r in stored_runs(GAUGE) {
+        assert!(r.true_plates <= r.plates().rms_bound_mm, "seed {}: true {} mm above its bound {}", r.seed, r.true_plates, r.plates().rms_bound_mm);
+        assert!(r.true_plates <= 0.10, "seed {}: near the plates {} mm", r.seed, r.true_plates);
+        let v = r.verdict(probecal::cli::identify::DEFAULT_PASS_MM);
+        assert!(v.passed, "seed {}: {}", r.seed, v.statement);
+    }
+    for seed in 1..=10 {
+        let text = std::fs::read_to_string(format!("{}/{GAUGE}/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        let given_up: Vec<&str> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
+        assert!(given_up.is_empty(), "seed {seed}: {given_up:?}");
+        assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"")).count(), 220, "seed {seed}");
+        assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"") && l.contains("\"plane\":\"riser.top\"")).count(), 35, "seed {seed}");
+        assert!(text.lines().next().unwrap().contains("\"strategy\":\"guarded\""), "seed {seed}: the guarded cycle");
     }
 }
