@@ -453,18 +453,22 @@ fn two_arm_designed_plan_seeds_volumetric_accuracy() {
     for (seed, run) in PREDICTED_PLATES.iter().enumerate() {
         assert!((stated / run - 1.0).abs() <= 0.20, "seed {}: the design states {stated} mm, the run predicts {run}", seed + 1);
     }
-    // What the design states is an expected RMS: the root of the mean square
-    // tip error over the draws of noise and of what the touches cannot see
-    // (`identify::predict`), so it is judged against the root mean square of
-    // the ten seeds' truths, within the factor 1.5 the design is asked to
-    // meet. One seed's truth is one draw of a mean square with few effective
-    // degrees of freedom (about 2–3 here, `RigidTipSpread::effective_dof`),
-    // whose 5–95 % range spans more than 1.5× either way: no prediction can
-    // be within 1.5× of every single seed.
-    let runs = stored_runs(TWO_ARMS);
+    design_states_the_rms_of_the_seeds_truths(TWO_ARMS, stated);
+}
+
+/// What a design states (`# predicted_plates_rms_mm` in its plan's header) is
+/// an expected RMS: the root of the mean square tip error over the draws of
+/// noise and of what the touches cannot see (`identify::predict`), so it is
+/// judged against the root mean square of the stored seeds' truths, within
+/// the factor 1.5 the design is asked to meet. One seed's truth is one draw of
+/// a mean square with few effective degrees of freedom (about 2–3 on the
+/// designed plans, `RigidTipSpread::effective_dof`), whose 5–95 % range spans
+/// more than 1.5× either way: no prediction can be within 1.5× of every seed.
+fn design_states_the_rms_of_the_seeds_truths(dir: &str, stated: f64) {
+    let runs = stored_runs(dir);
+    assert!(runs.len() >= 10, "{dir}: {} stored seeds", runs.len());
     let rms_truth = (runs.iter().map(|r| r.true_plates * r.true_plates).sum::<f64>() / runs.len() as f64).sqrt();
-    assert!(runs.len() >= 10, "{} stored seeds", runs.len());
-    assert!(stated / rms_truth <= 1.5 && rms_truth / stated <= 1.5, "the design states {stated} mm near the plates; the ten seeds' truths have an RMS of {rms_truth:.4} mm");
+    assert!(stated / rms_truth <= 1.5 && rms_truth / stated <= 1.5, "{dir}: the design states {stated} mm near the plates; the seeds' truths have an RMS of {rms_truth:.4} mm");
 }
 
 /// The gauge plan's design (`scripts/plans/realistic-gauge-designed.toml`,
@@ -512,4 +516,7 @@ fn gauge_designed_plan_seeds_volumetric_accuracy() {
         assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"") && l.contains("\"plane\":\"riser.top\"")).count(), 35, "seed {seed}");
         assert!(text.lines().next().unwrap().contains("\"strategy\":\"guarded\""), "seed {seed}: the guarded cycle");
     }
+    let plan = std::fs::read_to_string(format!("{}/scripts/plans/realistic-gauge-designed.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let stated: f64 = plan.lines().find_map(|l| l.strip_prefix("# predicted_plates_rms_mm = ")).unwrap().trim().parse().unwrap();
+    design_states_the_rms_of_the_seeds_truths(GAUGE, stated);
 }
