@@ -13,7 +13,12 @@ use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::path::PathBuf;
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
+/// Candidate locations drawn on each plate unless `--candidates` says.
+pub const DEFAULT_CANDIDATES: usize = 1500;
+/// Roll about the probe axis either side of each start's unless `--roll-deg` says, degrees.
+pub const DEFAULT_ROLL_DEG: f64 = 150.0;
+
+#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
 pub enum CriterionArg {
     /// Both, keeping the one predicted better near the plates.
     Best,
@@ -49,10 +54,10 @@ pub struct DesignArgs {
     #[arg(long, value_enum, default_value_t = CriterionArg::Best)]
     pub criterion: CriterionArg,
     /// Candidate locations drawn on each plate.
-    #[arg(long, default_value_t = 1500)]
+    #[arg(long, default_value_t = DEFAULT_CANDIDATES)]
     pub candidates: usize,
     /// Roll about the probe axis, degrees either side of each start's.
-    #[arg(long, default_value_t = 150.0)]
+    #[arg(long, default_value_t = DEFAULT_ROLL_DEG)]
     pub roll_deg: f64,
     /// Every joint at least this far inside the PUMA 560's limits over every
     /// motion of every touch's probe cycle, degrees (default: the margin the
@@ -87,6 +92,40 @@ pub struct DesignArgs {
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// The command that designs the same plan again, for the designed plan's
+/// header: every option that shapes the design and differs from its default
+/// (a default is left out, so the header reads as it was typed; the default
+/// `--points` is `run --sim`'s scenario, named by its path in the source
+/// tree). `--advice` and `--json` change what is printed, not the plan.
+fn reproducing_command(args: &DesignArgs, touches: usize, seed: u64) -> String {
+    let mut c = format!("probecal design {} -o {} --touches {touches} --seed {seed}", args.plan.display(), args.out.display());
+    if let Some(f) = &args.points {
+        c.push_str(&format!(" --points {}", f.display()));
+    }
+    if args.criterion != CriterionArg::Best {
+        c.push_str(&format!(" --criterion {}", args.criterion.to_possible_value().map_or_else(String::new, |v| v.get_name().to_string())));
+    }
+    if args.candidates != DEFAULT_CANDIDATES {
+        c.push_str(&format!(" --candidates {}", args.candidates));
+    }
+    if args.roll_deg != DEFAULT_ROLL_DEG {
+        c.push_str(&format!(" --roll-deg {}", args.roll_deg));
+    }
+    if args.margin_deg != crate::agent::preflight::LIMIT_MARGIN_DEG {
+        c.push_str(&format!(" --margin-deg {}", args.margin_deg));
+    }
+    if let Some(v) = args.noise_mm {
+        c.push_str(&format!(" --noise-mm {v}"));
+    }
+    if let Some(log) = &args.pilot {
+        c.push_str(&format!(" --pilot {}", log.display()));
+    }
+    if let (Some(mm), Some(rad)) = (args.prior_mm, args.prior_rad) {
+        c.push_str(&format!(" --prior-mm {mm} --prior-rad {rad}"));
+    }
+    c
 }
 
 fn fig(p: &[PredictedAccuracy]) -> String {
@@ -139,13 +178,7 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
     let started = std::time::Instant::now();
     let d: Design = design(&plan, &opts).map_err(CliError::bad_input)?;
     let seconds = started.elapsed().as_secs_f64();
-    let mut command = format!("probecal design {} -o {} --touches {touches} --seed {}{}", args.plan.display(), args.out.display(), opts.seed, points_file.as_ref().map_or(String::new(), |f| format!(" --points {}", f.display())));
-    if let Some(log) = &args.pilot {
-        command.push_str(&format!(" --pilot {}", log.display()));
-    }
-    if let (Some(mm), Some(rad)) = (args.prior_mm, args.prior_rad) {
-        command.push_str(&format!(" --prior-mm {mm} --prior-rad {rad}"));
-    }
+    let command = reproducing_command(&args, touches, opts.seed);
     let text = to_toml(&d, &command, seconds).map_err(CliError::bad_input)?;
     std::fs::write(&args.out, text).map_err(CliError::bad_input).with_context(|| format!("writing {}", args.out.display()))?;
     let mut advice = Vec::new();
@@ -206,4 +239,37 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
         }
     }
     Ok(Exit::Success)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        design: DesignArgs,
+    }
+
+    fn parse(line: &str) -> DesignArgs {
+        Cli::try_parse_from(line.split_whitespace().skip(1)).unwrap_or_else(|e| panic!("{line}: {e}")).design
+    }
+
+    /// The header's command names every option that shaped the design (a
+    /// designed plan made with `--candidates 3000` said nothing of it, so it
+    /// did not design the same plan again), and reads back as itself.
+    #[test]
+    fn the_header_command_designs_the_same_plan_again() {
+        let typed = "probecal design P.toml -o D.toml --touches 220 --seed 11 --candidates 3000 --criterion accuracy --roll-deg 90 --margin-deg 2 --noise-mm 0.02 --points S.toml --advice";
+        let args = parse(typed);
+        let c = reproducing_command(&args, 220, 11);
+        for part in ["--touches 220", "--seed 11", "--candidates 3000", "--criterion accuracy", "--roll-deg 90", "--margin-deg 2", "--noise-mm 0.02", "--points S.toml"] {
+            assert!(c.contains(part), "{part} missing from {c}");
+        }
+        assert!(!c.contains("--advice"), "{c}: advice shapes the printout, not the plan");
+        assert_eq!(reproducing_command(&parse(&c), 220, 11), c, "the header's command read back");
+        let plain = reproducing_command(&parse("probecal design P.toml -o D.toml"), 220, 11);
+        assert_eq!(plain, "probecal design P.toml -o D.toml --touches 220 --seed 11", "defaults are left out");
+    }
 }
