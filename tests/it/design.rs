@@ -67,17 +67,10 @@ async fn a_designed_plan_is_collected_where_it_lists() {
     let mut o = small(4);
     o.touches = 40;
     let d = design(&plan, &o).unwrap();
-    let (_mock, mut link) = connect("mocks/scenarios/realistic.toml", 4).await;
-    let reach = NominalReach::new(puma560_probe(), d.plan.tool, None);
-    let stop = AtomicBool::new(false);
-    let mut sink = Memory::default();
-    let report = collect(&Collection::new(&d.plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
-    assert_eq!(report.ended, Ended::Complete, "{report:?}");
     // Every listed touch is made: the design checked each one's probe cycle,
     // in the order it is made, against the controller's limits (before that
     // check a design lost touches on the y plate to *Joint limit*).
-    assert!(report.failures.is_empty(), "{:?}", report.failures);
-    assert_eq!(sink.touches.len(), 40, "{report:?}");
+    let sink = collect_every_listed_touch(&d, 4).await;
     for t in &sink.touches {
         let i = d.plan.planes.iter().position(|p| p.name == t.plane).unwrap();
         let want = d.plan.planes[i].locations.as_ref().unwrap()[(t.index - d.plan.first_index(i)) as usize];
@@ -100,14 +93,21 @@ async fn a_designed_guarded_plan_is_collected_without_losing_a_touch() {
     o.touches = 40;
     let d = design(&plan, &o).unwrap();
     assert_eq!(d.plan.strategy, probecal::agent::plan::Strategy::Guarded);
-    let (_mock, mut link) = connect("mocks/scenarios/realistic.toml", 5).await;
+    collect_every_listed_touch(&d, 5).await;
+}
+
+/// Collects a designed plan on the realistic scenario (world seed `seed`) and
+/// asserts that it ends complete with every listed touch made, none given up.
+async fn collect_every_listed_touch(d: &probecal::design::Design, seed: u64) -> Memory {
+    let (_mock, mut link) = connect("mocks/scenarios/realistic.toml", seed).await;
     let reach = NominalReach::new(puma560_probe(), d.plan.tool, None);
     let stop = AtomicBool::new(false);
     let mut sink = Memory::default();
     let report = collect(&Collection::new(&d.plan, &reach, &stop), 0, &mut link, &mut sink).await.unwrap();
     assert_eq!(report.ended, Ended::Complete, "{report:?}");
     assert!(report.failures.is_empty(), "{:?}", report.failures);
-    assert_eq!(sink.touches.len(), 40, "{report:?}");
+    assert_eq!(sink.touches.len() as u64, d.plan.total_touches(), "{report:?}");
+    sink
 }
 
 /// The guarded cycle's approach starts where its short retract left the
