@@ -26,7 +26,7 @@
 
 use super::controller::{Controller, Fault, Readings};
 use super::locations::{clearance_of, place};
-use super::plan::{Motion, Plan, STEP_OVERTRAVEL_FRACTION, Strategy};
+use super::plan::{Motion, Plan, Strategy};
 use super::strategy::{EdgeSearch, Guarded, Probe, Probing, ProbingStrategy, StopFlag, Thesis, scaled};
 use super::reach::{along_normal, search_depth_mm};
 pub use super::reach::Reachability;
@@ -120,7 +120,7 @@ pub async fn locate<C: Controller>(plan: &Plan, plane_index: usize, controller: 
     // tolerance of it and half the probe's over-travel: with a signal that
     // never comes, the stylus would otherwise be driven into the plate until
     // it breaks.
-    let past = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
+    let past = plan.probe.max_deflection_mm();
     let search = Motion { max_probe_travel_mm: m.search_travel_mm.min(m.search_height_mm + m.plate_tolerance_mm + past), edge_resolution_mm: 0.1, ..*m };
     let max_deflection_mm = past;
     let mut p = Probing { controller, normal: n, motion: &search, stop, motions: 0, expected_mm: None, reaction: plan.reaction, max_deflection_mm };
@@ -268,7 +268,7 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
     if stop.stop_requested() {
         return Ok(TouchOutcome::Stopped);
     }
-    let past = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
+    let past = plan.probe.max_deflection_mm();
     let expected_mm = Some(clearance_of(plan, plane, at.offset_mm, &target));
     let mut p = Probing { controller, normal, motion: m, stop, motions: 0, expected_mm, reaction: plan.reaction, max_deflection_mm: past };
     p.controller.set_speed(m.speed).await?;
@@ -537,7 +537,7 @@ mod tests {
     fn guarded_reads_within_its_reading_error_past_the_edge() {
         let p = plan("guarded");
         let r = p.reaction;
-        let half = STEP_OVERTRAVEL_FRACTION * p.probe.min_overtravel_mm();
+        let half = p.probe.max_deflection_mm();
         for index in 0..5 {
             let mut fake = Fake::new();
             let outcome = run(&p, &mut fake, index).unwrap();
@@ -559,7 +559,7 @@ mod tests {
     #[test]
     fn a_guarded_move_too_fast_for_the_over_travel_is_refused_before_it_is_sent() {
         let plan = plan("guarded");
-        let half = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
+        let half = plan.probe.max_deflection_mm();
         assert!((plan.reaction.overshoot_mm(50.0) - 38.25).abs() < 1e-9);
         let mut fake = Fake::new();
         let stop = AtomicBool::new(false);

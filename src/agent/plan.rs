@@ -256,6 +256,14 @@ impl ProbeSpec {
         let xy = self.stylus_length_mm * self.overtravel_xy_deg.to_radians().tan();
         self.overtravel_z_mm.min(xy)
     }
+
+    /// The deepest the probe may be pressed past the trigger point by any
+    /// motion toward a plate, mm: [`STEP_OVERTRAVEL_FRACTION`] of the
+    /// smallest over-travel (a step that starts at the trigger still ends
+    /// inside it).
+    pub fn max_deflection_mm(&self) -> f64 {
+        STEP_OVERTRAVEL_FRACTION * self.min_overtravel_mm()
+    }
 }
 
 /// The last pass is chosen to stop within this fraction of the reading
@@ -488,7 +496,7 @@ impl Plan {
         if m.retract_factor >= 1.0 {
             return Err(field("motion.retract_factor", format!("the back-off step must be a fraction of the probing step (thesis: 0.1), got {}", m.retract_factor)));
         }
-        let safe = STEP_OVERTRAVEL_FRACTION * self.probe.min_overtravel_mm();
+        let safe = self.probe.max_deflection_mm();
         for (name, v) in [("motion.probe_step_mm", m.probe_step_mm), ("motion.fast_step_mm", m.fast_step_mm)] {
             if v > safe {
                 return Err(field(name, format!("{v} mm exceeds half the probe's smallest over-travel ({:.2} mm): a step that starts at the trigger point would damage the probe", self.probe.min_overtravel_mm())));

@@ -20,7 +20,7 @@
 
 use super::controller::{Controller, Fault, Layer, Readings};
 use super::locations::clearance_of;
-use super::plan::{Plan, PlanePlan, STEP_OVERTRAVEL_FRACTION};
+use super::plan::{Plan, PlanePlan};
 use super::redundancy::ReadingCheck;
 use super::sweep::SweepCheck;
 use crate::kinematics::inverse::{Configuration, JointLimits, inverse, inverse_nearest};
@@ -107,7 +107,7 @@ impl NominalReach {
 /// the normal from where the plan declares it (and the plan's tolerance of
 /// how the arm perceives it across the plate), nor than the plan's travel.
 pub fn search_depth_mm(plan: &Plan, plane: &PlanePlan, surface_mm: f64, target: &[f64; 6]) -> f64 {
-    let past = STEP_OVERTRAVEL_FRACTION * plan.probe.min_overtravel_mm();
+    let past = plan.probe.max_deflection_mm();
     let depth = clearance_of(plan, plane, surface_mm, target) + plan.motion.plate_tolerance_mm + past;
     plan.motion.max_probe_travel_mm.min(depth)
 }

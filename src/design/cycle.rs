@@ -55,7 +55,7 @@
 //! the model's).
 
 use crate::agent::locations::{clearance_of, place};
-use crate::agent::plan::{Plan, PlanePlan, STEP_OVERTRAVEL_FRACTION, Strategy};
+use crate::agent::plan::{Plan, PlanePlan, Strategy};
 use crate::agent::strategy::{EdgeSearch, Guarded, ProbingStrategy, Thesis};
 use crate::kinematics::inverse::{JointLimits, inverse_nearest};
 use crate::kinematics::val2::Location;
@@ -131,7 +131,7 @@ impl CycleCheck<'_> {
     /// reads off the plate.
     pub fn read_pressed(&self, plane: &PlanePlan, offset_mm: f64, target: &[f64; 6]) -> bool {
         let m = &self.plan.motion;
-        let max_deflection_mm = STEP_OVERTRAVEL_FRACTION * self.plan.probe.min_overtravel_mm();
+        let max_deflection_mm = self.plan.probe.max_deflection_mm();
         self.plan.strategy == Strategy::Guarded && Guarded::pass_speeds(&self.plan.reaction, clearance_of(self.plan, plane, offset_mm, target).max(0.0), max_deflection_mm, m.speed).len() == 1
     }
 
