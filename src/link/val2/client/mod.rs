@@ -198,12 +198,15 @@ impl<S: Transport> Link<S> {
 
     /// `WHERE`.
     pub async fn where_(&mut self) -> Result<Readings, LinkError> {
+        let w = self.where_reply().await?;
+        self.last_where = Some(w);
+        Ok(w)
+    }
+
+    /// One `WHERE` and its readings, remembered nowhere.
+    async fn where_reply(&mut self) -> Result<Readings, LinkError> {
         match self.run(&Command::Where, Expect::Where).await? {
-            Reply::Where { location, joints } => {
-                let w = Readings { location, joints_deg: joints };
-                self.last_where = Some(w);
-                Ok(w)
-            }
+            Reply::Where { location, joints } => Ok(Readings { location, joints_deg: joints }),
             other => unreachable!("run returns only the expected reply, got {other:?}"),
         }
     }
@@ -219,15 +222,10 @@ impl<S: Transport> Link<S> {
     /// settle a motion whose reply was lost.
     pub async fn where_once(&mut self) -> Result<Option<Readings>, LinkError> {
         let faults = |s: &LinkStats| s.faults + s.timeouts;
-        let quiet = faults(&self.stats) == self.quiet_mark;
         let before = faults(&self.stats);
-        let out = if quiet {
-            match self.run(&Command::Where, Expect::Where).await {
-                Ok(Reply::Where { location, joints }) if faults(&self.stats) == before => Some(Readings { location, joints_deg: joints }),
-                Ok(Reply::Where { .. }) => None,
-                Ok(other) => unreachable!("run returns only the expected reply, got {other:?}"),
-                Err(e) => return Err(e),
-            }
+        let out = if before == self.quiet_mark {
+            let r = self.where_reply().await?;
+            (faults(&self.stats) == before).then_some(r)
         } else {
             None
         };
