@@ -192,6 +192,39 @@ fn repeatability_noise_has_its_sigma() {
     }
 }
 
+/// A motion stopped part-way (a reaction's stop on the trigger, an edge
+/// search's step, an abort) settles with the arm's full repeatability, as one
+/// run to its end does: over 2,000 motions stopped at 30 %, 50 % and 70 % of
+/// their path the sample σ of each joint's deviation is within 10 % of the
+/// configured 0.002° (standard error ≈ 1.6 %, as above). A linear blend of
+/// the old and new draws gives 0.0016°, 0.0014° and 0.0016°, and fails.
+#[test]
+fn a_motion_stopped_part_way_settles_with_the_full_repeatability() {
+    let cfg = WorldConfig { repeatability: Repeatability { joint_sigma_deg: 0.002 }, ..Default::default() };
+    let q0 = [0.3, -0.6, 2.9, 0.1, 0.5, 0.2];
+    let q1 = [0.31, -0.59, 2.89, 0.11, 0.49, 0.21];
+    for stop in [0.3, 0.5, 0.7] {
+        let mut w = World::new(&cfg, 17, q0).unwrap();
+        let n = 2000;
+        let mut sum2 = [0.0; 6];
+        for k in 0..n {
+            let (from, to) = if k % 2 == 0 { (q0, q1) } else { (q1, q0) };
+            // Back to the start first, so each stopped motion starts from a
+            // settled arm.
+            w.execute(&JointPath::Line { from: w.reading(), to: from }, None);
+            w.execute(&JointPath::Line { from, to }, Some(stop));
+            let (t, r) = (w.true_joints(), w.reading());
+            for i in 0..6 {
+                sum2[i] += ((t[i] - r[i]) / DEG).powi(2);
+            }
+        }
+        for (i, s) in sum2.iter().enumerate() {
+            let sigma = (s / n as f64).sqrt();
+            assert!((sigma - 0.002).abs() < 0.0002, "stopped at {stop}: joint {} σ {sigma:.5}°", i + 1);
+        }
+    }
+}
+
 /// The induced errors the thesis's two cases use do move the true tip: with
 /// Table 5.4's ±2 mm / ±0.02 rad the true tip is millimetres from the nominal one
 /// (Table 5.5: deviations up to ~15 mm before calibration).

@@ -423,9 +423,21 @@ impl World {
         let completed = stop_at.unwrap_or(1.0).clamp(0.0, 1.0);
         let old = self.offset;
         let new = if completed > 0.0 { self.draw_offset() } else { old };
+        // The arm's deviation turns from the old draw to the new one along the
+        // motion with weights cos and sin of a quarter turn times the fraction
+        // made: old and new are independent draws of the same σ, so the
+        // deviation has σ everywhere on the path and is the new draw at its
+        // end. A linear blend (1 − s, s) would leave a motion stopped half-way
+        // (a reaction's stop, an edge search's step) with 0.71 σ, and every
+        // reading taken after a stop less noisy than the arm is.
+        let blend = move |s: f64| -> Joints {
+            let (w_new, w_old) = (std::f64::consts::FRAC_PI_2 * s).sin_cos();
+            std::array::from_fn(|i| old[i] * w_old + new[i] * w_new)
+        };
         let q = |s: f64| {
             let r = path.at(s);
-            std::array::from_fn(|i| r[i] + old[i] + (new[i] - old[i]) * s)
+            let d = blend(s);
+            std::array::from_fn(|i| r[i] + d[i])
         };
         let mut state = self.state;
         let was_damaged = state.damaged;
@@ -433,8 +445,9 @@ impl World {
         let result = sweep(&self.scene(), &q, completed, &mut state, &mut rng);
         self.rng = rng;
         self.state = state;
-        // A stop part-way leaves a deviation part-way too; the blend is linear in s.
-        self.offset = std::array::from_fn(|i| old[i] + (new[i] - old[i]) * completed);
+        // A stop part-way leaves the deviation where the blend had it, with
+        // the arm's full repeatability.
+        self.offset = blend(completed);
         self.reading = path.at(completed);
         let mut touches = Vec::new();
         for e in &result.events {
