@@ -157,6 +157,11 @@ pub trait Controller {
     async fn reading_once(&mut self) -> Result<Option<Readings>, Fault> {
         Ok(None)
     }
+    /// Says that a reading from [`reading_once`](Controller::reading_once)
+    /// was proved intact by the caller, before anything else is sent: the
+    /// controller may then settle the next motion's lost reply from it as
+    /// from a confirmed reading's location. By default nothing is kept.
+    fn vouch(&mut self, _reading: &Readings) {}
     /// Whether the probe's trigger signal is on.
     async fn trigger(&mut self) -> Result<bool, Fault>;
     /// A joint-interpolated move to a location X Y Z O A T (`MOVE TRANS(…)`).
@@ -225,6 +230,9 @@ pub trait Layer {
     async fn reading_once(&mut self) -> Result<Option<Readings>, Fault> {
         self.behind().reading_once().await
     }
+    fn vouch(&mut self, reading: &Readings) {
+        self.behind().vouch(reading)
+    }
     async fn trigger(&mut self) -> Result<bool, Fault> {
         self.behind().trigger().await
     }
@@ -275,6 +283,9 @@ impl<L: Layer> Controller for L {
     }
     async fn reading_once(&mut self) -> Result<Option<Readings>, Fault> {
         Layer::reading_once(self).await
+    }
+    fn vouch(&mut self, reading: &Readings) {
+        Layer::vouch(self, reading)
     }
     async fn trigger(&mut self) -> Result<bool, Fault> {
         Layer::trigger(self).await

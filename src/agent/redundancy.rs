@@ -190,6 +190,7 @@ impl<C: Controller> Layer for Checked<'_, C> {
             match strict.disagreement(&r) {
                 None => {
                     self.single += 1;
+                    self.inner.vouch(&r);
                     return Ok(r);
                 }
                 Some(why) => {

@@ -418,6 +418,41 @@ async fn a_motion_that_ran_whose_reply_is_lost_is_not_sent_again() {
     assert_eq!((link2.stats().motions_confirmed_by_where, link2.stats().motions_resent), (1, 0), "{:?}", link2.stats());
 }
 
+/// A retract whose reply is lost right after a guarded step and a reading
+/// taken once: the guarded step leaves no reckoned location (it stops
+/// wherever the trigger came) and a single reading is not a confirmed one,
+/// so nothing says where the shift started and the link stops with
+/// `MotionUnconfirmed`, unless the reading was proved intact and vouched for
+/// (`Controller::vouch`, as `agent::redundancy` does after its check): then
+/// `WHERE` shows the arm 7 mm up from it, the shift is taken as done and not
+/// sent again. Guarded + single readings on the garbled line of seed 3
+/// (`a_touch_read_once_is_never_a_corrupted_reading`) met exactly this.
+#[tokio::test(start_paused = true)]
+async fn a_shift_after_a_vouched_single_reading_is_settled_by_where() {
+    use probecal::link::val2::{Command, LinkError, Target};
+    let retract = Command::Moves(Target::Shift([0.0, 0.0, 7.0]));
+    for vouched in [false, true] {
+        let (mock, mut link, spoilt) = spoiling(&retract, 1).await;
+        // A guarded step up from `#clear.z`, away from the plate: it runs to
+        // its end without a trigger, and is not reckoned.
+        link.guarded_shift(0.0, 0.0, 5.0).await.expect("the guarded step runs");
+        let once = link.where_once().await.unwrap().expect("a quiet line offers a single reading");
+        if vouched {
+            link.vouch_location(once.location);
+        }
+        let before = mock.with_controller(|c| c.motions);
+        let r = link.shift(0.0, 0.0, 7.0).await;
+        assert_eq!(spoilt.load(std::sync::atomic::Ordering::SeqCst), 1, "the retract's reply was spoilt");
+        assert_eq!(mock.with_controller(|c| c.motions), before + 1, "the retract ran once (vouched: {vouched})");
+        if vouched {
+            r.expect("settled from the vouched location");
+            assert_eq!((link.stats().motions_confirmed_by_where, link.stats().motions_resent), (1, 0), "{:?}", link.stats());
+        } else {
+            assert!(matches!(r, Err(LinkError::MotionUnconfirmed { .. })), "{r:?}");
+        }
+    }
+}
+
 /// The 0.5 % drop run in wall time, the mock at time scale 0 (it waits for
 /// nothing, so the wall time is the link's own waiting plus computing): under
 /// 60 s (the issue measured 6–12 minutes before the waits were paced).

@@ -37,6 +37,10 @@ impl<S: Transport> Controller for Link<S> {
         Ok(self.where_once().await?)
     }
 
+    fn vouch(&mut self, reading: &Readings) {
+        self.vouch_location(reading.location);
+    }
+
     async fn trigger(&mut self) -> Result<bool, Fault> {
         Ok(self.probe_triggered().await?)
     }

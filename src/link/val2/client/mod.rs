@@ -218,7 +218,8 @@ impl<S: Transport> Link<S> {
     /// reading ended or during this one (its reply then came on a retry). The
     /// reply's own format is checked by the parser (every value of a group
     /// printed to the same decimals, so a lost last digit does not parse).
-    /// It is not remembered as the last `WHERE`: only confirmed readings
+    /// It is not remembered as the last `WHERE`: only confirmed readings, and
+    /// a location the caller proved ([`vouch_location`](Link::vouch_location)),
     /// settle a motion whose reply was lost.
     pub async fn where_once(&mut self) -> Result<Option<Readings>, LinkError> {
         let faults = |s: &LinkStats| s.faults + s.timeouts;
@@ -231,6 +232,20 @@ impl<S: Transport> Link<S> {
         };
         self.quiet_mark = faults(&self.stats);
         Ok(out)
+    }
+
+    /// A location the caller proved from a [`where_once`](Link::where_once)
+    /// reading (`agent::redundancy`: within `ReadingCheck::largest_passing_mm`,
+    /// 0.044 mm, of the controller's forward kinematics of its joints) becomes
+    /// the reckoned location the next motions are carried from. That settles
+    /// a shift whose reply was lost after a single reading (the retract after
+    /// a guarded touch, where nothing else says where the arm stopped): the
+    /// shift reached its target within the position tolerance (0.05 mm), or
+    /// a long one did not run. The joints stay unvouched (`last_where` is
+    /// not set): the check bounds the tip, not each joint's last digit, and
+    /// `last_where`'s joints decide that a motion is sent again.
+    pub fn vouch_location(&mut self, location: [f64; 6]) {
+        self.reckoned = Some(location);
     }
 
     /// `DO TYPE SIG(n)`: whether input n is on (for n < 0: whether −n is off).
