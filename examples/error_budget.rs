@@ -16,7 +16,7 @@
 //!   `Π G L` (`P = L Lᵀ`), largest first: each is one parameter combination's
 //!   tip pattern; its true share `(u_kᵀ e)²` beside its predicted one `s_k²`;
 //! * **d3 alone**: the part of `e` along d3's own aligned column (not additive
-//!   with the others; says whether d3 is the culprit issue 13 named).
+//!   with the others; says whether d3, which the one-arm designs barely see, is the culprit).
 //!
 //! Shares are of the linearised mean square; the nonlinear rigid and similarity
 //! RMS (study::volumetric) are printed beside it.

@@ -698,9 +698,9 @@ mod tests {
     }
 
     /// The gauge plan is the two-arm plan with the riser added (its top as a
-    /// plate, the 300 mm reference to the table, the block as an obstacle)
-    /// and its own strategy (guarded), nothing else changed; a bad obstacle
-    /// is named.
+    /// plate, the 300 mm reference to the table, the block as an obstacle),
+    /// nothing else changed, its strategy the same edge search; a bad
+    /// obstacle is named.
     #[test]
     fn gauge_plan_is_the_two_arm_plan_with_a_riser() {
         let two = Plan::parse(&example("realistic-two-arms.toml"), "two-arms").unwrap_or_else(|e| panic!("{e}"));
@@ -710,9 +710,8 @@ mod tests {
         let r = gauge.references.iter().find(|r| r.planes.iter().any(|p| p == "riser.top")).unwrap();
         assert_eq!((r.planes[0].as_str(), r.separation_mm), ("z", 300.0));
         let mut back = gauge.clone();
-        assert_eq!(gauge.strategy, Strategy::Guarded);
+        assert_eq!(gauge.strategy, Strategy::EdgeSearch);
         back.name = two.name.clone();
-        back.strategy = two.strategy;
         back.planes.retain(|p| p.name != "riser.top");
         back.references.retain(|r| !r.planes.iter().any(|p| p == "riser.top"));
         back.obstacles.clear();

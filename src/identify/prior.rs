@@ -84,8 +84,8 @@ pub enum PriorWidths {
     /// the data with the noise σ by type-II maximum likelihood (evidence
     /// maximisation, EM), starting from the given prior (the recommended rule:
     /// on the ten seeds of the default simulated run, tests/data/run-sim-seeds,
-    /// it takes the true near-plate error from 0.26/0.46 mm median/worst under
-    /// the given prior to 0.17/0.32; `OUT=DIR scripts/calibration-seeds.sh`
+    /// it takes the true near-plate error from 0.34/0.44 mm median/worst under
+    /// the given prior to 0.25/0.35; `OUT=DIR scripts/calibration-seeds.sh`
     /// on copies of those logs, with and without
     /// `PROBECAL_ARGS='--prior-widths given'`).
     #[default]

@@ -141,7 +141,10 @@ fn posterior_covariance_predicts_the_error_over_seeds() {
 /// The logs are today's agent's, which checks each touch's straight lines as
 /// the controller will make them before the approach (no attempt refused by
 /// the controller on any seed; 52 redrawn by the check, 2 given up, 218
-/// touches a seed). On the logs of the agent before that check (its touches
+/// touches a seed). Recorded with the simulator whose motions stopped
+/// part-way settle with the arm's full repeatability (a stop on the trigger,
+/// an edge search's step); with the 0.71 σ a linear blend left them the same
+/// seeds gave 0.13–0.32 mm near the plates. On the logs of the agent before that check (its touches
 /// partly elsewhere) the same rule gave 0.06–0.28 mm near the plates and
 /// 0.40–0.67 over the box; before the MAP rule those seeds gave 0.16–1.33 mm
 /// near the plates. The goal, 0.20 mm near the plates and 0.50 mm over the box
@@ -151,21 +154,21 @@ fn posterior_covariance_predicts_the_error_over_seeds() {
 #[test]
 fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.323, 0.706),
-        (0.192, 0.336),
-        (0.247, 0.673),
-        (0.129, 0.640),
-        (0.147, 0.390),
-        (0.141, 0.482),
-        (0.126, 0.452),
-        (0.225, 0.540),
-        (0.157, 0.355),
-        (0.177, 0.747),
+        (0.308, 0.741),
+        (0.121, 0.348),
+        (0.121, 0.463),
+        (0.194, 0.438),
+        (0.250, 0.563),
+        (0.291, 0.714),
+        (0.350, 0.902),
+        (0.260, 0.677),
+        (0.192, 0.453),
+        (0.258, 0.650),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.323, 0.314, 0.282, 0.317, 0.301, 0.358, 0.312, 0.312, 0.298, 0.328];
+    const PREDICTED_PLATES: [f64; 10] = [0.321, 0.330, 0.299, 0.328, 0.330, 0.333, 0.318, 0.322, 0.319, 0.331];
     // The 95 % bound the verdict reads (scripts/calibration-seeds.sh's
     // bound-plates column): 1.8 times the expected RMS, every seed beyond 0.2 mm.
-    const BOUND_PLATES: [f64; 10] = [0.588, 0.560, 0.509, 0.567, 0.540, 0.652, 0.557, 0.558, 0.532, 0.588];
+    const BOUND_PLATES: [f64; 10] = [0.573, 0.592, 0.537, 0.585, 0.591, 0.597, 0.577, 0.579, 0.574, 0.593];
     ten_seeds_hold_their_figures(SEEDS, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
     // What the logs say of the collection: the agent's check before each
     // approach redraws, the controller refuses none (the agent before the
@@ -194,22 +197,24 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
 #[test]
 fn designed_plan_seeds_volumetric_accuracy() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.086, 0.248),
-        (0.230, 0.516),
-        (0.112, 0.357),
-        (0.282, 0.348),
-        (0.092, 0.173),
-        (0.113, 0.417),
-        (0.069, 0.227),
-        (0.083, 0.275),
-        (0.136, 0.288),
-        (0.079, 0.270),
+        (0.152, 0.155),
+        (0.225, 0.433),
+        (0.193, 0.478),
+        (0.198, 0.651),
+        (0.155, 0.289),
+        (0.091, 0.364),
+        (0.045, 0.256),
+        (0.162, 0.246),
+        (0.068, 0.263),
+        (0.027, 0.132),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.209, 0.198, 0.211, 0.216, 0.231, 0.211, 0.217, 0.208, 0.192, 0.228];
-    const BOUND_PLATES: [f64; 10] = [0.388, 0.366, 0.386, 0.395, 0.420, 0.385, 0.398, 0.383, 0.352, 0.415];
-    // Seeds 2 and 9 predict below the verdict's 0.2 mm, and seed 2's truth,
-    // held above within 10 % of 0.230, is above it: a verdict on the predicted
-    // RMS passed it falsely. The verdict reads the 95 % bound instead
+    const PREDICTED_PLATES: [f64; 10] = [0.217, 0.220, 0.229, 0.227, 0.226, 0.206, 0.230, 0.245, 0.215, 0.222];
+    const BOUND_PLATES: [f64; 10] = [0.399, 0.401, 0.419, 0.417, 0.413, 0.377, 0.422, 0.449, 0.395, 0.406];
+    // Seed 2's truth, held above within 10 % of 0.225, is above the verdict's
+    // 0.2 mm while its expected RMS, 0.220, is barely above it: a verdict on
+    // the expected RMS would pass a run like it (on the logs of the kinder
+    // simulator before, seeds 2 and 9 predicted 0.198 and 0.192 and seed 2's
+    // truth was 0.230: it did). The verdict reads the 95 % bound instead
     // (`no_stored_run_passes_a_robot_whose_true_error_is_beyond_the_threshold`).
     ten_seeds_hold_their_figures(DESIGNED, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
     for seed in 1..=10 {
@@ -407,24 +412,27 @@ fn the_bound_covers_the_true_error_near_the_plates_on_nine_runs_in_ten() {
 /// with opposite signs. Every seed collects all 220 touches, every seed's
 /// prediction passes 0.2 mm and so does its truth (no false pass, unlike
 /// seed 2 of the one-arm plan). The design's stated prediction lies within
-/// 20 % of each run's own (0.087 mm against 0.085–0.105), and every seed
-/// PASSES at the default 0.2 mm: its 95 % bound is below it.
+/// 20 % of each run's own (0.087 mm against 0.085–0.108), and every seed
+/// PASSES at the default 0.2 mm: its 95 % bound is below it. The bound
+/// covers the truth on nine seeds; seed 1's truth, 0.139 mm, is just beyond
+/// its 0.137 (the five first seeds' truths are above their expected RMS:
+/// the prediction is one draw's expectation, not a ceiling).
 #[test]
 fn two_arm_designed_plan_seeds_volumetric_accuracy() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.056, 0.093),
-        (0.103, 0.207),
-        (0.081, 0.169),
-        (0.100, 0.256),
-        (0.069, 0.104),
-        (0.074, 0.208),
-        (0.052, 0.111),
-        (0.101, 0.171),
-        (0.045, 0.116),
-        (0.103, 0.188),
+        (0.139, 0.130),
+        (0.115, 0.262),
+        (0.116, 0.164),
+        (0.120, 0.225),
+        (0.108, 0.212),
+        (0.065, 0.164),
+        (0.048, 0.204),
+        (0.043, 0.093),
+        (0.056, 0.099),
+        (0.094, 0.237),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.085, 0.100, 0.105, 0.086, 0.093, 0.091, 0.089, 0.098, 0.097, 0.096];
-    const BOUND_PLATES: [f64; 10] = [0.137, 0.162, 0.171, 0.139, 0.150, 0.147, 0.145, 0.159, 0.157, 0.156];
+    const PREDICTED_PLATES: [f64; 10] = [0.085, 0.094, 0.095, 0.089, 0.101, 0.092, 0.100, 0.108, 0.102, 0.087];
+    const BOUND_PLATES: [f64; 10] = [0.137, 0.153, 0.155, 0.144, 0.163, 0.148, 0.162, 0.175, 0.166, 0.141];
     ten_seeds_hold_their_figures(TWO_ARMS, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
     for r in stored_runs(TWO_ARMS) {
         let v = r.verdict(probecal::cli::identify::DEFAULT_PASS_MM);
@@ -476,31 +484,34 @@ fn design_states_the_rms_of_the_seeds_truths(dir: &str, stated: f64) {
 /// --seed 11 --candidates 3000 --points mocks/scenarios/realistic-gauge.toml`,
 /// the two-arm design's options): the two-arm plan with a riser block on the
 /// table whose top is the table's plane 300 mm higher (a length reference
-/// twelve times the step's), guarded strategy. Logs recorded by
+/// twelve times the step's), edge-search strategy (its guarded design,
+/// `scripts/plans/realistic-gauge-guarded-designed.toml`, leaves 0.072 mm
+/// median and 0.135 mm worst near the plates on the same seeds, against
+/// 0.075 and 0.098 here: three of its seeds are beyond 0.13). Logs recorded by
 /// `PROBECAL_ARGS="--scenario mocks/scenarios/realistic-gauge.toml --plan
 /// scripts/plans/realistic-gauge-designed.toml" scripts/calibration-seeds.sh
 /// 1 10` into tests/data/run-sim-gauge; figures held within 10 %. Why: on the
 /// two-arm plan's worst seeds the arm's length scale (d6 + a2 + d4 − a1)
-/// carried up to 87 % of the true near-plate error (examples/error_budget.rs).
-/// Every seed collects all 220 touches (35 on the riser's top), no touch given
+/// carried up to 66 % of the true near-plate error (examples/error_budget.rs).
+/// Every seed collects all 220 touches (37 on the riser's top), no touch given
 /// up, every seed's truth lies under its 95 % bound and passes 0.1 mm near
 /// the plates, and every seed PASSES at the default 0.2 mm.
 #[test]
 fn gauge_designed_plan_seeds_volumetric_accuracy() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.092, 0.141),
-        (0.084, 0.143),
-        (0.087, 0.148),
-        (0.053, 0.181),
-        (0.087, 0.124),
-        (0.093, 0.138),
-        (0.053, 0.151),
-        (0.040, 0.112),
-        (0.036, 0.081),
-        (0.062, 0.075),
+        (0.051, 0.115),
+        (0.071, 0.137),
+        (0.080, 0.132),
+        (0.073, 0.118),
+        (0.050, 0.166),
+        (0.085, 0.191),
+        (0.093, 0.179),
+        (0.078, 0.128),
+        (0.025, 0.070),
+        (0.098, 0.234),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.070, 0.065, 0.073, 0.065, 0.070, 0.073, 0.072, 0.068, 0.070, 0.071];
-    const BOUND_PLATES: [f64; 10] = [0.110, 0.102, 0.114, 0.102, 0.110, 0.113, 0.112, 0.106, 0.110, 0.110];
+    const PREDICTED_PLATES: [f64; 10] = [0.061, 0.075, 0.074, 0.065, 0.065, 0.073, 0.076, 0.066, 0.079, 0.072];
+    const BOUND_PLATES: [f64; 10] = [0.096, 0.118, 0.117, 0.103, 0.103, 0.116, 0.121, 0.104, 0.124, 0.114];
     ten_seeds_hold_their_figures(GAUGE, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
     for r in stored_runs(GAUGE) {
         assert!(r.true_plates <= r.plates().rms_bound_mm, "seed {}: true {} mm above its bound {}", r.seed, r.true_plates, r.plates().rms_bound_mm);
@@ -513,8 +524,8 @@ fn gauge_designed_plan_seeds_volumetric_accuracy() {
         let given_up: Vec<&str> = text.lines().filter(|l| l.contains("\"kind\":\"failure\"")).collect();
         assert!(given_up.is_empty(), "seed {seed}: {given_up:?}");
         assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"")).count(), 220, "seed {seed}");
-        assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"") && l.contains("\"plane\":\"riser.top\"")).count(), 35, "seed {seed}");
-        assert!(text.lines().next().unwrap().contains("\"strategy\":\"guarded\""), "seed {seed}: the guarded cycle");
+        assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"") && l.contains("\"plane\":\"riser.top\"")).count(), 37, "seed {seed}");
+        assert!(text.lines().next().unwrap().contains("\"strategy\":\"edge-search\""), "seed {seed}: the edge search");
     }
     let plan = std::fs::read_to_string(format!("{}/scripts/plans/realistic-gauge-designed.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
     let stated: f64 = plan.lines().find_map(|l| l.strip_prefix("# predicted_plates_rms_mm = ")).unwrap().trim().parse().unwrap();

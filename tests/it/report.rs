@@ -291,9 +291,10 @@ fn report_renders_in_headless_chromium() {
 /// touch is collected, and the run PASSES at the default 0.2 mm because its
 /// 95 % bound is below it; the truth, known in simulation, lies within the
 /// bound. Measured on this run (release build): true rigid-aligned RMS after
-/// calibration 0.0559 mm near the plates and 0.1223 over the box, predicted
-/// 0.0802 with its bound 0.1301. The README quotes 0.056, 0.12, 0.080 and
-/// 0.13: held within 25 %.
+/// calibration 0.1022 mm near the plates and 0.1406 over the box, predicted
+/// 0.1030 with its bound 0.1668 (on the simulator before, whose motions
+/// stopped part-way kept 0.71 of the arm's repeatability: 0.056, 0.12, 0.080
+/// and 0.13). The README quotes 0.10, 0.14, 0.10 and 0.17: held within 25 %.
 #[test]
 fn the_default_run_passes_on_the_designed_two_arm_plan() {
     let dir = tempfile::tempdir().unwrap();
@@ -310,7 +311,7 @@ fn the_default_run_passes_on_the_designed_two_arm_plan() {
     let predicted = json["predicted_accuracy"].as_array().unwrap();
     assert_eq!(predicted[0]["name"], "plates");
     let (expected, bound) = (predicted[0]["rms_mm"].as_f64().unwrap(), predicted[0]["rms_bound_mm"].as_f64().unwrap());
-    for (what, got, quoted) in [("true near the plates", after(0), 0.056), ("true over the box", after(1), 0.12), ("predicted near the plates", expected, 0.080), ("its 95 % bound", bound, 0.13)] {
+    for (what, got, quoted) in [("true near the plates", after(0), 0.10), ("true over the box", after(1), 0.14), ("predicted near the plates", expected, 0.10), ("its 95 % bound", bound, 0.17)] {
         assert!((got - quoted).abs() <= 0.25 * quoted, "{what}: {got} mm, the README quotes {quoted}");
     }
     assert!(after(0) <= bound, "the truth {} mm lies beyond the bound {bound} mm the verdict passed on", after(0));
@@ -381,20 +382,22 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     // Measured on this run (seeds 56 and 11, RMS mm) under the MAP rule with
     // the prior's widths from the touches, the touches where the agent's
     // check before each approach lets them go: near the plates before rigid
-    // 2.17; after rigid 0.242. Over the touches' box with any hand pose:
-    // before rigid 5.63, after 0.422. (With the touches of the check that
-    // let the controller refuse approaches: 0.106 and 0.434; under the given
-    // prior 0.118 and 0.364; before the MAP rule 0.33 and 0.98: each one
-    // draw of the noise, see the README's ten-seed table.) The README quotes
-    // 0.24 and 0.42: held within 25 % below.
+    // 2.17; after rigid 0.112. Over the touches' box with any hand pose:
+    // before rigid 5.63, after 0.650. (On the simulator before, whose motions
+    // stopped part-way kept 0.71 of the arm's repeatability: 0.242 and
+    // 0.422; with the touches of the check that let the controller refuse
+    // approaches: 0.106 and 0.434; under the given prior 0.118 and 0.364;
+    // before the MAP rule 0.33 and 0.98: each one draw of the noise, see the
+    // README's ten-seed table, whose seeds give 0.12–0.35 near the plates.)
+    // The README quotes 0.11 and 0.65: held within 25 % below.
     //
     // The raw figure after keeps an offset: a shift of every tip along z0 (d1)
     // is among what plate touches cannot see (the report lists it), and the
     // identified d1 lands anywhere within its σ of about 1.5 mm; so raw must
     // only beat raw before. The rigid alignment takes out such a base offset
     // and is the fair figure: it must drop to well below before — a third or
-    // less (measured: a sixth near the plates, a sixth over the box) — and
-    // near the plates below 0.6 mm (measured 0.24; what remains is the arm's
+    // less (measured: a nineteenth near the plates, a ninth over the box) — and
+    // near the plates below 0.6 mm (measured 0.11; what remains is the arm's
     // 0.002° joint noise, which 220 touches do not average out: 0.05 mm
     // without it, 0.10 mm with 440 touches, scripts/plans/realistic-thorough.toml).
     for (i, vol) in volumes.iter().enumerate() {
@@ -403,17 +406,17 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
         assert!(f(i, "after", "similarity") <= f(i, "after", "rigid") + 1e-9, "a similarity fits at least as well as a rigid motion: {vol}");
     }
     assert!(f(0, "after", "rigid") < 0.6, "{}", volumes[0]);
-    for (i, quoted) in [(0, 0.24), (1, 0.42)] {
+    for (i, quoted) in [(0, 0.11), (1, 0.65)] {
         let after = f(i, "after", "rigid");
         assert!((after - quoted).abs() <= 0.25 * quoted, "{}: {after} mm after, the README quotes {quoted}", volumes[i]["name"]);
     }
-    // The predicted accuracy the verdict reads, near the plates: 0.329 mm RMS
-    // on this run (README: 0.33), conservative against the true 0.242 here.
+    // The predicted accuracy the verdict reads, near the plates: 0.303 mm RMS
+    // on this run (README: 0.30), conservative against the true 0.112 here.
     let predicted = json["predicted_accuracy"][0]["rms_mm"].as_f64().unwrap();
-    assert!((predicted - 0.33).abs() <= 0.25 * 0.33, "predicted {predicted} mm, the README quotes 0.33");
-    // Its 95 % bound, which decides: 0.579 mm on this run (README: 0.58).
+    assert!((predicted - 0.30).abs() <= 0.25 * 0.30, "predicted {predicted} mm, the README quotes 0.30");
+    // Its 95 % bound, which decides: 0.538 mm on this run (README: 0.54).
     let bound = json["predicted_accuracy"][0]["rms_bound_mm"].as_f64().unwrap();
-    assert!((bound - 0.58).abs() <= 0.25 * 0.58, "the bound {bound} mm, the README quotes 0.58");
+    assert!((bound - 0.54).abs() <= 0.25 * 0.54, "the bound {bound} mm, the README quotes 0.54");
     // The unseen offset: raw after is well above rigid after near the plates.
     assert!(f(0, "after", "raw") > 2.0 * f(0, "after", "rigid"), "{}", volumes[0]);
 
