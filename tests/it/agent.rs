@@ -175,6 +175,30 @@ async fn guarded_readings_lie_within_the_reading_error_of_the_true_trigger_edge(
     println!("guarded: {:.2} simulated s per touch", sink.seconds_per_touch());
 }
 
+/// The README's seconds a touch on the controller's clock (the plan bullet:
+/// the guarded cycle 3.3 s against the edge search's 4.9 s, the thesis
+/// cycle 9.8 s; `cargo bench --bench strategies`, world seeds 1–10, 12
+/// touches a plate, gives 3.28, 4.86 and 9.81 median): on one of those worlds
+/// (seed 3) with 4 touches a plate, each strategy's median interval between
+/// touches on the same plate is within 10 % of the figure quoted, so the
+/// guarded cycle is a third faster than the edge search and three times the
+/// thesis cycle's pace.
+#[tokio::test(start_paused = true)]
+async fn each_strategy_takes_the_seconds_a_touch_the_readme_quotes() {
+    use probecal::agent::plan::Strategy;
+    for (strategy, quoted) in [(Strategy::Thesis, 9.8), (Strategy::EdgeSearch, 4.9), (Strategy::Guarded, 3.3)] {
+        let mut plan = plan("realistic-step-plate", 4);
+        plan.strategy = strategy;
+        let (mock, mut link) = connect("mocks/scenarios/realistic.toml", 3).await;
+        let mut sink = Memory::timed(&mock);
+        let report = run(&plan, &mut link, &mut sink).await;
+        assert_eq!(report.ended, Ended::Complete, "{strategy:?}: {report:?}");
+        let s = sink.seconds_per_touch();
+        println!("{strategy:?}: {s:.3} simulated s a touch");
+        assert!((s - quoted).abs() <= 0.10 * quoted, "{strategy:?}: {s:.3} s a touch, the README quotes {quoted}");
+    }
+}
+
 /// With single readings on, a touch is read once where the reading check passes it (the
 /// location is the controller's forward kinematics of its joints, on a line
 /// quiet since the last single reading: `agent::redundancy::Checked`), and
