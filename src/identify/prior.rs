@@ -13,6 +13,7 @@ use crate::kinematics::{ParamId, ParamSet};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 use super::system::LinearSystem;
+use std::cell::RefCell;
 
 
 /// The physical prior on each kinematic error: zero mean, this standard
@@ -151,6 +152,8 @@ pub(super) struct MapSystem {
     /// `Wᵀ Λ W` and `Wᵀ Λ x₀`.
     pub(super) pr: DMatrix<f64>,
     pub(super) c: DVector<f64>,
+    /// `Λ W`, kept for `set_widths`.
+    weighted: DMatrix<f64>,
     /// Degrees of freedom of the rows (equations less eliminated unknowns).
     rows_dof: f64,
     /// `ΔX` in the rows of `hr` (the linearisation's compact rows: at most `r + 1` of them,
@@ -160,6 +163,16 @@ pub(super) struct MapSystem {
     /// Without compact rows and with more rows than columns, the triangular
     /// factor `R` of `[H_r ΔX] = Q R`: `‖H_r z + ΔX‖ = ‖R [z; 1]‖`.
     residual_factor: Option<DMatrix<f64>>,
+    /// The buffers of [`solve`](Self::solve).
+    work: RefCell<SolveBuffers>,
+}
+
+/// What [`MapSystem::solve`] reuses from one call to the next: the matrix `A`
+/// it factors in place (taken out while the factor holds it) and `L⁻¹`.
+#[derive(Default)]
+struct SolveBuffers {
+    system: Option<DMatrix<f64>>,
+    inverse: DMatrix<f64>,
 }
 
 /// An orthonormal basis of the complement of the unseen motions (scaled).
@@ -196,7 +209,7 @@ impl MapSystem {
             a.set_column(r, &sc.rows_dx);
             a.qr().r()
         });
-        let mut ms = MapSystem { w, hr, g, b, precision: DVector::zeros(widths.len()), pr: DMatrix::zeros(r, r), c: DVector::zeros(r), rows_dof, dx: sc.rows_dx.clone(), residual_factor };
+        let mut ms = MapSystem { w, hr, g, b, precision: DVector::zeros(widths.len()), pr: DMatrix::zeros(r, r), c: DVector::zeros(r), weighted: DMatrix::zeros(0, 0), rows_dof, dx: sc.rows_dx.clone(), residual_factor, work: RefCell::default() };
         ms.set_widths(sc, widths, total);
         ms
     }
@@ -205,13 +218,27 @@ impl MapSystem {
     /// so far: only the prior's terms change, the data's are kept.
     pub(super) fn set_widths(&mut self, sc: &Scaled, widths: &[f64], total: &DVector<f64>) {
         self.precision = DVector::from_iterator(widths.len(), widths.iter().zip(sc.s.iter()).map(|(w, s)| 1.0 / (s * w).powi(2)));
-        let mut lw = self.w.clone();
-        for (i, mut row) in lw.row_iter_mut().enumerate() {
-            row *= self.precision[i];
+        // `Λ W` into the buffer kept for it, then `Wᵀ Λ W` and `Wᵀ Λ x₀` into
+        // their own: the products `tr_mul` forms, without allocating them at
+        // every width the evidence loop tries.
+        let (n, r) = self.w.shape();
+        if self.weighted.shape() != (n, r) {
+            self.weighted = DMatrix::zeros(n, r);
         }
-        self.pr = self.w.tr_mul(&lw);
+        for (dst, src) in self.weighted.as_mut_slice().chunks_exact_mut(n.max(1)).zip(self.w.as_slice().chunks_exact(n.max(1))) {
+            for ((d, w), p) in dst.iter_mut().zip(src).zip(self.precision.iter()) {
+                *d = w * p;
+            }
+        }
+        if self.pr.shape() != (r, r) {
+            self.pr = DMatrix::zeros(r, r);
+        }
+        self.w.tr_mul_to(&self.weighted, &mut self.pr);
         let x0 = total.component_mul(&sc.s);
-        self.c = lw.tr_mul(&x0);
+        if self.c.len() != r {
+            self.c = DVector::zeros(r);
+        }
+        self.weighted.tr_mul_to(&x0, &mut self.c);
     }
 
     pub(super) fn dim(&self) -> usize {
@@ -226,25 +253,46 @@ impl MapSystem {
         // A floor far below any prior weight keeps A invertible when σ² is
         // rounding (noise-free data on a rank-deficient set).
         let floor = 1e-14 * (self.g.trace() / r.max(1) as f64).max(f64::MIN_POSITIVE);
-        let system = || &self.g + &self.pr * sigma2 + DMatrix::identity(r, r) * floor;
         let rhs = -(&self.b + &self.c * sigma2);
         // tr(A⁻¹ G) from the factor A = L Lᵀ: with Y = L⁻¹ it is tr(Y G Yᵀ),
-        // a third of the products of forming A⁻¹ and then A⁻¹ G. (A is formed
-        // again for the LU only when it is not positive definite, rather than
-        // copied on every call.)
-        let (z, dof) = match system().cholesky() {
+        // a third of the products of forming A⁻¹ and then A⁻¹ G. A and Y live
+        // in buffers kept across the calls of one system (the empirical-Bayes
+        // fixed point and the evidence loop solve it tens of times); A is
+        // formed again for the LU only when it is not positive definite.
+        let mut work = self.work.borrow_mut();
+        let mut a = work.system.take().filter(|a| a.nrows() == r).unwrap_or_else(|| DMatrix::zeros(r, r));
+        self.form_system(&mut a, sigma2, floor);
+        let (z, dof) = match a.cholesky() {
             Some(ch) => {
-                let y = lower_inverse(ch.l_dirty());
-                (ch.solve(&rhs), trace_congruence(&y, &self.g))
+                let work = &mut *work;
+                lower_inverse_into(ch.l_dirty(), &mut work.inverse);
+                let dof = trace_congruence(&work.inverse, &self.g);
+                let z = ch.solve(&rhs);
+                work.system = Some(ch.unpack_dirty());
+                (z, dof)
             }
             None => {
-                let lu = system().lu();
+                let mut a = DMatrix::zeros(r, r);
+                self.form_system(&mut a, sigma2, floor);
+                let lu = a.lu();
                 let inv = lu.try_inverse().unwrap_or_else(|| DMatrix::zeros(r, r));
                 (lu.solve(&rhs).unwrap_or_else(|| DVector::zeros(r)), (&inv * &self.g).trace())
             }
         };
+        drop(work);
         let rss = self.residual_sum_of_squares(&z);
         (z, rss, dof)
+    }
+
+    /// `A = G + σ² Wᵀ Λ W + floor·I` into `a` (r × r), entry by entry as the
+    /// matrix sum `G + Pr σ² + I floor` rounds it.
+    fn form_system(&self, a: &mut DMatrix<f64>, sigma2: f64, floor: f64) {
+        let r = self.dim();
+        for (k, (out, (g, p))) in a.as_mut_slice().iter_mut().zip(self.g.as_slice().iter().zip(self.pr.as_slice())).enumerate() {
+            // Column-major: the diagonal is every (r + 1)-th entry; elsewhere
+            // the identity's zero is added as the sum adds it.
+            *out = g + p * sigma2 + if k % (r + 1) == 0 { floor } else { 0.0 };
+        }
     }
 
     /// `‖H_r z + ΔX‖²`: in the compact rows, or from the residual factor.
@@ -319,7 +367,8 @@ impl MapSystem {
         let a = self.posterior_precision(gram, sigma2);
         let diag: Vec<f64> = match a.clone().cholesky() {
             Some(ch) => {
-                let y = lower_inverse(ch.l_dirty());
+                let mut y = DMatrix::zeros(n, n);
+                lower_inverse_into(ch.l_dirty(), &mut y);
                 (0..n).map(|i| y.view_range(i.., i).norm_squared()).collect()
             }
             None => {
@@ -465,30 +514,55 @@ pub(super) fn evidence_widths_system(rule: PriorWidths, sys: &LinearSystem, sc: 
     (widths, v, ms)
 }
 
-/// `L⁻¹` of the lower-triangular `l` (its upper triangle is not read), by
-/// forward substitution on each column of the identity, skipping the zeros
-/// above the diagonal (columns are contiguous: column-major storage).
-fn lower_inverse(l: &DMatrix<f64>) -> DMatrix<f64> {
+/// `L⁻¹` of the lower-triangular `l` (its upper triangle is not read) into
+/// `y` (resized if it is not square of `l`'s size), by forward substitution on
+/// each column of the identity, skipping the zeros above the diagonal
+/// (column-major storage: columns are contiguous).
+///
+/// Entry `(i, j)` is the same sequence of operations as column `j`'s forward
+/// substitution on its own (updates from rows `k = j … i−1` in order, then the
+/// division by `l_ii`), but the columns advance together row by row: one
+/// column's substitution is a chain of dependent divisions, and the columns'
+/// chains are independent, so interleaving them keeps the divider busy
+/// instead of waiting on each quotient. The straightforward form is kept in
+/// the tests, which hold the two bit for bit.
+fn lower_inverse_into(l: &DMatrix<f64>, y: &mut DMatrix<f64>) {
     let r = l.nrows();
-    let mut y = DMatrix::zeros(r, r);
+    if y.shape() != (r, r) {
+        *y = DMatrix::zeros(r, r);
+    }
     let ls = l.as_slice();
-    for (j, col) in y.as_mut_slice().chunks_exact_mut(r).enumerate() {
-        col[j] = 1.0;
-        for k in j..r {
-            let lk = &ls[k * r..(k + 1) * r];
-            let v = col[k] / lk[k];
+    let ys = y.as_mut_slice();
+    // Cleared as a slice (a plain store loop, where the matrix's own `fill`
+    // walked its elements one index pair at a time).
+    ys.fill(0.0);
+    for j in 0..r {
+        ys[j * r + j] = 1.0;
+    }
+    for k in 0..r {
+        let lk = &ls[k * r..(k + 1) * r];
+        let (pivot, below) = (lk[k], &lk[k + 1..]);
+        // Row k is final in every column j ≤ k once divided by l_kk; its
+        // multiple of column k of L leaves the rows below.
+        for j in 0..=k {
+            let col = &mut ys[j * r..(j + 1) * r];
+            let v = col[k] / pivot;
             col[k] = v;
-            for (yi, li) in col[k + 1..].iter_mut().zip(&lk[k + 1..]) {
+            for (yi, li) in col[k + 1..].iter_mut().zip(below) {
                 *yi -= v * li;
             }
         }
     }
-    y
 }
 
 /// `tr(Yᵀ Y G)` for a lower-triangular `Y` and a symmetric `G`:
 /// `Σᵢⱼ (yᵢ · yⱼ) Gᵢⱼ` over the columns `yᵢ` of `Y`, which for `i < j` overlap
 /// only from row `j` on.
+///
+/// Each dot product sums its rows in order and the sums are taken in the order
+/// of `i`, as the straightforward loop does (kept in the tests, held bit for
+/// bit); four dot products of one `j` run side by side, each its own chain of
+/// additions, so that they overlap instead of each waiting on its last sum.
 fn trace_congruence(y: &DMatrix<f64>, g: &DMatrix<f64>) -> f64 {
     let r = y.nrows();
     let ys = y.as_slice();
@@ -497,7 +571,23 @@ fn trace_congruence(y: &DMatrix<f64>, g: &DMatrix<f64>) -> f64 {
     for j in 0..r {
         let yj = &col(j)[j..];
         let mut off = 0.0;
-        for i in 0..j {
+        let mut i = 0;
+        while i + 4 <= j {
+            let (c0, c1, c2, c3) = (&col(i)[j..], &col(i + 1)[j..], &col(i + 2)[j..], &col(i + 3)[j..]);
+            let (mut d0, mut d1, mut d2, mut d3) = (0.0, 0.0, 0.0, 0.0);
+            for (k, b) in yj.iter().enumerate() {
+                d0 += c0[k] * b;
+                d1 += c1[k] * b;
+                d2 += c2[k] * b;
+                d3 += c3[k] * b;
+            }
+            off += d0 * g[(i, j)];
+            off += d1 * g[(i + 1, j)];
+            off += d2 * g[(i + 2, j)];
+            off += d3 * g[(i + 3, j)];
+            i += 4;
+        }
+        for i in i..j {
             let d: f64 = col(i)[j..].iter().zip(yj).map(|(a, b)| a * b).sum();
             off += d * g[(i, j)];
         }
@@ -505,4 +595,76 @@ fn trace_congruence(y: &DMatrix<f64>, g: &DMatrix<f64>) -> f64 {
         t += dd * g[(j, j)] + 2.0 * off;
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The straightforward `L⁻¹`: column by column, each column's forward
+    /// substitution to the end before the next.
+    fn lower_inverse_reference(l: &DMatrix<f64>) -> DMatrix<f64> {
+        let r = l.nrows();
+        let mut y = DMatrix::zeros(r, r);
+        let ls = l.as_slice();
+        for (j, col) in y.as_mut_slice().chunks_exact_mut(r).enumerate() {
+            col[j] = 1.0;
+            for k in j..r {
+                let lk = &ls[k * r..(k + 1) * r];
+                let v = col[k] / lk[k];
+                col[k] = v;
+                for (yi, li) in col[k + 1..].iter_mut().zip(&lk[k + 1..]) {
+                    *yi -= v * li;
+                }
+            }
+        }
+        y
+    }
+
+    /// The straightforward `tr(Yᵀ Y G)`: one dot product at a time.
+    fn trace_congruence_reference(y: &DMatrix<f64>, g: &DMatrix<f64>) -> f64 {
+        let r = y.nrows();
+        let ys = y.as_slice();
+        let col = |i: usize| &ys[i * r..(i + 1) * r];
+        let mut t = 0.0;
+        for j in 0..r {
+            let yj = &col(j)[j..];
+            let mut off = 0.0;
+            for i in 0..j {
+                let d: f64 = col(i)[j..].iter().zip(yj).map(|(a, b)| a * b).sum();
+                off += d * g[(i, j)];
+            }
+            let dd: f64 = yj.iter().map(|v| v * v).sum();
+            t += dd * g[(j, j)] + 2.0 * off;
+        }
+        t
+    }
+
+    /// A random symmetric positive definite matrix, `BᵀB + I` with `B` of
+    /// uniform entries in ±1 (seeded), and its Cholesky factor.
+    fn random_system(r: usize, seed: u64) -> (DMatrix<f64>, DMatrix<f64>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let b = DMatrix::from_fn(r + 3, r, |_, _| rng.random_range(-1.0..1.0));
+        let g = b.tr_mul(&b);
+        let l = (&g + DMatrix::identity(r, r)).cholesky().expect("positive definite").l_dirty().clone();
+        (g, l)
+    }
+
+    /// The interleaved forms give the straightforward ones' numbers bit for bit
+    /// (every size up to the 41 parameters of the largest set, and a reused,
+    /// wrongly sized buffer), and `Y` is `L⁻¹` (`L Y = I` to rounding).
+    #[test]
+    fn interleaved_inverse_and_trace_are_the_straightforward_ones() {
+        let mut y = DMatrix::zeros(3, 5);
+        for r in 1..=41 {
+            let (g, l) = random_system(r, 11 + r as u64);
+            lower_inverse_into(&l, &mut y);
+            let reference = lower_inverse_reference(&l);
+            assert!(y.iter().zip(reference.iter()).all(|(a, b)| a.to_bits() == b.to_bits()), "L⁻¹ of size {r}");
+            let ly = l.lower_triangle() * &y;
+            assert!((ly - DMatrix::identity(r, r)).amax() < 1e-12, "L L⁻¹ = I at size {r}");
+            assert_eq!(trace_congruence(&y, &g).to_bits(), trace_congruence_reference(&y, &g).to_bits(), "trace at size {r}");
+        }
+    }
 }
