@@ -52,8 +52,7 @@ fn main() {
             let plane = &world.planes[k];
             let q = t.joints_deg.map(f64::to_radians);
             let centre = world.truth.fk(&q).translation.vector;
-            let (_, _, h) = plane.local(&centre);
-            let (u, v, _) = plane.local(&centre);
+            let (u, v, h) = plane.local(&centre);
             let error = h - plane.flatness.height(u, v) - radius;
             let j = world.truth.jacobian(&q);
             let n = plane.normal.into_inner();

@@ -552,6 +552,36 @@ mod tests {
         }
     }
 
+    /// `reaction.readings = 4`: the touch is read at four stops on the edge,
+    /// each after a step away that settles afresh, and the mean's scatter
+    /// about the contact is about half of one reading's (1/√4) on an arm
+    /// whose every motion settles off by a fresh normal draw (the fake's
+    /// σ 0.02 mm along the normal, the realistic worlds' 0.002° a joint seen
+    /// at the tool). 200 touches each, so each standard deviation is known
+    /// to 5 % and their ratio to 7 %: 0.5 ± 0.15 is some four of those
+    /// (measured: 0.0184 and 0.0102 mm, 0.56).
+    #[test]
+    fn guarded_readings_at_several_stops_average_the_servo_deviation() {
+        let scatter = |readings: u32| {
+            let mut p = plan("guarded");
+            p.reaction.readings = readings;
+            let mut fake = Fake::with_servo_noise(7, 0.02);
+            let offs: Vec<f64> = (0..200)
+                .map(|index| {
+                    let outcome = run(&p, &mut fake, index).unwrap();
+                    let TouchOutcome::Touched { readings, .. } = outcome else { panic!("{outcome:?}") };
+                    readings.location[2] - (PLATE_Z + fake.radius)
+                })
+                .collect();
+            let mean = offs.iter().sum::<f64>() / offs.len() as f64;
+            (offs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (offs.len() - 1) as f64).sqrt()
+        };
+        let (one, four) = (scatter(1), scatter(4));
+        println!("guarded readings' scatter about the contact: one stop σ {one:.4} mm, the mean of four {four:.4} mm ({:.2}×)", four / one);
+        assert!(one > 0.015 && one < 0.025, "one reading: σ {one:.4} mm, the servo's 0.02");
+        assert!((four / one - 0.5).abs() < 0.15, "four readings: σ {four:.4} mm against one's {one:.4}");
+    }
+
     /// A guarded move at a speed whose stop could carry the stylus past half
     /// its over-travel is refused before anything is sent: SPEED 50 of the
     /// default 500 mm/s stops up to 250·0.028 + 250²/2000 = 38 mm past the

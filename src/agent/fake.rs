@@ -55,6 +55,25 @@ impl Fake {
     }
 }
 
+impl Fake {
+    /// `fraction` of the straight move `d`. A guarded move stopped by its
+    /// reaction (`fraction` < 1) keeps the servo deviation it met the edge
+    /// with, as the mock's does (its stop is where the TRUE ball crossed the
+    /// edge, plus the stop's travel: `puma-mock`'s `react`): the trigger
+    /// reads as the stop left it. A move that runs to its end settles afresh.
+    async fn stop_part_way(&mut self, d: [f64; 3], fraction: f64) -> Result<(), Fault> {
+        let held = self.settled;
+        let part = d.map(|x| x * fraction);
+        self.move_straight_by(part).await?;
+        if fraction < 1.0 {
+            self.settled = held;
+            self.max_deflection = self.max_deflection.max(self.deflection());
+            self.touched |= self.deflection() >= 0.0;
+        }
+        Ok(())
+    }
+}
+
 impl Controller for Fake {
     async fn readings(&mut self) -> Result<Readings, Fault> {
         Ok(Readings { location: self.at, joints_deg: [0.0; 6] })
@@ -117,8 +136,7 @@ impl Controller for Fake {
         } else {
             1.0
         };
-        let part = d.map(|x| x * fraction);
-        self.move_straight_by(part).await
+        self.stop_part_way(d, fraction).await
     }
     /// A guarded straight move away from the plate: it stops past the
     /// release by what the reaction model says the speed carries it, or at
@@ -134,8 +152,7 @@ impl Controller for Fake {
         } else {
             1.0
         };
-        let part = d.map(|x| x * fraction);
-        self.move_straight_by(part).await
+        self.stop_part_way(d, fraction).await
     }
     async fn set_speed(&mut self, percent: f64) -> Result<(), Fault> {
         self.speed = percent;

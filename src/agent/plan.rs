@@ -275,6 +275,11 @@ impl ProbeSpec {
 /// 1.5 times the commanded stop; 0.0084 within the 0.0060 this gives).
 pub const DRIFT_ALLOWANCE: f64 = 0.6;
 
+/// The most stops a guarded touch may be read at (`reaction.readings`): past
+/// a few the servo's share is below the rest of a touch's error, and each
+/// costs a slow pass and a `WHERE`.
+pub const MAX_EDGE_READINGS: u32 = 8;
+
 /// How the controller stops a motion on the probe's trigger (`DO REACTI`,
 /// spec §3.1), as the guarded strategy must know it to choose its speeds: the
 /// arm comes to rest past the trigger point by what it travels during the
@@ -295,11 +300,20 @@ pub struct Reaction {
     /// The furthest past the trigger edge a guarded touch's readings may be
     /// taken, mm: the last pass's speed is chosen for it.
     pub reading_error_mm: f64,
+    /// At how many stops on the trigger edge a guarded touch is read, the
+    /// readings averaged: every stop settles with its own servo deviation
+    /// (the arm's repeatability, 0.002° a joint on the realistic worlds),
+    /// which a reading taken where the true ball is at the edge carries
+    /// whole, so the mean of `n` carries 1/√n of it. After the first, each
+    /// is a step away that runs to its end (the arm settles afresh: a stop
+    /// part-way keeps most of the deviation it started with), then a guarded
+    /// pass at the last pass's speed toward the plate. 1: read once.
+    pub readings: u32,
 }
 
 impl Default for Reaction {
     fn default() -> Self {
-        Reaction { latency_s: 0.028, full_speed_mm_s: 500.0, decel_mm_s2: 1000.0, reading_error_mm: 0.01 }
+        Reaction { latency_s: 0.028, full_speed_mm_s: 500.0, decel_mm_s2: 1000.0, reading_error_mm: 0.01, readings: 1 }
     }
 }
 
@@ -516,6 +530,9 @@ impl Plan {
             if !(v.is_finite() && v > 0.0) {
                 return Err(field(name, format!("must be a positive number, got {v}")));
             }
+        }
+        if !(1..=MAX_EDGE_READINGS).contains(&r.readings) {
+            return Err(field("reaction.readings", format!("must be 1 to {MAX_EDGE_READINGS} (stops read on the trigger edge), got {}", r.readings)));
         }
         if self.strategy == Strategy::Guarded && r.fastest_within(DRIFT_ALLOWANCE * r.reading_error_mm) <= 0.0 {
             return Err(field("reaction.reading_error_mm", format!("{} mm: no SPEED of 0.01 or more stops that close to the trigger with the reaction's latency and deceleration", r.reading_error_mm)));
@@ -749,5 +766,11 @@ mod tests {
         assert!(err.contains("seed"), "{err}");
         let err = Plan::parse(&good.replace("strategy = \"thesis\"", "strategy = \"fastest\""), "p.toml").unwrap_err().to_string();
         assert!(err.contains("strategy") || err.contains("fastest"), "{err}");
+        // No stop read on the edge, or more than the cycle allows.
+        for n in [0, MAX_EDGE_READINGS + 1] {
+            let err = Plan::parse(&format!("{good}\n[reaction]\nreadings = {n}\n"), "p.toml").unwrap_err().to_string();
+            assert!(err.contains("reaction.readings"), "readings = {n}: {err}");
+        }
+        assert_eq!(Plan::parse(&format!("{good}\n[reaction]\nreadings = 2\n"), "p.toml").unwrap().reaction.readings, 2);
     }
 }

@@ -389,7 +389,100 @@ impl Guarded {
     }
 }
 
+impl Guarded {
+    /// How far the first pass expects the plate from the approach point, mm.
+    fn first_mm<C>(p: &Probing<'_, C>) -> f64 {
+        p.expected_mm.unwrap_or(p.motion.approach_clearance_mm).max(0.0)
+    }
+}
+
+/// The mean of readings taken a few hundredths of a millimetre apart: joints
+/// and X Y Z as they are, O A T about the first so that a value printed
+/// either side of ±180° averages near it, not at 0.
+pub fn mean_readings(all: &[Readings]) -> Readings {
+    let first = all[0];
+    let n = all.len() as f64;
+    let wrap = |d: f64| d - 360.0 * (d / 360.0).round();
+    let mut out = first;
+    for i in 0..6 {
+        out.joints_deg[i] = all.iter().map(|r| r.joints_deg[i]).sum::<f64>() / n;
+        out.location[i] = if i < 3 {
+            all.iter().map(|r| r.location[i]).sum::<f64>() / n
+        } else {
+            first.location[i] + all.iter().map(|r| wrap(r.location[i] - first.location[i])).sum::<f64>() / n
+        };
+    }
+    out
+}
+
 impl ProbingStrategy for Guarded {
+    /// The readings where the probe stopped on the edge, and, with
+    /// `reaction.readings` above 1, at further stops on it: each a step away
+    /// that settles afresh, then a guarded pass at the last pass's speed
+    /// toward the plate until the trigger comes on, stopping within the
+    /// reading error past the edge with its own servo deviation, which the
+    /// reading carries whole (the true ball is at the edge, the encoders are
+    /// off it by the deviation). Their mean carries 1/√n of it. The first
+    /// reading is released, the others pressed: on either side of the edge,
+    /// so two also cancel most of the stops' overshoot. Each is a confirmed
+    /// `WHERE` print; the touch records their mean, to 0.001° / n.
+    async fn read<C: Controller>(&self, p: &mut Probing<'_, C>) -> Result<Readings, Fault> {
+        let first = p.controller.readings().await?;
+        let n = p.reaction.readings.max(1);
+        if n == 1 {
+            return Ok(first);
+        }
+        let r = p.reaction;
+        let speeds = Guarded::pass_speeds(&r, Guarded::first_mm(p), p.max_deflection_mm, p.motion.speed);
+        let speed = speeds[speeds.len() - 1];
+        // One pass only reads pressed, where it stopped; otherwise the last
+        // pass released the probe.
+        let mut pressed = speeds.len() == 1;
+        let mut all = vec![first];
+        for _ in 1..n {
+            if p.stop.stop_requested() {
+                break;
+            }
+            // A stop part-way along a motion keeps most of the deviation the
+            // arm had when it started (sim::world: it turns from the old
+            // draw to the new one along the motion), so a pass straight back
+            // across the edge would read nearly the same deviation again. A
+            // step away that runs to its end settles afresh: off the plate
+            // by a margin, two from a pressed stop, and by more margins while
+            // the trigger is still on.
+            let mut back = if pressed { 2.0 * BACKOFF_MARGIN_MM } else { BACKOFF_MARGIN_MM };
+            p.step(back).await?;
+            while p.controller.trigger().await? {
+                if back > 6.0 * BACKOFF_MARGIN_MM {
+                    return Err(Fault::Controller(format!("the probe trigger stays on {back:.3} mm back from a stop on the plate's edge: the signal is stuck on").into()));
+                }
+                p.step(BACKOFF_MARGIN_MM).await?;
+                back += BACKOFF_MARGIN_MM;
+            }
+            // Then a guarded pass at the last pass's speed until the trigger
+            // comes on: the edge is the step back ahead, moved by the
+            // servo's noise; a pass that meets nothing goes on by two
+            // margins, a few times.
+            let mut touched = false;
+            let mut moved = 0.0;
+            for extra in 0..4 {
+                let go = if extra == 0 { back + BACKOFF_MARGIN_MM } else { 2.0 * BACKOFF_MARGIN_MM };
+                p.guarded(-go, speed).await?;
+                moved += go;
+                if p.controller.trigger().await? {
+                    touched = true;
+                    break;
+                }
+            }
+            if !touched {
+                return Err(Fault::Controller(format!("a guarded pass of {moved:.3} mm toward the plate from {back:.3} mm off its edge did not meet it").into()));
+            }
+            pressed = true;
+            all.push(p.controller.readings().await?);
+        }
+        Ok(mean_readings(&all))
+    }
+
     /// Only to the approach clearance: the next touch's approach is a straight
     /// line from there to a point the same clearance above the plate (above
     /// it all the way, the plate being flat), whose joints the reach check
@@ -405,7 +498,7 @@ impl ProbingStrategy for Guarded {
     async fn probe<C: Controller>(&self, p: &mut Probing<'_, C>) -> Result<Probe, Fault> {
         let m = p.motion;
         let r = p.reaction;
-        let first_mm = p.expected_mm.unwrap_or(m.approach_clearance_mm).max(0.0);
+        let first_mm = Guarded::first_mm(p);
         let speeds = Guarded::pass_speeds(&r, first_mm, p.max_deflection_mm, m.speed);
         // `travel` bounds how far toward the plane from the approach point the
         // arm may be (a guarded stop's place is known only to its bracket):
