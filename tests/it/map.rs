@@ -255,6 +255,7 @@ const SEEDS: &str = "tests/data/run-sim-seeds";
 const DESIGNED: &str = "tests/data/run-sim-designed";
 const TWO_ARMS: &str = "tests/data/run-sim-two-arms";
 const GAUGE: &str = "tests/data/run-sim-gauge";
+const GAUGE_GUARDED: &str = "tests/data/run-sim-gauge-guarded";
 
 /// One stored simulated run identified and judged as `identify` judges it
 /// (cli/identify.rs: the plan's hold-out, fit model, the default estimator,
@@ -287,12 +288,13 @@ impl StoredRun {
 /// process (the tests below share them), in seed order.
 fn stored_runs(dir: &str) -> &'static [StoredRun] {
     use std::sync::OnceLock;
-    static RUNS: [OnceLock<Vec<StoredRun>>; 4] = [OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    static RUNS: [OnceLock<Vec<StoredRun>>; 5] = [OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new()];
     let slot = match dir {
         SEEDS => &RUNS[0],
         DESIGNED => &RUNS[1],
         TWO_ARMS => &RUNS[2],
         GAUGE => &RUNS[3],
+        GAUGE_GUARDED => &RUNS[4],
         other => panic!("no stored runs {other}"),
     };
     slot.get_or_init(|| judge_every_log(dir))
@@ -530,4 +532,58 @@ fn gauge_designed_plan_seeds_volumetric_accuracy() {
     let plan = std::fs::read_to_string(format!("{}/scripts/plans/realistic-gauge-designed.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
     let stated: f64 = plan.lines().find_map(|l| l.strip_prefix("# predicted_plates_rms_mm = ")).unwrap().trim().parse().unwrap();
     design_states_the_rms_of_the_seeds_truths(GAUGE, stated);
+}
+
+/// The gauge plan designed for the guarded cycle
+/// (`scripts/plans/realistic-gauge-guarded-designed.toml`, the design of
+/// `scripts/plans/realistic-gauge.toml` with its strategy set to guarded) on
+/// the same ten world seeds, logs recorded by `PROBECAL_ARGS="--scenario
+/// mocks/scenarios/realistic-gauge.toml --plan
+/// scripts/plans/realistic-gauge-guarded-designed.toml"
+/// scripts/calibration-seeds.sh 1 10` into tests/data/run-sim-gauge-guarded;
+/// figures held within 10 %. It is why the gauge plan keeps the edge search:
+/// its median near the plates is the edge search's (0.072 against 0.075 mm)
+/// but its worst is 1.4 times it (0.135 against 0.098), three seeds beyond
+/// 0.13 mm. Each guarded reading carries the whole servo deviation of the
+/// one stop it is taken at: their scatter about each face on the true robot
+/// is 1.00 σ of that deviation along the face's normal, the edge search's,
+/// decided by several noisy steps, 0.65 σ (touch-weighted over the ten
+/// seeds' per-face figures of `cargo run --release --example
+/// reading_errors -- LOG…`, on these logs and on tests/data/run-sim-gauge).
+/// Every seed still collects all 220 touches and PASSES.
+#[test]
+fn gauge_guarded_design_seeds_volumetric_accuracy() {
+    const MEASURED: [(f64, f64); 10] = [
+        (0.065, 0.161),
+        (0.134, 0.288),
+        (0.073, 0.180),
+        (0.072, 0.210),
+        (0.098, 0.232),
+        (0.135, 0.332),
+        (0.054, 0.170),
+        (0.062, 0.123),
+        (0.130, 0.231),
+        (0.070, 0.150),
+    ];
+    const PREDICTED_PLATES: [f64; 10] = [0.091, 0.099, 0.093, 0.089, 0.103, 0.094, 0.101, 0.104, 0.099, 0.107];
+    const BOUND_PLATES: [f64; 10] = [0.141, 0.153, 0.145, 0.139, 0.160, 0.146, 0.158, 0.162, 0.154, 0.167];
+    ten_seeds_hold_their_figures(GAUGE_GUARDED, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
+    for r in stored_runs(GAUGE_GUARDED) {
+        let v = r.verdict(probecal::cli::identify::DEFAULT_PASS_MM);
+        assert!(v.passed, "seed {}: {}", r.seed, v.statement);
+    }
+    for seed in 1..=10 {
+        let text = std::fs::read_to_string(format!("{}/{GAUGE_GUARDED}/seed-{seed}.jsonl", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        assert_eq!(text.lines().filter(|l| l.contains("\"kind\":\"touch\"")).count(), 220, "seed {seed}");
+        assert!(text.lines().next().unwrap().contains("\"strategy\":\"guarded\""), "seed {seed}: the guarded cycle");
+    }
+    // The comparison the gauge plan's strategy rests on.
+    let median_worst = |dir: &str| {
+        let mut t: Vec<f64> = stored_runs(dir).iter().map(|r| r.true_plates).collect();
+        t.sort_by(f64::total_cmp);
+        ((t[4] + t[5]) / 2.0, t[9])
+    };
+    let (guarded, edge) = (median_worst(GAUGE_GUARDED), median_worst(GAUGE));
+    assert!((guarded.0 - edge.0).abs() <= 0.01, "medians: guarded {:.3}, edge search {:.3}", guarded.0, edge.0);
+    assert!(guarded.1 >= 1.3 * edge.1, "worst: guarded {:.3}, edge search {:.3}", guarded.1, edge.1);
 }
