@@ -52,8 +52,7 @@ fn main() {
             let plane = &world.planes[k];
             let q = t.joints_deg.map(f64::to_radians);
             let centre = world.truth.fk(&q).translation.vector;
-            let (u, v, h) = plane.local(&centre);
-            let error = h - plane.flatness.height(u, v) - radius;
+            let error = plane.distance(&centre) - radius;
             let j = world.truth.jacobian(&q);
             let n = plane.normal.into_inner();
             let row: Vec<f64> = (0..6).map(|c| n.x * j[(0, c)] + n.y * j[(1, c)] + n.z * j[(2, c)]).collect();

@@ -53,9 +53,7 @@ impl Fake {
     fn deflection(&self) -> f64 {
         if self.plate { PLATE_Z + self.radius - (self.at[2] + self.settled) } else { f64::NEG_INFINITY }
     }
-}
 
-impl Fake {
     /// `fraction` of the straight move `d`. A guarded move stopped by its
     /// reaction (`fraction` < 1) keeps the servo deviation it met the edge
     /// with, as the mock's does (its stop is where the TRUE ball crossed the

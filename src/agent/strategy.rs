@@ -387,9 +387,7 @@ impl Guarded {
             .min_by(|a, b| time(a).total_cmp(&time(b)))
             .unwrap_or_else(|| vec![last])
     }
-}
 
-impl Guarded {
     /// How far the first pass expects the plate from the approach point, mm.
     fn first_mm<C>(p: &Probing<'_, C>) -> f64 {
         p.expected_mm.unwrap_or(p.motion.approach_clearance_mm).max(0.0)
@@ -399,7 +397,7 @@ impl Guarded {
 /// The mean of readings taken a few hundredths of a millimetre apart: joints
 /// and X Y Z as they are, O A T about the first so that a value printed
 /// either side of ±180° averages near it, not at 0.
-pub fn mean_readings(all: &[Readings]) -> Readings {
+fn mean_readings(all: &[Readings]) -> Readings {
     let first = all[0];
     let n = all.len() as f64;
     let wrap = |d: f64| d - 360.0 * (d / 360.0).round();
