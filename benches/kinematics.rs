@@ -84,12 +84,19 @@ fn forward_kinematics(b: Bencher) {
     b.bench(|| black_box(&robot).fk(black_box(&Q)));
 }
 
-#[divan::bench]
+/// Each call allocates its matrix and frees it before the next (divan would
+/// otherwise keep a sample's results alive and drop them together, or time a
+/// single call per sample with the timer's 20 ns in it, so a sample is 800
+/// calls, as divan chooses for the forms that allocate nothing).
+#[divan::bench(sample_size = 800)]
 fn special_jacobian_probe_23(b: Bencher) {
     let robot = puma560_probe();
     let set = ParamSet::probe_position();
     assert_eq!(set.len(), 23);
-    b.bench(|| black_box(&robot).special_jacobian(black_box(&Q), &set));
+    b.bench_local(|| {
+        let j = black_box(&robot).special_jacobian(black_box(&Q), &set);
+        black_box(&j);
+    });
 }
 
 /// The same into a matrix the caller allocated once (what a loop over

@@ -218,7 +218,7 @@ impl Chain {
     }
 
     /// Every frame the Jacobians need, at `q`.
-    #[inline]
+    #[inline(always)]
     pub fn frames(&self, q: &Joints) -> ChainFrames {
         let mut slots = [Slot::ZERO; 7];
         if let Some(b) = self.base {
@@ -256,8 +256,7 @@ impl Chain {
         assert_eq!(out.ncols(), columns.len(), "special Jacobian: {} columns for {} parameters", out.ncols(), columns.len());
         let f = self.frames(q);
         for (dst, c) in out.as_mut_slice().chunks_exact_mut(6).zip(columns) {
-            let (t, r) = (f.position_column(*c), f.rotation_column(*c));
-            dst.copy_from_slice(&[t.x, t.y, t.z, r.x, r.y, r.z]);
+            dst.copy_from_slice(f.column(*c).as_slice());
         }
         f
     }
@@ -270,6 +269,13 @@ impl Chain {
             ParamId::Link { link, param } => Some(Column::Link { slot: link as usize, param }),
             ParamId::Tool(t) => Some(Column::Tool(t)),
         }
+    }
+
+    /// Whether every parameter of `set` has a column on this chain (link 0's
+    /// only if the robot has a base link).
+    #[inline]
+    pub fn evaluates(&self, set: &ParamSet) -> bool {
+        self.base.is_some() || set.iter().all(|id| self.column(id).is_some())
     }
 
     /// The columns of `set` resolved against this chain, or `None` if the set
@@ -291,7 +297,7 @@ impl ChainFrames {
     }
 
     /// The translation part `dp` of a special Jacobian column (Eq. 3.30–3.33, 3.37).
-    #[inline]
+    #[inline(always)]
     pub fn position_column(&self, column: Column) -> Vector3<f64> {
         let p = &self.tool.origin;
         match column {
@@ -317,7 +323,7 @@ impl ChainFrames {
     }
 
     /// The rotation part `δ` of a special Jacobian column.
-    #[inline]
+    #[inline(always)]
     pub fn rotation_column(&self, column: Column) -> Vector3<f64> {
         match column {
             Column::Link { slot, param } => {
@@ -339,7 +345,7 @@ impl ChainFrames {
     }
 
     /// A full special Jacobian column `[dp; δ]`.
-    #[inline]
+    #[inline(always)]
     pub fn column(&self, column: Column) -> Vector6<f64> {
         let (t, r) = (self.position_column(column), self.rotation_column(column));
         Vector6::new(t.x, t.y, t.z, r.x, r.y, r.z)

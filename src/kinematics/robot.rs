@@ -19,11 +19,8 @@
 //! Appendix 4 has them right.) The tool columns are translations along the frame-6
 //! axes and rotations about the axes of the TOOL transform's own Euler sequence.
 
-use super::chain::{Chain, Column};
+use super::chain::Chain;
 
-/// Parameter sets up to this size (every set the crate names: 5 × 7 link
-/// parameters and the six of the TOOL) resolve their columns on the stack.
-const MAX_COLUMNS_ON_STACK: usize = 41;
 pub use super::description::{Joints, Robot, Tool};
 use super::link::Link;
 use super::params::{LinkParam, ParamId, ParamSet, ParamVector, ToolParam};
@@ -130,9 +127,18 @@ impl Robot {
     ///
     /// Returns `None` if the set names link 0 on a robot that has none.
     pub fn special_jacobian(&self, q: &Joints, set: &ParamSet) -> Option<Matrix6xX<f64>> {
-        let mut j = Matrix6xX::zeros(set.len());
-        self.special_jacobian_into(q, set, &mut j)?;
-        Some(j)
+        self.with_chain(|chain| {
+            if !chain.evaluates(set) {
+                return None;
+            }
+            // Filled column by column as it is allocated: no zeroing first.
+            let f = chain.frames(q);
+            let mut data = Vec::with_capacity(6 * set.len());
+            for id in set.iter() {
+                data.extend_from_slice(f.column(chain.column(id).expect("checked by evaluates")).as_slice());
+            }
+            Some(Matrix6xX::from_vec(data))
+        })
     }
 
     /// [`special_jacobian`](Self::special_jacobian) written into `out`, which
@@ -143,26 +149,17 @@ impl Robot {
     /// that has none.
     pub fn special_jacobian_into(&self, q: &Joints, set: &ParamSet, out: &mut Matrix6xX<f64>) -> Option<Vector3<f64>> {
         self.with_chain(|chain| {
-            let f = chain.frames(q);
-            // Resolve every column before writing any, so that a set the
-            // chain cannot evaluate leaves `out` untouched.
-            let mut stack = [Column::Tool(ToolParam::X); MAX_COLUMNS_ON_STACK];
-            let resolved: Vec<Column>;
-            let columns: &[Column] = if set.len() <= MAX_COLUMNS_ON_STACK {
-                for (slot, id) in stack.iter_mut().zip(set.iter()) {
-                    *slot = chain.column(id)?;
-                }
-                &stack[..set.len()]
-            } else {
-                resolved = chain.columns(set)?;
-                &resolved
-            };
-            if out.ncols() != columns.len() {
-                *out = Matrix6xX::zeros(columns.len());
+            // Checked before anything is written, so that a set the chain
+            // cannot evaluate leaves `out` untouched.
+            if !chain.evaluates(set) {
+                return None;
             }
-            for (dst, c) in out.as_mut_slice().chunks_exact_mut(6).zip(columns) {
-                let (t, r) = (f.position_column(*c), f.rotation_column(*c));
-                dst.copy_from_slice(&[t.x, t.y, t.z, r.x, r.y, r.z]);
+            if out.ncols() != set.len() {
+                *out = Matrix6xX::zeros(set.len());
+            }
+            let f = chain.frames(q);
+            for (dst, id) in out.as_mut_slice().chunks_exact_mut(6).zip(set.iter()) {
+                dst.copy_from_slice(f.column(chain.column(id).expect("checked by evaluates")).as_slice());
             }
             Some(f.tip())
         })
