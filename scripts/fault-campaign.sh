@@ -15,6 +15,8 @@
 #   scripts/fault-campaign.sh                 # seeds 1–10, the three faults
 #   SEEDS="5 52 53" scripts/fault-campaign.sh
 #   BIN=/tmp/old scripts/fault-campaign.sh    # other builds (default target/release)
+#   STRATEGY=guarded scripts/fault-campaign.sh  # the same plan probed another way
+#                                               # (its [reaction] defaults)
 #
 # Prints one line a run and, per fault, the median and worst wall time.
 set -euo pipefail
@@ -28,7 +30,8 @@ fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 plan=$work/plan.toml
-sed 's/^touches_per_plane = .*/touches_per_plane = 10/' scripts/plans/edge-search-three-planes.toml > "$plan"
+STRATEGY=${STRATEGY:-edge-search}
+sed -e 's/^touches_per_plane = .*/touches_per_plane = 10/' -e "s/^strategy = .*/strategy = \"$STRATEGY\"/" scripts/plans/edge-search-three-planes.toml > "$plan"
 failed=0
 for fault in $FAULTS; do
     times=()

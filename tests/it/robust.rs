@@ -453,6 +453,85 @@ async fn a_shift_after_a_vouched_single_reading_is_settled_by_where() {
     }
 }
 
+/// A guarded step whose start nothing tells (a guarded stop on the plate,
+/// then a back-off, neither reckoned nor read) and whose echo's LF is
+/// spoilt: `WHERE` cannot place the arm on the step's line. Toward the
+/// plate, the probe is then on, the state the reaction waited for: the step
+/// is over, taken as done and not sent again (it ran once). Away from the
+/// plate in the air the probe stays off: the step may not have run, or may
+/// have run to its end, and the link stops with `MotionUnconfirmed` as
+/// before. The guarded cycle on the 0.5 % dropping line of seed 1
+/// (`STRATEGY=guarded scripts/fault-campaign.sh`) stopped on the first
+/// case at its eighth touch.
+#[tokio::test(start_paused = true)]
+async fn a_guarded_step_of_unknown_start_is_settled_by_its_signal() {
+    use probecal::link::val2::{Command, LinkError, LocationName, Target};
+    for toward_plate in [true, false] {
+        let dz = if toward_plate { -4.0 } else { 4.0 };
+        let (mock, mut link, spoilt) = spoiling(&Command::Moves(Target::Shift([0.0, 0.0, dz])), 1).await;
+        // Over the z plate, 27 mm above where the ball meets it (the plans
+        // go there from #clear.z).
+        link.move_to(Target::Named(LocationName::parse("#start.z").unwrap())).await.unwrap();
+        // Slow enough that a reaction's stop stays well inside the probe's
+        // over-travel (spec §3.1).
+        link.speed(2.0).await.unwrap();
+        let at = link.where_().await.unwrap();
+        // Down to the z plate (its face at z = −450, the ball 3 mm) and 20 mm
+        // beyond, more than the world's errors (0.015 rad) move the true
+        // ball from the nominal: the reaction stops the arm on the trigger.
+        let plate_ball_z = -450.0 + 3.0;
+        link.guarded_shift(0.0, 0.0, plate_ball_z - at.location[2] - 20.0).await.expect("the first pass stops on the plate");
+        assert!(link.probe_triggered().await.unwrap(), "the first pass ended on the plate");
+        link.shift(0.0, 0.0, if toward_plate { 2.0 } else { 10.0 }).await.expect("the back-off runs");
+        assert!(!link.probe_triggered().await.unwrap(), "backed off the plate");
+        let before = mock.with_controller(|c| c.motions);
+        let r = link.guarded_shift(0.0, 0.0, dz).await;
+        assert_eq!(spoilt.load(std::sync::atomic::Ordering::SeqCst), 1, "the step's echo was spoilt");
+        assert_eq!(mock.with_controller(|c| c.motions), before + 1, "the step ran once (toward the plate: {toward_plate})");
+        if toward_plate {
+            r.expect("settled by the signal");
+            assert!(link.probe_triggered().await.unwrap(), "stopped on the plate");
+            assert_eq!((link.stats().motions_confirmed_by_where, link.stats().motions_resent), (1, 0), "{:?}", link.stats());
+        } else {
+            assert!(matches!(r, Err(LinkError::MotionUnconfirmed { .. })), "{r:?}");
+        }
+    }
+}
+
+/// A back-off from a guarded stop on the plate (an ordinary shift, its start
+/// neither reckoned nor read) whose echo's LF is spoilt. With the probe read
+/// on before it (as the guarded cycle reads it after every pass) and off
+/// after it, the arm moved: the back-off ran, is taken as done and not sent
+/// again. Without that reading nothing tells, and the link stops with
+/// `MotionUnconfirmed` as before. The guarded cycle on the 0.5 % dropping
+/// line of seed 3 (`STRATEGY=guarded scripts/fault-campaign.sh`) stopped on
+/// the first case at its twentieth touch.
+#[tokio::test(start_paused = true)]
+async fn a_back_off_of_unknown_start_is_settled_by_the_probe_going_off() {
+    use probecal::link::val2::{Command, LinkError, LocationName, Target};
+    for read_before in [true, false] {
+        let (mock, mut link, spoilt) = spoiling(&Command::Moves(Target::Shift([0.0, 0.0, 3.0])), 1).await;
+        link.move_to(Target::Named(LocationName::parse("#start.z").unwrap())).await.unwrap();
+        link.speed(2.0).await.unwrap();
+        let at = link.where_().await.unwrap();
+        link.guarded_shift(0.0, 0.0, -450.0 + 3.0 - at.location[2] - 20.0).await.expect("the pass stops on the plate");
+        if read_before {
+            assert!(link.probe_triggered().await.unwrap(), "the pass ended on the plate");
+        }
+        let before = mock.with_controller(|c| c.motions);
+        let r = link.shift(0.0, 0.0, 3.0).await;
+        assert_eq!(spoilt.load(std::sync::atomic::Ordering::SeqCst), 1, "the back-off's echo was spoilt");
+        assert_eq!(mock.with_controller(|c| c.motions), before + 1, "the back-off ran once (read before: {read_before})");
+        if read_before {
+            r.expect("settled by the probe going off");
+            assert!(!link.probe_triggered().await.unwrap(), "backed off the plate");
+            assert_eq!((link.stats().motions_confirmed_by_where, link.stats().motions_resent), (1, 0), "{:?}", link.stats());
+        } else {
+            assert!(matches!(r, Err(LinkError::MotionUnconfirmed { .. })), "{r:?}");
+        }
+    }
+}
+
 /// The 0.5 % drop run in wall time, the mock at time scale 0 (it waits for
 /// nothing, so the wall time is the link's own waiting plus computing): under
 /// 60 s (the issue measured 6–12 minutes before the waits were paced).

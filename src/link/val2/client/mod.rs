@@ -139,6 +139,12 @@ pub struct Link<S> {
     /// neither a `WHERE` nor a reckoned location says where the arm is, and
     /// this does (its listing, read when a lost reply must be settled).
     at_named: Option<LocationName>,
+    /// The state of an input (its number, whether on) as `DO TYPE SIG` last
+    /// reported it, while no motion has happened since: a shift whose reply
+    /// was lost and whose start nothing else tells is shown to have run when
+    /// the input is found changed after it (the probe was on before a
+    /// back-off off the plate and is off after it).
+    last_input: Option<(u32, bool)>,
     stats: LinkStats,
     /// The line's measured round trips and the waits they give.
     pace: pace::Pace,
@@ -169,7 +175,7 @@ impl<S: Transport> Link<S> {
     /// `port` names the line in every error.
     pub async fn connect(io: S, port: impl Into<String>, cfg: LinkConfig) -> Result<Self, LinkError> {
         let pace = pace::Pace::new(cfg.paced);
-        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, at_named: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0, guarded: None, quiet_mark: 0 };
+        let mut link = Link { io, port: port.into(), cfg, rx: VecDeque::new(), parser: ReplyParser::new(), last_where: None, reckoned: None, at_named: None, last_input: None, stats: LinkStats::default(), pace, rx_at: tokio::time::Instant::now(), fills: 0, guarded: None, quiet_mark: 0 };
         link.sync(CommandClass::Query).await?;
         info!(port = %link.port, "controller at its prompt");
         Ok(link)
@@ -251,9 +257,22 @@ impl<S: Transport> Link<S> {
     /// `DO TYPE SIG(n)`: whether input n is on (for n < 0: whether −n is off).
     pub async fn signal(&mut self, n: i32) -> Result<bool, LinkError> {
         match self.run(&Command::TypeSignal(n), Expect::Signal).await? {
-            Reply::Signal(on) => Ok(on),
+            Reply::Signal(yes) => {
+                self.last_input = Some((n.unsigned_abs(), if n > 0 { yes } else { !yes }));
+                Ok(yes)
+            }
             other => unreachable!("run returns only the expected reply, got {other:?}"),
         }
+    }
+
+    /// After anything that may have moved the arm in a way the link cannot
+    /// follow (power, `CALIBRATE`, `ABORT`, a resynchronisation): nothing
+    /// known says where it is, or what its inputs show.
+    fn forget_where_the_arm_is(&mut self) {
+        self.last_where = None;
+        self.reckoned = None;
+        self.at_named = None;
+        self.last_input = None;
     }
 
     /// Whether the trigger probe (input 1001) is on.
@@ -351,9 +370,7 @@ impl<S: Transport> Link<S> {
     }
 
     pub async fn disable_power(&mut self) -> Result<(), LinkError> {
-        self.last_where = None;
-        self.reckoned = None;
-        self.at_named = None;
+        self.forget_where_the_arm_is();
         self.setting(Command::DisablePower).await
     }
 
@@ -365,9 +382,7 @@ impl<S: Transport> Link<S> {
     /// shows in `STATUS`). Before, one spoilt echo byte (`CALIBRAE`) ended the
     /// session.
     pub async fn calibrate(&mut self) -> Result<(), LinkError> {
-        self.last_where = None;
-        self.reckoned = None;
-        self.at_named = None;
+        self.forget_where_the_arm_is();
         let line = self.encode(&Command::Calibrate)?;
         let mut last = None;
         for attempt in 0..=self.cfg.retries {
@@ -401,9 +416,7 @@ impl<S: Transport> Link<S> {
 
     /// `ABORT`.
     pub async fn abort(&mut self) -> Result<(), LinkError> {
-        self.last_where = None;
-        self.reckoned = None;
-        self.at_named = None;
+        self.forget_where_the_arm_is();
         self.setting(Command::Abort).await
     }
 
@@ -417,9 +430,7 @@ impl<S: Transport> Link<S> {
     /// (a shutdown signal, an outer timeout): the link cannot know where that
     /// command got to. The arm's location is unknown after it: ask `WHERE`.
     pub async fn resync(&mut self) -> Result<(), LinkError> {
-        self.last_where = None;
-        self.reckoned = None;
-        self.at_named = None;
+        self.forget_where_the_arm_is();
         self.rx.clear();
         self.parser.reset();
         self.stats.resyncs += 1;

@@ -72,6 +72,12 @@ impl From<LinkError> for AttemptError {
 #[derive(Debug, PartialEq)]
 enum Verdict {
     Reached,
+    /// A guarded step of unknown start, its reaction's input in the state
+    /// it waits for: over, wherever it stopped.
+    Reacted,
+    /// A shift of unknown start after which an input read before it has
+    /// changed: the arm moved, so the shift ran, to its end.
+    InputChanged,
     NotMoved,
     Unknown,
 }
@@ -245,7 +251,7 @@ impl<S: Transport> Link<S> {
     /// a motion may take, then a confirmed `WHERE`) rather than re-sends.
     pub(super) async fn motion(&mut self, command: Command) -> Result<(), LinkError> {
         let line = self.encode(&command)?;
-        let from = Start { before: self.last_where.take(), reckoned: self.reckoned.take(), named: self.at_named.take() };
+        let from = Start { before: self.last_where.take(), reckoned: self.reckoned.take(), named: self.at_named.take(), input: self.last_input.take() };
         let mut last = None;
         for attempt in 0..=self.cfg.retries {
             if attempt > 0 {
@@ -272,6 +278,7 @@ impl<S: Transport> Link<S> {
                         self.last_where = from.before;
                         self.reckoned = from.reckoned;
                         self.at_named = from.named;
+                        self.last_input = from.input;
                     }
                     return Err(LinkError::Controller { command: line, port: self.port.clone(), error });
                 }
@@ -340,6 +347,16 @@ impl<S: Transport> Link<S> {
                 info!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm at the target");
                 Ok(None)
             }
+            Verdict::Reacted => {
+                self.stats.motions_confirmed_by_where += 1;
+                info!(port = %self.port, command = %line, fault = %f, "guarded motion reply lost; WHERE shows the arm stopped and the signal in the state the reaction waited for");
+                Ok(None)
+            }
+            Verdict::InputChanged => {
+                self.stats.motions_confirmed_by_where += 1;
+                info!(port = %self.port, command = %line, fault = %f, "motion reply lost; the signal read before it has changed, so it ran");
+                Ok(None)
+            }
             Verdict::NotMoved => {
                 warn!(port = %self.port, command = %line, fault = %f, "motion reply lost; WHERE shows the arm did not move; sending it again");
                 self.stats.motions_resent += 1;
@@ -384,6 +401,37 @@ impl<S: Transport> Link<S> {
         };
         if reached == Some(true) {
             return Ok(Verdict::Reached);
+        }
+        if reached.is_none()
+            && let (Some(n), Target::Shift(_)) = (self.guarded, target)
+        {
+            // A guarded step with nothing to say where it started (after a
+            // guarded stop, which is not reckoned, and no `WHERE` since):
+            // its line is unknown, but its end is not. With the input in the
+            // state the reaction waits for, the step is over at that state:
+            // it ran and stopped there, or it never ran and, the input
+            // already being in that state, sending it again would not move
+            // the arm (spec §3.1). Either way the arm is where the completed
+            // step leaves it. With the input in the other state the step may
+            // not have run or may have run to its end without the trigger,
+            // and that stays undecided.
+            if self.signal(n).await? {
+                return Ok(Verdict::Reacted);
+            }
+        }
+        if reached.is_none()
+            && self.guarded.is_none()
+            && let (Some((input, was_on)), Target::Shift(_)) = (from.input, target)
+        {
+            // A shift with nothing to say where it started (a back-off from
+            // a guarded stop), but an input read before it (the probe on,
+            // pressed on the plate). Found changed, the arm moved: the shift
+            // ran, and an unguarded motion that starts runs to its end (only
+            // an error stops it short, which the next command meets again).
+            // Unchanged, it may not have run, and that stays undecided.
+            if self.signal(input as i32).await? != was_on {
+                return Ok(Verdict::InputChanged);
+            }
         }
         let mut unmoved = before.map(|b| max_diff(&b.joints_deg, &now.joints_deg) <= self.cfg.unmoved_tolerance_deg).or_else(|| match target {
             // No WHERE before it, but a shift of many tolerances that would have
@@ -479,12 +527,14 @@ pub fn consensus_of<const N: usize>(readings: &[[f64; N]], agree: usize) -> Opti
 
 /// Where the arm was before a motion's first attempt: the `WHERE` read since
 /// the last motion, the location reckoned through the motions since the last
-/// `WHERE`, the named location the last motion went to. Any of them may be
-/// unknown.
+/// `WHERE`, the named location the last motion went to, and what an input
+/// showed there. Any of them may be unknown.
 struct Start {
     before: Option<Readings>,
     reckoned: Option<[f64; 6]>,
     named: Option<LocationName>,
+    /// An input's state read since the last motion (number, on).
+    input: Option<(u32, bool)>,
 }
 
 fn distance_mm(a: &[f64; 6], b: &[f64; 6]) -> f64 {
