@@ -498,6 +498,36 @@ async fn a_guarded_step_of_unknown_start_is_settled_by_its_signal() {
     }
 }
 
+/// A guarded release (`DO REACTI -1001`, a step away from the plate) from a
+/// guarded stop, its start neither reckoned nor read, whose echo's LF is
+/// spoilt, and too short to let the probe go: the probe is still on, and
+/// nothing tells whether the step ran. Either way the arm is still pressed
+/// between the step's start and its end, as after a release that ran to its
+/// end without the release, which the caller meets by going on away from
+/// the plate: it is taken as over and not sent again (it ran once), and the
+/// next release lets go. The guarded cycle on the 1 % dropping line of
+/// seed 9 (`STRATEGY=guarded scripts/fault-campaign.sh`) stopped with
+/// `MotionUnconfirmed` on such a release at its fourteenth touch.
+#[tokio::test(start_paused = true)]
+async fn a_release_of_unknown_start_with_the_probe_still_on_is_taken_as_over() {
+    use probecal::link::val2::{Command, LocationName, Target};
+    let (mock, mut link, spoilt) = spoiling(&Command::Moves(Target::Shift([0.0, 0.0, 0.01])), 1).await;
+    link.move_to(Target::Named(LocationName::parse("#start.z").unwrap())).await.unwrap();
+    link.speed(2.0).await.unwrap();
+    let at = link.where_().await.unwrap();
+    link.guarded_shift(0.0, 0.0, -450.0 + 3.0 - at.location[2] - 20.0).await.expect("the pass stops on the plate");
+    assert!(link.probe_triggered().await.unwrap(), "the pass ended on the plate");
+    let before = mock.with_controller(|c| c.motions);
+    // 10 µm: less than the stop at SPEED 2 pressed the probe past its edge.
+    link.guarded_shift_until(0.0, 0.0, 0.01, -1001).await.expect("taken as a release that ended pressed");
+    assert_eq!(spoilt.load(std::sync::atomic::Ordering::SeqCst), 1, "the release's echo was spoilt");
+    assert_eq!(mock.with_controller(|c| c.motions), before + 1, "the release ran once");
+    assert_eq!((link.stats().motions_confirmed_by_where, link.stats().motions_resent), (1, 0), "{:?}", link.stats());
+    assert!(link.probe_triggered().await.unwrap(), "still pressed");
+    link.guarded_shift_until(0.0, 0.0, 3.0, -1001).await.expect("the next release runs");
+    assert!(!link.probe_triggered().await.unwrap(), "released");
+}
+
 /// A back-off from a guarded stop on the plate (an ordinary shift, its start
 /// neither reckoned nor read) whose echo's LF is spoilt. With the probe read
 /// on before it (as the guarded cycle reads it after every pass) and off

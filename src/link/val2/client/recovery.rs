@@ -75,6 +75,9 @@ enum Verdict {
     /// A guarded step of unknown start, its reaction's input in the state
     /// it waits for: over, wherever it stopped.
     Reacted,
+    /// A guarded release of unknown start with the input still on: over,
+    /// without the release.
+    Unreleased,
     /// A shift of unknown start after which an input read before it has
     /// changed: the arm moved, so the shift ran, to its end.
     InputChanged,
@@ -352,6 +355,11 @@ impl<S: Transport> Link<S> {
                 info!(port = %self.port, command = %line, fault = %f, "guarded motion reply lost; WHERE shows the arm stopped and the signal in the state the reaction waited for");
                 Ok(None)
             }
+            Verdict::Unreleased => {
+                self.stats.motions_confirmed_by_where += 1;
+                warn!(port = %self.port, command = %line, fault = %f, "guarded release reply lost; the probe is still on: taken as a release that ended pressed (it may not have moved), not sent again");
+                Ok(None)
+            }
             Verdict::InputChanged => {
                 self.stats.motions_confirmed_by_where += 1;
                 info!(port = %self.port, command = %line, fault = %f, "motion reply lost; the signal read before it has changed, so it ran");
@@ -414,9 +422,18 @@ impl<S: Transport> Link<S> {
             // the arm (spec §3.1). Either way the arm is where the completed
             // step leaves it. With the input in the other state the step may
             // not have run or may have run to its end without the trigger,
-            // and that stays undecided.
+            // and that stays undecided — except for a release (n < 0: a step
+            // away from the contact, stopping when the probe lets go). Still
+            // pressed, the arm is somewhere between the step's start and its
+            // end, which is what a release step that ran to its end without
+            // the release leaves too: its caller reads the signal and goes on
+            // away from the plate either way, so it is taken as over, and
+            // not sent again.
             if self.signal(n).await? {
                 return Ok(Verdict::Reacted);
+            }
+            if n < 0 {
+                return Ok(Verdict::Unreleased);
             }
         }
         if reached.is_none()
