@@ -64,6 +64,35 @@ enum Line {
     Failure(FailedTouch),
 }
 
+/// A touch line read straight into its fields: the common line, without the
+/// buffering of every field that finding the tag of [`Line`] first takes. A
+/// line this does not read (another kind, a damaged one) is read as a
+/// [`Line`], which gives its record or its error as before.
+#[derive(Deserialize)]
+struct TouchLine {
+    kind: TouchKind,
+    index: u64,
+    plane: String,
+    joints_deg: [f64; 6],
+    location: [f64; 6],
+}
+
+/// The one kind [`TouchLine`] reads.
+#[derive(Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum TouchKind {
+    Touch,
+}
+
+impl Line {
+    fn parse(line: &str) -> serde_json::Result<Line> {
+        match serde_json::from_str::<TouchLine>(line) {
+            Ok(TouchLine { kind: TouchKind::Touch, index, plane, joints_deg, location }) => Ok(Line::Touch(Touch { index, plane, joints_deg, location })),
+            Err(_) => serde_json::from_str::<Line>(line),
+        }
+    }
+}
+
 /// The first line's kind and version, read before the rest of it.
 #[derive(Deserialize)]
 struct FirstLine {
@@ -325,7 +354,7 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
             continue;
         }
         let last = k + 1 == lines.len();
-        match serde_json::from_str::<Line>(line) {
+        match Line::parse(line) {
             Ok(Line::Touch(t)) => {
                 if header.feature(&t.plane).is_none() {
                     return Err(LogError::Invalid { path: pb(), line: line_no, field: "plane".into(), message: format!("plane {:?} is not a feature the header declares", t.plane) });
