@@ -8,7 +8,7 @@
 //! the report lays them out.
 
 use super::PlaneModel;
-use super::planes::holdout_deviations;
+use super::planes::{PlaneDeviations, plane_deviations};
 use super::predict::PredictedAccuracy;
 use super::table::Stats;
 use crate::kinematics::Robot;
@@ -57,12 +57,15 @@ impl HeldOut {
     /// touch) from the planes `calibration`'s touches place under `nominal` and
     /// under `identified`, with the plane treatment of `model`.
     pub fn measure(nominal: &Robot, identified: &Robot, calibration: &TouchSet, test: &TouchSet, model: PlaneModel) -> HeldOut {
-        let before = holdout_deviations(nominal, calibration, test, model);
-        let after = holdout_deviations(identified, calibration, test, model);
-        let planes = before.iter().zip(&after).map(|((n, b), (_, a))| PlaneRow { plane: n.clone(), before: Stats::of(b), after: Stats::of(a) }).collect();
-        let before_mm = before.iter().flat_map(|(_, v)| v.iter().copied()).collect();
-        let after_mm = after.iter().flat_map(|(_, v)| v.iter().copied()).collect();
-        HeldOut { planes, before_mm, after_mm, touches: touch_points(nominal, identified, calibration, test, model) }
+        // Each touch's kinematics once per model: the held-out rows and every
+        // touch's figures read the same deviations.
+        let before = plane_deviations(nominal, calibration, test, model);
+        let after = plane_deviations(identified, calibration, test, model);
+        let held = |p: &&PlaneDeviations| !p.test.is_empty();
+        let planes = before.iter().zip(&after).filter(|(b, _)| held(b)).map(|(b, a)| PlaneRow { plane: b.plane.clone(), before: Stats::of(&b.test), after: Stats::of(&a.test) }).collect();
+        let before_mm = before.iter().filter(held).flat_map(|p| p.test.iter().copied()).collect();
+        let after_mm = after.iter().filter(held).flat_map(|p| p.test.iter().copied()).collect();
+        HeldOut { planes, before_mm, after_mm, touches: touch_points(calibration, test, &before, &after) }
     }
 
     /// The verdict: the bound of the predicted 3-D accuracy near the plates
@@ -73,16 +76,16 @@ impl HeldOut {
     }
 }
 
-fn touch_points(nominal: &Robot, identified: &Robot, calibration: &TouchSet, test: &TouchSet, model: PlaneModel) -> Vec<TouchPoint> {
-    let all = calibration.with_touches(calibration.touches.iter().chain(&test.touches).cloned().collect());
+/// Every touch of the planes `before` and `after` (the deviations under the
+/// nominal and the identified model) place, calibration touches first.
+fn touch_points(calibration: &TouchSet, test: &TouchSet, before: &[PlaneDeviations], after: &[PlaneDeviations]) -> Vec<TouchPoint> {
     let test_index: HashSet<u64> = test.touches.iter().map(|t| t.index).collect();
-    let before = holdout_deviations(nominal, calibration, &all, model);
-    let after = holdout_deviations(identified, calibration, &all, model);
     let mut out = Vec::new();
-    for ((plane, b), (_, a)) in before.iter().zip(&after) {
-        for ((t, db), da) in all.on_plane(plane).zip(b).zip(a) {
-            let p = nominal.fk(&t.joints_rad()).translation.vector;
-            out.push(TouchPoint { index: t.index, plane: plane.clone(), test: test_index.contains(&t.index), nominal_mm: [p.x, p.y, p.z], before_mm: *db, after_mm: *da });
+    for (b, a) in before.iter().zip(after) {
+        let touches = calibration.on_plane(&b.plane).chain(test.on_plane(&b.plane));
+        let (db, da) = (b.calibration.iter().chain(&b.test), a.calibration.iter().chain(&a.test));
+        for (((t, p), db), da) in touches.zip(&b.tips).zip(db).zip(da) {
+            out.push(TouchPoint { index: t.index, plane: b.plane.clone(), test: test_index.contains(&t.index), nominal_mm: [p.x, p.y, p.z], before_mm: *db, after_mm: *da });
         }
     }
     out

@@ -557,15 +557,36 @@ pub fn split_holdout(touches: &TouchSet, fraction: f64) -> (TouchSet, TouchSet) 
 /// models) are fitted to the calibration touches, then each test touch's signed
 /// distance is taken.
 pub fn holdout_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet, model: PlaneModel) -> Vec<(String, Vec<f64>)> {
+    plane_deviations(robot, calibration, test, model).into_iter().filter(|p| !p.test.is_empty()).map(|p| (p.plane, p.test)).collect()
+}
+
+/// One plane's touches under one model, placed by its calibration touches
+/// ([`plane_deviations`]).
+pub struct PlaneDeviations {
+    pub plane: String,
+    /// The ball centres, the plane's calibration touches first, then its test
+    /// touches, each in recorded order.
+    pub tips: Vec<Vector3<f64>>,
+    /// The signed distances of the calibration touches and of the test touches
+    /// from the plane the calibration touches place, mm.
+    pub calibration: Vec<f64>,
+    pub test: Vec<f64>,
+}
+
+/// [`holdout_deviations`] with the calibration touches' own deviations and
+/// every ball centre, for each plane with three calibration touches or more
+/// (held-out touches or not): the held-out check and the figures of every
+/// touch read one evaluation of each touch's kinematics instead of one each.
+pub fn plane_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet, model: PlaneModel) -> Vec<PlaneDeviations> {
     let chain = robot.chain();
     let pos = |ts: &TouchSet, name: &str| -> Vec<Vector3<f64>> { ts.on_plane(name).map(|t| chain.tip(&t.joints_rad())).collect() };
     let mut out = Vec::new();
     for spec in &calibration.planes {
         let cal = pos(calibration, &spec.name);
-        let tst = pos(test, &spec.name);
-        if cal.len() < 3 || tst.is_empty() {
+        if cal.len() < 3 {
             continue;
         }
+        let tst = pos(test, &spec.name);
         let c = centroid(&cal);
         let n = match (spec.kind, model.treats_all_as_general()) {
             (PlaneKind::Aligned { axis }, false) => axis_vector(axis),
@@ -577,7 +598,11 @@ pub fn holdout_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet
                 PlaneEigen::of(&cal, n0).normal
             }
         };
-        out.push((spec.name.clone(), tst.iter().map(|p| n.dot(&(p - c))).collect()));
+        let deviation = |p: &Vector3<f64>| n.dot(&(p - c));
+        let (calibration, test) = (cal.iter().map(deviation).collect(), tst.iter().map(deviation).collect());
+        let mut tips = cal;
+        tips.extend(tst);
+        out.push(PlaneDeviations { plane: spec.name.clone(), tips, calibration, test });
     }
     out
 }
