@@ -18,6 +18,15 @@ use nalgebra::{DMatrix, DVector};
 /// The column scaling with the unseen motions projected out; `compact` also
 /// makes the linearisation's one QR (`Scaled::rows`).
 pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion], compact: bool) -> Scaled {
+    scale_and_project_reusing(sys, motions, compact, None, &mut DMatrix::zeros(0, 0))
+}
+
+/// [`scale_and_project`] into the buffers of an earlier linearisation's
+/// `Scaled` (`kept`, its `H_p`) and a kept QR work matrix (`work`, `[H_p ΔX]`
+/// and then its Householder reflections): the outer iteration's m × n
+/// matrices are allocated once per solve instead of at every iteration. The
+/// same operations in the same order as the fresh form, so the same numbers.
+pub(super) fn scale_and_project_reusing(sys: &LinearSystem, motions: &[UnseenMotion], compact: bool, kept: Option<Scaled>, work: &mut DMatrix<f64>) -> Scaled {
     let n = sys.h.ncols();
     // A column that is numerically zero (a parameter the constraints cannot see)
     // must not be blown up to unit norm, or its rounding noise would look like
@@ -25,7 +34,11 @@ pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion], co
     let largest = (0..n).map(|i| sys.h.column(i).norm()).fold(0.0, f64::max);
     let floor = if largest > 0.0 { 1e-6 * largest } else { 1.0 };
     let s = DVector::from_iterator(n, (0..n).map(|i| sys.h.column(i).norm().max(floor)));
-    let mut hp = sys.h.clone();
+    let mut hp = match kept {
+        Some(k) if k.hp.shape() == sys.h.shape() => k.hp,
+        _ => DMatrix::zeros(sys.h.nrows(), n),
+    };
+    hp.copy_from(&sys.h);
     for (mut c, si) in hp.column_iter_mut().zip(s.iter()) {
         c /= *si;
     }
@@ -53,15 +66,30 @@ pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion], co
     }
     // The one QR of the linearisation: [H_p ΔX] = Q R (see `Scaled::rows`).
     let (rows, rows_dx, compact) = if compact && m > n + 1 {
-        let mut a = DMatrix::zeros(m, n + 1);
-        a.columns_mut(0, n).copy_from(&hp);
-        a.set_column(n, &sys.dx);
-        let r = a.qr().r();
+        if work.shape() != (m, n + 1) {
+            *work = DMatrix::zeros(m, n + 1);
+        }
+        work.columns_mut(0, n).copy_from(&hp);
+        work.set_column(n, &sys.dx);
+        let r = qr_r_in_place(work);
         (r.columns(0, n).into_owned(), r.column(n).into_owned(), true)
     } else {
         (hp.clone(), sys.dx.clone(), false)
     };
     Scaled { s, hp, gauge, rows, rows_dx, compact }
+}
+
+/// `R` of `a = Q R`, as `a.qr().r()` gives it, with the Householder
+/// reflections made in `a` itself (left holding them, as nalgebra's `QR` keeps
+/// them): `QR::new`'s loop of `householder::clear_column_unchecked` and `r()`'s
+/// upper triangle with the reflections' norms on the diagonal, the same
+/// operations without the matrix `qr()` consumes.
+pub(super) fn qr_r_in_place(a: &mut DMatrix<f64>) -> DMatrix<f64> {
+    let k = a.nrows().min(a.ncols());
+    let diag: Vec<f64> = (0..k).map(|i| nalgebra::linalg::householder::clear_column_unchecked(a, i, 0, None)).collect();
+    let mut r = a.rows(0, k).upper_triangle();
+    r.set_partial_diagonal(diag.iter().map(|e| e.abs()));
+    r
 }
 
 /// Truncated SVD of the restricted matrix: rank, singular values, basis of the
@@ -300,6 +328,125 @@ pub fn identifiability(h: &DMatrix<f64>, set: &ParamSet, tolerance: f64) -> Iden
         }
     }
     // R of H = Q R has H's singular values, right singular vectors and column
-    // norms: analyse the small square factor instead of the tall matrix.
-    Identifiability::analyse(&triangular(&h, false).0, set, tolerance)
+    // norms: analyse the small square factor instead of the tall matrix (made
+    // in the copy above, as `triangular` would make it in a second copy).
+    let r = if h.nrows() <= h.ncols() { h } else { qr_r_in_place(&mut h) };
+    Identifiability::analyse(&r, set, tolerance)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use super::super::gauge::Motion;
+    use crate::kinematics::ParamVector;
+    use rand::{Rng, SeedableRng};
+
+    /// The fresh form the reusing one replaced: `H` cloned, `[H_p ΔX]`
+    /// allocated and handed to `qr()`.
+    fn scale_and_project_reference(sys: &LinearSystem, motions: &[UnseenMotion], compact: bool) -> Scaled {
+        let n = sys.h.ncols();
+        let largest = (0..n).map(|i| sys.h.column(i).norm()).fold(0.0, f64::max);
+        let floor = if largest > 0.0 { 1e-6 * largest } else { 1.0 };
+        let s = DVector::from_iterator(n, (0..n).map(|i| sys.h.column(i).norm().max(floor)));
+        let mut hp = sys.h.clone();
+        for (mut c, si) in hp.column_iter_mut().zip(s.iter()) {
+            c /= *si;
+        }
+        let gauge = gauge::scaled_basis(motions, &s);
+        let m = hp.nrows();
+        let mut hg = vec![0.0; m];
+        if m > 0 {
+            let columns = hp.as_mut_slice();
+            for g in &gauge {
+                hg.fill(0.0);
+                for (c, gc) in columns.chunks_exact(m).zip(g.iter()) {
+                    for (acc, v) in hg.iter_mut().zip(c) {
+                        *acc += v * gc;
+                    }
+                }
+                for (c, gc) in columns.chunks_exact_mut(m).zip(g.iter()) {
+                    for (v, acc) in c.iter_mut().zip(&hg) {
+                        *v -= acc * gc;
+                    }
+                }
+            }
+        }
+        let (rows, rows_dx, compact) = if compact && m > n + 1 {
+            let mut a = DMatrix::zeros(m, n + 1);
+            a.columns_mut(0, n).copy_from(&hp);
+            a.set_column(n, &sys.dx);
+            let r = a.qr().r();
+            (r.columns(0, n).into_owned(), r.column(n).into_owned(), true)
+        } else {
+            (hp.clone(), sys.dx.clone(), false)
+        };
+        Scaled { s, hp, gauge, rows, rows_dx, compact }
+    }
+
+    fn bits<'a>(v: impl IntoIterator<Item = &'a f64>) -> Vec<u64> {
+        v.into_iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// A system of `m` rows over the probe-position set with entries uniform
+    /// in ±1 (seeded; one column a thousandth of the others, as a poorly seen
+    /// parameter's is), and two motions of random directions to project out.
+    fn random_system(m: usize, seed: u64) -> (LinearSystem, Vec<UnseenMotion>) {
+        let set = ParamSet::probe_position();
+        let n = set.len();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut h = DMatrix::from_fn(m, n, |_, _| rng.random_range(-1.0..1.0));
+        h.column_mut(n / 2).scale_mut(1e-3);
+        let dx = DVector::from_fn(m, |_, _| rng.random_range(-1.0..1.0));
+        let motions = [Motion::ShiftX, Motion::RotationZ]
+            .into_iter()
+            .map(|motion| UnseenMotion {
+                motion,
+                description: String::new(),
+                direction: ParamVector::new(set.clone(), (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()),
+                max_tip_displacement_mm: 0.0,
+                report_unit: String::new(),
+                visibility: 0.0,
+            })
+            .collect();
+        (LinearSystem { h, dx, ..Default::default() }, motions)
+    }
+
+    /// The reusing scaling gives the fresh one's numbers bit for bit, from
+    /// one system to the next through the same kept buffers (a wrongly sized
+    /// work matrix first, then changed sizes, the loose rows, and a system
+    /// with too few rows for the compact ones).
+    #[test]
+    fn reused_scaling_buffers_give_the_fresh_forms_numbers() {
+        let n = ParamSet::probe_position().len();
+        let mut kept: Option<Scaled> = None;
+        let mut work = DMatrix::zeros(2, 3);
+        for (seed, (m, compact)) in [(300, true), (300, true), (300, false), (300, true), (n + 1, true), (180, true), (180, true)].into_iter().enumerate() {
+            let (sys, motions) = random_system(m, seed as u64);
+            let want = scale_and_project_reference(&sys, &motions, compact);
+            let got = scale_and_project_reusing(&sys, &motions, compact, kept.take(), &mut work);
+            assert_eq!(got.compact, want.compact, "system {seed}");
+            assert_eq!(got.rows.shape(), want.rows.shape(), "system {seed}");
+            assert_eq!(bits(got.s.iter()), bits(want.s.iter()), "system {seed}: scales");
+            assert_eq!(bits(got.hp.iter()), bits(want.hp.iter()), "system {seed}: H_p");
+            assert_eq!(bits(got.rows.iter()), bits(want.rows.iter()), "system {seed}: R");
+            assert_eq!(bits(got.rows_dx.iter()), bits(want.rows_dx.iter()), "system {seed}: r_ΔX");
+            assert_eq!(bits(got.gauge.iter().flatten()), bits(want.gauge.iter().flatten()), "system {seed}: gauge");
+            kept = Some(got);
+        }
+    }
+
+    /// The in-place `R` is `qr().r()`'s, bit for bit, for tall, square and
+    /// wide matrices (the last two have nothing to compact, but the function
+    /// is general).
+    #[test]
+    fn in_place_triangular_factor_is_the_qr_ones() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (m, n) in [(40, 7), (8, 8), (3, 5), (1, 1), (0, 3)] {
+            let a = DMatrix::from_fn(m, n, |_, _| rng.random_range(-1.0..1.0));
+            let want = a.clone().qr().r();
+            let got = qr_r_in_place(&mut a.clone());
+            assert_eq!(got.shape(), want.shape(), "{m} × {n}");
+            assert_eq!(bits(got.iter()), bits(want.iter()), "{m} × {n}");
+        }
+    }
 }

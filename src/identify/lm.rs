@@ -33,7 +33,8 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for LmProblem<'_> {
         self.z.copy_from(z);
         let d = &self.w * z;
         let robot = self.start.perturbed(&ParamVector::new(self.set.clone(), d.iter().copied().collect())).expect("set checked");
-        self.sys = self.model.linearise(&robot);
+        // Into the last evaluation's buffers (the sizes never change).
+        self.model.linearise_into(&robot, &mut self.sys);
         self.evaluations += 1;
     }
 

@@ -34,7 +34,7 @@
 //! [`lm`](super::lm), the prior's MAP system in [`prior`](super::prior).
 
 use super::gauge::UnseenMotion;
-use super::linear::{decompose, describe_null, given_widths, limit_step, linear_step, max_steps, arm_size, scale_and_project, to_physical, unseen};
+use super::linear::{decompose, describe_null, given_widths, limit_step, linear_step, max_steps, arm_size, scale_and_project, scale_and_project_reusing, to_physical, unseen};
 pub use super::linear::identifiability;
 pub(super) use super::system::Scaled;
 use super::lm::LmProblem;
@@ -278,6 +278,10 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         // The system every iteration after the first linearises into: one
         // allocation of `H` per solve (the first iteration reads `sys0`).
         let mut buffer: Option<LinearSystem> = None;
+        // Likewise the scaled matrix `H_p` of the last iteration and the QR's
+        // work matrix `[H_p ΔX]`, reused by the next one's scaling.
+        let mut kept_scaled: Option<Scaled> = None;
+        let mut qr_work = DMatrix::zeros(0, 0);
         for it in 0..opts.max_iterations {
             if it > 0 {
                 model.linearise_into(&robot, buffer.get_or_insert_with(LinearSystem::default));
@@ -324,7 +328,10 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             // prior holds, and a set that changed from one iteration to the next
             // would move the answer with it.
             let motions = if it == 0 || opts.prior.is_some() { motions0.clone() } else { unseen(model, sys, opts) };
-            let sc = scale_and_project(sys, &motions, compact);
+            // The first iteration's scaling is `sc0`, made from the same system
+            // and motions before the loop.
+            let fresh = (it > 0).then(|| scale_and_project_reusing(sys, &motions, compact, kept_scaled.take(), &mut qr_work));
+            let sc = fresh.as_ref().unwrap_or(&sc0);
             let (mut d, s2) = linear_step(model, sys, &sc, &set, &total, opts, sigma2, &mut widths, it == 0, &mut first_rnn);
             sigma2 = s2;
             let limited = opts.prior.is_some() && limit_step(sys, &mut d, radius);
@@ -341,9 +348,10 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             let own = |buffer: &mut Option<LinearSystem>| if it == 0 { sys0.clone() } else { buffer.take().expect("linearised into") };
             if !limited && ml <= tol_l && ma <= tol_a {
                 termination = Termination::Converged;
-                last = Some((own(&mut buffer), motions, sc));
+                last = Some((own(&mut buffer), motions, fresh.unwrap_or_else(|| sc0.clone())));
                 break;
             }
+            kept_scaled = fresh;
             if gain_ratio {
                 // The step keeps its linearisation (to be taken back from).
                 pending = Some(TakenStep::new(own(&mut buffer), d, limited, robot_before, &total, &widths, sigma2));

@@ -101,6 +101,7 @@ pub trait ErrorModel {
 
 /// The column scales, the scaled matrix and its restriction to the determined
 /// directions, with the system in as few rows as it takes.
+#[derive(Clone)]
 pub(super) struct Scaled {
     pub(super) s: DVector<f64>,
     pub(super) hp: DMatrix<f64>,
