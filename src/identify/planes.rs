@@ -376,19 +376,33 @@ impl PlaneProblem {
                     let mf = len as f64;
                     let mean_p = p.iter().map(|p| p[a]).sum::<f64>() / mf;
                     // Touch by touch, in storage order (see above); each mean
-                    // sums its touches in the same order as before.
+                    // sums its touches in the same order as before. Only the
+                    // axis component of each column is read.
+                    let touches = &j.flat[3 * n * s..3 * n * (s + len)];
                     let mut mean_j = vec![0.0; n];
-                    for t in 0..len {
-                        for (c, m) in mean_j.iter_mut().enumerate() {
-                            *m += column3(j, s + t, c)[a];
+                    for touch in touches.chunks_exact(3 * n) {
+                        for (m, column) in mean_j.iter_mut().zip(touch.chunks_exact(3)) {
+                            *m += column[a];
                         }
                     }
                     for m in &mut mean_j {
                         *m /= mf;
                     }
-                    for t in 0..len {
-                        for c in 0..n {
-                            h[(i + t, c)] = column3(j, s + t, c)[a] - mean_j[c];
+                    // A block of touches at a time (their Jacobians stay in the
+                    // first-level cache), written column by column: `H` is
+                    // stored by columns, so each column's rows of the block are
+                    // one contiguous run rather than one scattered entry per
+                    // touch.
+                    const BLOCK: usize = 16;
+                    let rows = h.nrows();
+                    let h = h.as_mut_slice();
+                    for (b, block) in touches.chunks(3 * n * BLOCK).enumerate() {
+                        let first = i + b * BLOCK;
+                        for (c, mean) in mean_j.iter().enumerate() {
+                            let out = &mut h[c * rows + first..][..block.len() / (3 * n)];
+                            for (v, touch) in out.iter_mut().zip(block.chunks_exact(3 * n)) {
+                                *v = touch[3 * c + a] - mean;
+                            }
                         }
                     }
                     for t in 0..len {
