@@ -228,6 +228,9 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         });
     }
     let sc0 = scale_and_project(&sys0, &motions0, compact);
+    // What the report reads of the nominal linearisation, taken before the
+    // outer iteration linearises into its buffers.
+    let (rms0, size0) = (sys0.rms(), arm_size(&sys0));
     let dec0 = decompose(&sc0, opts.rank_tolerance, false);
     // Under a prior nothing is undetermined: the prior holds what the data do
     // not see, and the report names it.
@@ -275,9 +278,11 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         let mut radius_cap = f64::INFINITY;
         let mut previous_rms = f64::INFINITY;
         let mut pending: Option<TakenStep> = None;
-        // The system every iteration after the first linearises into: one
-        // allocation of `H` per solve (the first iteration reads `sys0`).
-        let mut buffer: Option<LinearSystem> = None;
+        // The system each iteration reads, `sys0` at first, and the one every
+        // later iteration linearises into (into `sys0`'s own buffers unless a
+        // step kept them): one allocation of `H` and the tips' Jacobians per
+        // solve.
+        let mut buffer: Option<LinearSystem> = Some(sys0);
         // Likewise the scaled matrix `H_p` of the last iteration and the QR's
         // work matrix `[H_p ΔX]`, reused by the next one's scaling.
         let mut kept_scaled: Option<Scaled> = None;
@@ -286,10 +291,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             if it > 0 {
                 model.linearise_into(&robot, buffer.get_or_insert_with(LinearSystem::default));
             }
-            let sys: &LinearSystem = match &buffer {
-                Some(b) if it > 0 => b,
-                _ => &sys0,
-            };
+            let sys: &LinearSystem = buffer.as_ref().expect("linearised into");
             evaluations += 1;
             if gain_ratio && it == 0 {
                 radius = opts.trust_region_mm.max(2.0 * prior_reach(&sys, &widths));
@@ -345,7 +347,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             robot = robot.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
             total += &d;
             iterations = it + 1;
-            let own = |buffer: &mut Option<LinearSystem>| if it == 0 { sys0.clone() } else { buffer.take().expect("linearised into") };
+            let own = |buffer: &mut Option<LinearSystem>| buffer.take().expect("linearised into");
             if !limited && ml <= tol_l && ma <= tol_a {
                 termination = Termination::Converged;
                 last = Some((own(&mut buffer), motions, fresh.unwrap_or_else(|| sc0.clone())));
@@ -441,7 +443,6 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             (sys, motions, sc)
         }
     };
-    let size0 = arm_size(&sys0);
     let size1 = arm_size(&sys);
     if sys.tips.is_empty() || !((size1 / size0 - 1.0).abs() < 0.05) {
         return Err(IdentifyError::Diverged {
@@ -528,7 +529,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         iterations,
         errors: ParamVector::new(set.clone(), total.iter().copied().collect()),
         equations: sys.dx.len(),
-        residual_rms_initial: sys0.rms(),
+        residual_rms_initial: rms0,
         residual_rms_final: sys.rms(),
         history,
         unseen_motions: motions,
