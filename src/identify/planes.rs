@@ -556,11 +556,11 @@ pub fn split_holdout(touches: &TouchSet, fraction: f64) -> (TouchSet, TouchSet) 
     let mut cal = touches.with_touches(Vec::new());
     let mut test = cal.clone();
     for spec in &touches.planes {
-        let on: Vec<_> = touches.on_plane(&spec.name).cloned().collect();
+        let on: Vec<_> = touches.on_plane(&spec.name).collect();
         let held = ((on.len() as f64) * fraction.clamp(0.0, 0.9)).floor() as usize;
         let (a, b) = on.split_at(on.len() - held);
-        cal.touches.extend_from_slice(a);
-        test.touches.extend_from_slice(b);
+        cal.touches.extend(a.iter().map(|&t| t.clone()));
+        test.touches.extend(b.iter().map(|&t| t.clone()));
     }
     (cal, test)
 }
