@@ -338,9 +338,21 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
     let mut torn_line = None;
     let mut records: Vec<(usize, u64)> = Vec::new();
     // Every index is used once: by one touch or one given-up index (the
-    // agent never reuses an index). Index → the line that has it.
-    let mut first_line_of: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
-    let mut once = |index: u64, line_no: usize| -> Result<(), LogError> {
+    // agent never reuses an index). While the indices rise, as the agent
+    // writes them, none can repeat and none is looked up; the first that does
+    // not rise puts those of `records` so far into a map, index → the line
+    // that has it, and every later one is checked against it.
+    let mut highest: Option<u64> = None;
+    let mut first_line_of: Option<std::collections::HashMap<u64, usize>> = None;
+    let mut once = |index: u64, line_no: usize, records: &[(usize, u64)]| -> Result<(), LogError> {
+        let first_line_of = match &mut first_line_of {
+            None if highest.is_none_or(|h| index > h) => {
+                highest = Some(index);
+                return Ok(());
+            }
+            None => first_line_of.insert(records.iter().map(|&(line, index)| (index, line)).collect()),
+            Some(map) => map,
+        };
         if let Some(&earlier) = first_line_of.get(&index) {
             return Err(LogError::Invalid { path: pb(), line: line_no, field: "index".into(), message: format!("index {index} is used twice: on line {earlier} and on line {line_no}") });
         }
@@ -362,7 +374,7 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
                 if let Some(j) = t.joints_deg.iter().position(|v| !v.is_finite()) {
                     return Err(LogError::Invalid { path: pb(), line: line_no, field: "joints_deg".into(), message: format!("J{} is not a finite number", j + 1) });
                 }
-                once(t.index, line_no)?;
+                once(t.index, line_no, &records)?;
                 records.push((line_no, t.index));
                 touches.push(t);
             }
@@ -370,7 +382,7 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
             // the given-up record that follows it is.
             Ok(Line::Failure(f)) if !f.gives_up() => failures.push(f),
             Ok(Line::Failure(f)) => {
-                once(f.index, line_no)?;
+                once(f.index, line_no, &records)?;
                 records.push((line_no, f.index));
                 failures.push(f);
             }
@@ -490,6 +502,15 @@ mod tests {
         let text = text_of(&header(), &[touch(0), touch(1)]) + &failure(0);
         let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap_err().to_string();
         assert!(e.contains("line 4") && e.contains("on line 2 and on line 4"), "{e}");
+        // Out of order (the check no longer rides on rising indices): a
+        // repeat of an index from before or after the first fall is refused.
+        for (touches, want) in [([2, 0, 1, 0], "index 0 is used twice: on line 3 and on line 5"), ([1, 2, 0, 1], "index 1 is used twice: on line 2 and on line 5")] {
+            let text = text_of(&header(), &touches.map(touch));
+            let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap_err().to_string();
+            assert!(e.contains(want), "{touches:?}: {e}");
+            let unique = text_of(&header(), &touches[..3].iter().copied().map(touch).collect::<Vec<_>>());
+            assert_eq!(parse_log::<TestPlan>(Path::new("t.jsonl"), unique.as_bytes()).unwrap().touches.len(), 3, "{touches:?}");
+        }
         // Touches and failures in one sequence read fine.
         let text = text_of(&header(), &[touch(0)]) + &failure(1) + &serde_json::to_string(&Written::<()>::Touch(&touch(2))).unwrap() + "\n";
         let log = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap();
