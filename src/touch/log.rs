@@ -324,7 +324,13 @@ fn parse_header<P: DeserializeOwned>(first: &str) -> Result<(LogHeader<P>, Vec<S
 pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<TouchLog<P>, LogError> {
     let pb = || path.to_path_buf();
     let ends_with_newline = bytes.last() == Some(&b'\n');
-    let text = String::from_utf8_lossy(bytes);
+    // A valid log is checked by `from_utf8`'s fast path (`from_utf8_lossy`
+    // walks it chunk by chunk: 4 % of identify's instructions on a 69 120-touch
+    // log); an invalid one is made lossy as before, to be refused line by line.
+    let text = match std::str::from_utf8(bytes) {
+        Ok(text) => std::borrow::Cow::Borrowed(text),
+        Err(_) => String::from_utf8_lossy(bytes),
+    };
     let lines: Vec<&str> = text.split_terminator('\n').collect();
     let Some(first) = lines.first() else {
         return Err(LogError::Header { path: pb(), message: "the log is empty: expected a header line".into() });
