@@ -270,7 +270,11 @@ pub fn volumes(log: &TouchLog<Plan>, robot: &Robot, volume_seed: u64) -> Vec<Vol
         }
         None => {}
     }
-    let tips: Vec<Vector3<f64>> = log.touches.iter().map(|t| robot.fk(&t.joints_rad()).translation.vector).collect();
+    // The ball centres on one prepared chain (`Chain::tip` is the forward
+    // kinematics' translation, the same sums, without the rotation's
+    // quaternion or the per-call lookup of the robot's chain).
+    let chain = robot.chain();
+    let tips: Vec<Vector3<f64>> = log.touches.iter().map(|t| chain.tip(&t.joints_rad())).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(volume_seed);
     let volume = calibration_volume(robot, &tips, VOLUME_CONFIGURATIONS, &mut rng);
     if !volume.configurations.is_empty() {
