@@ -376,19 +376,33 @@ impl PlaneProblem {
                     let mf = len as f64;
                     let mean_p = p.iter().map(|p| p[a]).sum::<f64>() / mf;
                     // Touch by touch, in storage order (see above); each mean
-                    // sums its touches in the same order as before.
+                    // sums its touches in the same order as before. Only the
+                    // axis component of each column is read.
+                    let touches = &j.flat[3 * n * s..3 * n * (s + len)];
                     let mut mean_j = vec![0.0; n];
-                    for t in 0..len {
-                        for (c, m) in mean_j.iter_mut().enumerate() {
-                            *m += column3(j, s + t, c)[a];
+                    for touch in touches.chunks_exact(3 * n) {
+                        for (m, column) in mean_j.iter_mut().zip(touch.chunks_exact(3)) {
+                            *m += column[a];
                         }
                     }
                     for m in &mut mean_j {
                         *m /= mf;
                     }
-                    for t in 0..len {
-                        for c in 0..n {
-                            h[(i + t, c)] = column3(j, s + t, c)[a] - mean_j[c];
+                    // A block of touches at a time (their Jacobians stay in the
+                    // first-level cache), written column by column: `H` is
+                    // stored by columns, so each column's rows of the block are
+                    // one contiguous run rather than one scattered entry per
+                    // touch.
+                    const BLOCK: usize = 16;
+                    let rows = h.nrows();
+                    let h = h.as_mut_slice();
+                    for (b, block) in touches.chunks(3 * n * BLOCK).enumerate() {
+                        let first = i + b * BLOCK;
+                        for (c, mean) in mean_j.iter().enumerate() {
+                            let out = &mut h[c * rows + first..][..block.len() / (3 * n)];
+                            for (v, touch) in out.iter_mut().zip(block.chunks_exact(3 * n)) {
+                                *v = touch[3 * c + a] - mean;
+                            }
                         }
                     }
                     for t in 0..len {
@@ -542,11 +556,11 @@ pub fn split_holdout(touches: &TouchSet, fraction: f64) -> (TouchSet, TouchSet) 
     let mut cal = touches.with_touches(Vec::new());
     let mut test = cal.clone();
     for spec in &touches.planes {
-        let on: Vec<_> = touches.on_plane(&spec.name).cloned().collect();
+        let on: Vec<_> = touches.on_plane(&spec.name).collect();
         let held = ((on.len() as f64) * fraction.clamp(0.0, 0.9)).floor() as usize;
         let (a, b) = on.split_at(on.len() - held);
-        cal.touches.extend_from_slice(a);
-        test.touches.extend_from_slice(b);
+        cal.touches.extend(a.iter().map(|&t| t.clone()));
+        test.touches.extend(b.iter().map(|&t| t.clone()));
     }
     (cal, test)
 }
@@ -557,15 +571,36 @@ pub fn split_holdout(touches: &TouchSet, fraction: f64) -> (TouchSet, TouchSet) 
 /// models) are fitted to the calibration touches, then each test touch's signed
 /// distance is taken.
 pub fn holdout_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet, model: PlaneModel) -> Vec<(String, Vec<f64>)> {
+    plane_deviations(robot, calibration, test, model).into_iter().filter(|p| !p.test.is_empty()).map(|p| (p.plane, p.test)).collect()
+}
+
+/// One plane's touches under one model, placed by its calibration touches
+/// ([`plane_deviations`]).
+pub struct PlaneDeviations {
+    pub plane: String,
+    /// The ball centres, the plane's calibration touches first, then its test
+    /// touches, each in recorded order.
+    pub tips: Vec<Vector3<f64>>,
+    /// The signed distances of the calibration touches and of the test touches
+    /// from the plane the calibration touches place, mm.
+    pub calibration: Vec<f64>,
+    pub test: Vec<f64>,
+}
+
+/// [`holdout_deviations`] with the calibration touches' own deviations and
+/// every ball centre, for each plane with three calibration touches or more
+/// (held-out touches or not): the held-out check and the figures of every
+/// touch read one evaluation of each touch's kinematics instead of one each.
+pub fn plane_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet, model: PlaneModel) -> Vec<PlaneDeviations> {
     let chain = robot.chain();
     let pos = |ts: &TouchSet, name: &str| -> Vec<Vector3<f64>> { ts.on_plane(name).map(|t| chain.tip(&t.joints_rad())).collect() };
     let mut out = Vec::new();
     for spec in &calibration.planes {
         let cal = pos(calibration, &spec.name);
-        let tst = pos(test, &spec.name);
-        if cal.len() < 3 || tst.is_empty() {
+        if cal.len() < 3 {
             continue;
         }
+        let tst = pos(test, &spec.name);
         let c = centroid(&cal);
         let n = match (spec.kind, model.treats_all_as_general()) {
             (PlaneKind::Aligned { axis }, false) => axis_vector(axis),
@@ -577,7 +612,11 @@ pub fn holdout_deviations(robot: &Robot, calibration: &TouchSet, test: &TouchSet
                 PlaneEigen::of(&cal, n0).normal
             }
         };
-        out.push((spec.name.clone(), tst.iter().map(|p| n.dot(&(p - c))).collect()));
+        let deviation = |p: &Vector3<f64>| n.dot(&(p - c));
+        let (calibration, test) = (cal.iter().map(deviation).collect(), tst.iter().map(deviation).collect());
+        let mut tips = cal;
+        tips.extend(tst);
+        out.push(PlaneDeviations { plane: spec.name.clone(), tips, calibration, test });
     }
     out
 }

@@ -34,7 +34,7 @@
 //! [`lm`](super::lm), the prior's MAP system in [`prior`](super::prior).
 
 use super::gauge::UnseenMotion;
-use super::linear::{decompose, describe_null, given_widths, limit_step, linear_step, max_steps, arm_size, scale_and_project, to_physical, unseen};
+use super::linear::{decompose, describe_null, given_widths, limit_step, linear_step, max_steps, arm_size, scale_and_project, scale_and_project_reusing, to_physical, unseen};
 pub use super::linear::identifiability;
 pub(super) use super::system::Scaled;
 use super::lm::LmProblem;
@@ -228,6 +228,9 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         });
     }
     let sc0 = scale_and_project(&sys0, &motions0, compact);
+    // What the report reads of the nominal linearisation, taken before the
+    // outer iteration linearises into its buffers.
+    let (rms0, size0) = (sys0.rms(), arm_size(&sys0));
     let dec0 = decompose(&sc0, opts.rank_tolerance, false);
     // Under a prior nothing is undetermined: the prior holds what the data do
     // not see, and the report names it.
@@ -275,17 +278,20 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         let mut radius_cap = f64::INFINITY;
         let mut previous_rms = f64::INFINITY;
         let mut pending: Option<TakenStep> = None;
-        // The system every iteration after the first linearises into: one
-        // allocation of `H` per solve (the first iteration reads `sys0`).
-        let mut buffer: Option<LinearSystem> = None;
+        // The system each iteration reads, `sys0` at first, and the one every
+        // later iteration linearises into (into `sys0`'s own buffers unless a
+        // step kept them): one allocation of `H` and the tips' Jacobians per
+        // solve.
+        let mut buffer: Option<LinearSystem> = Some(sys0);
+        // Likewise the scaled matrix `H_p` of the last iteration and the QR's
+        // work matrix `[H_p ΔX]`, reused by the next one's scaling.
+        let mut kept_scaled: Option<Scaled> = None;
+        let mut qr_work = DMatrix::zeros(0, 0);
         for it in 0..opts.max_iterations {
             if it > 0 {
                 model.linearise_into(&robot, buffer.get_or_insert_with(LinearSystem::default));
             }
-            let sys: &LinearSystem = match &buffer {
-                Some(b) if it > 0 => b,
-                _ => &sys0,
-            };
+            let sys: &LinearSystem = buffer.as_ref().expect("linearised into");
             evaluations += 1;
             if gain_ratio && it == 0 {
                 radius = opts.trust_region_mm.max(2.0 * prior_reach(&sys, &widths));
@@ -324,7 +330,10 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             // prior holds, and a set that changed from one iteration to the next
             // would move the answer with it.
             let motions = if it == 0 || opts.prior.is_some() { motions0.clone() } else { unseen(model, sys, opts) };
-            let sc = scale_and_project(sys, &motions, compact);
+            // The first iteration's scaling is `sc0`, made from the same system
+            // and motions before the loop.
+            let fresh = (it > 0).then(|| scale_and_project_reusing(sys, &motions, compact, kept_scaled.take(), &mut qr_work));
+            let sc = fresh.as_ref().unwrap_or(&sc0);
             let (mut d, s2) = linear_step(model, sys, &sc, &set, &total, opts, sigma2, &mut widths, it == 0, &mut first_rnn);
             sigma2 = s2;
             let limited = opts.prior.is_some() && limit_step(sys, &mut d, radius);
@@ -338,12 +347,13 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             robot = robot.perturbed(&ParamVector::new(set.clone(), d.iter().copied().collect())).expect("set checked");
             total += &d;
             iterations = it + 1;
-            let own = |buffer: &mut Option<LinearSystem>| if it == 0 { sys0.clone() } else { buffer.take().expect("linearised into") };
+            let own = |buffer: &mut Option<LinearSystem>| buffer.take().expect("linearised into");
             if !limited && ml <= tol_l && ma <= tol_a {
                 termination = Termination::Converged;
-                last = Some((own(&mut buffer), motions, sc));
+                last = Some((own(&mut buffer), motions, fresh.unwrap_or_else(|| sc0.clone())));
                 break;
             }
+            kept_scaled = fresh;
             if gain_ratio {
                 // The step keeps its linearisation (to be taken back from).
                 pending = Some(TakenStep::new(own(&mut buffer), d, limited, robot_before, &total, &widths, sigma2));
@@ -433,7 +443,6 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
             (sys, motions, sc)
         }
     };
-    let size0 = arm_size(&sys0);
     let size1 = arm_size(&sys);
     if sys.tips.is_empty() || !((size1 / size0 - 1.0).abs() < 0.05) {
         return Err(IdentifyError::Diverged {
@@ -520,7 +529,7 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
         iterations,
         errors: ParamVector::new(set.clone(), total.iter().copied().collect()),
         equations: sys.dx.len(),
-        residual_rms_initial: sys0.rms(),
+        residual_rms_initial: rms0,
         residual_rms_final: sys.rms(),
         history,
         unseen_motions: motions,

@@ -64,6 +64,35 @@ enum Line {
     Failure(FailedTouch),
 }
 
+/// A touch line read straight into its fields: the common line, without the
+/// buffering of every field that finding the tag of [`Line`] first takes. A
+/// line this does not read (another kind, a damaged one) is read as a
+/// [`Line`], which gives its record or its error as before.
+#[derive(Deserialize)]
+struct TouchLine {
+    kind: TouchKind,
+    index: u64,
+    plane: String,
+    joints_deg: [f64; 6],
+    location: [f64; 6],
+}
+
+/// The one kind [`TouchLine`] reads.
+#[derive(Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum TouchKind {
+    Touch,
+}
+
+impl Line {
+    fn parse(line: &str) -> serde_json::Result<Line> {
+        match serde_json::from_str::<TouchLine>(line) {
+            Ok(TouchLine { kind: TouchKind::Touch, index, plane, joints_deg, location }) => Ok(Line::Touch(Touch { index, plane, joints_deg, location })),
+            Err(_) => serde_json::from_str::<Line>(line),
+        }
+    }
+}
+
 /// The first line's kind and version, read before the rest of it.
 #[derive(Deserialize)]
 struct FirstLine {
@@ -295,7 +324,13 @@ fn parse_header<P: DeserializeOwned>(first: &str) -> Result<(LogHeader<P>, Vec<S
 pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<TouchLog<P>, LogError> {
     let pb = || path.to_path_buf();
     let ends_with_newline = bytes.last() == Some(&b'\n');
-    let text = String::from_utf8_lossy(bytes);
+    // A valid log is checked by `from_utf8`'s fast path (`from_utf8_lossy`
+    // walks it chunk by chunk: 4 % of identify's instructions on a 69 120-touch
+    // log); an invalid one is made lossy as before, to be refused line by line.
+    let text = match std::str::from_utf8(bytes) {
+        Ok(text) => std::borrow::Cow::Borrowed(text),
+        Err(_) => String::from_utf8_lossy(bytes),
+    };
     let lines: Vec<&str> = text.split_terminator('\n').collect();
     let Some(first) = lines.first() else {
         return Err(LogError::Header { path: pb(), message: "the log is empty: expected a header line".into() });
@@ -309,9 +344,21 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
     let mut torn_line = None;
     let mut records: Vec<(usize, u64)> = Vec::new();
     // Every index is used once: by one touch or one given-up index (the
-    // agent never reuses an index). Index → the line that has it.
-    let mut first_line_of: std::collections::HashMap<u64, usize> = std::collections::HashMap::new();
-    let mut once = |index: u64, line_no: usize| -> Result<(), LogError> {
+    // agent never reuses an index). While the indices rise, as the agent
+    // writes them, none can repeat and none is looked up; the first that does
+    // not rise puts those of `records` so far into a map, index → the line
+    // that has it, and every later one is checked against it.
+    let mut highest: Option<u64> = None;
+    let mut first_line_of: Option<std::collections::HashMap<u64, usize>> = None;
+    let mut once = |index: u64, line_no: usize, records: &[(usize, u64)]| -> Result<(), LogError> {
+        let first_line_of = match &mut first_line_of {
+            None if highest.is_none_or(|h| index > h) => {
+                highest = Some(index);
+                return Ok(());
+            }
+            None => first_line_of.insert(records.iter().map(|&(line, index)| (index, line)).collect()),
+            Some(map) => map,
+        };
         if let Some(&earlier) = first_line_of.get(&index) {
             return Err(LogError::Invalid { path: pb(), line: line_no, field: "index".into(), message: format!("index {index} is used twice: on line {earlier} and on line {line_no}") });
         }
@@ -325,7 +372,7 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
             continue;
         }
         let last = k + 1 == lines.len();
-        match serde_json::from_str::<Line>(line) {
+        match Line::parse(line) {
             Ok(Line::Touch(t)) => {
                 if header.feature(&t.plane).is_none() {
                     return Err(LogError::Invalid { path: pb(), line: line_no, field: "plane".into(), message: format!("plane {:?} is not a feature the header declares", t.plane) });
@@ -333,7 +380,7 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
                 if let Some(j) = t.joints_deg.iter().position(|v| !v.is_finite()) {
                     return Err(LogError::Invalid { path: pb(), line: line_no, field: "joints_deg".into(), message: format!("J{} is not a finite number", j + 1) });
                 }
-                once(t.index, line_no)?;
+                once(t.index, line_no, &records)?;
                 records.push((line_no, t.index));
                 touches.push(t);
             }
@@ -341,7 +388,7 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
             // the given-up record that follows it is.
             Ok(Line::Failure(f)) if !f.gives_up() => failures.push(f),
             Ok(Line::Failure(f)) => {
-                once(f.index, line_no)?;
+                once(f.index, line_no, &records)?;
                 records.push((line_no, f.index));
                 failures.push(f);
             }
@@ -461,6 +508,15 @@ mod tests {
         let text = text_of(&header(), &[touch(0), touch(1)]) + &failure(0);
         let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap_err().to_string();
         assert!(e.contains("line 4") && e.contains("on line 2 and on line 4"), "{e}");
+        // Out of order (the check no longer rides on rising indices): a
+        // repeat of an index from before or after the first fall is refused.
+        for (touches, want) in [([2, 0, 1, 0], "index 0 is used twice: on line 3 and on line 5"), ([1, 2, 0, 1], "index 1 is used twice: on line 2 and on line 5")] {
+            let text = text_of(&header(), &touches.map(touch));
+            let e = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap_err().to_string();
+            assert!(e.contains(want), "{touches:?}: {e}");
+            let unique = text_of(&header(), &touches[..3].iter().copied().map(touch).collect::<Vec<_>>());
+            assert_eq!(parse_log::<TestPlan>(Path::new("t.jsonl"), unique.as_bytes()).unwrap().touches.len(), 3, "{touches:?}");
+        }
         // Touches and failures in one sequence read fine.
         let text = text_of(&header(), &[touch(0)]) + &failure(1) + &serde_json::to_string(&Written::<()>::Touch(&touch(2))).unwrap() + "\n";
         let log = parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()).unwrap();
