@@ -39,7 +39,8 @@ for fault in $FAULTS; do
         out=$work/$seed${fault//[^a-z0-9]/}.jsonl
         "$BIN/puma-mock" --scenario mocks/scenarios/thesis-small.toml --seed "$seed" --time-scale 0 "$fault" > "$work/port" 2> "$work/mock.err" &
         mock=$!
-        for _ in $(seq 50); do [ -s "$work/port" ] && break; sleep 0.1; done
+        # The mock prints its port once it listens (seconds on a loaded machine).
+        for _ in $(seq 300); do [ -s "$work/port" ] && break; sleep 0.1; done
         port=$(head -1 "$work/port")
         start=$(date +%s.%N)
         set +e
@@ -92,6 +93,8 @@ EOF
 )
         case $verdict in FAIL*) failed=1 ;; esac
         printf '%-20s seed %-3s %7.1f s  %s  %s\n' "$fault" "$seed" "$wall" "$verdict" "$(tail -1 "$work/err")"
+        # A run that stopped: the error probecal gave.
+        case $verdict in FAIL*) grep -m1 '^error' "$work/err" | cut -c1-400 || true ;; esac
     done
     printf '%s\n' "${times[@]}" | sort -g | awk -v f="$fault" '{t[NR]=$1} END {m = (NR % 2) ? t[(NR+1)/2] : (t[NR/2]+t[NR/2+1])/2; printf "%-20s median %.1f s, worst %.1f s over %d seeds\n", f, m, t[NR], NR}'
 done
