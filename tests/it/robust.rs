@@ -201,6 +201,11 @@ fn joints_to_location(mock: &puma_mock::Mock, t: &probecal::touch::Touch) -> (f6
 /// One 30-touch run of the edge-search plan on thesis-small, world `seed`
 /// (which seeds the line's faults too), the mock at `time_scale`.
 async fn campaign_run(faults: LineFaults, seed: u64, time_scale: f64) -> CampaignRun {
+    campaign_run_with(probecal::agent::plan::Strategy::EdgeSearch, faults, seed, time_scale).await
+}
+
+/// [`campaign_run`] with the plan probing by `strategy`.
+async fn campaign_run_with(strategy: probecal::agent::plan::Strategy, faults: LineFaults, seed: u64, time_scale: f64) -> CampaignRun {
     use crate::agent::repo;
     let started = std::time::Instant::now();
     let mut scenario = puma_mock::Scenario::load(repo("mocks/scenarios/thesis-small.toml")).unwrap();
@@ -212,7 +217,8 @@ async fn campaign_run(faults: LineFaults, seed: u64, time_scale: f64) -> Campaig
     let mut link = probecal::link::val2::Link::connect(host, "duplex", Default::default()).await.expect("connect");
     link.enable_power().await.expect("power");
     link.calibrate().await.expect("calibrate");
-    let plan = plan("edge-search-three-planes", 10);
+    let mut plan = plan("edge-search-three-planes", 10);
+    plan.strategy = strategy;
     let mut sink = Memory::default();
     let report = run(&plan, &mut link, &mut sink).await;
     assert_eq!(sink.touches, report.touches, "{faults:?} seed {seed}: the sink has exactly the report's touches");
@@ -278,6 +284,27 @@ async fn fault_campaign_every_run_completes_clean() {
         for seed in [5u64, 52, 53] {
             let r = campaign_run(faults, seed, 1.0).await;
             let what = format!("{faults:?} seed {seed}");
+            println!("{what}: {:?}, {} touches, {:.0} simulated s, {} motions, {:?}", r.ended, r.touches, r.simulated_s, r.executed, r.stats);
+            problems.extend(campaign_problems(&what, &r));
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+/// The same campaign with the guarded cycle, which reads no `WHERE` between
+/// its passes: a shift whose reply is lost after a guarded stop has no start
+/// the link knows, and is settled by the probe's input (spec §6). Over the
+/// same three worlds and faults, every run completes clean. Before that
+/// settlement, 7 of these 9 runs stopped with `MotionUnconfirmed`
+/// (and on the pseudo-terminal, `STRATEGY=guarded scripts/fault-campaign.sh`,
+/// 14 of the 20 dropped-byte runs over seeds 1–10).
+#[tokio::test(start_paused = true)]
+async fn guarded_fault_campaign_every_run_completes_clean() {
+    let mut problems = Vec::new();
+    for faults in [LineFaults::Drop(0.005), LineFaults::Drop(0.01), LineFaults::Garble(0.005)] {
+        for seed in [5u64, 52, 53] {
+            let r = campaign_run_with(probecal::agent::plan::Strategy::Guarded, faults, seed, 1.0).await;
+            let what = format!("guarded, {faults:?} seed {seed}");
             println!("{what}: {:?}, {} touches, {:.0} simulated s, {} motions, {:?}", r.ended, r.touches, r.simulated_s, r.executed, r.stats);
             problems.extend(campaign_problems(&what, &r));
         }
