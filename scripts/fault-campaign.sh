@@ -42,6 +42,8 @@ for fault in $FAULTS; do
         # The mock prints its port once it listens (seconds on a loaded machine).
         for _ in $(seq 300); do [ -s "$work/port" ] && break; sleep 0.1; done
         port=$(head -1 "$work/port")
+        # No port: the mock did not start (once in 60 runs, cause unseen): say why.
+        [ -n "$port" ] || { echo "puma-mock gave no port within 30 s:"; cat "$work/mock.err"; } >&2
         start=$(date +%s.%N)
         set +e
         "$BIN/probecal" collect --port "$port" --plan "$plan" --out "$out" --power-on > "$work/out" 2> "$work/err"
