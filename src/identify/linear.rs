@@ -15,6 +15,32 @@ use crate::kinematics::identifiability::UnseenDirection;
 use crate::kinematics::{Identifiability, ParamSet};
 use nalgebra::{DMatrix, DVector};
 
+/// `H_p = H (I − g gᵀ)` for each unseen motion's scaled direction g, in
+/// place: `hg = H g` (summed column by column, as the matrix–vector product
+/// sums it) and the rank-one update, without the m × n product `hg gᵀ` the
+/// expression would allocate.
+fn project_out(hp: &mut DMatrix<f64>, gauge: &[DVector<f64>]) {
+    let m = hp.nrows();
+    if m == 0 {
+        return;
+    }
+    let mut hg = vec![0.0; m];
+    let columns = hp.as_mut_slice();
+    for g in gauge {
+        hg.fill(0.0);
+        for (c, gc) in columns.chunks_exact(m).zip(g.iter()) {
+            for (acc, v) in hg.iter_mut().zip(c) {
+                *acc += v * gc;
+            }
+        }
+        for (c, gc) in columns.chunks_exact_mut(m).zip(g.iter()) {
+            for (v, acc) in c.iter_mut().zip(&hg) {
+                *v -= acc * gc;
+            }
+        }
+    }
+}
+
 /// The column scaling with the unseen motions projected out; `compact` also
 /// makes the linearisation's one QR (`Scaled::rows`).
 pub(super) fn scale_and_project(sys: &LinearSystem, motions: &[UnseenMotion], compact: bool) -> Scaled {
@@ -43,27 +69,8 @@ pub(super) fn scale_and_project_reusing(sys: &LinearSystem, motions: &[UnseenMot
         c /= *si;
     }
     let gauge = gauge::scaled_basis(motions, &s);
-    // `H_p = H (I − g gᵀ)` for each g, in place: `hg = H g` (summed column by
-    // column, as the matrix–vector product sums it) and the rank-one update,
-    // without the m × n product `hg gᵀ` the expression would allocate.
+    project_out(&mut hp, &gauge);
     let m = hp.nrows();
-    let mut hg = vec![0.0; m];
-    if m > 0 {
-        let columns = hp.as_mut_slice();
-        for g in &gauge {
-            hg.fill(0.0);
-            for (c, gc) in columns.chunks_exact(m).zip(g.iter()) {
-                for (acc, v) in hg.iter_mut().zip(c) {
-                    *acc += v * gc;
-                }
-            }
-            for (c, gc) in columns.chunks_exact_mut(m).zip(g.iter()) {
-                for (v, acc) in c.iter_mut().zip(&hg) {
-                    *v -= acc * gc;
-                }
-            }
-        }
-    }
     // The one QR of the linearisation: [H_p ΔX] = Q R (see `Scaled::rows`).
     let (rows, rows_dx, compact) = if compact && m > n + 1 {
         if work.shape() != (m, n + 1) {
@@ -353,24 +360,8 @@ mod tests {
             c /= *si;
         }
         let gauge = gauge::scaled_basis(motions, &s);
+        project_out(&mut hp, &gauge);
         let m = hp.nrows();
-        let mut hg = vec![0.0; m];
-        if m > 0 {
-            let columns = hp.as_mut_slice();
-            for g in &gauge {
-                hg.fill(0.0);
-                for (c, gc) in columns.chunks_exact(m).zip(g.iter()) {
-                    for (acc, v) in hg.iter_mut().zip(c) {
-                        *acc += v * gc;
-                    }
-                }
-                for (c, gc) in columns.chunks_exact_mut(m).zip(g.iter()) {
-                    for (v, acc) in c.iter_mut().zip(&hg) {
-                        *v -= acc * gc;
-                    }
-                }
-            }
-        }
         let (rows, rows_dx, compact) = if compact && m > n + 1 {
             let mut a = DMatrix::zeros(m, n + 1);
             a.columns_mut(0, n).copy_from(&hp);
