@@ -387,6 +387,26 @@ async fn spoiling(command: &probecal::link::val2::Command, times: u32) -> (puma_
     (mock, link, spoilt)
 }
 
+/// [`spoiling`] `command`'s echo, then the arm at SPEED 2 stopped by a
+/// guarded pass on the z plate, where neither a reckoned location nor a
+/// `WHERE` tells where it stopped (the probe's signal is not read either).
+/// From `#start.z`, 27 mm above where the ball meets the plate (the plans go
+/// there from `#clear.z`), down to the plate (its face at z = −450, the ball
+/// 3 mm) and 20 mm beyond, more than the world's errors (0.015 rad) move the
+/// true ball from the nominal: the reaction stops the arm on the trigger.
+/// SPEED 2 keeps a reaction's stop well inside the probe's over-travel
+/// (spec §3.1).
+async fn spoiling_on_the_z_plate(command: &probecal::link::val2::Command) -> (puma_mock::Mock, probecal::link::val2::Link<Spoil<tokio::io::DuplexStream>>, Spoilt) {
+    use probecal::link::val2::{LocationName, Target};
+    let (mock, mut link, spoilt) = spoiling(command, 1).await;
+    link.move_to(Target::Named(LocationName::parse("#start.z").unwrap())).await.unwrap();
+    link.speed(2.0).await.unwrap();
+    let at = link.where_().await.unwrap();
+    let plate_ball_z = -450.0 + 3.0;
+    link.guarded_shift(0.0, 0.0, plate_ball_z - at.location[2] - 20.0).await.expect("the pass stops on the plate");
+    (mock, link, spoilt)
+}
+
 /// `CALIBRATE` whose echo loses a byte before its CR (`CALIBRA.E`: cancelled,
 /// never executed; seed 3 at 0.5 % dropped bytes met `CALIBRAE` on the
 /// pseudo-terminal) is sent again once `STATUS` says the arm is not
@@ -492,22 +512,10 @@ async fn a_shift_after_a_vouched_single_reading_is_settled_by_where() {
 /// case at its eighth touch.
 #[tokio::test(start_paused = true)]
 async fn a_guarded_step_of_unknown_start_is_settled_by_its_signal() {
-    use probecal::link::val2::{Command, LinkError, LocationName, Target};
+    use probecal::link::val2::{Command, LinkError, Target};
     for toward_plate in [true, false] {
         let dz = if toward_plate { -4.0 } else { 4.0 };
-        let (mock, mut link, spoilt) = spoiling(&Command::Moves(Target::Shift([0.0, 0.0, dz])), 1).await;
-        // Over the z plate, 27 mm above where the ball meets it (the plans
-        // go there from #clear.z).
-        link.move_to(Target::Named(LocationName::parse("#start.z").unwrap())).await.unwrap();
-        // Slow enough that a reaction's stop stays well inside the probe's
-        // over-travel (spec §3.1).
-        link.speed(2.0).await.unwrap();
-        let at = link.where_().await.unwrap();
-        // Down to the z plate (its face at z = −450, the ball 3 mm) and 20 mm
-        // beyond, more than the world's errors (0.015 rad) move the true
-        // ball from the nominal: the reaction stops the arm on the trigger.
-        let plate_ball_z = -450.0 + 3.0;
-        link.guarded_shift(0.0, 0.0, plate_ball_z - at.location[2] - 20.0).await.expect("the first pass stops on the plate");
+        let (mock, mut link, spoilt) = spoiling_on_the_z_plate(&Command::Moves(Target::Shift([0.0, 0.0, dz]))).await;
         assert!(link.probe_triggered().await.unwrap(), "the first pass ended on the plate");
         link.shift(0.0, 0.0, if toward_plate { 2.0 } else { 10.0 }).await.expect("the back-off runs");
         assert!(!link.probe_triggered().await.unwrap(), "backed off the plate");
@@ -537,12 +545,8 @@ async fn a_guarded_step_of_unknown_start_is_settled_by_its_signal() {
 /// `MotionUnconfirmed` on such a release at its fourteenth touch.
 #[tokio::test(start_paused = true)]
 async fn a_release_of_unknown_start_with_the_probe_still_on_is_taken_as_over() {
-    use probecal::link::val2::{Command, LocationName, Target};
-    let (mock, mut link, spoilt) = spoiling(&Command::Moves(Target::Shift([0.0, 0.0, 0.01])), 1).await;
-    link.move_to(Target::Named(LocationName::parse("#start.z").unwrap())).await.unwrap();
-    link.speed(2.0).await.unwrap();
-    let at = link.where_().await.unwrap();
-    link.guarded_shift(0.0, 0.0, -450.0 + 3.0 - at.location[2] - 20.0).await.expect("the pass stops on the plate");
+    use probecal::link::val2::{Command, Target};
+    let (mock, mut link, spoilt) = spoiling_on_the_z_plate(&Command::Moves(Target::Shift([0.0, 0.0, 0.01]))).await;
     assert!(link.probe_triggered().await.unwrap(), "the pass ended on the plate");
     let before = mock.with_controller(|c| c.motions);
     // 10 µm: less than the stop at SPEED 2 pressed the probe past its edge.
@@ -565,13 +569,9 @@ async fn a_release_of_unknown_start_with_the_probe_still_on_is_taken_as_over() {
 /// the first case at its twentieth touch.
 #[tokio::test(start_paused = true)]
 async fn a_back_off_of_unknown_start_is_settled_by_the_probe_going_off() {
-    use probecal::link::val2::{Command, LinkError, LocationName, Target};
+    use probecal::link::val2::{Command, LinkError, Target};
     for read_before in [true, false] {
-        let (mock, mut link, spoilt) = spoiling(&Command::Moves(Target::Shift([0.0, 0.0, 3.0])), 1).await;
-        link.move_to(Target::Named(LocationName::parse("#start.z").unwrap())).await.unwrap();
-        link.speed(2.0).await.unwrap();
-        let at = link.where_().await.unwrap();
-        link.guarded_shift(0.0, 0.0, -450.0 + 3.0 - at.location[2] - 20.0).await.expect("the pass stops on the plate");
+        let (mock, mut link, spoilt) = spoiling_on_the_z_plate(&Command::Moves(Target::Shift([0.0, 0.0, 3.0]))).await;
         if read_before {
             assert!(link.probe_triggered().await.unwrap(), "the pass ended on the plate");
         }
