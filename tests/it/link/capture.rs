@@ -75,8 +75,9 @@ async fn a_captured_session_replays_to_the_same_results() {
     assert_eq!(capture.header.serial.as_ref().map(|s| (s.baud, s.data_bits, s.stop_bits)), Some((9600, 8, 1)));
     let host = String::from_utf8_lossy(&capture.stream(Direction::Host)).into_owned();
     assert_eq!(host.matches("DO MOVES SHIFT(HERE BY 0,0,-0.5)\r").count(), 1);
-    // Offsets are kept: the lost reply cost the motion timeout.
-    assert!(capture.records.last().unwrap().at >= std::time::Duration::from_secs(120));
+    // Offsets are kept: the lost reply cost the cold motion wait (10 s,
+    // no motion measured yet).
+    assert!(capture.records.last().unwrap().at >= std::time::Duration::from_secs(10));
 
     let (replay, handle) = Replay::new(&capture, Pace::AsFastAsPossible);
     let mut link = Link::connect(replay, "replay", LinkConfig::default()).await.unwrap();

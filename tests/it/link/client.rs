@@ -222,8 +222,13 @@ async fn a_lost_motion_reply_is_settled_by_where_showing_the_target() {
     let (r, t) = with_fake(script, async |l| l.moves_to(Target::Trans(target)).await).await;
     r.unwrap();
     assert_eq!(t.executed(line), 1, "a motion whose reply was lost must not be sent again");
-    // It waited the motion timeout, not the query timeout, before deciding.
-    assert!(start.elapsed() >= Duration::from_secs(120));
+    // Before any motion is measured it waits the cold motion wait (10 s,
+    // pace.rs), not the query's 2 s, before resynchronising; and not the
+    // spec's 120 s, which cost a run two minutes for one lost prompt: the
+    // resynchronisation, answered at once by an idle controller, found the
+    // prompt lost rather than the arm still moving.
+    let waited = start.elapsed();
+    assert!(waited >= Duration::from_secs(10) && waited < Duration::from_secs(12), "waited {waited:?}");
 }
 
 #[tokio::test(start_paused = true)]

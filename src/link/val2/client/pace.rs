@@ -25,6 +25,14 @@
 //! stopped, and `WHERE` then settles whether it ran (recovery.rs) — a motion
 //! is never sent again on a timeout alone. Calibration and `DELAY` keep the
 //! spec's waits.
+//!
+//! Before the session has measured [`WARM`] motions there is nothing to pace
+//! their replies on, and the spec's 120 s made a prompt lost in the first
+//! motions of a session cost two minutes (one run of the noisy-line campaign
+//! in ten). Those replies are waited for [`COLD_MOTION`] instead, the
+//! resynchronisation after it the spec's 120 s: a motion still running then is
+//! not lost either, its controller answers the resynchronisation when the arm
+//! stops, and the motion counts as done on its own late `OK` (recovery.rs).
 
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -43,6 +51,12 @@ const MARGIN: u32 = 4;
 const FLOOR: Duration = Duration::from_millis(40);
 /// Timeouts in a row that may each double the waits.
 const MAX_STRETCH: u32 = 6;
+/// The wait for a motion's reply before any motion is measured: longer than
+/// a PUMA 560's motions across its work space at the speeds a plan uses (a
+/// joint's 320° at 150°/s × SPEED 20 is 11 s, the mock's profile, spec §7.1),
+/// short against the spec's 120 s. A motion that outlasts it costs one
+/// resynchronisation, not a second sending (see the module's text).
+pub(super) const COLD_MOTION: Duration = Duration::from_secs(10);
 
 /// The largest of the last [`WINDOW`] samples.
 #[derive(Debug, Clone, Default)]
@@ -142,6 +156,20 @@ impl Pace {
         }
     }
 
+    /// How long to wait for the first byte of the reply to a command of
+    /// `class` just sent: [`first_byte`](Self::first_byte), except a motion's
+    /// before any is measured, [`COLD_MOTION`] (stretched by timeouts like
+    /// the rest, up to the spec's). The resynchronisation after a motion keeps
+    /// `first_byte`'s wait: the spec's until motions are measured.
+    pub(super) fn reply_first_byte(&self, class: CommandClass, baud: u32) -> Duration {
+        match class {
+            CommandClass::Motion if !self.fixed && self.motion.max().is_none() => {
+                COLD_MOTION.saturating_mul(1 << self.stretch).min(class.timeouts().first_byte)
+            }
+            _ => self.first_byte(class, baud),
+        }
+    }
+
     /// The longest silence between two bytes of a reply.
     pub(super) fn idle(&self, class: CommandClass, baud: u32) -> Duration {
         self.scaled(self.gap.max(), byte_time(baud) * 2, class.timeouts().idle)
@@ -174,11 +202,15 @@ mod tests {
         let idle = p.idle(q, 9600);
         assert!((idle.as_secs_f64() - 0.04608).abs() < 1e-4, "{idle:?}");
         assert!((p.first_byte(q, 9600).as_secs_f64() - (0.04 + 320.0 / 960.0 + 0.012)).abs() < 1e-4);
-        assert_eq!(p.first_byte(CommandClass::Motion, 9600), Duration::from_secs(120), "no motion measured yet");
+        let m = CommandClass::Motion;
+        assert_eq!(p.first_byte(m, 9600), Duration::from_secs(120), "no motion measured yet: the resynchronisation waits the spec's");
+        assert_eq!(p.reply_first_byte(m, 9600), COLD_MOTION, "no motion measured yet: the reply is waited for the cold wait");
+        assert_eq!(p.reply_first_byte(q, 9600), p.first_byte(q, 9600), "other classes: the same wait");
         for _ in 0..WARM {
             p.motion(Duration::from_millis(500));
         }
-        assert!((p.first_byte(CommandClass::Motion, 9600).as_secs_f64() - (0.04 + 0.00104 + 2.0)).abs() < 1e-4);
+        assert!((p.first_byte(m, 9600).as_secs_f64() - (0.04 + 0.00104 + 2.0)).abs() < 1e-4);
+        assert_eq!(p.reply_first_byte(m, 9600), p.first_byte(m, 9600), "measured: the paced wait for both");
         for k in 1..=MAX_STRETCH {
             p.timed_out();
             assert!(p.idle(q, 9600) >= idle * (1 << k).min(21), "stretch {k}");
@@ -192,5 +224,20 @@ mod tests {
             fixed.gap(Duration::from_millis(1));
         }
         assert_eq!(fixed.idle(q, 9600), Duration::from_secs(1));
+        assert_eq!(fixed.reply_first_byte(CommandClass::Motion, 9600), Duration::from_secs(120), "pacing off: the spec's, cold or not");
+    }
+
+    /// A timeout stretches the cold wait for a motion's reply as it stretches
+    /// the measured ones, never beyond the spec's 120 s.
+    #[test]
+    fn the_cold_motion_wait_stretches_up_to_the_spec() {
+        let mut p = Pace::new(true);
+        let m = CommandClass::Motion;
+        for k in 1..=MAX_STRETCH {
+            p.timed_out();
+            assert_eq!(p.reply_first_byte(m, 9600), (COLD_MOTION * (1 << k)).min(Duration::from_secs(120)), "stretch {k}");
+        }
+        p.succeeded();
+        assert_eq!(p.reply_first_byte(m, 9600), COLD_MOTION);
     }
 }

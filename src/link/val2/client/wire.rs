@@ -88,7 +88,7 @@ impl<S: Transport> Link<S> {
                 }
             }
         }
-        let (first, idle) = (self.pace.first_byte(class, baud), self.pace.idle(class, baud));
+        let (first, idle) = (self.pace.reply_first_byte(class, baud), self.pace.idle(class, baud));
         let (reply, burst) = self.read_reply(first, idle).await?;
         if let Err(LineFault::ReplyTimeout { .. }) = &reply {
             self.timed_out();
