@@ -481,3 +481,40 @@ async fn a_lost_shift_reply_after_a_completed_moves_is_settled_by_the_reckoned_l
     r.unwrap();
     assert_eq!(t.executed(line), 1);
 }
+
+/// A motion far longer than the session's recent ones: four 100 ms steps pace
+/// the wait for a motion's reply to 0.44 s (40 ms + a byte + 4 × 100 ms), and
+/// the resynchronisation that follows must outwait the arm, not give up after
+/// its five paced attempts (5 s: the line was called dead while a 20 s motion
+/// ran). Its waits double, 0.88 s (stretched by the reply's timeout), 1.8,
+/// 3.5, 7.1 and 14.1 s, so five Ctrl-U CRs are written before the arm stops
+/// at 20 s; the controller then prints the motion's prompt and answers each
+/// in turn, and the motion counts as done on its own late prompt, sent once.
+#[tokio::test(start_paused = true)]
+async fn a_motion_far_longer_than_the_recent_ones_is_waited_for() {
+    let short = "DO MOVES SHIFT(HERE BY 0,0,-0.5)";
+    let long = "DO MOVES TRANS(400,150,-300.5,0,90,0)";
+    let mut script = Vec::new();
+    for _ in 0..4 {
+        script.extend(vec![expect(short), send(short), expect([CR]), send("\r\n"), Step::Wait(Duration::from_millis(100)), send(".")]);
+    }
+    script.extend(vec![expect(long), send(long), expect([CR]), send("\r\n"), Step::Wait(Duration::from_secs(20))]);
+    let answers = 5;
+    script.extend((0..answers).map(|_| expect([probecal::link::val2::dialect::CTRL_U, CR])));
+    script.push(send(format!(".{}", "\r\n.\r\n.".repeat(answers))));
+    let start = tokio::time::Instant::now();
+    let (r, t) = with_fake(script, async |l| {
+        for _ in 0..4 {
+            l.shift(0.0, 0.0, -0.5).await?;
+        }
+        let before = start.elapsed();
+        l.moves_to(Target::Trans(BELOW.location)).await?;
+        Ok::<_, LinkError>((before, start.elapsed(), l.stats()))
+    })
+    .await;
+    let (before, after, stats) = r.unwrap();
+    assert!(after - before >= Duration::from_secs(20), "the long motion took {:?}", after - before);
+    assert_eq!(t.executed(long), 1);
+    assert_eq!(t.executed(short), 4);
+    assert_eq!(stats.resyncs, 1, "{stats:?}");
+}

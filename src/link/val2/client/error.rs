@@ -46,7 +46,7 @@ pub enum LinkError {
     Open(#[from] OpenError),
     #[error(transparent)]
     Capture(#[from] CaptureWriteError),
-    #[error("serial line {port} is dead: nothing came back in {attempts} attempts to get the prompt (each waiting {waited:?}); check the cable, the port and the baud rate")]
+    #[error("serial line {port} is dead: nothing came back in {attempts} attempts to get the prompt ({waited:?} in all); check the cable, the port and the baud rate")]
     DeadLine { port: String, attempts: u32, waited: Duration },
     #[error("no prompt from the controller on {port} in {attempts} attempts; last heard {got:?}; check the baud rate and that the controller is at its monitor prompt")]
     NoPrompt { port: String, attempts: u32, got: String },

@@ -165,13 +165,33 @@ impl<S: Transport> Link<S> {
         // a stale answer as its echo.
         let mut written = 0usize;
         let mut prompts = 0usize;
-        for attempt in 1..=self.cfg.sync_attempts {
+        // After a motion the controller may still be moving, and answers
+        // only when the arm stops: its resynchronisation doubles its wait at
+        // each attempt (up to the spec's wait for a motion) and does not give
+        // up before the spec's wait has passed, however short the session's
+        // recent motions were. Paced on a few short steps alone, five attempts
+        // gave a 20 s motion 5 s before the line was called dead. Each attempt
+        // writes one Ctrl-U CR, so a long motion is answered a handful of them,
+        // not one every paced wait.
+        let spec = class.timeouts().first_byte;
+        let patient = matches!(class, CommandClass::Motion);
+        let started = Instant::now();
+        let mut wait = first;
+        let mut attempt = 0u32;
+        loop {
+            attempt += 1;
+            if attempt > self.cfg.sync_attempts && !(patient && started.elapsed() < spec) {
+                break;
+            }
+            if attempt > 1 && patient {
+                wait = wait.saturating_mul(2).min(spec);
+            }
             self.write(&[CTRL_U, CR]).await?;
             written += 1;
             heard.clear();
             heard.extend(self.rx.drain(..));
             prompts += count_prompts(&heard);
-            let mut deadline = Instant::now() + first;
+            let mut deadline = Instant::now() + wait;
             // Bounded so that a line spewing garbage cannot keep us here.
             while heard.len() < MAX_REPLY {
                 match self.next_byte(deadline).await? {
@@ -202,9 +222,9 @@ impl<S: Transport> Link<S> {
             debug!(port = %self.port, attempt, heard = %lossy(&heard), "no prompt yet");
         }
         if anything {
-            Err(LinkError::NoPrompt { port: self.port.clone(), attempts: self.cfg.sync_attempts, got: lossy(&heard) })
+            Err(LinkError::NoPrompt { port: self.port.clone(), attempts: attempt - 1, got: lossy(&heard) })
         } else {
-            Err(LinkError::DeadLine { port: self.port.clone(), attempts: self.cfg.sync_attempts, waited: first })
+            Err(LinkError::DeadLine { port: self.port.clone(), attempts: attempt - 1, waited: started.elapsed() })
         }
     }
 
