@@ -3,9 +3,11 @@
 //! closed-form PUMA inverse (Appendix 2) and the Newton refinement on a perturbed
 //! robot. Run with `cargo bench --bench kinematics`.
 //!
-//! The `Robot` methods prepare the chain (the twists' cosines, the base and TOOL
-//! transforms) on every call; `prepared` measures the same quantities on a chain
-//! prepared once, as the identifier evaluates them at every touch.
+//! The `Robot` methods reuse the chain (the twists' cosines, the base and TOOL
+//! transforms) last prepared on the thread after a test of the robot's numbers;
+//! `prepared` measures the same quantities on a chain prepared once, as the
+//! identifier evaluates them at every touch, and `prepare` what a changed robot
+//! pays on top.
 
 use divan::{Bencher, black_box};
 use probecal::kinematics::presets::puma560_probe;
@@ -78,9 +80,14 @@ mod profile {
 /// A posture away from the singularities, in the PUMA's joint ranges.
 const Q: Joints = [0.4, -0.9, 2.6, 0.3, 0.7, -1.2];
 
+/// The cached path of every call after the first. The first call, which
+/// prepares the chain, is made before timing: run alone (a filter of just this
+/// benchmark) divan would otherwise take its microseconds for the cost of a
+/// call and time one call per sample, the timer's 20 ns in each.
 #[divan::bench]
 fn forward_kinematics(b: Bencher) {
     let robot = puma560_probe();
+    black_box(robot.fk(&Q));
     b.bench(|| black_box(&robot).fk(black_box(&Q)));
 }
 
