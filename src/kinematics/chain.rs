@@ -195,7 +195,7 @@ impl Chain {
     }
 
     /// Frame 6 in the world frame.
-    #[inline]
+    #[inline(always)]
     pub fn flange(&self, q: &Joints) -> Axes {
         let mut f = self.frame0;
         for (link, &qi) in self.links.iter().zip(q) {

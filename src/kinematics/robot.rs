@@ -60,6 +60,57 @@ pub struct Frames {
     pub tool: Pose,
 }
 
+/// Whether two robots hold the same numbers bit for bit: the test by which
+/// [`Robot::with_chain`] reuses a chain, checked on every per-call method.
+///
+/// Stricter than the derived `==`, and that is what the cache needs: a chain
+/// prepared from `0.0` is not always the one prepared from `−0.0` (a zero
+/// twist keeps its sign as its sine), which `==` takes for the same robot,
+/// while bit-identical robots always give bit-identical chains. A NaN anywhere
+/// makes `==` false, so such a robot prepared a chain on every call; here it
+/// reuses one only if its bits are the same, which again gives the same chain.
+/// Written as one OR of XORs over all 48 numbers and a single test at the
+/// end, without the early exits of `==` (two branches per field), so that
+/// LLVM vectorises it: 124 instructions a call (out of line) against the
+/// derived `==`'s 179 (callgrind, `PROBECAL_PROFILE=1` of benches/kinematics.rs).
+#[inline(always)]
+fn same_bits(a: &Robot, b: &Robot) -> bool {
+    let mut differ = match (&a.link0, &b.link0) {
+        (Some(la), Some(lb)) => differing_bits(link_bits(la), link_bits(lb)),
+        (None, None) => 0,
+        _ => 1,
+    };
+    differ |= differing_bits(pose_bits(&a.boff), pose_bits(&b.boff));
+    for (la, lb) in a.links.iter().zip(&b.links) {
+        differ |= differing_bits(link_bits(la), link_bits(lb));
+    }
+    differ |= differing_bits(tool_bits(&a.tool), tool_bits(&b.tool));
+    differ == 0
+}
+
+/// The bits in which two lists of numbers differ, ORed together: zero exactly
+/// when every number has the same bits.
+#[inline(always)]
+fn differing_bits<const N: usize>(a: [u64; N], b: [u64; N]) -> u64 {
+    a.iter().zip(&b).fold(0, |differ, (x, y)| differ | (x ^ y))
+}
+
+#[inline(always)]
+fn link_bits(l: &Link) -> [u64; 5] {
+    [l.a, l.d, l.alpha, l.theta_offset, l.beta].map(f64::to_bits)
+}
+
+#[inline(always)]
+fn tool_bits(t: &Tool) -> [u64; 6] {
+    [t.x, t.y, t.z, t.roll, t.pitch, t.yaw].map(f64::to_bits)
+}
+
+#[inline(always)]
+fn pose_bits(p: &Pose) -> [u64; 7] {
+    let (r, t) = (&p.rotation.coords, &p.translation.vector);
+    [r.x, r.y, r.z, r.w, t.x, t.y, t.z].map(f64::to_bits)
+}
+
 impl Robot {
     /// Links 1–6 with the world frame at D-H frame 0 and no tool.
     pub fn new(links: [Link; 6]) -> Self {
@@ -81,20 +132,42 @@ impl Robot {
     /// (forward kinematics, the Jacobians) are called many times on one robot
     /// (a simulation, a sweep, the inverse's refinement), so the chain last
     /// prepared on this thread is kept with the robot it came from and reused
-    /// while the robot compares equal: the same chain, so the same numbers.
+    /// while the robot holds the same numbers bit for bit ([`same_bits`]): the
+    /// chain is a function of those bits, so reusing it gives the numbers a
+    /// fresh one would.
+    ///
+    /// Inlined whole into each method, with `f` and the chain's pass (the
+    /// forward kinematics is called in loops: a call and a copy of the frames
+    /// out and back cost as much as the test of the robot).
+    #[inline(always)]
     fn with_chain<R>(&self, f: impl FnOnce(&Chain) -> R) -> R {
         thread_local! {
             static LAST: RefCell<Option<(Robot, Chain)>> = const { RefCell::new(None) };
         }
-        LAST.with(|cell| match cell.try_borrow_mut() {
-            Ok(mut slot) => {
-                if !matches!(&*slot, Some((robot, _)) if robot == self) {
-                    *slot = Some((self.clone(), Chain::new(self)));
+        // Preparing is the rare case and its copies are large: out of line, so
+        // that the hit path stays small enough to be inlined whole.
+        #[cold]
+        #[inline(never)]
+        fn prepare<'s>(slot: &'s mut Option<(Robot, Chain)>, robot: &Robot) -> &'s Chain {
+            &slot.insert((robot.clone(), Chain::new(robot))).1
+        }
+        LAST.with(|cell| {
+            let mut slot = cell.try_borrow_mut();
+            let fresh;
+            // One call of `f`, so that it is inlined here with the chain's
+            // steps: the cache hit costs the test and no more.
+            let chain = match &mut slot {
+                Ok(slot) => match &**slot {
+                    Some((robot, chain)) if same_bits(robot, self) => chain,
+                    _ => prepare(slot, self),
+                },
+                // Called from inside `f` (not done today): prepare afresh.
+                Err(_) => {
+                    fresh = Chain::new(self);
+                    &fresh
                 }
-                f(&slot.as_ref().expect("just filled").1)
-            }
-            // Called from inside `f` (not done today): prepare afresh.
-            Err(_) => f(&Chain::new(self)),
+            };
+            f(chain)
         })
     }
 
@@ -245,5 +318,55 @@ impl Robot {
         let a = self.params(set)?;
         let b = other.params(set)?;
         Some(ParamVector::new(set.clone(), b.values.iter().zip(&a.values).map(|(b, a)| b - a).collect()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::presets::{puma560_modified_with_base, puma560_probe};
+
+    /// The next number above `x` (one unit in the last place).
+    fn next_up(x: f64) -> f64 {
+        if x == 0.0 { f64::from_bits(1) } else if x > 0.0 { f64::from_bits(x.to_bits() + 1) } else { f64::from_bits(x.to_bits() - 1) }
+    }
+
+    /// The cache's test sees every one of the robot's 48 numbers: one unit in
+    /// the last place in any of them, or a sign of zero, is another robot.
+    #[test]
+    fn same_bits_sees_every_number_of_the_robot() {
+        let robot = puma560_modified_with_base();
+        assert!(robot.link0.is_some(), "the robot of Table 4.4 has the base link, so all 48 numbers are there");
+        assert!(same_bits(&robot, &robot.clone()));
+        let mut seen = 0;
+        for id in ParamSet::everything(0, true).iter() {
+            let mut other = robot.clone();
+            let v = other.param_mut(id).unwrap();
+            *v = next_up(*v);
+            assert!(!same_bits(&robot, &other) && !same_bits(&other, &robot), "{id} changed by one ulp");
+            seen += 1;
+        }
+        for i in 0..7 {
+            let mut other = robot.clone();
+            let x = if i < 4 { &mut other.boff.rotation.as_mut_unchecked().coords[i] } else { &mut other.boff.translation.vector[i - 4] };
+            *x = next_up(*x);
+            assert!(!same_bits(&robot, &other), "BOFF number {i} changed by one ulp");
+            seen += 1;
+        }
+        assert_eq!(seen, 48, "5 numbers for each of links 0–6, the TOOL's 6 and BOFF's 7");
+        // A zero twist of either sign: `==` takes them for the same robot.
+        let k = robot.links.iter().position(|l| l.alpha == 0.0).expect("the PUMA has zero twists");
+        let mut negative = robot.clone();
+        negative.links[k].alpha = -0.0;
+        assert!(negative == robot && !same_bits(&negative, &robot));
+        // With and without link 0 (the base link's numbers all zero there).
+        let probe = puma560_probe();
+        let mut with_base = probe.clone();
+        with_base.link0 = Some(Link::dh(0.0, 0.0, 0.0));
+        assert!(same_bits(&probe, &probe.clone()) && !same_bits(&probe, &with_base) && !same_bits(&with_base, &probe));
+        // A NaN reuses the chain only with the same bits.
+        let mut nan = robot.clone();
+        nan.tool.x = f64::NAN;
+        assert!(same_bits(&nan, &nan.clone()) && nan != nan.clone());
     }
 }
