@@ -81,10 +81,11 @@ mod profile {
 const Q: Joints = [0.4, -0.9, 2.6, 0.3, 0.7, -1.2];
 
 /// The cached path of every call after the first. The first call, which
-/// prepares the chain, is made before timing: run alone (a filter of just this
-/// benchmark) divan would otherwise take its microseconds for the cost of a
-/// call and time one call per sample, the timer's 20 ns in each.
-#[divan::bench]
+/// prepares the chain, is made before timing, and a sample is 32 calls (as
+/// divan chooses for the prepared chain): left to choose, divan took the
+/// first sample's microseconds for the cost of a call and timed one call per
+/// sample, the timer's 20 ns in each.
+#[divan::bench(sample_size = 32)]
 fn forward_kinematics(b: Bencher) {
     let robot = puma560_probe();
     black_box(robot.fk(&Q));
