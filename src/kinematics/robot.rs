@@ -75,6 +75,8 @@ pub struct Frames {
 /// derived `==`'s 179 (callgrind, `PROBECAL_PROFILE=1` of benches/kinematics.rs).
 #[inline(always)]
 fn same_bits(a: &Robot, b: &Robot) -> bool {
+    // Every field of the robot is compared below (a new one fails to compile).
+    let Robot { link0: _, boff: _, links: _, tool: _ } = a;
     let mut differ = match (&a.link0, &b.link0) {
         (Some(la), Some(lb)) => differing_bits(link_bits(la), link_bits(lb)),
         (None, None) => 0,
@@ -97,12 +99,16 @@ fn differing_bits<const N: usize>(a: [u64; N], b: [u64; N]) -> u64 {
 
 #[inline(always)]
 fn link_bits(l: &Link) -> [u64; 5] {
-    [l.a, l.d, l.alpha, l.theta_offset, l.beta].map(f64::to_bits)
+    // Destructured whole, so that a field added to the link fails to compile
+    // here instead of being left out of the cache's test.
+    let Link { a, d, alpha, theta_offset, beta } = *l;
+    [a, d, alpha, theta_offset, beta].map(f64::to_bits)
 }
 
 #[inline(always)]
 fn tool_bits(t: &Tool) -> [u64; 6] {
-    [t.x, t.y, t.z, t.roll, t.pitch, t.yaw].map(f64::to_bits)
+    let Tool { x, y, z, roll, pitch, yaw } = *t;
+    [x, y, z, roll, pitch, yaw].map(f64::to_bits)
 }
 
 #[inline(always)]
