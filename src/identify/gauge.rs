@@ -122,7 +122,7 @@ pub fn unseen_motions(set: &ParamSet, sys: &LinearSystem) -> Vec<UnseenMotion> {
         return Vec::new();
     }
     // Stack the position Jacobians (A, 3m × n) and the motions' displacement
-    // fields (F, 3m × 7), then two products give the normal equations. An exact
+    // fields (F, 3m × 7); one SVD of A gives every motion's representation. An exact
     // representation holds at every touch, so a sample of the touches decides it
     // as well as all of them, provided it has rows to spare over the unknowns.
     let stride = (sys.tips.len() / (2 * n).div_ceil(3).max(1)).clamp(1, 8);
@@ -135,30 +135,38 @@ pub fn unseen_motions(set: &ParamSet, sys: &LinearSystem) -> Vec<UnseenMotion> {
             f.fixed_view_mut::<3, 1>(3 * l, k).copy_from(&m.field(&sys.tips[t]));
         }
     }
-    let ata = super::rnn::gram(&a);
-    let atb = a.tr_mul(&f);
     let bb: Vec<f64> = f.column_iter().map(|c| c.norm_squared()).collect();
-    let svd = ata.clone().svd(true, true);
-    let tol = 1e-13 * svd.singular_values.max();
+    let column_norms: Vec<f64> = a.column_iter().map(|c| c.norm()).collect();
+    // The least-squares representation from the SVD of A itself, not of the
+    // normal equations AᵀA: those square A's condition number, and their
+    // rounding (about 1e-7 of the field on the PUMA's touches) is no longer
+    // rounding-sized once the columns are scaled. A shift along z0 is Δd1
+    // exactly; solved from AᵀA it also carried 3e-7 mm of a5 and d5 that
+    // changed with the last bits of the data, and d1's column, numerically
+    // zero in H, scaled those into the seen basis: the prior along the
+    // touches' weakest direction, and so the answer, moved with them (a 1e-9°
+    // change to one joint reading moved a5 by 0.2 mm). Singular values below
+    // √1e-13 of the largest are dropped, as 1e-13 of AᵀA's were.
+    let svd = a.clone().svd(true, true);
+    let tol = 1e-13f64.sqrt() * svd.singular_values.max();
     // How large `H v` would be for a generic motion of the same size: the ratio of
     // the constraint matrix's size to the position Jacobian's, times the size of
     // the motion's displacement field.
-    let gain = sys.h.norm() / ata.trace().max(f64::MIN_POSITIVE).sqrt();
+    let gain = sys.h.norm() / a.norm().max(f64::MIN_POSITIVE);
     let mut out = Vec::new();
     for (k, m) in Motion::ALL.iter().enumerate() {
-        let Ok(mut v) = svd.solve(&atb.column(k).into_owned(), tol) else { continue };
+        let Ok(mut v) = svd.solve(&f.column(k).into_owned(), tol) else { continue };
         // Drop the terms that only carry rounding (their share of the field below
         // 1e-9): a rotation about z0 is θ1 alone, and a few 1e-11 of other
         // parameters would, once columns are scaled, point the direction elsewhere
         // wherever a column of H is numerically zero.
         for i in 0..n {
-            if v[i].abs() * ata[(i, i)].sqrt() < 1e-9 * bb[k].sqrt() {
+            if v[i].abs() * column_norms[i] < 1e-9 * bb[k].sqrt() {
                 v[i] = 0.0;
             }
         }
-        // ‖Jv − f‖² = vᵀAᵀAv − 2vᵀAᵀf + fᵀf.
-        let misfit2 = (v.dot(&(&ata * &v)) - 2.0 * v.dot(&atb.column(k)) + bb[k]).max(0.0);
-        if misfit2.sqrt() > REPRESENTABLE * bb[k].sqrt() {
+        let misfit = (&a * &v - f.column(k)).norm();
+        if misfit > REPRESENTABLE * bb[k].sqrt() {
             continue;
         }
         let hv = &sys.h * &v;

@@ -6,9 +6,12 @@
 //! `identify.rs` by seed, with and without noise and a gauge block, the general
 //! planes, the benchmark's 180 touches, the full-pose problems of Tables 4.2 and
 //! 4.5), stored with their joint readings rounded to 1e-10° so that they do not
-//! depend on the kinematics that generated them. The answers were recorded on
-//! those stored inputs by the identifier of commit 7559b4b
-//! (`PROBECAL_RECORD_ANSWERS="<who>" cargo test --test it answers::`). A change
+//! depend on the kinematics that generated them. The answers are recorded on
+//! those stored inputs (`PROBECAL_RECORD_ANSWERS="<why>" cargo test --test it
+//! answers::`; the fixture's `recorded_by` says why they were last recorded:
+//! the unseen motions solved from the position Jacobian's SVD instead of its
+//! normal equations, which left 108 of the 134 answers stable to 1e-10 mm
+//! under a unit in the last place of the readings, against 84). A change
 //! that means to change an answer (a new estimator) records them again the same
 //! way, and says so in its commit.
 //!

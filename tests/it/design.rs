@@ -213,7 +213,7 @@ fn a_pilot_log_gives_the_design_its_widths() {
 /// The report of a designed plan's run shows each plate's listed and touched
 /// locations and the design's stated prediction beside the run's and the
 /// truth: on the stored seed-1 log of the README's designed plan, the plan's
-/// header note (0.211 mm near the plates) and the run's own 0.217 mm
+/// header note (0.211 mm near the plates) and the run's own 0.214 mm
 /// (`map::designed_plan_seeds_volumetric_accuracy`'s figure).
 #[test]
 fn the_report_shows_the_designed_touches_and_the_stated_prediction() {
@@ -234,7 +234,7 @@ fn the_report_shows_the_designed_touches_and_the_stated_prediction() {
         assert!(section.contains(&format!("<td class=\"l\">{}</td><td>{n}</td><td>{n}</td>", p.name)), "plate {}: {section}", p.name);
     }
     let note = plan.design.as_ref().unwrap();
-    assert!(section.contains(&format!("<td class=\"l\">plates</td><td>{:.3}</td><td>0.217</td>", note.predicted_plates_rms_mm)), "{section}");
+    assert!(section.contains(&format!("<td class=\"l\">plates</td><td>{:.3}</td><td>0.214</td>", note.predicted_plates_rms_mm)), "{section}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

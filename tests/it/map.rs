@@ -154,21 +154,21 @@ fn posterior_covariance_predicts_the_error_over_seeds() {
 #[test]
 fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.308, 0.741),
-        (0.121, 0.348),
-        (0.121, 0.463),
-        (0.194, 0.438),
-        (0.250, 0.563),
-        (0.291, 0.714),
-        (0.350, 0.902),
-        (0.260, 0.677),
-        (0.192, 0.453),
-        (0.258, 0.650),
+        (0.309, 0.713),
+        (0.110, 0.302),
+        (0.121, 0.446),
+        (0.176, 0.483),
+        (0.245, 0.547),
+        (0.287, 0.592),
+        (0.341, 0.863),
+        (0.255, 0.565),
+        (0.182, 0.575),
+        (0.255, 0.599),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.321, 0.330, 0.299, 0.328, 0.330, 0.333, 0.318, 0.322, 0.319, 0.331];
+    const PREDICTED_PLATES: [f64; 10] = [0.318, 0.316, 0.298, 0.306, 0.322, 0.331, 0.301, 0.317, 0.295, 0.328];
     // The 95 % bound the verdict reads (scripts/calibration-seeds.sh's
     // bound-plates column): 1.8 times the expected RMS, every seed beyond 0.2 mm.
-    const BOUND_PLATES: [f64; 10] = [0.573, 0.592, 0.537, 0.585, 0.591, 0.597, 0.577, 0.579, 0.574, 0.593];
+    const BOUND_PLATES: [f64; 10] = [0.568, 0.564, 0.534, 0.542, 0.575, 0.594, 0.544, 0.568, 0.527, 0.587];
     ten_seeds_hold_their_figures(SEEDS, &MEASURED, &PREDICTED_PLATES, &BOUND_PLATES);
     // What the logs say of the collection: the agent's check before each
     // approach redraws, the controller refuses none (the agent before the
@@ -197,21 +197,21 @@ fn run_sim_seeds_volumetric_accuracy_under_the_map_rule() {
 #[test]
 fn designed_plan_seeds_volumetric_accuracy() {
     const MEASURED: [(f64, f64); 10] = [
-        (0.152, 0.155),
-        (0.225, 0.433),
-        (0.193, 0.478),
-        (0.198, 0.651),
+        (0.150, 0.152),
+        (0.224, 0.438),
+        (0.193, 0.472),
+        (0.195, 0.644),
         (0.155, 0.289),
         (0.091, 0.364),
-        (0.045, 0.256),
-        (0.162, 0.246),
-        (0.068, 0.263),
+        (0.044, 0.254),
+        (0.162, 0.245),
+        (0.069, 0.260),
         (0.027, 0.132),
     ];
-    const PREDICTED_PLATES: [f64; 10] = [0.217, 0.220, 0.229, 0.227, 0.226, 0.206, 0.230, 0.245, 0.215, 0.222];
-    const BOUND_PLATES: [f64; 10] = [0.399, 0.401, 0.419, 0.417, 0.413, 0.377, 0.422, 0.449, 0.395, 0.406];
-    // Seed 2's truth, held above within 10 % of 0.225, is above the verdict's
-    // 0.2 mm while its expected RMS, 0.220, is barely above it: a verdict on
+    const PREDICTED_PLATES: [f64; 10] = [0.214, 0.216, 0.226, 0.225, 0.226, 0.205, 0.229, 0.245, 0.212, 0.222];
+    const BOUND_PLATES: [f64; 10] = [0.393, 0.391, 0.413, 0.413, 0.413, 0.376, 0.420, 0.449, 0.389, 0.406];
+    // Seed 2's truth, held above within 10 % of 0.224, is above the verdict's
+    // 0.2 mm while its expected RMS, 0.216, is barely above it: a verdict on
     // the expected RMS would pass a run like it (on the logs of the kinder
     // simulator before, seeds 2 and 9 predicted 0.198 and 0.192 and seed 2's
     // truth was 0.230: it did). The verdict reads the 95 % bound instead
@@ -586,4 +586,42 @@ fn gauge_guarded_design_seeds_volumetric_accuracy() {
     let (guarded, edge) = (median_worst(GAUGE_GUARDED), median_worst(GAUGE));
     assert!((guarded.0 - edge.0).abs() <= 0.01, "medians: guarded {:.3}, edge search {:.3}", guarded.0, edge.0);
     assert!(guarded.1 >= 1.3 * edge.1, "worst: guarded {:.3}, edge search {:.3}", guarded.1, edge.1);
+}
+
+/// The identified errors are a smooth function of the readings: a 1e-9° change
+/// to one joint reading of the stored random-plan run (world seed 2, whose
+/// prior widths and MAP step the default plan's touches barely determine)
+/// moves no parameter by more than 1e-6 mm or rad, as a linear response of
+/// the errors' posterior σ over the touches' noise would (a5: σ about 0.4 mm,
+/// noise 0.011 mm a touch, so 1e-8 mm of tip motion moves it about 3e-8 mm).
+/// The unseen shift along z0 is solved from the position Jacobian's SVD as
+/// Δd1 alone; solved from its normal equations it carried 3e-7 mm of a5 and
+/// d5 that changed with the last bits of the data, and the same change moved
+/// a5 from −0.879 to −0.676 mm (a 2-ulp change to the joints' sines did the
+/// same), and the true error over the box 13 %.
+#[test]
+fn one_reading_moved_by_1e_9_degrees_moves_no_parameter_by_more_than_1e_6() {
+    use probecal::agent::plan::Plan;
+    use probecal::identify::planes::split_holdout;
+    use probecal::kinematics::ParamSet;
+    use probecal::kinematics::presets::puma560_probe;
+    use probecal::touch::log::read_log;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(SEEDS).join("seed-2.jsonl");
+    let log = read_log::<Plan>(&path).unwrap();
+    let nominal = puma560_probe();
+    let solve = |touches: &TouchSet| {
+        let (cal, _) = split_holdout(touches, log.header.plan.as_ref().unwrap().holdout_fraction);
+        identify_touches(&nominal, &ParamSet::probe_position(), &cal, &PlaneOptions { model: PlaneModel::Fit, ball_radius_mm: log.header.ball_radius_mm }, &SolveOptions::default()).unwrap()
+    };
+    let stored = log.touch_set();
+    let mut moved = stored.clone();
+    moved.touches[0].joints_deg[0] += 1e-9;
+    assert_ne!(moved.touches[0].joints_deg[0], stored.touches[0].joints_deg[0], "the reading did move");
+    let (a, b) = (solve(&stored), solve(&moved));
+    for ((id, x), y) in a.errors.set.iter().zip(&a.errors.values).zip(&b.errors.values) {
+        assert!((x - y).abs() <= 1e-6, "{id}: {x} and {y} after a 1e-9° change to one reading");
+    }
+    let shift_z = a.unseen_motions.iter().find(|m| m.description.contains("along z0")).expect("the plates cannot see a shift along z0");
+    let named: Vec<_> = shift_z.direction.set.iter().zip(&shift_z.direction.values).filter(|(_, v)| **v != 0.0).map(|(id, _)| id.to_string()).collect();
+    assert_eq!(named, ["d1"], "{:?}", shift_z.direction);
 }

@@ -383,12 +383,12 @@ fn run_sim_report_shows_volumetric_accuracy_and_collection() {
     // the prior's widths from the touches, the touches where the agent's
     // check before each approach lets them go: near the plates before rigid
     // 2.17; after rigid 0.112. Over the touches' box with any hand pose:
-    // before rigid 5.63, after 0.650. (On the simulator before, whose motions
+    // before rigid 5.63, after 0.659. (On the simulator before, whose motions
     // stopped part-way kept 0.71 of the arm's repeatability: 0.242 and
     // 0.422; with the touches of the check that let the controller refuse
     // approaches: 0.106 and 0.434; under the given prior 0.118 and 0.364;
     // before the MAP rule 0.33 and 0.98: each one draw of the noise, see the
-    // README's ten-seed table, whose seeds give 0.12–0.35 near the plates.)
+    // README's ten-seed table, whose seeds give 0.11–0.34 near the plates.)
     // The README quotes 0.11 and 0.65: held within 25 % below.
     //
     // The raw figure after keeps an offset: a shift of every tip along z0 (d1)
