@@ -51,11 +51,12 @@ const MARGIN: u32 = 4;
 const FLOOR: Duration = Duration::from_millis(40);
 /// Timeouts in a row that may each double the waits.
 const MAX_STRETCH: u32 = 6;
-/// The wait for a motion's reply before any motion is measured: longer than
-/// a PUMA 560's motions across its work space at the speeds a plan uses (a
-/// joint's 320° at 150°/s × SPEED 20 is 11 s, the mock's profile, spec §7.1),
-/// short against the spec's 120 s. A motion that outlasts it costs one
-/// resynchronisation, not a second sending (see the module's text).
+/// The wait for a motion's reply before any motion is measured: about as long
+/// as a PUMA 560's longest motion across its work space at the speeds a plan
+/// uses (a joint's 320° at 150°/s × SPEED 20 is 11 s, the mock's profile,
+/// spec §7.1), short against the spec's 120 s. A motion that outlasts it
+/// costs one resynchronisation, which waits the spec's 120 s, not a second
+/// sending (see the module's text).
 pub(super) const COLD_MOTION: Duration = Duration::from_secs(10);
 
 /// The largest of the last [`WINDOW`] samples.
