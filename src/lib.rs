@@ -24,6 +24,7 @@ pub mod cli;
 pub mod compensate;
 pub mod design;
 pub mod export;
+pub mod files;
 pub mod fuzz;
 pub mod identify;
 pub mod kinematics;

@@ -180,7 +180,7 @@ pub fn run(args: DesignArgs) -> anyhow::Result<Exit> {
     let seconds = started.elapsed().as_secs_f64();
     let command = reproducing_command(&args, touches, opts.seed);
     let text = to_toml(&d, &command, seconds).map_err(CliError::bad_input)?;
-    std::fs::write(&args.out, text).map_err(CliError::bad_input).with_context(|| format!("writing {}", args.out.display()))?;
+    crate::files::write_whole(&args.out, text).map_err(CliError::bad_input).with_context(|| format!("writing {}", args.out.display()))?;
     let mut advice = Vec::new();
     if args.advice {
         let single = Some(d.kept);

@@ -4,7 +4,7 @@
 //! reads it; the nominal model is `--model` (Table 5.1's probe model unless
 //! told), with `--tool` replacing its TOOL translation.
 
-use super::Exit;
+use super::{CliError, Exit};
 use super::compensate::read_errors;
 use super::model::{Model, ModelArgs, bad_input};
 use crate::export::urdf::{UrdfOptions, to_urdf};
@@ -70,6 +70,19 @@ impl ModelFiles<'_> {
     /// Writes the calibrated `robot` (nominal `description` + `errors`) as
     /// a URDF and its parameters as YAML, where asked.
     pub fn write(&self, robot: &crate::kinematics::Robot, errors: &crate::kinematics::ParamVector, description: &str) -> anyhow::Result<()> {
+        // The same file named twice would be overwritten by the other (the
+        // parameters by their own URDF): refused before anything is written.
+        let same = |a: &Path, b: &Path| a == b || matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y);
+        let named = [("--params", Some(self.params)), ("--urdf", self.urdf), ("--yaml", self.yaml)];
+        for (i, (flag_a, a)) in named.iter().enumerate() {
+            for (flag_b, b) in &named[i + 1..] {
+                if let (Some(a), Some(b)) = (a, b) {
+                    if same(a, b) {
+                        return Err(CliError::bad_input(anyhow::anyhow!("{flag_a} and {flag_b} name the same file, {}: each output needs its own", a.display())).into());
+                    }
+                }
+            }
+        }
         let source = format!("{} identified errors from {}", errors.set.len(), self.params.display());
         if let Some(path) = self.urdf {
             let options = UrdfOptions {
@@ -77,14 +90,14 @@ impl ModelFiles<'_> {
                 comments: vec![format!("The calibrated {description}: nominal + the {source} (probecal {}).", env!("CARGO_PKG_VERSION"))],
                 ..UrdfOptions::default()
             };
-            std::fs::write(path, to_urdf(robot, &options)).with_context(|| format!("cannot write {}", path.display()))?;
+            crate::files::write_whole(path, to_urdf(robot, &options)).with_context(|| format!("cannot write {}", path.display()))?;
             note!("calibrated URDF: {} ({source})", path.display());
         }
         if let Some(path) = self.yaml {
             let mut doc = ParamsDocument::new(description, errors, robot);
             doc.params = Some(self.params.display().to_string());
             doc.urdf = self.urdf.map(|u| urdf_reference(u, path));
-            std::fs::write(path, doc.to_yaml()).with_context(|| format!("cannot write {}", path.display()))?;
+            crate::files::write_whole(path, doc.to_yaml()).with_context(|| format!("cannot write {}", path.display()))?;
             note!("calibrated parameters: {} ({source})", path.display());
         }
         Ok(())

@@ -28,7 +28,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<Exit> {
     }
     let data = cmm_study::generate(&cfg).map_err(CliError::bad_input)?;
     if let Some(path) = &args.write_session {
-        std::fs::write(path, data.session(cfg.cube_side_mm).to_csv()).map_err(|e| CliError::bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
+        crate::files::write_whole(path, data.session(cfg.cube_side_mm).to_csv()).map_err(|e| CliError::bad_input(anyhow::anyhow!("{}: {e}", path.display())))?;
     }
     let result = cmm_study::run(&cfg, &data).map_err(CliError::bad_input)?;
     if args.json {

@@ -79,7 +79,7 @@ impl SessionRecord {
 
     pub fn write_beside(&self, log: &Path) -> anyhow::Result<PathBuf> {
         let path = Self::path_beside(log);
-        std::fs::write(&path, serde_json::to_string_pretty(self)?).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        crate::files::write_whole(&path, serde_json::to_string_pretty(self)?).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
         Ok(path)
     }
 

@@ -191,10 +191,10 @@ impl CalibrationReport {
         let figures = plots::figures(self)?;
         for f in &figures {
             let path = dir.join(format!("{}.png", f.name));
-            std::fs::write(&path, &f.png).with_context(|| format!("writing {}", path.display()))?;
+            crate::files::write_whole(&path, &f.png).with_context(|| format!("writing {}", path.display()))?;
         }
         let path = dir.join("report.html");
-        std::fs::write(&path, html::page(self, &figures)).with_context(|| format!("writing {}", path.display()))?;
+        crate::files::write_whole(&path, html::page(self, &figures)).with_context(|| format!("writing {}", path.display()))?;
         Ok(path)
     }
 }
