@@ -194,8 +194,11 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     if !(args.max_correction_deg > 0.0) {
         return Err(CliError::bad_input(anyhow::anyhow!("--max-correction-deg must be positive, got {}", args.max_correction_deg)).into());
     }
-    if !(args.mu > 0.0) || !(args.lambda >= 0.0) {
-        return Err(CliError::bad_input(anyhow::anyhow!("--mu must be positive and --lambda non-negative")).into());
+    if !(args.mu > 0.0 && args.mu.is_finite()) || !(args.lambda >= 0.0 && args.lambda.is_finite()) {
+        return Err(CliError::bad_input(anyhow::anyhow!("--mu must be a positive number and --lambda a non-negative one, got --mu {} --lambda {}", args.mu, args.lambda)).into());
+    }
+    if args.iterations == 0 {
+        return Err(CliError::bad_input(anyhow::anyhow!("--iterations must be at least 1: with none, no target is compensated")).into());
     }
     let errors = read_errors(&args.params)?;
     let nominal = args.model.robot();
@@ -257,7 +260,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     ];
     let listing_text = out_listing.to_text(&comments);
     if let Some(path) = &args.output {
-        std::fs::write(path, &listing_text).with_context(|| format!("cannot write {}", path.display()))?;
+        crate::files::write_whole(path, &listing_text).with_context(|| format!("cannot write {}", path.display()))?;
     }
     let summary = summary(&rows);
     let refused = summary.refused.len();
@@ -281,6 +284,18 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
 }
 
 fn check(report: &CompensationReport, max_deg: f64, limits: &JointLimits, line: usize) -> Result<CompensationReport, String> {
+    // A target the network did not move, or moved away from, is not
+    // compensated, whatever the iteration's budget: its nominal joints must
+    // not go out under the listing's "compensated" comment.
+    match report.termination {
+        Termination::Diverged => return Err(format!("not compensated (line {line}): the compensator's step was not finite (diverged); check --mu and --lambda")),
+        Termination::SingularJacobian => return Err(format!("singular (line {line}): the Jacobian cannot be inverted at this target")),
+        _ => {}
+    }
+    let (before, after) = (report.initial(), report.residual());
+    if report.termination != Termination::Converged && !(after.position_mm < before.position_mm || after.orientation_rad < before.orientation_rad) {
+        return Err(format!("not compensated (line {line}): the error was {:.4} mm / {:.4}° and is {:.4} mm / {:.4}° after {} iterations", before.position_mm, before.orientation_rad.to_degrees(), after.position_mm, after.orientation_rad.to_degrees(), report.iterations));
+    }
     let worst = report.max_correction().to_degrees();
     if worst > max_deg {
         return Err(format!("singular (line {line}): a correction of {worst:.2}° exceeds --max-correction-deg {max_deg}"));

@@ -113,6 +113,40 @@ pub struct SolveArgs {
     pub prior_widths: PriorWidths,
 }
 
+/// The narrowest prior width `--prior-mm` and `--prior-deg` take: a prior
+/// narrower than a micrometre (a microdegree) holds every parameter at nominal,
+/// whatever the touches say, and is a typing error rather than a belief.
+const NARROWEST_PRIOR: f64 = 1e-6;
+
+impl SolveArgs {
+    /// Refuses values no identification can use, naming the flag: `run` calls
+    /// it before the arm moves, so that a typing error does not cost a
+    /// collection.
+    // `!(v > 0.0)` also refuses NaN.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    pub fn check(&self) -> anyhow::Result<()> {
+        for (flag, v, unit) in [("--pass-mm", self.pass_mm, "mm"), ("--repeatability-mm", self.repeatability_mm, "mm"), ("--prior-mm", self.prior_mm, "mm"), ("--prior-deg", self.prior_deg, "degrees")] {
+            if !(v > 0.0) || !v.is_finite() {
+                anyhow::bail!("{flag} must be a positive number of {unit}, got {v}");
+            }
+        }
+        for (flag, v, unit) in [("--prior-mm", self.prior_mm, "mm"), ("--prior-deg", self.prior_deg, "degrees")] {
+            if v < NARROWEST_PRIOR {
+                anyhow::bail!("{flag} must be at least {NARROWEST_PRIOR} {unit} (a narrower prior holds every parameter at nominal), got {v}");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Refuses a `--holdout` fraction outside [0, 0.9).
+pub fn check_holdout(holdout: f64) -> anyhow::Result<()> {
+    if !(0.0..0.9).contains(&holdout) {
+        anyhow::bail!("--holdout must be in [0, 0.9), got {holdout}");
+    }
+    Ok(())
+}
+
 // `!(v > 0.0)` also refuses NaN.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
@@ -137,14 +171,8 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         let fixed: Vec<ParamId> = ParamSet::parse_list(list).map_err(CliError::bad_input).context("--fix")?.iter().collect();
         set = set.without(&fixed);
     }
-    for (flag, v, unit) in [("--pass-mm", args.solve.pass_mm, "mm"), ("--repeatability-mm", args.solve.repeatability_mm, "mm"), ("--prior-mm", args.solve.prior_mm, "mm"), ("--prior-deg", args.solve.prior_deg, "degrees")] {
-        if !(v > 0.0) || !v.is_finite() {
-            return Err(CliError::bad_input(anyhow::anyhow!("{flag} must be a positive number of {unit}, got {v}")).into());
-        }
-    }
-    if !(0.0..0.9).contains(&args.holdout) {
-        return Err(CliError::bad_input(anyhow::anyhow!("--holdout must be in [0, 0.9), got {}", args.holdout)).into());
-    }
+    args.solve.check().map_err(CliError::bad_input)?;
+    check_holdout(args.holdout).map_err(CliError::bad_input)?;
     let nominal = puma560_probe();
     let mut all = log.touch_set();
     // A log that stopped before a reference's faces were touched is still a
@@ -252,15 +280,17 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         }
         writeln!(results, "\n{}", summary.verdict_text())?;
     }
-    if let Some(dir) = &args.report {
-        let path = summary.write(dir).with_context(|| format!("writing the calibration report into {}", dir.display()))?;
-        note!("calibration report: {}", path.display());
-    }
+    // The model first: a report that cannot be written (a full disk, a path
+    // that is a file) must not cost the identified parameters.
     if let (Some(dir), Some(doc)) = (&args.write_model, &document) {
         write_model(dir, doc, &summary, &identified)?;
         if !summary.verdict.passed {
             note!("the model in {} did not pass: it is there to study, not to load into the controller", dir.display());
         }
+    }
+    if let Some(dir) = &args.report {
+        let path = summary.write(dir).with_context(|| format!("writing the calibration report into {}", dir.display()))?;
+        note!("calibration report: {}", path.display());
     }
     if !summary.verdict.passed {
         note!("not passed: {}", summary.verdict.statement);
@@ -273,7 +303,7 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
 fn write_model(dir: &Path, document: &str, summary: &CalibrationReport, identified: &crate::kinematics::Robot) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).map_err(CliError::bad_input).with_context(|| format!("creating {}", dir.display()))?;
     let params = dir.join("params.json");
-    std::fs::write(&params, format!("{document}\n")).with_context(|| format!("cannot write {}", params.display()))?;
+    crate::files::write_whole(&params, format!("{document}\n")).with_context(|| format!("cannot write {}", params.display()))?;
     note!("identified parameters: {}", params.display());
     let files = super::export::ModelFiles {
         params: &params,

@@ -81,6 +81,13 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     if args.sim && args.port.is_some() && args.port != std::env::var("PROBECAL_PORT").ok() {
         return Err(CliError::bad_input(anyhow::anyhow!("--sim drives the simulated controller on its own pseudo-terminal: --port cannot be used with it")).into());
     }
+    // Everything the identification and the report will need is checked
+    // before the arm moves: a typing error found after the collection costs a
+    // whole unattended run.
+    args.solve.check().map_err(CliError::bad_input)?;
+    if !(args.time_scale >= 0.0 && args.time_scale.is_finite()) {
+        return Err(CliError::bad_input(anyhow::anyhow!("--time-scale must be a non-negative number of real seconds per simulated second, got {}", args.time_scale)).into());
+    }
     let source = Path::new(SOURCE_DIR);
     let plan_path = match &args.plan {
         Some(p) => p.clone(),
@@ -95,6 +102,10 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         }
     };
     std::fs::create_dir_all(&out).map_err(CliError::bad_input).with_context(|| format!("creating {}", out.display()))?;
+    if let Some(dir) = &args.report {
+        writable_dir(dir).map_err(CliError::bad_input).context("--report")?;
+    }
+    writable_dir(&out).map_err(CliError::bad_input).context("--out")?;
     let log_path = out.join("touches.jsonl");
     if args.sim {
         // The simulated controller is there to be driven: power and calibrate it.
@@ -170,6 +181,16 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         report: Some(args.report.unwrap_or_else(|| out.clone())),
         write_model: Some(out),
     })
+}
+
+/// Makes `dir` (and its parents) and checks that a file can be written in it,
+/// as the report and the model will be after the collection.
+fn writable_dir(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating the directory {}", dir.display()))?;
+    let probe = dir.join(format!(".probecal-write-check-{}", std::process::id()));
+    std::fs::write(&probe, b"").with_context(|| format!("{} is not writable", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
 }
 
 /// Starts `puma-mock` on a pseudo-terminal and returns it with the device path

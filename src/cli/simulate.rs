@@ -112,6 +112,19 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<Exit> {
         cfg.model = m;
     }
     cfg.solver = args.solver;
+    // The noise goes into the log's header as given: a value the simulation
+    // would have to bend (NaN, a negative σ) is refused, as is one so large
+    // that no touch lands on its plate.
+    for (flag, v, unit, most) in [("--probe-noise-mm", args.probe_noise_mm, "mm", 100.0), ("--joint-noise-deg", args.joint_noise_deg, "degrees", 10.0)] {
+        if !(0.0..=most).contains(&v) {
+            return Err(CliError::bad_input(anyhow::anyhow!("{flag} must be a standard deviation from 0 to {most} {unit}, got {v}")).into());
+        }
+    }
+    if let Some(d) = args.length_reference_mm {
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(CliError::bad_input(anyhow::anyhow!("--length-reference-mm must be a positive length in mm, got {d}")).into());
+        }
+    }
     cfg.probe_noise_mm = args.probe_noise_mm;
     cfg.joint_noise_deg = args.joint_noise_deg;
     cfg.length_reference_mm = args.length_reference_mm;

@@ -500,8 +500,9 @@ pub(super) fn evidence_widths_system(rule: PriorWidths, sys: &LinearSystem, sc: 
             // touches may only narrow it. Left free, a direction the touches
             // cannot see feeds its own drift back into a wider prior (noise-free
             // Table 5.4 data without the unseen motions fixed: LM slid 0.7 %
-            // along the scale). A floor (1e-9 mm or rad) keeps the precision finite.
-            let w = (sum[groups[i]] / count[groups[i]]).sqrt().clamp(1e-9, bound[i]);
+            // along the scale). A floor (1e-9 mm or rad, or the bound if that is
+            // narrower) keeps the precision finite.
+            let w = (sum[groups[i]] / count[groups[i]]).sqrt().clamp(1e-9f64.min(bound[i]), bound[i]);
             change = change.max((w / widths[i] - 1.0).abs());
             widths[i] = w;
         }

@@ -217,6 +217,11 @@ pub fn solve(model: &dyn ErrorModel, nominal: &Robot, opts: &SolveOptions) -> Re
     // tips within 1e-12 mm), past the recorded answers' 1e-9.
     let compact = opts.solver != Solver::Svd;
     let needed = n - motions0.len();
+    if needed == 0 {
+        return Err(IdentifyError::ParameterSet {
+            reason: format!("the {} model's touches see none of the {n} parameters ({}): every one is a motion they cannot see, so there is nothing to identify; add parameters the touches move", model.name(), set.ids().iter().map(|id| id.to_string()).collect::<Vec<_>>().join(", ")),
+        });
+    }
     let m = sys0.dx.len();
     // Every determinable parameter needs an equation, with a prior too: the
     // noise estimate needs rows to spare over what it fits.

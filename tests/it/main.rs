@@ -3,6 +3,7 @@
 mod accuracy_model;
 mod answers;
 mod arm;
+mod bad_options;
 mod agent;
 mod cli;
 mod cli_paths;
