@@ -130,6 +130,17 @@ pub fn open_log(path: &Path, plan: &Plan, resume: bool, source: Source) -> anyho
                 .with_hint("resume with the plan that wrote the log")
                 .into());
         }
+        // The same name and seed with the plates, counts or strategy edited
+        // would append touches the header does not describe (a plane it does
+        // not declare makes the whole log unreadable): the plan must be the one
+        // recorded, field for field.
+        if let Some(recorded) = &log.header.plan {
+            if let Some(field) = first_difference(&serde_json::to_value(recorded)?, &serde_json::to_value(plan)?, "") {
+                return Err(CliError::bad_input(anyhow::anyhow!("{} was written by another version of plan {:?}: {field} differs from the one its header records", path.display(), plan.name))
+                    .with_hint("resume with the plan as it was when the log was started, or start a new log with --out")
+                    .into());
+            }
+        }
         let next = log.next_index();
         note!("resuming {} after {} touches and {} given-up indices: next touch {next}", path.display(), log.touches.len(), log.failures.iter().filter(|f| f.gives_up()).count());
         Ok((w, next))
@@ -148,6 +159,36 @@ pub fn open_log(path: &Path, plan: &Plan, resume: bool, source: Source) -> anyho
             std::fs::remove_file(path).map_err(CliError::bad_input).with_context(|| format!("removing {}", path.display()))?;
         }
         Ok((TouchLogWriter::create(path, &header(plan, source)).map_err(CliError::bad_input)?, 0))
+    }
+}
+
+/// The first field (a dotted path, `plates[1].name`) in which two plans'
+/// JSON forms differ, or `None` when they are the same.
+fn first_difference(a: &serde_json::Value, b: &serde_json::Value, at: &str) -> Option<String> {
+    use serde_json::Value;
+    let here = || if at.is_empty() { "the plan".to_string() } else { format!("field {at}") };
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            for (k, va) in x {
+                let path = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
+                match y.get(k) {
+                    Some(vb) => {
+                        if let Some(d) = first_difference(va, vb, &path) {
+                            return Some(d);
+                        }
+                    }
+                    None => return Some(format!("field {path}")),
+                }
+            }
+            y.keys().find(|k| !x.contains_key(*k)).map(|k| if at.is_empty() { format!("field {k}") } else { format!("field {at}.{k}") })
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            if x.len() != y.len() {
+                return Some(format!("{} (its length)", here()));
+            }
+            x.iter().zip(y).enumerate().find_map(|(i, (va, vb))| first_difference(va, vb, &format!("{at}[{i}]")))
+        }
+        _ => (a != b).then(here),
     }
 }
 

@@ -38,6 +38,17 @@ pub struct ReplayArgs {
 pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
     let mut results = super::results();
     let capture = CaptureFile::load(&args.capture).map_err(CliError::bad_input)?;
+    // A damaged line ends the capture (protocols/capture.md): what is before
+    // it replays, and a replay that falls short is blamed on the damage, by
+    // its line, not on the agent.
+    let damage = capture.damage.clone();
+    if let Some(d) = &damage {
+        note!("warning: {d}; the {} records before it are replayed, the session after it is lost", capture.records.len());
+    }
+    let damaged = |what: String| -> anyhow::Error {
+        let d = damage.as_ref().expect("called only for a damaged capture");
+        CliError::bad_input(anyhow::anyhow!("{d}: the capture is damaged there, so the session after it cannot be replayed ({what})")).with_hint("replay a capture whose records are whole, or compare only the touches before the damage").into()
+    };
     let log = read_log::<Plan>(&args.log).map_err(CliError::bad_input)?;
     let Some(plan) = log.header.plan.clone() else {
         let why = log.warnings.first().map_or("it records no plan".to_string(), |w| w.clone());
@@ -60,12 +71,16 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
         let clock = controller_clock(&mut link).await;
         let report = match collect(&Collection::new(&plan, &reach, &stop), args.first, &mut link, &mut sink).await {
             Ok(r) => r,
+            Err(e) if damage.is_some() => return Err(damaged(e.to_string())),
             Err(e) => anyhow::bail!("{e}"),
         };
         session_clock(clock, &report, &mut link).await;
         anyhow::Ok((sink, handle.divergence()))
     })?;
     if let Some(d) = divergence {
+        if damage.is_some() {
+            return Err(damaged(d.to_string()));
+        }
         return Err(CliError::bad_input(anyhow::anyhow!("{d}")).with_hint("the agent no longer sends what it sent in the captured session: the plan, the probecal version or the capture differ").into());
     }
     let original: Vec<_> = log.touches.iter().filter(|t| t.index >= args.first).cloned().collect();
@@ -74,6 +89,9 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
         // As the log writes a touch, not as Rust prints one.
         let show = |t: Option<&crate::touch::Touch>| t.map_or("none (the session ended before it)".to_string(), |t| serde_json::to_string(t).expect("touches serialise"));
         writeln!(results, "touch log differs at position {k}: original {}, replayed {}", show(original.get(k)), show(sink.touches.get(k)))?;
+        if damage.is_some() {
+            return Err(damaged(format!("{} of the log's {} touches replayed", sink.touches.len(), original.len())));
+        }
         return Ok(Exit::Failure);
     }
     writeln!(results, "touch log identical: {} touches", original.len())?;

@@ -83,6 +83,19 @@ fn run_sim_then_replay() {
     assert!(o.status.success(), "replay failed: {stdout} {}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains(&format!("touch log identical: {collected} touches")), "{stdout}");
     assert!(stdout.contains("identified parameters identical"), "{stdout}");
+    // A capture damaged in the middle replays what is before the damage and
+    // then fails as bad input naming the damaged line (protocols/capture.md),
+    // not as an agent that no longer sends what it sent.
+    let text = std::fs::read_to_string(&capture).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let at = lines.len() / 2;
+    let damaged: String = lines[..at].iter().chain(&["garbage"]).chain(&lines[at..]).map(|l| format!("{l}\n")).collect();
+    let bad = dir.path().join("damaged.cap");
+    std::fs::write(&bad, damaged).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("replay").arg(&bad).arg("--log").arg(out.join("touches.jsonl")).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains(&format!("line {}: corrupt record", at + 1)) && stderr.contains("the capture is damaged there"), "{stderr}");
 }
 
 /// An unattended run whose standard error nobody reads any more (the
@@ -214,4 +227,55 @@ fn a_user_stop_ends_run_with_130_and_no_identification() {
     assert!(seen.contains("stopped at your request after") && seen.contains("continue with --resume"), "{seen}");
     assert!(!seen.contains("calibration report") && !seen.contains("identified parameters"), "a stopped run identifies nothing: {seen}");
     assert!(out.join("touches.jsonl").is_file(), "the log is there to resume");
+}
+
+/// The identification's and the report's options are checked before the arm
+/// moves: a typing error found after the collection cost a whole unattended
+/// run (220 touches were collected before `--pass-mm NaN` was refused, and a
+/// `--prior-mm` below the evidence loop's 1e-9 floor panicked after them).
+#[test]
+fn run_refuses_bad_identification_options_before_collecting() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = small_plan(dir.path());
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "").unwrap();
+    for (k, (flag, value, says)) in [("--pass-mm", "NaN", "--pass-mm must be a positive number"), ("--prior-mm", "1e-10", "--prior-mm must be at least"), ("--time-scale", "-1", "--time-scale must be"), ("--report", file.to_str().unwrap(), "--report")].into_iter().enumerate() {
+        let out = dir.path().join(format!("run{k}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--plan"]).arg(&plan).arg("--out").arg(&out).arg(format!("{flag}={value}")).output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {stderr}");
+        assert!(stderr.contains(says), "{flag} {value}: {stderr}");
+        assert!(!out.join("touches.jsonl").exists() && !stderr.contains("simulated PUMA"), "{flag} {value}: the mock was started or a log begun: {stderr}");
+    }
+}
+
+/// `--resume` with the plan edited under the same name and seed (a plate
+/// renamed) is refused before a touch is added, naming the field: the
+/// appended touches would be on a plane the header does not declare, and the
+/// whole log unreadable.
+#[test]
+fn resume_refuses_an_edited_plan_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = small_plan(dir.path());
+    let out = dir.path().join("run");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--plan"]).arg(&plan).arg("--out").arg(&out).output().unwrap();
+    assert!(matches!(o.status.code(), Some(0 | 4)), "{}", String::from_utf8_lossy(&o.stderr));
+    // Cut the log after a few touches, as a stopped session leaves it.
+    let log = out.join("touches.jsonl");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let cut: String = text.lines().take(20).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&log, &cut).unwrap();
+    let edited = dir.path().join("edited.toml");
+    let plan_text = std::fs::read_to_string(&plan).unwrap();
+    let renamed = plan_text.replacen("name = \"y\"", "name = \"yy\"", 1);
+    assert_ne!(renamed, plan_text, "the plan names a plate y");
+    std::fs::write(&edited, renamed).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--resume", "--plan"]).arg(&edited).arg("--out").arg(&out).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("another version of plan") && stderr.contains(".name differs"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(&log).unwrap(), cut, "the log was changed");
+    // The plan as it was resumes.
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--resume", "--plan"]).arg(&plan).arg("--out").arg(&out).output().unwrap();
+    assert!(matches!(o.status.code(), Some(0 | 4)), "{}", String::from_utf8_lossy(&o.stderr));
 }
