@@ -27,9 +27,10 @@
 //!   eigenvalues `μᵢ` of `MᵀM` (`zᵢ` independent standard normals). Its 95 %
 //!   quantile `U²` (seeded Monte Carlo over the `μᵢ`, [`BOUND_DRAWS`]) gives
 //!   "with 95 % confidence the RMS near the plates is at most `U`". One or
-//!   two directions carry most of the `μᵢ` (mostly d3's; the effective degrees
-//!   of freedom are about 1.5 on the default and the designed plan's runs:
-//!   `U` is 1.8–1.9 times the expected RMS there), so `U` lies well above it.
+//!   two directions carry most of the `μᵢ` (mostly d3's: `U` is about 1.8
+//!   times the expected RMS on the random and the one-arm designed plans'
+//!   runs, 1.6 times on the two-arm plan's, whose arms see d3 with opposite
+//!   signs), so `U` lies well above it.
 //!   At most it is 1.96 times it (all the error in one direction, χ²₁).
 //!
 //! What the covariance leaves out — the bias of what was left at nominal, the

@@ -625,3 +625,20 @@ fn one_reading_moved_by_1e_9_degrees_moves_no_parameter_by_more_than_1e_6() {
     let named: Vec<_> = shift_z.direction.set.iter().zip(&shift_z.direction.values).filter(|(_, v)| **v != 0.0).map(|(id, _)| id.to_string()).collect();
     assert_eq!(named, ["d1"], "{:?}", shift_z.direction);
 }
+
+/// The README's "U is about 1.8 times R on the random and the one-arm designed
+/// plans, 1.6 times on the default two-arm plan, at most 1.96 times": the 95 %
+/// bound over the expected RMS near the plates on every stored run. The ratio
+/// is the weighted χ²'s 95 % point over its mean (identify::predict): 1.96
+/// when one direction carries all the error (χ²₁), less the more directions
+/// share it; the two arms see d3 with opposite signs, so it carries less.
+#[test]
+fn the_bound_over_the_expected_rms_is_what_the_readme_says() {
+    for (dir, low, high) in [(SEEDS, 1.75, 1.86), (DESIGNED, 1.75, 1.86), (TWO_ARMS, 1.58, 1.66)] {
+        for r in stored_runs(dir) {
+            let ratio = r.plates().rms_bound_mm / r.plates().rms_mm;
+            assert!((low..=high).contains(&ratio), "{dir} seed {}: U/R = {ratio:.4}, the README says {low}–{high}", r.seed);
+            assert!(ratio <= 1.96 + 1e-3, "{dir} seed {}: U/R = {ratio:.4} beyond χ²₁'s 1.96", r.seed);
+        }
+    }
+}
