@@ -37,6 +37,7 @@ pub use super::header::{LOG_VERSION, LogHeader, SerialLine, Source, StudySource}
 
 use super::header_v1::HeaderV1;
 use super::{Touch, TouchSet};
+use crate::kinematics::listing::PLAUSIBLE;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
@@ -279,7 +280,18 @@ fn missing(from: u64, to: u64) -> String {
 }
 
 /// Feature names are unique and a sphere's radius is a positive length.
+/// A number as an error message quotes it: in full up to a million, in
+/// exponent form beyond (1e308 written out is 309 digits).
+fn shown(v: f64) -> String {
+    if v.abs() >= 1e6 { format!("{v:e}") } else { format!("{v}") }
+}
+
 fn check_features<P>(header: &LogHeader<P>) -> Result<(), String> {
+    // A negative radius reads as the other facing, a huge one as degenerate
+    // touches far downstream: both are refused here, by field.
+    if !(header.ball_radius_mm.is_finite() && (0.0..=PLAUSIBLE.cartesian_mm).contains(&header.ball_radius_mm)) {
+        return Err(format!("field `ball_radius_mm`: the probe's ball radius must be from 0 to {} mm, got {}", PLAUSIBLE.cartesian_mm, shown(header.ball_radius_mm)));
+    }
     for (i, f) in header.features.iter().enumerate() {
         if header.features[..i].iter().any(|g| g.name == f.name) {
             return Err(format!("field `features[{i}].name`: feature {:?} is declared twice", f.name));
@@ -380,6 +392,16 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
                 if let Some(j) = t.joints_deg.iter().position(|v| !v.is_finite()) {
                     return Err(LogError::Invalid { path: pb(), line: line_no, field: "joints_deg".into(), message: format!("J{} is not a finite number", j + 1) });
                 }
+                // No PUMA 560 joint reads beyond a turn, nor a location beyond
+                // the listings' plausible range: such a number is a corrupted
+                // reading, named here rather than met as a failed calibration.
+                if let Some(j) = t.joints_deg.iter().position(|v| v.abs() > PLAUSIBLE.angle_deg) {
+                    return Err(LogError::Invalid { path: pb(), line: line_no, field: "joints_deg".into(), message: format!("J{} = {} is beyond ±{}°: no joint reads that", j + 1, shown(t.joints_deg[j]), PLAUSIBLE.angle_deg) });
+                }
+                if let Some(k) = t.location.iter().enumerate().position(|(k, v)| !(v.abs() <= if k < 3 { PLAUSIBLE.cartesian_mm } else { PLAUSIBLE.angle_deg })) {
+                    let (limit, unit) = if k < 3 { (PLAUSIBLE.cartesian_mm, " mm") } else { (PLAUSIBLE.angle_deg, "°") };
+                    return Err(LogError::Invalid { path: pb(), line: line_no, field: "location".into(), message: format!("{} = {} is not a number within ±{limit}{unit}", ["X", "Y", "Z", "O", "A", "T"][k], shown(t.location[k])) });
+                }
                 once(t.index, line_no, &records)?;
                 records.push((line_no, t.index));
                 touches.push(t);
@@ -441,6 +463,39 @@ mod tests {
             text += &(serde_json::to_string(&Written::<()>::Touch(t)).unwrap() + "\n");
         }
         text
+    }
+
+    /// A joint beyond a turn, a location beyond the listings' plausible range
+    /// and a negative ball radius are corrupted numbers: refused by line and
+    /// field (they were read, and met later as a failed calibration or as the
+    /// other facing).
+    #[test]
+    fn implausible_readings_and_radius_are_refused_by_line_and_field() {
+        let text_with = |t: Touch| text_of(&header(), &[touch(0), t]);
+        let mut wild_joint = touch(1);
+        wild_joint.joints_deg[1] = 1e5;
+        let mut wild_location = touch(1);
+        wild_location.location[2] = 1e308;
+        let mut turn = touch(1);
+        turn.joints_deg[5] = -360.0;
+        for (text, field, says) in [(text_with(wild_joint), "joints_deg", "J2 = 100000 is beyond ±360°"), (text_with(wild_location), "location", "Z = 1e308 is not a number within ±5000 mm")] {
+            match parse_log::<TestPlan>(Path::new("t.jsonl"), text.as_bytes()) {
+                Err(LogError::Invalid { line, field: f, message, .. }) => {
+                    assert_eq!((line, f.as_str()), (3, field), "{message}");
+                    assert!(message.contains(says), "{message}");
+                }
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+        // A whole turn is still a reading (J6 spans ±266°; a listing may write
+        // one turn either way).
+        assert!(parse_log::<TestPlan>(Path::new("t.jsonl"), text_with(turn).as_bytes()).is_ok());
+        let mut h = header();
+        h.ball_radius_mm = -3.0;
+        match parse_log::<TestPlan>(Path::new("t.jsonl"), text_of(&h, &[touch(0)]).as_bytes()) {
+            Err(LogError::Header { message, .. }) => assert!(message.contains("`ball_radius_mm`") && message.contains("-3"), "{message}"),
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
