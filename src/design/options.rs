@@ -79,6 +79,14 @@ pub fn pilot_widths(path: &std::path::Path) -> Result<(Prior, f64), DesignError>
     use crate::identify::{PlaneModel, PlaneOptions, SolveOptions, identify_touches};
     let shown = path.display();
     let log = crate::touch::log::read_log::<Plan>(path).map_err(|e| DesignError::Other(format!("pilot log {shown}: {e}")))?;
+    // As `identify` without --keep-partial: a damaged line is repaired, not
+    // read past (the widths would come from the touches before it, silently).
+    if let Some(d) = &log.damaged {
+        return Err(DesignError::Other(format!("pilot log {shown}: line {} is damaged ({}); {} touches before it: repair the line", d.line, d.message, log.touches.len())));
+    }
+    for w in &log.warnings {
+        tracing::warn!("pilot log: {w}");
+    }
     let fraction = log.header.plan.as_ref().map_or(0.0, |p| p.holdout_fraction);
     let mut all = log.touch_set();
     all.without_untouched_references();

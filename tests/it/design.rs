@@ -208,6 +208,16 @@ fn a_pilot_log_gives_the_design_its_widths() {
     // A log that is not one is refused naming it.
     let err = pilot_widths(Path::new(&repo("README.md"))).unwrap_err().to_string();
     assert!(err.contains("README.md"), "{err}");
+    // A pilot damaged part way is refused naming the line, as `identify`
+    // refuses it (it was read up to the damage without a word).
+    let text = std::fs::read_to_string(repo("tests/data/run-sim-seeds/seed-1.jsonl")).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    lines.insert(150, "garbage");
+    let dir = tempfile::tempdir().unwrap();
+    let damaged = dir.path().join("pilot.jsonl");
+    std::fs::write(&damaged, lines.join("\n") + "\n").unwrap();
+    let err = pilot_widths(&damaged).unwrap_err().to_string();
+    assert!(err.contains("line 151 is damaged"), "{err}");
 }
 
 /// The report of a designed plan's run shows each plate's listed and touched
