@@ -98,7 +98,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         Some(d) => d.clone(),
         None => {
             let stamp = crate::report::utc_folder_stamp(time::OffsetDateTime::now_utc());
-            PathBuf::from("probecal-runs").join(format!("{}-{stamp}", plan.name))
+            PathBuf::from("probecal-runs").join(format!("{}-{stamp}", folder_name(&plan.name)))
         }
     };
     std::fs::create_dir_all(&out).map_err(CliError::bad_input).with_context(|| format!("creating {}", out.display()))?;
@@ -183,6 +183,15 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
     })
 }
 
+/// The plan's name as one folder name: what a file name cannot hold (a
+/// separator, `..`, a control character) becomes `-`, so a name like
+/// `../../x` names a folder inside probecal-runs, not a path out of it.
+fn folder_name(plan: &str) -> String {
+    let kept: String = plan.chars().map(|c| if c.is_alphanumeric() || matches!(c, '_' | '-' | '.' | '+') { c } else { '-' }).collect();
+    let kept = kept.trim_start_matches('.');
+    if kept.is_empty() { "plan".to_string() } else { kept.to_string() }
+}
+
 /// Makes `dir` (and its parents) and checks that a file can be written in it,
 /// as the report and the model will be after the collection.
 fn writable_dir(dir: &Path) -> anyhow::Result<()> {
@@ -261,4 +270,20 @@ fn mock_binary() -> anyhow::Result<PathBuf> {
         anyhow::bail!("building puma-mock failed ({status})");
     }
     candidates.into_iter().find(|p| p.is_file()).ok_or_else(|| anyhow::anyhow!("built puma-mock, but it is not beside {}", exe.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::folder_name;
+
+    #[test]
+    fn a_plan_name_is_one_folder_inside_probecal_runs() {
+        assert_eq!(folder_name("realistic-two-arms-designed"), "realistic-two-arms-designed");
+        for name in ["../../evil", "/etc/x", "a/../b", "..", "", "a\\b", "x\ny"] {
+            let folder = folder_name(name);
+            let path = std::path::Path::new("probecal-runs").join(&folder);
+            assert_eq!(path.components().count(), 2, "{name:?} gave {folder:?}");
+            assert!(!folder.starts_with('.') && !folder.is_empty() && !folder.contains('/'), "{name:?} gave {folder:?}");
+        }
+    }
 }
