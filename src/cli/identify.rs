@@ -152,8 +152,10 @@ pub fn check_holdout(holdout: f64) -> anyhow::Result<()> {
 pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
     let mut results = super::results();
     let log = read_log::<Plan>(&args.log).map_err(CliError::bad_input)?;
+    // Said once, as a note: the log line at the default level would say it
+    // again with a timestamp.
     for w in &log.warnings {
-        tracing::warn!("{w}");
+        tracing::debug!("{w}");
         note!("warning: {w}");
     }
     if let Some(d) = &log.damaged {

@@ -166,6 +166,8 @@ impl Listing {
     /// Parses a listing. Blank lines, comments, header lines and a bare `.` (the
     /// monitor prompt, when the text is a captured `LISTL`) are skipped.
     pub fn parse(text: &str) -> Result<Listing, ListingError> {
+        // A UTF-8 byte-order mark (an editor on Windows) is not a name.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut entries = Vec::new();
         let mut seen: HashMap<String, usize> = HashMap::new();
         for (i, raw) in text.lines().enumerate() {
@@ -408,6 +410,8 @@ home.1 0 0 0 0 90 0
         assert_eq!((p.pairs[0].name.as_str(), p.pairs[0].location_line, p.pairs[0].joints_line), ("loc[7]", 3, 4));
         let unpaired: Vec<_> = p.unpaired.iter().map(|u| (u.name.as_str(), u.line, u.missing.as_str())).collect();
         assert_eq!(unpaired, [("#loc[8]", 5, "no loc[8]"), ("home.1", 6, "no #home.1")]);
+        // The same listing saved with a byte-order mark reads the same.
+        assert_eq!(Listing::parse(&format!("\u{feff}{SAMPLE}")).unwrap(), l);
     }
 
     #[test]

@@ -335,6 +335,9 @@ fn parse_header<P: DeserializeOwned>(first: &str) -> Result<(LogHeader<P>, Vec<S
 /// Parses a log's bytes (`path` only names it in errors).
 pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<TouchLog<P>, LogError> {
     let pb = || path.to_path_buf();
+    // A UTF-8 byte-order mark (an editor on Windows saved the log) is not part
+    // of the header.
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
     let ends_with_newline = bytes.last() == Some(&b'\n');
     // A valid log is checked by `from_utf8`'s fast path (`from_utf8_lossy`
     // walks it chunk by chunk: 4 % of identify's instructions on a 69 120-touch
@@ -487,6 +490,9 @@ mod tests {
                 other => panic!("{field}: {other:?}"),
             }
         }
+        // A byte-order mark before the header is skipped.
+        let bom = [&b"\xEF\xBB\xBF"[..], text_of(&header(), &[touch(0)]).as_bytes()].concat();
+        assert_eq!(parse_log::<TestPlan>(Path::new("t.jsonl"), &bom).unwrap().touches, vec![touch(0)]);
         // A whole turn is still a reading (J6 spans ±266°; a listing may write
         // one turn either way).
         assert!(parse_log::<TestPlan>(Path::new("t.jsonl"), text_with(turn).as_bytes()).is_ok());
