@@ -235,7 +235,8 @@ impl PlaneProblem {
         for (g, p) in problem.groups.iter().zip(&tips) {
             let l: Vec<f64> = p.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
             if let Some(pos) = l.iter().position(|&x| !(x > 1e-6)) {
-                return Err(IdentifyError::Declaration { what: format!("plane {:?}: touches {} and {} are at the same place; the difference model cannot normalise them (Eq. 5.3)", g.name, g.touch_indices[pos], g.touch_indices[pos + 1]) });
+                let index = |k: usize| touches.touches[g.touch_indices[k]].index;
+                return Err(IdentifyError::Declaration { what: format!("plane {:?}: the touches of index {} and {} (consecutive on it) are at the same place; the {} model cannot normalise their difference (Eq. 5.3): remove the repeated touch", g.name, index(pos), index(pos + 1), options.model.name()) });
             }
             all.extend(l.iter().copied());
             problem.lengths.push(l);

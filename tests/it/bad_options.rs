@@ -131,3 +131,21 @@ fn export_refuses_to_write_one_file_over_another() {
     assert!(stderr(&o).contains("--params and --urdf name the same file"), "{}", stderr(&o));
     assert_eq!(std::fs::read(&params).unwrap(), before, "params.json was overwritten");
 }
+
+/// A touch repeated under a new index (a copy-paste into the log) is named by
+/// the log's indices (it was named by its position among the calibration
+/// touches, which the user cannot find in the file).
+#[test]
+fn identify_names_a_repeated_touch_by_its_indices() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = log_in(dir.path());
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    assert!(lines[1].contains("\"index\":0,"), "{}", lines[1]);
+    let copy = lines[1].replacen("\"index\":0,", "\"index\":100000,", 1);
+    lines.insert(2, copy);
+    std::fs::write(&log, lines.join("\n") + "\n").unwrap();
+    let o = probecal(&["identify", &log]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("the touches of index 0 and 100000") && stderr(&o).contains("fit model"), "{}", stderr(&o));
+}
