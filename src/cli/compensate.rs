@@ -66,6 +66,14 @@ pub struct Args {
     pub model: ModelArgs,
 }
 
+/// The largest kinematic error a parameter file may hold: 100 mm for a length,
+/// 0.5 rad (29°) for an angle. A PUMA 560's errors are millimetres and tenths
+/// of a degree (thesis Table 5.6: at most 2 mm and 0.02 rad; the identifier's
+/// prior is 1 mm and 0.01 rad); a value beyond these is another robot, or a
+/// slip of units (degrees where radians belong: θ2 = 30), not an error to
+/// compensate or export.
+pub const PLAUSIBLE_ERROR: (f64, f64) = (100.0, 0.5);
+
 /// Reads `{"errors": {name: value}}`.
 pub fn read_errors(path: &Path) -> anyhow::Result<ParamVector> {
     let shown = path.display().to_string();
@@ -74,6 +82,9 @@ pub fn read_errors(path: &Path) -> anyhow::Result<ParamVector> {
     let Some(errors) = json.get("errors").and_then(|v| v.as_object()) else {
         return Err(bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("no \"errors\" object (expected the output of `probecal identify --json`)")));
     };
+    if errors.is_empty() {
+        return Err(bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("its \"errors\" object is empty: no identified error to apply (expected the output of `probecal identify --json`)")));
+    }
     let mut ids = Vec::new();
     let mut values = Vec::new();
     for (name, v) in errors {
@@ -82,6 +93,11 @@ pub fn read_errors(path: &Path) -> anyhow::Result<ParamVector> {
             .as_f64()
             .filter(|x| x.is_finite())
             .ok_or_else(|| bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("errors.{name} is {v}, not a number")))?;
+        let (limit, unit) = if id.is_length() { (PLAUSIBLE_ERROR.0, "mm") } else { (PLAUSIBLE_ERROR.1, "rad") };
+        if value.abs() > limit {
+            let shown_value = if value.abs() >= 1e6 { format!("{value:e}") } else { format!("{value}") };
+            return Err(bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("errors.{name} is {shown_value} {unit}, beyond the ±{limit} {unit} a kinematic error can be (is it in the wrong unit? angles are in radians)")));
+        }
         ids.push(id);
         values.push(value);
     }

@@ -149,3 +149,32 @@ fn identify_names_a_repeated_touch_by_its_indices() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("the touches of index 0 and 100000") && stderr(&o).contains("fit model"), "{}", stderr(&o));
 }
+
+/// A parameter file whose values no kinematic error can have (an angle in
+/// degrees where radians belong, 1e300 mm) or with no error at all is refused
+/// by compensate and export, naming the parameter: it was exported as a
+/// "calibrated" robot, and compensate blamed every target as singular.
+#[test]
+fn implausible_or_empty_parameter_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let targets = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/listings/targets.lst");
+    for (doc, says) in [(r#"{"errors":{"a2":0.3,"theta2":30.0}}"#, "errors.theta2 is 30 rad"), (r#"{"errors":{"a2":1e300}}"#, "errors.a2 is 1e300 mm"), (r#"{"errors":{}}"#, "is empty")] {
+        let params = dir.path().join("p.json");
+        std::fs::write(&params, doc).unwrap();
+        let p = params.to_str().unwrap();
+        let urdf = dir.path().join("c.urdf");
+        for args in [vec!["compensate", "--params", p, targets], vec!["export", "--params", p, "--urdf", urdf.to_str().unwrap()]] {
+            let o = probecal(&args);
+            assert_eq!(o.status.code(), Some(2), "{doc} {args:?}: {}", stderr(&o));
+            assert!(stderr(&o).contains(says), "{doc} {args:?}: {}", stderr(&o));
+        }
+        assert!(!urdf.exists(), "{doc}: a URDF was written");
+    }
+    // A real identification's file is read (the limits are far beyond it).
+    let log = log_in(dir.path());
+    let model = dir.path().join("model");
+    let o = probecal(&["identify", &log, "--write-model", model.to_str().unwrap()]);
+    assert!(matches!(o.status.code(), Some(0 | 4)), "{}", stderr(&o));
+    let o = probecal(&["export", "--params", model.join("params.json").to_str().unwrap(), "--urdf", dir.path().join("ok.urdf").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
