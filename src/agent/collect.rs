@@ -339,6 +339,12 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                 }
             };
             progress.touch_done(index, &plane, total, &outcome);
+            // A touch whose readings were taken before a fault is recorded
+            // like any other, and then the fault ends the collection.
+            let (outcome, then) = match outcome {
+                TouchOutcome::TouchedThenFault { readings, resolution_mm, motions, fault } => (TouchOutcome::Touched { readings, resolution_mm, motions }, Some(fault)),
+                o => (o, None),
+            };
             match outcome {
                 TouchOutcome::Touched { readings, resolution_mm, motions } => {
                     deepest[plane_index] = deepest[plane_index].min(clearance_of(plan, &plan.planes[plane_index], 0.0, &readings.location));
@@ -350,9 +356,15 @@ pub async fn collect<C: Controller>(run: &Collection<'_>, first_index: u64, cont
                     if let Err(source) = sink.record(&t) {
                         return Err(SinkError { index, source, report: Box::new(report) });
                     }
+                    if let Some(fault) = then {
+                        tracing::error!(index, %plane, %fault, "collection stopped by a controller fault after the touch was recorded");
+                        report.ended = Ended::Fault(fault);
+                        return Ok(report);
+                    }
                     done = true;
                     break;
                 }
+                TouchOutcome::TouchedThenFault { .. } => unreachable!("made a Touched above"),
                 TouchOutcome::Failed { reason } => {
                     // A retry draws a new location: the failure is on disk
                     // first, with its reason.

@@ -44,6 +44,15 @@ pub enum TouchOutcome {
         /// Motions commanded for this touch.
         motions: u32,
     },
+    /// The readings were recorded, then the way back from the plate met a
+    /// controller fault (power lost, a collision, the line gone): the touch is
+    /// kept, and the collection stops on the fault with the arm where it is.
+    TouchedThenFault {
+        readings: Readings,
+        resolution_mm: f64,
+        motions: u32,
+        fault: Fault,
+    },
     /// The touch failed; the robot is back above the plane.
     Failed { reason: String },
     /// A stop was asked for; the robot is back above the plane.
@@ -310,11 +319,16 @@ pub async fn touch_by<C: Controller>(strategy: &impl ProbingStrategy, plan: &Pla
                 }
                 Err(e) => return Err(e),
             };
-            p.controller.set_speed(m.speed).await?;
-            // The readings are in hand: whatever the retract meets, the touch
-            // is returned.
-            retract(&mut p, &readings.location, strategy.retract_mm(m), at.index).await?;
-            TouchOutcome::Touched { readings, resolution_mm, motions: p.motions }
+            // The readings are in hand: whatever the way back meets, the touch
+            // is returned (with the fault that stops the collection).
+            let back = match p.controller.set_speed(m.speed).await {
+                Ok(()) => retract(&mut p, &readings.location, strategy.retract_mm(m), at.index).await,
+                Err(e) => Err(e),
+            };
+            match back {
+                Ok(()) => TouchOutcome::Touched { readings, resolution_mm, motions: p.motions },
+                Err(fault) => TouchOutcome::TouchedThenFault { readings, resolution_mm, motions: p.motions, fault },
+            }
         }
         Probe::NoContact { travel } => {
             p.move_along(travel).await?;
@@ -491,6 +505,25 @@ mod tests {
     /// both straight and joint-interpolated. The touch is still returned, and
     /// the arm lifts as far as it can rather than staying at the plate; where
     /// not even the approach clearance can be lifted it stays put.
+    /// Power lost on the way back from the plate, after the readings: the
+    /// touch is returned with the fault (it was dropped, and the collection
+    /// said one touch fewer was safe).
+    #[test]
+    fn a_fault_on_the_retract_returns_the_touch_with_the_fault() {
+        let contact = PLATE_Z + 3.0;
+        for strategy in ["edge-search", "guarded", "thesis"] {
+            let p = plan(strategy);
+            let mut fake = Fake::new();
+            // Above the contact by more than the search's back-offs, within
+            // the 50 mm retract (the guarded cycle's is the 5 mm clearance).
+            fake.power_fails_above_z = contact + if strategy == "guarded" { 4.0 } else { 20.0 };
+            let outcome = run(&p, &mut fake, 0).unwrap_or_else(|e| panic!("{strategy}: {e}"));
+            let TouchOutcome::TouchedThenFault { readings, fault, .. } = outcome else { panic!("{strategy}: {outcome:?}") };
+            assert!(matches!(fault, Fault::PowerOff(_)), "{strategy}: {fault:?}");
+            assert!((readings.location[2] - contact).abs() < 1.0, "{strategy}: read at z {}", readings.location[2]);
+        }
+    }
+
     #[test]
     fn a_refused_retract_lifts_as_far_as_the_reach_allows() {
         let contact = PLATE_Z + 3.0;

@@ -25,6 +25,9 @@ pub struct Fake {
     /// higher is refused with *Joint limit*, as the PUMA's elbow limit
     /// refuses a retract beside the y plate.
     pub ceiling_z: f64,
+    /// Above this height, once the probe has touched, arm power fails: a
+    /// power loss during the retract after the readings.
+    pub power_fails_above_z: f64,
     pub touched: bool,
     /// The SPEED last set, percent.
     pub speed: f64,
@@ -35,7 +38,7 @@ pub struct Fake {
 
 impl Fake {
     pub fn new() -> Self {
-        Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0, servo_noise: None, settled: 0.0, ceiling_z: f64::INFINITY, touched: false, speed: 100.0, guarded_moves: 0, fastest_guarded: 0.0 }
+        Fake { at: [0.0; 6], radius: 3.0, plate: true, stuck_on: false, max_deflection: 0.0, max_step_down: 0.0, moves: 0, servo_noise: None, settled: 0.0, ceiling_z: f64::INFINITY, power_fails_above_z: f64::INFINITY, touched: false, speed: 100.0, guarded_moves: 0, fastest_guarded: 0.0 }
     }
     /// Each motion settles off along z by a normal draw of σ `sigma_mm`,
     /// drawn afresh: the mock's repeatability model (a normal joint offset
@@ -80,6 +83,9 @@ impl Controller for Fake {
         Ok(self.stuck_on || self.deflection() >= 0.0)
     }
     async fn move_to(&mut self, location: [f64; 6]) -> Result<(), Fault> {
+        if self.touched && location[2] > self.power_fails_above_z {
+            return Err(Fault::PowerOff("*Power failure*".into()));
+        }
         if self.touched && location[2] > self.ceiling_z {
             return Err(Fault::Refused("*Joint limit*".into()));
         }
@@ -100,6 +106,9 @@ impl Controller for Fake {
         Ok([0.0; 6])
     }
     async fn move_straight_by(&mut self, d: [f64; 3]) -> Result<(), Fault> {
+        if self.touched && self.at[2] + d[2] > self.power_fails_above_z {
+            return Err(Fault::PowerOff("*Power failure*".into()));
+        }
         if self.touched && self.at[2] + d[2] > self.ceiling_z {
             return Err(Fault::Refused("*Joint limit*".into()));
         }

@@ -98,7 +98,7 @@ fn progress_message(plane: &str, failed_attempts: u64) -> String {
 impl Progress for Bar {
     fn touch_done(&self, _index: u64, plane: &str, _total: u64, outcome: &TouchOutcome) {
         match outcome {
-            TouchOutcome::Touched { .. } => self.bar.inc(1),
+            TouchOutcome::Touched { .. } | TouchOutcome::TouchedThenFault { .. } => self.bar.inc(1),
             TouchOutcome::Failed { .. } => self.failed_attempts.set(self.failed_attempts.get() + 1),
             TouchOutcome::Stopped => {}
         }
