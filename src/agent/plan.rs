@@ -188,10 +188,12 @@ pub struct Motion {
     /// How far the arm may perceive a plate beyond where the plan declares it
     /// (its model errors: Table 5.3), mm. The first search of a plate goes no
     /// further past the declared plate than this plus half the probe's
-    /// over-travel, so that a probe whose signal never comes is not driven
-    /// into the plate until it breaks; 0 (the default) trusts the plan's plate
-    /// to that half over-travel. Later touches go no further than half the
-    /// over-travel past the deepest the plate has been found.
+    /// over-travel, and later touches no further than this plus that half
+    /// past the deepest the plate has been found. With 0 (the default) a
+    /// probe whose signal never comes stops within half its over-travel of
+    /// the plate and the touch fails "no contact"; a tolerance beyond the
+    /// other half lets such a probe be driven past its over-travel, which
+    /// [`Plan::dead_probe_warning`] says before the arm moves.
     #[serde(default)]
     pub plate_tolerance_mm: f64,
 }
@@ -463,6 +465,25 @@ impl Plan {
         Plan::parse(&text, &path.display().to_string())
     }
 
+    /// What a probe whose signal never comes (a shorted circuit: a Renishaw
+    /// probe's broken wire reads as triggered, which the cycle refuses) would
+    /// meet under this plan, when its plate tolerance lets a search go past
+    /// the probe's over-travel: said before a collection, since nothing the
+    /// agent reads can tell such a probe from a plate further away.
+    pub fn dead_probe_warning(&self) -> Option<String> {
+        let past = self.probe.max_deflection_mm();
+        let over = self.probe.min_overtravel_mm();
+        let depth = self.motion.plate_tolerance_mm + past;
+        (depth > over).then(|| {
+            format!(
+                "motion.plate_tolerance_mm = {} lets a search go {depth:.2} mm past where a plate is declared or was last found (the tolerance and half the probe's {over:.2} mm over-travel): a probe whose signal never comes would be pressed {:.2} mm beyond its over-travel and break; with the starts taught on the plates, a tolerance of {:.2} mm or less keeps such a probe within it",
+                self.motion.plate_tolerance_mm,
+                depth - over,
+                over - past
+            )
+        })
+    }
+
     /// Parses and validates a plan; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Plan, PlanError> {
         // toml's error message names the missing or mistyped field and its line.
@@ -700,6 +721,26 @@ mod tests {
             p.touches = p.touches.map(|n| n / 2);
         }
         assert_eq!(halved, plan, "realistic-thorough.toml must be realistic-step-plate.toml with twice the touches");
+    }
+
+    /// A plate tolerance beyond half the over-travel is said before the arm
+    /// moves: a probe that never triggers was driven 28 mm past the declared
+    /// plate (thesis-small, edge-search-three-planes.toml) and broke, while
+    /// the doc promised a "no contact". The realistic plans' 0 mm keeps it
+    /// within the over-travel and says nothing.
+    #[test]
+    fn a_plate_tolerance_past_the_over_travel_is_warned_of() {
+        for name in ["thesis-three-planes.toml", "edge-search-three-planes.toml", "faulty-one-plate.toml"] {
+            let plan = Plan::parse(&example(name), name).unwrap();
+            let w = plan.dead_probe_warning().unwrap_or_else(|| panic!("{name}: no warning"));
+            let over = plan.probe.min_overtravel_mm();
+            let expected = format!("pressed {:.2} mm beyond its over-travel", plan.motion.plate_tolerance_mm + 0.5 * over - over);
+            assert!(w.contains(&expected), "{name}: {w}");
+        }
+        for name in ["realistic-two-arms-designed.toml", "realistic-step-plate.toml", "realistic-gauge-designed.toml"] {
+            let plan = Plan::parse(&example(name), name).unwrap();
+            assert_eq!(plan.dead_probe_warning(), None, "{name}");
+        }
     }
 
     #[test]

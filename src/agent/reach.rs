@@ -103,9 +103,11 @@ impl NominalReach {
 }
 
 /// How far down its normal a touch at `target` may search, mm: no further
-/// than half the probe's over-travel past the plate found `surface_mm` along
-/// the normal from where the plan declares it (and the plan's tolerance of
-/// how the arm perceives it across the plate), nor than the plan's travel.
+/// than the plan's tolerance of how the arm perceives the plate across it
+/// plus half the probe's over-travel past the plate found `surface_mm` along
+/// the normal from where the plan declares it, nor than the plan's travel.
+/// Past the over-travel when the tolerance exceeds its other half
+/// ([`Plan::dead_probe_warning`](super::plan::Plan::dead_probe_warning)).
 pub fn search_depth_mm(plan: &Plan, plane: &PlanePlan, surface_mm: f64, target: &[f64; 6]) -> f64 {
     let past = plan.probe.max_deflection_mm();
     let depth = clearance_of(plan, plane, surface_mm, target) + plan.motion.plate_tolerance_mm + past;

@@ -298,6 +298,9 @@ pub fn summarise(report: &CollectReport, log: &Path, total: u64) -> Exit {
 
 pub fn run(args: CollectArgs) -> anyhow::Result<Exit> {
     let plan = Plan::load(&args.plan).map_err(CliError::bad_input)?;
+    if let Some(w) = plan.dead_probe_warning() {
+        note!("warning: {}: {w}", args.plan.display());
+    }
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(async {
         let (mut log, first) = open_log(&args.out, &plan, args.resume, Source::Serial { line: args.line.describe(&args.port) })?;

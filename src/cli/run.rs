@@ -94,6 +94,9 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
         None => source.join(DEFAULT_SIM_PLAN),
     };
     let plan = Plan::load(&plan_path).map_err(CliError::bad_input)?;
+    if let Some(w) = plan.dead_probe_warning() {
+        note!("warning: {}: {w}", plan_path.display());
+    }
     let out = match &args.out {
         Some(d) => d.clone(),
         None => {
