@@ -42,6 +42,11 @@ impl ModelArgs {
 /// Parses `X,Y,Z` (mm) into a pure translation tool.
 pub fn parse_tool(s: &str) -> Result<Tool, String> {
     let [x, y, z] = parse_numbers::<3>(s, ["X", "Y", "Z"])?;
+    // No tool the arm carries reaches beyond a listing's plausible range.
+    let limit = crate::kinematics::listing::PLAUSIBLE.cartesian_mm;
+    if let Some((name, v)) = ["X", "Y", "Z"].into_iter().zip([x, y, z]).find(|(_, v)| v.abs() > limit) {
+        return Err(format!("{name} is {}, beyond the ±{limit} mm a tool offset can be", if v.abs() >= 1e6 { format!("{v:e}") } else { format!("{v}") }));
+    }
     Ok(Tool::offset(x, y, z))
 }
 

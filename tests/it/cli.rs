@@ -75,6 +75,8 @@ fn bad_input_exits_2() {
         &["ik", "1", "2", "3", "4", "5", "6", "--config", "RIGHT,UP"],
         &["ik", "1", "2", "3", "4", "5", "6", "--near", "1,2,x,4,5,6"],
         &["fk", "0", "0", "0", "0", "0", "0", "--tool", "1,2"],
+        // A tool offset beyond 5 m (it printed inf).
+        &["fk", "0", "0", "0", "0", "0", "0", "--tool", "1e308,0,0"],
         &["check-listing", "/nonexistent/listing.lst"],
     ] {
         let o = probecal(args);
