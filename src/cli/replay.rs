@@ -59,7 +59,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
     let pace = if args.realtime { Pace::Realtime } else { Pace::AsFastAsPossible };
     let started = std::time::Instant::now();
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    let (sink, divergence) = rt.block_on(async {
+    let (sink, divergence, ended) = rt.block_on(async {
         let (replay, handle) = Replay::new(&capture, pace);
         let mut link = Link::connect(replay, format!("replay of {}", args.capture.display()), LinkConfig { baud, ..LinkConfig::default() }).await.map_err(CliError::controller)?;
         prepare(&mut link, &LineArgs { baud, power_on, capture: None }).await?;
@@ -75,7 +75,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
             Err(e) => anyhow::bail!("{e}"),
         };
         session_clock(clock, &report, &mut link).await;
-        anyhow::Ok((sink, handle.divergence()))
+        anyhow::Ok((sink, handle.divergence(), report.ended))
     })?;
     if let Some(d) = divergence {
         if damage.is_some() {
@@ -85,6 +85,20 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
     }
     let original: Vec<_> = log.touches.iter().filter(|t| t.index >= args.first).cloned().collect();
     writeln!(results, "replayed {} touches in {:.2} s of wall time", sink.touches.len(), started.elapsed().as_secs_f64())?;
+    // A session that ended on a fault (power lost, a collision, the process
+    // killed: its capture ends there) wrote only its own touches; the log may
+    // go on with a later session's (`--resume`). Those are not this capture's
+    // to reproduce.
+    let fault = match &ended {
+        crate::agent::collect::Ended::Fault(f) => Some(f.to_string()),
+        _ => None,
+    };
+    let original: Vec<_> = if let Some(fault) = fault.filter(|_| sink.touches.len() < original.len() && original[..sink.touches.len()] == sink.touches[..]) {
+        writeln!(results, "the captured session ended on a fault after {} touches ({fault}); the log's {} later touches are a later session's", sink.touches.len(), original.len() - sink.touches.len())?;
+        original[..sink.touches.len()].to_vec()
+    } else {
+        original
+    };
     if let Some(k) = (0..original.len().max(sink.touches.len())).find(|&k| original.get(k) != sink.touches.get(k)) {
         // As the log writes a touch, not as Rust prints one.
         let show = |t: Option<&crate::touch::Touch>| t.map_or("none (the session ended before it)".to_string(), |t| serde_json::to_string(t).expect("touches serialise"));

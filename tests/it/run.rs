@@ -279,3 +279,28 @@ fn resume_refuses_an_edited_plan_naming_the_field() {
     let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--resume", "--plan"]).arg(&plan).arg("--out").arg(&out).output().unwrap();
     assert!(matches!(o.status.code(), Some(0 | 4)), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// A session that ended on a fault and was continued with `--resume`: its
+/// capture replays the touches it wrote, and the later session's touches in
+/// the same log are not held against it (it reported "touch log differs",
+/// exit 1, for every resumed session).
+#[test]
+fn a_session_ended_by_a_fault_replays_though_the_log_was_resumed() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = small_plan(dir.path());
+    let scenario_text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/mocks/scenarios/realistic-two-arms.toml")).unwrap();
+    assert!(!scenario_text.contains("[faults]"), "the scenario has no faults of its own");
+    let faulty = dir.path().join("power-loss.toml");
+    std::fs::write(&faulty, format!("{scenario_text}\n[faults]\npower_loss_at_motion = 120\n")).unwrap();
+    let out = dir.path().join("run");
+    let capture = dir.path().join("first.cap");
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--scenario"]).arg(&faulty).arg("--plan").arg(&plan).arg("--out").arg(&out).arg("--capture").arg(&capture).output().unwrap();
+    assert_eq!(o.status.code(), Some(3), "the power loss stops the first session: {}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).args(["run", "--sim", "--resume", "--plan"]).arg(&plan).arg("--out").arg(&out).output().unwrap();
+    assert!(matches!(o.status.code(), Some(0 | 4)), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(env!("CARGO_BIN_EXE_probecal")).arg("replay").arg(&capture).arg("--log").arg(out.join("touches.jsonl")).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{stdout} {}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("the captured session ended on a fault after") && stdout.contains("later touches are a later session's") && stdout.contains("touch log identical"), "{stdout}");
+}
+
