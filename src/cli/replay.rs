@@ -89,8 +89,9 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Exit> {
     // killed: its capture ends there) wrote only its own touches; the log may
     // go on with a later session's (`--resume`). Those are not this capture's
     // to reproduce.
+    // (Not a damaged capture's: its end is the damage, not the session's.)
     let fault = match &ended {
-        crate::agent::collect::Ended::Fault(f) => Some(f.to_string()),
+        crate::agent::collect::Ended::Fault(f) if damage.is_none() => Some(f.to_string()),
         _ => None,
     };
     let original: Vec<_> = if let Some(fault) = fault.filter(|_| sink.touches.len() < original.len() && original[..sink.touches.len()] == sink.touches[..]) {
