@@ -95,8 +95,7 @@ pub fn read_errors(path: &Path) -> anyhow::Result<ParamVector> {
             .ok_or_else(|| bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("errors.{name} is {v}, not a number")))?;
         let (limit, unit) = if id.is_length() { (PLAUSIBLE_ERROR.0, "mm") } else { (PLAUSIBLE_ERROR.1, "rad") };
         if value.abs() > limit {
-            let shown_value = if value.abs() >= 1e6 { format!("{value:e}") } else { format!("{value}") };
-            return Err(bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("errors.{name} is {shown_value} {unit}, beyond the ±{limit} {unit} a kinematic error can be (is it in the wrong unit? angles are in radians)")));
+            return Err(bad_input(format!("bad parameter file {shown}"), anyhow::anyhow!("errors.{name} is {} {unit}, beyond the ±{limit} {unit} a kinematic error can be (is it in the wrong unit? angles are in radians)", crate::kinematics::listing::echo_number(value))));
         }
         ids.push(id);
         values.push(value);

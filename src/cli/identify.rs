@@ -139,14 +139,6 @@ impl SolveArgs {
     }
 }
 
-/// Refuses a `--holdout` fraction outside [0, 0.9).
-pub fn check_holdout(holdout: f64) -> anyhow::Result<()> {
-    if !(0.0..0.9).contains(&holdout) {
-        anyhow::bail!("--holdout must be in [0, 0.9), got {holdout}");
-    }
-    Ok(())
-}
-
 // `!(v > 0.0)` also refuses NaN.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
@@ -174,7 +166,9 @@ pub fn run(args: IdentifyArgs) -> anyhow::Result<Exit> {
         set = set.without(&fixed);
     }
     args.solve.check().map_err(CliError::bad_input)?;
-    check_holdout(args.holdout).map_err(CliError::bad_input)?;
+    if !(0.0..0.9).contains(&args.holdout) {
+        return Err(CliError::bad_input(anyhow::anyhow!("--holdout must be in [0, 0.9), got {}", args.holdout)).into());
+    }
     let nominal = puma560_probe();
     let mut all = log.touch_set();
     // A log that stopped before a reference's faces were touched is still a

@@ -45,7 +45,7 @@ pub fn parse_tool(s: &str) -> Result<Tool, String> {
     // No tool the arm carries reaches beyond a listing's plausible range.
     let limit = crate::kinematics::listing::PLAUSIBLE.cartesian_mm;
     if let Some((name, v)) = ["X", "Y", "Z"].into_iter().zip([x, y, z]).find(|(_, v)| v.abs() > limit) {
-        return Err(format!("{name} is {}, beyond the ±{limit} mm a tool offset can be", if v.abs() >= 1e6 { format!("{v:e}") } else { format!("{v}") }));
+        return Err(format!("{name} is {}, beyond the ±{limit} mm a tool offset can be", crate::kinematics::listing::echo_number(v)));
     }
     Ok(Tool::offset(x, y, z))
 }

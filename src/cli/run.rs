@@ -104,11 +104,10 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<Exit> {
             PathBuf::from("probecal-runs").join(format!("{}-{stamp}", folder_name(&plan.name)))
         }
     };
-    std::fs::create_dir_all(&out).map_err(CliError::bad_input).with_context(|| format!("creating {}", out.display()))?;
     if let Some(dir) = &args.report {
         writable_dir(dir).map_err(CliError::bad_input).context("--report")?;
     }
-    writable_dir(&out).map_err(CliError::bad_input).context("--out")?;
+    writable_dir(&out).map_err(CliError::bad_input).context("the run folder (--out)")?;
     let log_path = out.join("touches.jsonl");
     if args.sim {
         // The simulated controller is there to be driven: power and calibrate it.

@@ -131,7 +131,14 @@ pub fn echo(token: &str) -> String {
     }
 }
 
-const TRANSFORMATION_FIELDS: [&str; 6] = ["X", "Y", "Z", "O", "A", "T"];
+/// A number as an error message quotes it: in full below a million, in
+/// exponent form beyond (1e308 written out is 309 digits).
+pub fn echo_number(v: f64) -> String {
+    if v.abs() >= 1e6 { format!("{v:e}") } else { format!("{v}") }
+}
+
+/// The names of a location's six numbers, as VAL II prints them.
+pub const TRANSFORMATION_FIELDS: [&str; 6] = ["X", "Y", "Z", "O", "A", "T"];
 const JOINT_FIELDS: [&str; 6] = ["J1", "J2", "J3", "J4", "J5", "J6"];
 
 /// The column header the thesis's listing prints.

@@ -37,7 +37,7 @@ pub use super::header::{LOG_VERSION, LogHeader, SerialLine, Source, StudySource}
 
 use super::header_v1::HeaderV1;
 use super::{Touch, TouchSet};
-use crate::kinematics::listing::PLAUSIBLE;
+use crate::kinematics::listing::{PLAUSIBLE, TRANSFORMATION_FIELDS, echo_number as shown};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
@@ -280,11 +280,6 @@ fn missing(from: u64, to: u64) -> String {
 }
 
 /// Feature names are unique and a sphere's radius is a positive length.
-/// A number as an error message quotes it: in full up to a million, in
-/// exponent form beyond (1e308 written out is 309 digits).
-fn shown(v: f64) -> String {
-    if v.abs() >= 1e6 { format!("{v:e}") } else { format!("{v}") }
-}
 
 fn check_features<P>(header: &LogHeader<P>) -> Result<(), String> {
     // A negative radius reads as the other facing, a huge one as degenerate
@@ -403,7 +398,7 @@ pub fn parse_log<P: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<Touch
                 }
                 if let Some(k) = t.location.iter().enumerate().position(|(k, v)| !(v.abs() <= if k < 3 { PLAUSIBLE.cartesian_mm } else { PLAUSIBLE.angle_deg })) {
                     let (limit, unit) = if k < 3 { (PLAUSIBLE.cartesian_mm, " mm") } else { (PLAUSIBLE.angle_deg, "°") };
-                    return Err(LogError::Invalid { path: pb(), line: line_no, field: "location".into(), message: format!("{} = {} is not a number within ±{limit}{unit}", ["X", "Y", "Z", "O", "A", "T"][k], shown(t.location[k])) });
+                    return Err(LogError::Invalid { path: pb(), line: line_no, field: "location".into(), message: format!("{} = {} is not a number within ±{limit}{unit}", TRANSFORMATION_FIELDS[k], shown(t.location[k])) });
                 }
                 once(t.index, line_no, &records)?;
                 records.push((line_no, t.index));

@@ -23,6 +23,16 @@ fn log_in(dir: &Path) -> String {
     log.to_str().unwrap().to_string()
 }
 
+/// The parameter file `identify --write-model` writes for that log: the
+/// params.json `compensate` and `export` read.
+fn params_in(dir: &Path) -> std::path::PathBuf {
+    let log = log_in(dir);
+    let model = dir.join("model");
+    let o = probecal(&["identify", &log, "--write-model", model.to_str().unwrap()]);
+    assert!(matches!(o.status.code(), Some(0 | 4)), "{}", stderr(&o));
+    model.join("params.json")
+}
+
 #[test]
 fn identify_refuses_a_prior_too_narrow_to_mean_anything() {
     let dir = tempfile::tempdir().unwrap();
@@ -85,11 +95,7 @@ fn a_report_that_cannot_be_written_leaves_the_model_written() {
 #[test]
 fn compensate_refuses_what_does_not_compensate() {
     let dir = tempfile::tempdir().unwrap();
-    let log = log_in(dir.path());
-    let model = dir.path().join("model");
-    let o = probecal(&["identify", &log, "--write-model", model.to_str().unwrap()]);
-    assert!(matches!(o.status.code(), Some(0 | 4)), "{}", stderr(&o));
-    let params = model.join("params.json");
+    let params = params_in(dir.path());
     let params = params.to_str().unwrap();
     let targets = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/listings/targets.lst");
     // Options under which no target can be compensated: refused outright.
@@ -119,11 +125,7 @@ fn compensate_refuses_what_does_not_compensate() {
 #[test]
 fn export_refuses_to_write_one_file_over_another() {
     let dir = tempfile::tempdir().unwrap();
-    let log = log_in(dir.path());
-    let model = dir.path().join("model");
-    let o = probecal(&["identify", &log, "--write-model", model.to_str().unwrap()]);
-    assert!(matches!(o.status.code(), Some(0 | 4)), "{}", stderr(&o));
-    let params = model.join("params.json");
+    let params = params_in(dir.path());
     let before = std::fs::read(&params).unwrap();
     let p = params.to_str().unwrap();
     let o = probecal(&["export", "--params", p, "--urdf", p]);
@@ -171,10 +173,7 @@ fn implausible_or_empty_parameter_files_are_refused() {
         assert!(!urdf.exists(), "{doc}: a URDF was written");
     }
     // A real identification's file is read (the limits are far beyond it).
-    let log = log_in(dir.path());
-    let model = dir.path().join("model");
-    let o = probecal(&["identify", &log, "--write-model", model.to_str().unwrap()]);
-    assert!(matches!(o.status.code(), Some(0 | 4)), "{}", stderr(&o));
-    let o = probecal(&["export", "--params", model.join("params.json").to_str().unwrap(), "--urdf", dir.path().join("ok.urdf").to_str().unwrap()]);
+    let params = params_in(dir.path());
+    let o = probecal(&["export", "--params", params.to_str().unwrap(), "--urdf", dir.path().join("ok.urdf").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
